@@ -1,0 +1,11 @@
+"""linkage-cosim: FMU plants, a co-simulation master and the paper's pipeline.
+
+- ``cosim.fmus``: the plant FMUs built from ``fmu/`` (``cosim.fmus.path("TwoBarLinkage")``)
+- ``cosim.fmi``: a thin layer over fmpy with clear errors (``Instance``, ``FmuError``)
+- ``cosim.linearize``: the true linearization of an FMU through Model Exchange
+"""
+from . import fmus
+from .fmi import FmuError, Instance
+from .linearize import Linearization, linearize
+
+__all__ = ["fmus", "FmuError", "Instance", "Linearization", "linearize"]

@@ -1,0 +1,180 @@
+"""A thin, faithful layer over fmpy at the FMI boundary.
+
+It adds only what fmpy leaves to the caller: clear errors that carry the FMU's
+own log messages, lookup of variables by name with the valid names in the
+message, and typed setting of start values.  Everything else is fmpy's
+``FMU2Slave`` / ``FMU2Model``, used as they are.
+"""
+import difflib
+import shutil
+from contextlib import contextmanager
+from ctypes import byref
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import fmpy
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CallbackFunctions,
+                       fmi2CallbackLoggerTYPE)
+
+_STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
+
+
+class FmuError(RuntimeError):
+    """An FMU is unusable or refused a call.  The message holds the FMU's log."""
+
+
+@dataclass
+class FmuLog:
+    """Collects an FMU instance's log messages through the FMI logger callback."""
+
+    messages: list = field(default_factory=list)
+
+    def __post_init__(self):
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self.callbacks.allocateMemory = fmpy.fmi2.defaultCallbacks.allocateMemory
+        self.callbacks.freeMemory = fmpy.fmi2.defaultCallbacks.freeMemory
+
+    def _log(self, env, instance_name, status, category, message):
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        self.messages.append(f"[{label}] {message.decode('utf-8', 'replace')}")
+
+    def text(self):
+        return "\n".join(self.messages) if self.messages else "(the FMU logged nothing)"
+
+
+def read_fmu(path):
+    """Read and check an FMU's model description.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.fmu`` file.
+
+    Returns
+    -------
+    fmpy.model_description.ModelDescription
+
+    Raises
+    ------
+    FmuError
+        If the file is missing, is not an FMU, or is not FMI 2.0.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FmuError(f"FMU file not found: {path}")
+    try:
+        md = fmpy.read_model_description(str(path))
+    except Exception as e:
+        raise FmuError(f"{path} is not a readable FMU: {e}") from e
+    if md.fmiVersion != "2.0":
+        raise FmuError(f"{path} is an FMI {md.fmiVersion} FMU; this function takes FMI 2.0. "
+                       "Export the model as FMI 2.0.")
+    return md
+
+
+def variable(md, name):
+    """Return the model variable called ``name``; the error lists close valid names."""
+    for v in md.modelVariables:
+        if v.name == name:
+            return v
+    names = [v.name for v in md.modelVariables]
+    close = difflib.get_close_matches(name, names, n=5, cutoff=0.5)
+    hint = f" Did you mean {', '.join(close)}?" if close else ""
+    raise FmuError(f"{md.modelName} has no variable '{name}'.{hint} "
+                   f"Valid names: {', '.join(names)}.")
+
+
+@contextmanager
+def fmu_errors(log, context):
+    """Turn fmpy's FMI call failures into an ``FmuError`` with the FMU's log."""
+    try:
+        yield
+    except FMICallException as e:
+        raise FmuError(f"{context}: {e}\n{log.text()}") from None
+
+
+class Instance:
+    """One instantiated FMU (Co-Simulation or Model Exchange) with its log.
+
+    Attributes
+    ----------
+    fmu : fmpy.fmi2.FMU2Slave or fmpy.fmi2.FMU2Model
+        The fmpy object; call its methods inside ``with self.errors(...)``.
+    md : ModelDescription
+    log : FmuLog
+    """
+
+    def __init__(self, path, interface="CoSimulation", instance_name=None, logging_on=False):
+        self.md = read_fmu(path)
+        kind = {"CoSimulation": (self.md.coSimulation, FMU2Slave),
+                "ModelExchange": (self.md.modelExchange, FMU2Model)}
+        if interface not in kind:
+            raise ValueError(f"interface must be 'CoSimulation' or 'ModelExchange', got {interface!r}")
+        offered, cls = kind[interface]
+        if offered is None:
+            raise FmuError(f"{path} does not offer {interface}.")
+        self.log = FmuLog()
+        self.unzip_dir = fmpy.extract(str(path))
+        self.fmu = cls(guid=self.md.guid, unzipDirectory=self.unzip_dir,
+                       modelIdentifier=offered.modelIdentifier,
+                       instanceName=instance_name or self.md.modelName)
+        try:
+            self.fmu.instantiate(callbacks=self.log.callbacks, loggingOn=logging_on)
+        except Exception as e:
+            raise FmuError(f"fmi2Instantiate of {path} failed.\n{self.log.text()}") from e
+
+    def errors(self, context):
+        return fmu_errors(self.log, context)
+
+    def vr(self, name):
+        """Return the value reference of the variable ``name``."""
+        return variable(self.md, name).valueReference
+
+    def set(self, values):
+        """Set variables by name, e.g. parameters before initialization.
+
+        Parameters
+        ----------
+        values : dict
+            ``{name: value}``; Real, Integer and Boolean variables are accepted.
+        """
+        for name, value in values.items():
+            v = variable(self.md, name)
+            setter = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
+                      "Boolean": self.fmu.setBoolean}.get(v.type)
+            if setter is None:
+                raise FmuError(f"Variable '{name}' has type {v.type}, which cannot be set here.")
+            with self.errors(f"setting '{name}' = {value!r}"):
+                setter([v.valueReference], [value])
+
+    def get(self, names):
+        """Return the Real values of the variables ``names`` as a list of floats."""
+        vrs = [self.vr(n) for n in names]
+        with self.errors(f"reading {', '.join(names)}"):
+            return self.fmu.getReal(vrs)
+
+    def initialize(self, values=None, start_time=0.0):
+        """Set start values, then run the FMI initialization sequence."""
+        with self.errors("fmi2SetupExperiment"):
+            self.fmu.setupExperiment(startTime=start_time)
+        self.set(values or {})
+        with self.errors("initialization (check the parameters named in the log)"):
+            self.fmu.enterInitializationMode()
+            self.fmu.exitInitializationMode()
+
+    def close(self):
+        """Terminate if possible and free the instance and its library."""
+        try:
+            self.fmu.terminate()
+        except FMICallException:
+            pass  # an instance in the error state cannot terminate; free it anyway
+        self.fmu.freeInstance()
+        shutil.rmtree(self.unzip_dir, ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

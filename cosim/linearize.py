@@ -1,0 +1,116 @@
+"""Linearization of an FMU through its Model Exchange interface.
+
+This is the "true" linear model of a plant: the closed-loop analysis of the
+paper's Sec. V needs it, and taking it from the FMU keeps the physics in one
+place, the C model.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from .fmi import FmuError, Instance
+
+
+@dataclass
+class Linearization:
+    """Continuous-time ``x' = A x + B u``, ``y = C x + D u`` about an operating point.
+
+    Shapes are ``A (n, n)``, ``B (n, m)``, ``C (p, n)``, ``D (p, m)``; the names
+    give the order of states, inputs and outputs, in the FMU's units (SI).
+    ``x0``, ``u0`` are the operating point and ``dx0`` the state derivative there
+    (zero at an equilibrium).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    states: list
+    inputs: list
+    outputs: list
+    x0: np.ndarray
+    u0: np.ndarray
+    dx0: np.ndarray
+
+
+def linearize(fmu, inputs=None, outputs=None, parameters=None, u0=None, x0=None,
+              relative_step=1e-5):
+    """Linearize an FMU by central differences through Model Exchange.
+
+    Parameters
+    ----------
+    fmu : str or Path
+        An FMI 2.0 FMU that offers Model Exchange.
+    inputs, outputs : list of str, optional
+        Variable names; by default all inputs and all outputs, in the FMU's order.
+    parameters : dict, optional
+        Parameter values, e.g. ``{"theta1_dev0": 0.1}``.  The states after
+        initialization are the operating point unless ``x0`` is given.
+    u0 : dict, optional
+        Input values at the operating point (default: the inputs' start values).
+    x0 : array_like, optional
+        State vector at the operating point, in the FMU's state order.
+    relative_step : float
+        Perturbation of variable ``j`` is ``relative_step * max(1, |v_j|)``.  The
+        truncation error is O(step^2); the default balances it against rounding
+        (about 1e-10 relative for smooth models).
+
+    Returns
+    -------
+    Linearization
+    """
+    with Instance(fmu, "ModelExchange", instance_name="linearize") as inst:
+        md = inst.md
+        inputs = inputs or [v.name for v in md.modelVariables if v.causality == "input"]
+        outputs = outputs or [v.name for v in md.modelVariables if v.causality == "output"]
+        states = [d.variable.derivative.name for d in md.derivatives]
+        u_vr = [inst.vr(n) for n in inputs]
+        y_vr = [inst.vr(n) for n in outputs]
+        n, fmu_ = len(states), inst.fmu
+
+        inst.initialize({**(parameters or {}), **(u0 or {})})
+        with inst.errors("entering continuous-time mode"):
+            fmu_.newDiscreteStates()
+            fmu_.enterContinuousTimeMode()
+        x_op = np.empty(n)
+        with inst.errors("fmi2GetContinuousStates"):
+            fmu_.getContinuousStates(x_op.ctypes.data_as(_double_p()), n)
+        if x0 is not None:
+            x_op = np.asarray(x0, dtype=float).copy()
+            if x_op.shape != (n,):
+                raise FmuError(f"x0 has shape {x_op.shape}; {md.modelName} has {n} states: "
+                               f"{', '.join(states)}.")
+        u_op = np.array(inst.get(inputs), dtype=float)
+
+        def evaluate(x, u):
+            dx = np.empty(n)
+            with inst.errors("evaluating the model"):
+                fmu_.setContinuousStates(x.ctypes.data_as(_double_p()), n)
+                fmu_.setReal(u_vr, list(u))
+                fmu_.getDerivatives(dx.ctypes.data_as(_double_p()), n)
+                y = np.array(fmu_.getReal(y_vr))
+            return dx, y
+
+        dx0, _ = evaluate(x_op, u_op)
+        A, C = _jacobian(lambda dxs: evaluate(x_op + dxs, u_op), n, x_op, relative_step)
+        B, D = _jacobian(lambda dus: evaluate(x_op, u_op + dus), len(inputs), u_op,
+                         relative_step)
+    return Linearization(A, B, C, D, states, list(inputs), list(outputs), x_op, u_op, dx0)
+
+
+def _jacobian(f, m, at, relative_step):
+    """Central-difference Jacobians of both outputs of ``f`` w.r.t. an m-vector."""
+    columns = []
+    for j in range(m):
+        e = np.zeros(m)
+        e[j] = relative_step * max(1.0, abs(at[j]))
+        (fp, gp), (fm, gm) = f(e), f(-e)
+        columns.append(((fp - fm) / (2 * e[j]), (gp - gm) / (2 * e[j])))
+    first = np.column_stack([c[0] for c in columns]) if columns else None
+    second = np.column_stack([c[1] for c in columns]) if columns else None
+    return first, second
+
+
+def _double_p():
+    from ctypes import POINTER, c_double
+    return POINTER(c_double)

@@ -1,0 +1,116 @@
+/* Writes a model's modelDescription.xml from its variable table in model.c,
+ * so the table is the one source of truth for names, units, start values and
+ * the model structure.  Usage: md_gen OUTPUT.xml SOURCE_FILE...
+ */
+#include <stdio.h>
+#include <string.h>
+
+#include "model.h"
+
+static const char *CAUSALITY[] = {"parameter", "input", "output", "local"};
+static const char *TYPE[] = {"Real", "Integer", "Boolean"};
+
+static int index_of_state(int vr) {
+    for (int i = 0; i < MODEL_N_STATES; i++)
+        if (MODEL_STATES[i] == vr) return i;
+    return -1;
+}
+
+static int index_of_derivative(int vr) {
+    for (int i = 0; i < MODEL_N_STATES; i++)
+        if (MODEL_DERIVATIVES[i] == vr) return i;
+    return -1;
+}
+
+static void write_units(FILE *f) {
+    fprintf(f, "  <UnitDefinitions>\n");
+    for (int vr = 0; vr < MODEL_N_VARS; vr++) {
+        const char *unit = MODEL_VARS[vr].unit;
+        int seen = unit == NULL;
+        for (int j = 0; j < vr && !seen; j++)
+            seen = MODEL_VARS[j].unit && strcmp(MODEL_VARS[j].unit, unit) == 0;
+        if (!seen) fprintf(f, "    <Unit name=\"%s\"/>\n", unit);
+    }
+    fprintf(f, "  </UnitDefinitions>\n");
+}
+
+static void write_interface(FILE *f, const char *element, const char *extra, int n_sources,
+                            char **sources) {
+    fprintf(f, "  <%s modelIdentifier=\"%s\" canGetAndSetFMUstate=\"true\" "
+            "canNotUseMemoryManagementFunctions=\"true\"%s>\n    <SourceFiles>\n",
+            element, MODEL_IDENTIFIER, extra);
+    for (int i = 0; i < n_sources; i++) fprintf(f, "      <File name=\"%s\"/>\n", sources[i]);
+    fprintf(f, "    </SourceFiles>\n  </%s>\n", element);
+}
+
+static void write_variable(FILE *f, int vr) {
+    const VarInfo *var = &MODEL_VARS[vr];
+    const int derivative_of = index_of_derivative(vr);
+    const int has_start =
+        var->causality == CAUSALITY_PARAMETER || var->causality == CAUSALITY_INPUT;
+    const char *variability = var->causality == CAUSALITY_PARAMETER ? "fixed"
+                              : var->type == TYPE_REAL              ? "continuous"
+                                                                    : "discrete";
+    fprintf(f, "    <ScalarVariable name=\"%s\" valueReference=\"%d\" causality=\"%s\" "
+            "variability=\"%s\"", var->name, vr, CAUSALITY[var->causality], variability);
+    if (var->description) fprintf(f, " description=\"%s\"", var->description);
+    fprintf(f, ">\n      <%s", TYPE[var->type]);
+    if (var->unit) fprintf(f, " unit=\"%s\"", var->unit);
+    if (has_start && var->type == TYPE_REAL) fprintf(f, " start=\"%.17g\"", var->start);
+    if (has_start && var->type == TYPE_INTEGER) fprintf(f, " start=\"%d\"", (int)var->start);
+    if (has_start && var->type == TYPE_BOOLEAN)
+        fprintf(f, " start=\"%s\"", var->start != 0.0 ? "true" : "false");
+    if (derivative_of >= 0) fprintf(f, " derivative=\"%d\"", MODEL_STATES[derivative_of] + 1);
+    fprintf(f, "/>\n    </ScalarVariable>\n");
+}
+
+/* Outputs, states and derivatives are all computed at initialization. */
+static int is_initial_unknown(int vr) {
+    return MODEL_VARS[vr].causality == CAUSALITY_OUTPUT || index_of_state(vr) >= 0 ||
+           index_of_derivative(vr) >= 0;
+}
+
+static void write_structure(FILE *f) {
+    fprintf(f, "  <ModelStructure>\n    <Outputs>\n");
+    for (int vr = 0; vr < MODEL_N_VARS; vr++)
+        if (MODEL_VARS[vr].causality == CAUSALITY_OUTPUT)
+            fprintf(f, "      <Unknown index=\"%d\"/>\n", vr + 1);
+    fprintf(f, "    </Outputs>\n    <Derivatives>\n");
+    for (int i = 0; i < MODEL_N_STATES; i++)
+        fprintf(f, "      <Unknown index=\"%d\"/>\n", MODEL_DERIVATIVES[i] + 1);
+    fprintf(f, "    </Derivatives>\n    <InitialUnknowns>\n");
+    for (int vr = 0; vr < MODEL_N_VARS; vr++)
+        if (is_initial_unknown(vr)) fprintf(f, "      <Unknown index=\"%d\"/>\n", vr + 1);
+    fprintf(f, "    </InitialUnknowns>\n  </ModelStructure>\n");
+}
+
+int main(int argc, char **argv) {
+    FILE *f;
+    if (argc < 2) {
+        fprintf(stderr, "usage: %s OUTPUT.xml SOURCE_FILE...\n", argv[0]);
+        return 2;
+    }
+    f = fopen(argv[1], "w");
+    if (!f) {
+        perror(argv[1]);
+        return 1;
+    }
+    fprintf(f, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
+            "<fmiModelDescription fmiVersion=\"2.0\" modelName=\"%s\" guid=\"%s\"\n"
+            "  description=\"%s\"\n  generationTool=\"linkage-cosim\" "
+            "variableNamingConvention=\"flat\" numberOfEventIndicators=\"0\">\n",
+            MODEL_IDENTIFIER, MODEL_GUID, MODEL_DESCRIPTION);
+    write_interface(f, "ModelExchange", "", argc - 2, argv + 2);
+    write_interface(f, "CoSimulation", " canHandleVariableCommunicationStepSize=\"true\"",
+                    argc - 2, argv + 2);
+    write_units(f);
+    fprintf(f, "  <LogCategories>\n    <Category name=\"logStatusError\"/>\n"
+            "  </LogCategories>\n"
+            "  <DefaultExperiment startTime=\"0\" stopTime=\"%g\" stepSize=\"0.0001\"/>\n"
+            "  <ModelVariables>\n", MODEL_STOP_TIME);
+    for (int vr = 0; vr < MODEL_N_VARS; vr++) write_variable(f, vr);
+    fprintf(f, "  </ModelVariables>\n");
+    write_structure(f);
+    fprintf(f, "</fmiModelDescription>\n");
+    return fclose(f) == 0 ? 0 : 1;
+}

@@ -1,0 +1,52 @@
+"""Shared fixtures: the installed plant FMUs and a plain Co-Simulation runner.
+
+The runner uses fmpy's list-based calls through cosim.fmi.Instance: slow but
+obviously right, which is what a test wants.
+"""
+import numpy as np
+import pytest
+
+from cosim import fmus
+from cosim.fmi import Instance, read_fmu
+
+
+@pytest.fixture(scope="session")
+def linkage():
+    return fmus.path("TwoBarLinkage")
+
+
+@pytest.fixture(scope="session")
+def two_mass():
+    return fmus.path("TwoMass")
+
+
+def start_values(path):
+    """The parameters' start values from the model description: {name: float}."""
+    return {v.name: float(v.start) for v in read_fmu(path).modelVariables
+            if v.causality == "parameter" and v.type == "Real"}
+
+
+def run_cs(path, h, n_steps, outputs, parameters=None, inputs=None):
+    """Step an FMU n_steps times at h [s] and record outputs at every point.
+
+    Parameters
+    ----------
+    inputs : callable, optional
+        ``inputs(k) -> dict`` of input values held over step k.
+
+    Returns
+    -------
+    ndarray, shape (n_steps + 1, len(outputs)); row k is at t = k h.
+    """
+    with Instance(path) as inst:
+        inst.initialize(parameters)
+        out_vr = [inst.vr(n) for n in outputs]
+        rows = np.empty((n_steps + 1, len(outputs)))
+        for k in range(n_steps):
+            if inputs is not None:
+                inst.set(inputs(k))
+            rows[k] = inst.fmu.getReal(out_vr)
+            with inst.errors(f"step {k}"):
+                inst.fmu.doStep(k * h, h)
+        rows[n_steps] = inst.fmu.getReal(out_vr)
+    return rows

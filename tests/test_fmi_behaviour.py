@@ -1,0 +1,115 @@
+"""The FMI contract: bad parameters and steps give fmi2Error with a message that
+names the culprit, wrong call orders return errors without crashing, any step
+size lands exactly, and direct feedthrough is visible before a step."""
+import ctypes
+
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+
+from conftest import run_cs
+from cosim import linearize
+from cosim.fmi import FmuError, Instance
+
+
+@pytest.mark.parametrize("name,value", [("m1", -1.0), ("m2", 0.0), ("a2", 0.0), ("a1", -0.5)])
+def test_bad_linkage_parameter_names_it(linkage, name, value):
+    with Instance(linkage) as inst, pytest.raises(FmuError, match=f"'{name}'"):
+        inst.initialize({name: value})
+
+
+@pytest.mark.parametrize("name", ["m1", "m2"])
+def test_bad_two_mass_parameter_names_it(two_mass, name):
+    with Instance(two_mass) as inst, pytest.raises(FmuError, match=f"'{name}'.*> 0"):
+        inst.initialize({name: 0.0})
+
+
+def test_nan_parameter_is_refused(linkage):
+    with Instance(linkage) as inst, pytest.raises(FmuError, match="'Kp1' is not a finite"):
+        inst.initialize({"Kp1": float("nan")})
+
+
+@pytest.mark.parametrize("h", [0.0, -1e-4])
+def test_nonpositive_step_is_an_error(linkage, h):
+    with Instance(linkage) as inst:
+        inst.initialize()
+        with pytest.raises(FmuError, match="communicationStepSize must be > 0"):
+            with inst.errors("fmi2DoStep"):
+                inst.fmu.doStep(0.0, h)
+
+
+def test_unknown_variable_lists_close_names(linkage):
+    with Instance(linkage) as inst, pytest.raises(FmuError, match="Did you mean.*theta1_eq"):
+        inst.set({"theta1eq": 0.0})
+
+
+def raw(inst, name, *args):
+    """Call an FMI function straight from the library, bypassing fmpy's checks."""
+    return getattr(inst.fmu.dll, name)(*args)
+
+
+def test_wrong_call_order_returns_errors(linkage):
+    with Instance(linkage) as inst:
+        c = inst.fmu.component
+        vr = (ctypes.c_uint * 1)(inst.vr("X"))
+        value = (ctypes.c_double * 1)(1.0)
+        dt = ctypes.c_double
+        assert raw(inst, "fmi2DoStep", c, dt(0.0), dt(1e-3), 1) == 3          # before init
+        assert raw(inst, "fmi2ExitInitializationMode", c) == 3                # not entered
+        assert raw(inst, "fmi2SetReal", c, vr, ctypes.c_size_t(1), value) == 3  # an output
+        assert raw(inst, "fmi2GetDerivatives", c, value, ctypes.c_size_t(1)) == 3  # ME only
+        assert raw(inst, "fmi2DoStep", None, dt(0.0), dt(1e-3), 1) == 3       # NULL instance
+        assert "must not be called in state Instantiated" in inst.log.text()
+        assert "'X' is an output" in inst.log.text()
+        inst.initialize()
+        assert raw(inst, "fmi2EnterInitializationMode", c) == 3               # twice
+        param = (ctypes.c_uint * 1)(inst.vr("m1"))
+        assert raw(inst, "fmi2SetReal", c, param, ctypes.c_size_t(1), value) == 3
+        assert "fixed" in inst.log.text()
+        inst.fmu.doStep(0.0, 1e-3)  # the errors above left the instance usable
+
+
+def test_guid_mismatch_is_refused(linkage):
+    inst = Instance(linkage)
+    try:
+        inst.fmu.guid = "{00000000-0000-0000-0000-000000000000}"
+        with pytest.raises(Exception):
+            inst.fmu.instantiate(callbacks=inst.log.callbacks)
+        assert "does not match this binary's GUID" in inst.log.text()
+    finally:
+        inst.close()
+
+
+def test_any_step_size_lands_on_the_communication_point(linkage):
+    """Steps below, at and above rk4_max_step give the same state at 0.01 s."""
+    start = {"theta1_dev0": 0.1, "u1": 0.2}
+    names = ["theta1", "theta2", "X", "Y"]
+    finals = {h: run_cs(linkage, h, int(round(0.01 / h)), names, start)[-1]
+              for h in (2.5e-5, 1e-4, 5e-4, 1e-3)}
+    moved = np.max(np.abs(finals[1e-4] - run_cs(linkage, 1e-4, 0, names, start)[0]))
+    assert moved > 1e-4
+    for h, final in finals.items():
+        assert np.max(np.abs(final - finals[2.5e-5])) < 1e-11, h
+
+
+def test_time_advances_exactly(linkage):
+    with Instance(linkage) as inst:
+        inst.initialize()
+        for k in range(7):
+            inst.fmu.doStep(k * 3e-5, 3e-5)
+        assert inst.fmu.getRealStatus(2) == pytest.approx(7 * 3e-5, abs=1e-18)
+        with pytest.raises(FMICallException):
+            inst.fmu.doStep(1.0, 1e-4)  # not the FMU's time
+        assert "differs from the FMU's time" in inst.log.text()
+
+
+def test_acceleration_feedthrough_before_a_step(linkage):
+    lin = linearize(linkage)
+    rows = [lin.outputs.index("acc_n"), lin.outputs.index("acc_t")]
+    with Instance(linkage) as inst:
+        inst.initialize()
+        before = np.array(inst.get(["acc_n", "acc_t"]))
+        inst.set({"u1": 0.2, "u2": -0.1})
+        after = np.array(inst.get(["acc_n", "acc_t"]))
+    np.testing.assert_allclose(after - before, lin.D[rows] @ [0.2, -0.1], rtol=1e-7)
+    assert np.max(np.abs(after - before)) > 1e-2
