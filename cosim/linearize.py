@@ -17,8 +17,8 @@ class Linearization:
 
     Shapes are ``A (n, n)``, ``B (n, m)``, ``C (p, n)``, ``D (p, m)``; the names
     give the order of states, inputs and outputs, in the FMU's units (SI).
-    ``x0``, ``u0`` are the operating point and ``dx0`` the state derivative there
-    (zero at an equilibrium).
+    ``x0``, ``u0`` are the operating point, ``y0`` the outputs and ``dx0`` the
+    state derivative there (zero at an equilibrium).
     """
 
     A: np.ndarray
@@ -30,6 +30,7 @@ class Linearization:
     outputs: list
     x0: np.ndarray
     u0: np.ndarray
+    y0: np.ndarray
     dx0: np.ndarray
 
 
@@ -91,11 +92,11 @@ def linearize(fmu, inputs=None, outputs=None, parameters=None, u0=None, x0=None,
                 y = np.array(fmu_.getReal(y_vr))
             return dx, y
 
-        dx0, _ = evaluate(x_op, u_op)
+        dx0, y0 = evaluate(x_op, u_op)
         A, C = _jacobian(lambda dxs: evaluate(x_op + dxs, u_op), n, x_op, relative_step)
         B, D = _jacobian(lambda dus: evaluate(x_op, u_op + dus), len(inputs), u_op,
                          relative_step)
-    return Linearization(A, B, C, D, states, list(inputs), list(outputs), x_op, u_op, dx0)
+    return Linearization(A, B, C, D, states, list(inputs), list(outputs), x_op, u_op, y0, dx0)
 
 
 def _jacobian(f, m, at, relative_step):

@@ -50,7 +50,7 @@ def raw(inst, name, *args):
 
 def test_wrong_call_order_returns_errors(linkage):
     with Instance(linkage) as inst:
-        c = inst.fmu.component
+        c = ctypes.c_void_p(inst.fmu.component)  # a full-width pointer for unprototyped calls
         vr = (ctypes.c_uint * 1)(inst.vr("X"))
         value = (ctypes.c_double * 1)(1.0)
         dt = ctypes.c_double

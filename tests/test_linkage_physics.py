@@ -21,19 +21,23 @@ FREE = {"Kp1": 0.0, "Kp2": 0.0, "Ki1": 0.0, "Ki2": 0.0, "Kd1": 0.0, "Kd2": 0.0, 
         "omega1_0": 6.0, "omega2_0": -9.0}
 
 
-def energy_drift(linkage, h, duration=2.0):
+def energy_drift(linkage, h, duration=1.0):
+    """Largest relative deviation of E = 1/2 w' M(theta) w from E(0) over the run.
+
+    The maximum over time, not the end value: RK4's energy error oscillates
+    along the orbit, so an end value can sit near a zero crossing by chance.
+    """
     params = {**FREE, "rk4_max_step": h}
     rows = run_cs(linkage, h, int(round(duration / h)), ["theta2", "omega1", "omega2"], params)
     p = start_values(linkage)
-    energy = np.array([0.5 * np.array(w) @ mass_matrix(p, r[0]) @ np.array(w)
-                       for r, w in zip(rows, rows[:, 1:])])
-    return abs(energy[-1] - energy[0]) / energy[0]
+    energy = np.array([0.5 * r[1:] @ mass_matrix(p, r[0]) @ r[1:] for r in rows])
+    return np.max(np.abs(energy - energy[0])) / energy[0]
 
 
 def test_energy_drift_is_fourth_order(linkage):
     drifts = [energy_drift(linkage, h) for h in (1e-3, 5e-4, 2.5e-4)]
     orders = np.log2(np.array(drifts[:-1]) / np.array(drifts[1:]))
-    assert drifts[-1] > 1e-13, f"drift {drifts} is at rounding level: the test cannot see the order"
+    assert drifts[-1] > 1e-12, f"drift {drifts} is near rounding: the test cannot see the order"
     assert np.all((orders >= 3.8) & (orders <= 4.2)), (drifts, orders)
 
 

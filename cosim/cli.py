@@ -1,0 +1,103 @@
+"""The ``cosim`` command line.
+
+    cosim fmu list                 the bundled plant FMUs
+    cosim fmu info NAME|PATH       variables, units, start values and interfaces
+    cosim fmu validate NAME|PATH   fmpy's validator plus a Co-Simulation and Model Exchange run
+    cosim paper                    the paper reproduction, as far as this release goes
+"""
+import argparse
+import sys
+from pathlib import Path
+
+from . import fmus
+from .fmi import FmuError, Instance, read_fmu
+
+
+def _resolve(name_or_path):
+    """A bundled model name or a path to any FMU."""
+    p = Path(name_or_path)
+    return p if p.suffix == ".fmu" or p.exists() else fmus.path(name_or_path)
+
+
+def cmd_list(args):
+    print(f"FMUs in {fmus.folder()}:")
+    for name in fmus.names():
+        md = read_fmu(fmus.path(name))
+        print(f"  {name:15s} {md.description}")
+    return 0
+
+
+def cmd_info(args):
+    path = _resolve(args.fmu)
+    md = read_fmu(path)
+    kinds = [k for k, v in (("CoSimulation", md.coSimulation),
+                            ("ModelExchange", md.modelExchange)) if v is not None]
+    print(f"{md.modelName}  (FMI {md.fmiVersion}, {' + '.join(kinds)})\n  {md.description}")
+    print(f"  file: {path}\n  guid: {md.guid}")
+    groups = {"parameter": "Parameters", "input": "Inputs", "output": "Outputs"}
+    for causality, title in groups.items():
+        print(f"\n{title}:")
+        for v in md.modelVariables:
+            if v.causality == causality:
+                start = "" if v.start is None else f"= {v.start}"
+                print(f"  {v.name:18s} {start:22s} [{v.unit or '1'}]  {v.description or ''}")
+    states = [d.variable.derivative.name for d in md.derivatives]
+    print(f"\nStates (Model Exchange): {', '.join(states)}")
+    return 0
+
+
+def cmd_validate(args):
+    from fmpy.validation import validate_fmu
+    path = _resolve(args.fmu)
+    problems = validate_fmu(str(path))
+    for p in problems:
+        print(f"  problem: {p}")
+    for interface in ("CoSimulation", "ModelExchange"):
+        try:
+            with Instance(path, interface) as inst:
+                inst.initialize()
+                if interface == "CoSimulation":
+                    with inst.errors("fmi2DoStep"):
+                        for k in range(10):
+                            inst.fmu.doStep(k * 1e-4, 1e-4)
+            print(f"  {interface}: instantiates, initializes{' and steps' * (interface == 'CoSimulation')}")
+        except FmuError as e:
+            problems.append(str(e))
+            print(f"  {interface}: FAILED\n{e}")
+    print(f"{path.name}: {'valid' if not problems else f'{len(problems)} problem(s)'}")
+    return 0 if not problems else 1
+
+
+def cmd_paper(args):
+    from .paper import run
+    return run(args)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="cosim", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+    fmu = sub.add_parser("fmu", help="list, describe and validate FMUs").add_subparsers(
+        dest="action", required=True)
+    fmu.add_parser("list", help="the bundled plant FMUs").set_defaults(func=cmd_list)
+    for action, func, text in (("info", cmd_info, "describe an FMU"),
+                               ("validate", cmd_validate, "validate an FMU")):
+        p = fmu.add_parser(action, help=text)
+        p.add_argument("fmu", help="a bundled model name (see `cosim fmu list`) or an .fmu path")
+        p.set_defaults(func=func)
+    paper = sub.add_parser("paper", help="reproduce the paper (as far as this release goes)")
+    paper.add_argument("--json", action="store_true", help="print the results as JSON")
+    paper.set_defaults(func=cmd_paper)
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (FmuError, FileNotFoundError) as e:
+        print(f"cosim: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("cosim: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
