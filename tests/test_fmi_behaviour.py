@@ -113,3 +113,19 @@ def test_acceleration_feedthrough_before_a_step(linkage):
         after = np.array(inst.get(["acc_n", "acc_t"]))
     np.testing.assert_allclose(after - before, lin.D[rows] @ [0.2, -0.1], rtol=1e-7)
     assert np.max(np.abs(after - before)) > 1e-2
+
+
+def test_fmu_state_get_and_set_restores_the_trajectory(linkage):
+    with Instance(linkage) as inst:
+        inst.initialize({"theta1_dev0": 0.1, "acc_noise_std": 0.1})
+        for k in range(10):
+            inst.fmu.doStep(k * 1e-3, 1e-3)
+        saved = inst.fmu.getFMUstate()
+        runs = []
+        for _ in range(2):
+            inst.fmu.setFMUstate(saved)
+            for k in range(10, 20):
+                inst.fmu.doStep(k * 1e-3, 1e-3)
+            runs.append(inst.get(["theta1", "acc_n", "acc_t"]))
+        inst.fmu.freeFMUstate(saved)
+    assert runs[0] == runs[1]  # states, time and the noise generator all restored
