@@ -3,6 +3,7 @@
 - ``cosim.fmus``: the plant FMUs built from ``fmu/`` (``cosim.fmus.path("TwoBarLinkage")``)
 - ``cosim.fmi``: a thin layer over fmpy with clear errors (``Instance``, ``FmuError``)
 - ``cosim.linearize``: the true linearization of an FMU through Model Exchange
+- ``cosim.blocks``, ``cosim.diagram``, ``cosim.simulator``: the block-diagram master
 """
 from . import fmus
 from .fmi import FmuError, Instance

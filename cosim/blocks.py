@@ -1,0 +1,271 @@
+"""Blocks of the co-simulation diagram, each with named input and output ports.
+
+A block owns two preallocated float64 arrays, ``u`` (inputs) and ``y``
+(outputs), in the order of ``inputs`` and ``outputs``.  The simulator calls, at
+every step k with t_k = k h:
+
+- ``output(k)``: compute ``y`` from the state and, for blocks with direct
+  feedthrough, from ``u``;
+- ``advance(k)``: move the state from t_k to t_k + h with ``u`` held.
+
+Both work in place, so the 10 kHz loop allocates nothing.
+"""
+import ctypes
+
+import numpy as np
+
+from .fmi import FmuError, Instance
+
+
+class Block:
+    """Base class: names, port buffers, and the no-op life cycle."""
+
+    #: whether ``output`` reads ``u`` (a direct feedthrough path)
+    feedthrough = True
+
+    def __init__(self, name, inputs, outputs):
+        self.name = name
+        self.inputs = list(inputs)
+        self.outputs = list(outputs)
+        self.u = np.zeros(len(self.inputs))
+        self.y = np.zeros(len(self.outputs))
+
+    def initialize(self, h, n_steps):
+        """Prepare for ``n_steps`` steps of ``h`` seconds."""
+
+    def output(self, k):
+        """Compute ``self.y`` at step k."""
+
+    def advance(self, k):
+        """Advance the state over step k."""
+
+    def close(self):
+        """Release resources (FMU instances, files)."""
+
+
+class StateSpaceBlock(Block):
+    """Discrete state space x(k+1) = A x + B u, y = C x + D u, sample time ``ts`` [s].
+
+    The step is one fused product ``[x_next; y] = [[A, B], [C, D]] @ [x; u]``
+    into preallocated buffers.  ``ts`` must equal the diagram's step size.
+    """
+
+    def __init__(self, name, A, B, C, D, ts, inputs=None, outputs=None, x0=None):
+        A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, B, C, D))
+        n, m, p = A.shape[0], B.shape[1], C.shape[0]
+        shapes = {"A": (n, n), "B": (n, m), "C": (p, n), "D": (p, m)}
+        for key, mat in zip("ABCD", (A, B, C, D)):
+            if mat.shape != shapes[key]:
+                raise ValueError(f"{name}: {key} has shape {mat.shape}, expected {shapes[key]} "
+                                 f"for {n} states, {m} inputs and {p} outputs.")
+            if not np.all(np.isfinite(mat)):
+                raise ValueError(f"{name}: {key} holds NaN or Inf entries.")
+        super().__init__(name, inputs or [f"u{i + 1}" for i in range(m)],
+                         outputs or [f"y{i + 1}" for i in range(p)])
+        if len(self.inputs) != m or len(self.outputs) != p:
+            raise ValueError(f"{name}: {len(self.inputs)} input and {len(self.outputs)} output "
+                             f"names for a system with {m} inputs and {p} outputs.")
+        self.ts, self.n = float(ts), n
+        self.feedthrough = bool(np.any(D))
+        self._C = C
+        # One product per step.  With feedthrough, output() forms
+        # [x_next; y] = [[A, B], [C, D]] [x; u] once u is known.  Strictly proper,
+        # advance() forms [x_next; y_next] = [[A, B], [C A, C B]] [x; u], so y at the
+        # next step is ready and output() has nothing to do.
+        lower = np.hstack([C, D]) if self.feedthrough else np.hstack([C @ A, C @ B])
+        self._M = np.ascontiguousarray(np.vstack([np.hstack([A, B]), lower]))
+        self._z = np.zeros(n + m)          # [x; u]; u is a view into it
+        self._w = np.zeros(n + p)          # [x_next; y]; y is a view into it
+        self.u = self._z[n:]
+        self.y = self._w[n:]
+        self._x0 = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float)
+
+    def initialize(self, h, n_steps):
+        if abs(h - self.ts) > 1e-12 * self.ts:
+            raise ValueError(f"{self.name}: sample time {self.ts} s differs from the diagram's "
+                             f"step {h} s; resample the controller or change the step.")
+        self._z[:self.n] = self._x0
+        self.u[:] = 0.0
+        self.y[:] = self._C @ self._x0
+
+    def output(self, k):
+        if self.feedthrough:
+            np.dot(self._M, self._z, out=self._w)
+
+    def advance(self, k):
+        if not self.feedthrough:
+            np.dot(self._M, self._z, out=self._w)
+        self._z[:self.n] = self._w[:self.n]
+
+
+class FunctionBlock(Block):
+    """A static map with direct feedthrough: ``function(u, y)`` fills ``y`` in place."""
+
+    def __init__(self, name, function, inputs, outputs):
+        super().__init__(name, inputs, outputs)
+        self.function = function
+
+    def output(self, k):
+        self.function(self.u, self.y)
+
+
+def accelerometer_rotation(name="rotation"):
+    """(6.14): (acc_n, acc_t, theta1, theta2) -> Cartesian (y_acc1, y_acc2) [m/s^2]."""
+    def rotate(u, y):
+        n, t, angle = u[0], u[1], u[2] + u[3]
+        c, s = np.cos(angle), np.sin(angle)
+        y[0] = n * c - t * s
+        y[1] = n * s + t * c
+    return FunctionBlock(name, rotate, ["acc_n", "acc_t", "theta1", "theta2"],
+                         ["y_acc1", "y_acc2"])
+
+
+class SignalBlock(Block):
+    """Sources: references and excitation, one output per signal, no inputs.
+
+    Parameters
+    ----------
+    signals : dict
+        ``{output_name: spec}``; each spec is a dict with a ``kind``:
+
+        - ``"sines"``: ``amplitudes``, ``frequencies`` [Hz], optional ``phases`` [rad]
+        - ``"white"``: ``std``, ``seed``, optional ``hold`` (samples held, default 1)
+        - ``"prbs"``: ``amplitude``, ``seed``, optional ``hold``
+        - ``"step"``: ``time`` [s], ``amplitude``, optional ``offset``
+        - ``"chirp"``: ``amplitude``, ``f0``, ``f1`` [Hz], ``duration`` [s] (linear sweep)
+        - ``"constant"``: ``value``
+
+    The whole run is tabulated at ``initialize``, from the integer step index,
+    so the values never drift and the stepping loop only copies a row.
+    """
+
+    feedthrough = False
+
+    def __init__(self, name, signals):
+        super().__init__(name, [], list(signals))
+        self.specs = [dict(spec) for spec in signals.values()]
+        for out, spec in zip(self.outputs, self.specs):
+            if spec.get("kind") not in _GENERATORS:
+                raise ValueError(f"{name}.{out}: unknown signal kind {spec.get('kind')!r}; "
+                                 f"valid kinds: {', '.join(_GENERATORS)}.")
+        self._table = np.zeros((0, len(self.outputs)))
+
+    def initialize(self, h, n_steps):
+        t = np.arange(n_steps + 1) * h
+        self._table = np.column_stack(
+            [_generate(self.name, out, spec, t) for out, spec in zip(self.outputs, self.specs)]
+        ) if self.outputs else np.zeros((n_steps + 1, 0))
+
+    def output(self, k):
+        self.y[:] = self._table[k]
+
+
+def _held(values, hold):
+    return np.repeat(values, hold)
+
+
+def _noise(spec, n, draw):
+    hold = int(spec.get("hold", 1))
+    rng = np.random.default_rng(spec.get("seed", 0))
+    return _held(draw(rng, -(-n // hold)), hold)[:n]
+
+
+_GENERATORS = {
+    "sines": lambda s, t: sum(a * np.sin(2 * np.pi * f * t + p) for a, f, p in zip(
+        s["amplitudes"], s["frequencies"], s.get("phases", [0.0] * len(s["amplitudes"])))),
+    "white": lambda s, t: s["std"] * _noise(s, t.size, lambda r, m: r.standard_normal(m)),
+    "prbs": lambda s, t: s["amplitude"] * _noise(s, t.size,
+                                                 lambda r, m: 2.0 * r.integers(0, 2, m) - 1.0),
+    "step": lambda s, t: s.get("offset", 0.0) + s["amplitude"] * (t >= s["time"]),
+    "chirp": lambda s, t: s["amplitude"] * np.sin(
+        2 * np.pi * (s["f0"] * t + 0.5 * (s["f1"] - s["f0"]) / s["duration"] * t**2)),
+    "constant": lambda s, t: np.full(t.size, float(s["value"])),
+}
+
+
+def _generate(block, out, spec, t):
+    try:
+        return np.broadcast_to(_GENERATORS[spec["kind"]](spec, t), t.shape).astype(float)
+    except KeyError as e:
+        raise ValueError(f"{block}.{out}: signal kind {spec['kind']!r} needs the key {e}.") from None
+
+
+class FmuBlock(Block):
+    """An FMI 2.0 Co-Simulation FMU, stepped through fmpy's loaded library.
+
+    The FMI calls go straight to the library's ``fmi2SetReal``, ``fmi2GetReal``
+    and ``fmi2DoStep`` with the port buffers passed as pointers, so a step costs
+    three foreign calls and no Python lists.
+
+    Parameters
+    ----------
+    path : str or Path
+    inputs, outputs : list of str
+        The FMU variables that become ports (default: all inputs and outputs).
+    start_values : dict, optional
+        Parameter and start values set before initialization.
+    """
+
+    def __init__(self, name, path, inputs=None, outputs=None, start_values=None):
+        self.path, self.start_values = path, dict(start_values or {})
+        self.instance = Instance(path, "CoSimulation", instance_name=name)
+        md = self.instance.md
+        inputs = inputs if inputs is not None else [
+            v.name for v in md.modelVariables if v.causality == "input"]
+        outputs = outputs if outputs is not None else [
+            v.name for v in md.modelVariables if v.causality == "output"]
+        super().__init__(name, inputs, outputs)
+        self._check_causality(md, self.inputs, "input")
+        self._check_causality(md, self.outputs, "output")
+        self._u_vr = (ctypes.c_uint * len(self.inputs))(*(self.instance.vr(n) for n in self.inputs))
+        self._y_vr = (ctypes.c_uint * len(self.outputs))(*(self.instance.vr(n) for n in self.outputs))
+        self._u_ptr = self.u.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        self._y_ptr = self.y.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        dll = self.instance.fmu.dll
+        self._set, self._get, self._step = dll.fmi2SetReal, dll.fmi2GetReal, dll.fmi2DoStep
+        self._h = 0.0
+
+    def _check_causality(self, md, names, causality):
+        for n in names:
+            var = _variable(md, n, self.name)
+            if var.causality != causality:
+                valid = [x.name for x in md.modelVariables if x.causality == causality]
+                raise FmuError(f"{self.name}: '{n}' has causality '{var.causality}', so it cannot "
+                               f"be an {causality} port. {causality.capitalize()}s of "
+                               f"{md.modelName}: {', '.join(valid)}.")
+            if var.type != "Real":
+                raise FmuError(f"{self.name}: port '{n}' is {var.type}; ports must be Real.")
+
+    def initialize(self, h, n_steps):
+        self._h = h
+        self.instance.initialize(self.start_values)
+        self._c = self.instance.fmu.component
+
+    def _fail(self, what, k, status):
+        raise FmuError(f"{self.name}: {what} returned status {status} at t = {k * self._h:.6g} s. "
+                       f"The run stopped there; the trace so far is kept.\n"
+                       f"{self.instance.log.text()}")
+
+    def output(self, k):
+        status = self._set(self._c, self._u_vr, len(self.inputs), self._u_ptr)
+        if status > 1:
+            self._fail("fmi2SetReal", k, status)
+        status = self._get(self._c, self._y_vr, len(self.outputs), self._y_ptr)
+        if status > 1:
+            self._fail("fmi2GetReal", k, status)
+
+    def advance(self, k):
+        status = self._step(self._c, k * self._h, self._h, 1)
+        if status > 1:
+            self._fail("fmi2DoStep", k, status)
+
+    def close(self):
+        self.instance.close()
+
+
+def _variable(md, name, block):
+    from .fmi import variable
+    try:
+        return variable(md, name)
+    except FmuError as e:
+        raise FmuError(f"{block}: {e}") from None

@@ -1,0 +1,110 @@
+"""The block-diagram master against plain numpy, and its build-time checks."""
+import numpy as np
+import pytest
+
+from conftest import start_values
+from cosim.blocks import (FmuBlock, FunctionBlock, SignalBlock, StateSpaceBlock,
+                          accelerometer_rotation)
+from cosim.diagram import Diagram
+from cosim.fmi import FmuError
+from cosim.simulator import simulate
+from test_two_mass import printed_model, zoh
+
+H = 1e-4
+# A strictly proper controller on [x1, x2, acc1, acc2, r]: its loop with the
+# plant is checked stable below, so the test is about the master, not luck.
+AC = np.diag([0.999, 0.998])
+BC = np.array([[-0.01, 0.0, 0.0, 0.0, 0.02], [0.0, -0.01, 1e-5, 0.0, 0.01]])
+CC = np.array([[0.5, 0.0], [0.0, 0.8]])
+
+
+def closed_loop_numpy(plant, r):
+    A_ct, B_ct, C_acc, D_acc = printed_model(start_values(plant))
+    Ad, Bd = zoh(A_ct, B_ct, H)
+    C = np.vstack([np.hstack([np.eye(2), np.zeros((2, 2))]), C_acc])
+    D = np.vstack([np.zeros((2, 2)), D_acc])
+    x, xc = np.zeros(4), np.zeros(2)
+    out = np.empty((r.size, 4))
+    for k in range(r.size):
+        u = CC @ xc
+        y = C @ x + D @ u
+        out[k] = y
+        xc = AC @ xc + BC @ np.concatenate([y, [r[k]]])
+        x = Ad @ x + Bd @ u
+    A_cl = np.block([[Ad, Bd @ CC], [BC[:, :4] @ C, AC + BC[:, :4] @ D @ CC]])
+    return out, max(abs(np.linalg.eigvals(A_cl)))
+
+
+def test_two_mass_closed_loop_matches_numpy(two_mass):
+    reference = {"kind": "sines", "amplitudes": [1.0], "frequencies": [1.0]}
+    blocks = [FmuBlock("plant", two_mass),
+              StateSpaceBlock("controller", AC, BC, CC, np.zeros((2, 5)), H,
+                              inputs=["x1", "x2", "acc1", "acc2", "r"], outputs=["u1", "u2"]),
+              SignalBlock("reference", {"r": reference})]
+    wires = [(f"plant.{p}", f"controller.{p}") for p in ("x1", "x2", "acc1", "acc2")]
+    wires += [("reference.r", "controller.r"), ("controller.u1", "plant.u1"),
+              ("controller.u2", "plant.u2")]
+    result = simulate(Diagram(blocks, wires), H, 1.0)
+    expected, spectral_radius = closed_loop_numpy(two_mass, result["reference.r"])
+    assert spectral_radius < 1.0
+    got = np.column_stack([result[f"plant.{p}"] for p in ("x1", "x2", "acc1", "acc2")])
+    for cols in (slice(0, 2), slice(2, 4)):
+        scale = np.max(np.abs(expected[:, cols]))
+        assert scale > 0
+        assert np.max(np.abs(got[:, cols] - expected[:, cols])) <= 1e-9 * scale
+    np.testing.assert_array_equal(result.time, np.arange(10001) * H)
+
+
+def test_algebraic_loop_names_the_cycle():
+    a = StateSpaceBlock("a", [[0.5]], [[1.0]], [[1.0]], [[1.0]], H)
+    b = FunctionBlock("b", lambda u, y: None, ["in"], ["out"])
+    with pytest.raises(ValueError, match="Algebraic loop.*(a -> b -> a|b -> a -> b)"):
+        Diagram([a, b], [("a.y1", "b.in"), ("b.out", "a.u1")])
+
+
+def test_strictly_proper_block_breaks_the_loop():
+    a = StateSpaceBlock("a", [[0.5]], [[1.0]], [[1.0]], [[0.0]], H)
+    b = FunctionBlock("b", lambda u, y: y.__setitem__(0, 1.0 + 0.5 * u[0]), ["in"], ["out"])
+    result = simulate(Diagram([a, b], [("a.y1", "b.in"), ("b.out", "a.u1")]), H, 3 * H)
+    # x(k+1) = 0.5 x + (1 + 0.5 x) = x + 1 from x = 0
+    np.testing.assert_array_equal(result["a.y1"], [0.0, 1.0, 2.0, 3.0])
+
+
+def test_bad_names_list_the_valid_ones(linkage):
+    plant = FmuBlock("plant", linkage)
+    src = SignalBlock("src", {"u": {"kind": "constant", "value": 0.0}})
+    with pytest.raises(ValueError, match="no input port 'u3'.*u1, u2"):
+        Diagram([plant, src], [("src.u", "plant.u3")])
+    with pytest.raises(ValueError, match="Unknown block 'plnt'.*plant, src"):
+        Diagram([plant, src], [("src.u", "plnt.u1")])
+    with pytest.raises(ValueError, match="Unconnected inputs: plant.u2"):
+        Diagram([plant, src], [("src.u", "plant.u1")])
+    plant.close()
+
+
+def test_fmu_ports_must_have_the_right_causality(linkage):
+    with pytest.raises(FmuError, match="'m1' has causality 'parameter'.*Inputs of TwoBarLinkage: u1, u2"):
+        FmuBlock("plant", linkage, inputs=["m1"])
+    with pytest.raises(FmuError, match="no variable 'accn'.*acc_n"):
+        FmuBlock("plant", linkage, outputs=["accn"])
+
+
+def test_rotation_block_is_6_14():
+    rot = accelerometer_rotation()
+    rot.u[:] = [2.0, 0.5, 0.3, -0.1]
+    rot.output(0)
+    a = 0.2
+    np.testing.assert_allclose(rot.y, [2 * np.cos(a) - 0.5 * np.sin(a), 2 * np.sin(a) + 0.5 * np.cos(a)])
+
+
+def test_signals_are_tabulated_from_the_step_index():
+    sig = SignalBlock("s", {"w": {"kind": "white", "std": 2.0, "seed": 3, "hold": 50},
+                            "p": {"kind": "prbs", "amplitude": 0.1, "seed": 1, "hold": 10},
+                            "st": {"kind": "step", "time": 0.5, "amplitude": 1.0}})
+    sig.initialize(1e-2, 99)
+    w, p, st = sig._table.T
+    assert np.all(w[:50] == w[0]) and w[50] != w[49]
+    assert set(np.round(p, 12)) == {-0.1, 0.1}
+    assert st[49] == 0.0 and st[50] == 1.0
+    with pytest.raises(ValueError, match="unknown signal kind 'sine'.*sines"):
+        SignalBlock("s", {"r": {"kind": "sine"}})
