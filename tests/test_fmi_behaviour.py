@@ -129,3 +129,13 @@ def test_fmu_state_get_and_set_restores_the_trajectory(linkage):
             runs.append(inst.get(["theta1", "acc_n", "acc_t"]))
         inst.fmu.freeFMUstate(saved)
     assert runs[0] == runs[1]  # states, time and the noise generator all restored
+
+
+def test_divergence_stops_with_the_state_named(linkage):
+    """A destabilizing torque makes the state overflow: fmi2Error, not silent NaN."""
+    with Instance(linkage) as inst:
+        inst.initialize({"Kp1": -1e12, "theta1_dev0": 1e-3})
+        with pytest.raises(FmuError, match="state .theta1. became -?(inf|nan).*diverged"):
+            with inst.errors("stepping"):
+                for k in range(10000):
+                    inst.fmu.doStep(k * 1e-2, 1e-2)

@@ -612,6 +612,14 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     dt = communicationStepSize / (double)n_steps;
     gather_states(comp, comp->x);
     for (long i = 0; i < n_steps; i++) rk4_step(comp, dt);
+    for (int i = 0; i < MODEL_N_STATES; i++) {
+        if (!isfinite(comp->x[i])) {
+            log_error(comp, "fmi2DoStep: state '%s' became %g in the step from t = %.17g s; "
+                      "the model diverged (check the gains, inputs and step size).",
+                      MODEL_VARS[MODEL_STATES[i]].name, comp->x[i], currentCommunicationPoint);
+            return fail(comp);
+        }
+    }
     scatter_states(comp, comp->x);
     comp->time = currentCommunicationPoint + communicationStepSize;
     model_sample(comp);

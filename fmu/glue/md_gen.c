@@ -90,6 +90,13 @@ int main(int argc, char **argv) {
         fprintf(stderr, "usage: %s OUTPUT.xml SOURCE_FILE...\n", argv[0]);
         return 2;
     }
+    for (int vr = 0; vr < MODEL_N_VARS; vr++) {
+        if (!MODEL_VARS[vr].name) {
+            fprintf(stderr, "md_gen: value reference %d of " MODEL_IDENTIFIER " has no entry in "
+                    "MODEL_VARS\n", vr);
+            return 1;
+        }
+    }
     f = fopen(argv[1], "w");
     if (!f) {
         perror(argv[1]);
