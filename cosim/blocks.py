@@ -14,7 +14,7 @@ import ctypes
 
 import numpy as np
 
-from .fmi import FmuError, Instance
+from .fmi import FmuError, Instance, variable
 
 
 class Block:
@@ -264,7 +264,6 @@ class FmuBlock(Block):
 
 
 def _variable(md, name, block):
-    from .fmi import variable
     try:
         return variable(md, name)
     except FmuError as e:
