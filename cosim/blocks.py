@@ -215,8 +215,12 @@ class FmuBlock(Block):
         outputs = outputs if outputs is not None else [
             v.name for v in md.modelVariables if v.causality == "output"]
         super().__init__(name, inputs, outputs)
-        self._check_causality(md, self.inputs, "input")
-        self._check_causality(md, self.outputs, "output")
+        try:
+            self._check_causality(md, self.inputs, "input")
+            self._check_causality(md, self.outputs, "output")
+        except FmuError:
+            self.instance.close()  # a refused block leaves no instance or unzipped copy behind
+            raise
         self._u_vr = (ctypes.c_uint * len(self.inputs))(*(self.instance.vr(n) for n in self.inputs))
         self._y_vr = (ctypes.c_uint * len(self.outputs))(*(self.instance.vr(n) for n in self.outputs))
         self._u_ptr = self.u.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
