@@ -9,18 +9,36 @@ linearization) or an identified one.  The controller is a strictly proper
     C_cl = [C_pos  0],  D_cl = -I                                       (5.2), (5.3)
 
 and G_sens(z) = C_cl (zI - A_cl)^-1 B_cl + D_cl maps r [m] to e = y_pos - r [m].
+
+That is the loop in a Gauss-Seidel master, where the sample y_acc(k) holds
+D_acc u(k).  Under Jacobi coupling it holds D_acc u(k-1): the same formulas
+apply to the plant augmented with the previous input
+(``controllers.timing.as_sampled``), whose state is [x; u(k-1)].  Every
+function here takes ``coupling`` ("gauss-seidel", the default, or "jacobi").
 """
 import numpy as np
 
 from .lqg import spectral_radius
+from .model import Model
+from .timing import as_sampled
 
 
-def closed_loop(plant, controller, acc_gain=1.0, feedthrough_gain=None):
-    """(A_cl, B_cl, C_cl, D_cl) of (5.2)-(5.3).
+def loop_plant(plant, coupling="gauss-seidel", acc_gain=1.0, feedthrough_gain=None):
+    """The plant as the controller sees it: sensor gains applied, then sampled per ``coupling``.
 
-    ``acc_gain`` scales the accelerometers, C_acc and D_acc by (1 + d) = acc_gain;
+    ``acc_gain`` scales the accelerometers, C_acc and D_acc, by (1 + d) = acc_gain;
     ``feedthrough_gain``, if given, scales D_acc alone by it (on top of acc_gain).
     """
+    if acc_gain != 1.0 or feedthrough_gain is not None:
+        D_gain = acc_gain * (1.0 if feedthrough_gain is None else feedthrough_gain)
+        plant = Model(plant.ts, plant.A, plant.B, acc_gain * plant.C_acc, D_gain * plant.D_acc,
+                      plant.C_pos, inputs=plant.inputs, outputs=plant.outputs,
+                      positions=plant.positions)
+    return as_sampled(plant, coupling)
+
+
+def closed_loop(plant, controller, coupling="gauss-seidel", acc_gain=1.0, feedthrough_gain=None):
+    """(A_cl, B_cl, C_cl, D_cl) of (5.2)-(5.3) under ``coupling``; gains as in ``loop_plant``."""
     p, q = plant.C_acc.shape[0], plant.C_pos.shape[0]
     if controller.B.shape[1] != p + q or controller.C.shape[0] != plant.B.shape[1]:
         raise ValueError(f"controller has {controller.B.shape[1]} inputs and "
@@ -32,8 +50,8 @@ def closed_loop(plant, controller, acc_gain=1.0, feedthrough_gain=None):
     if not np.isclose(plant.ts, controller.ts, rtol=1e-12, atol=0):
         raise ValueError(f"plant ts = {plant.ts} s, controller ts = {controller.ts} s; they must "
                          f"match.")
-    C_acc = acc_gain * plant.C_acc
-    D_acc = acc_gain * plant.D_acc * (1.0 if feedthrough_gain is None else feedthrough_gain)
+    plant = loop_plant(plant, coupling, acc_gain, feedthrough_gain)
+    C_acc, D_acc = plant.C_acc, plant.D_acc
     A_c, B12, B34, C_c = controller.A, controller.B[:, :p], controller.B[:, p:], controller.C
     n = plant.n_states
     A_cl = np.block([[plant.A, plant.B @ C_c], [B12 @ C_acc, A_c + B12 @ D_acc @ C_c]])
@@ -42,10 +60,10 @@ def closed_loop(plant, controller, acc_gain=1.0, feedthrough_gain=None):
     return A_cl, B_cl, C_cl, -np.eye(q)
 
 
-def sensitivity(plant, controller):
+def sensitivity(plant, controller, coupling="gauss-seidel"):
     """G_sens (5.4) as a python-control StateSpace with the plant's ts."""
     import control
-    return control.ss(*closed_loop(plant, controller), plant.ts)
+    return control.ss(*closed_loop(plant, controller, coupling), plant.ts)
 
 
 def frequency_response(matrices, f_hz, ts):
@@ -67,22 +85,22 @@ def frequency_grid(ts, f_min=0.01, points=800):
     return np.logspace(np.log10(f_min), np.log10(0.5 / ts), points)[:-1]
 
 
-def poles(plant, controller):
+def poles(plant, controller, coupling="gauss-seidel"):
     """Closed-loop poles (eigenvalues of A_cl), sorted by decreasing |z|."""
-    eig = np.linalg.eigvals(closed_loop(plant, controller)[0])
+    eig = np.linalg.eigvals(closed_loop(plant, controller, coupling)[0])
     return eig[np.argsort(-np.abs(eig))]
 
 
-def summary(plant, controller):
+def summary(plant, controller, coupling="gauss-seidel"):
     """Spectral radius, 1 - radius and the slowest time constant [s] of the closed loop."""
-    A_cl = closed_loop(plant, controller)[0]
+    A_cl = closed_loop(plant, controller, coupling)[0]
     rho = spectral_radius(A_cl)
     tau = np.inf if rho >= 1 else -plant.ts / np.log(rho)
     return {"closed_loop_spectral_radius": rho, "closed_loop_1_minus_radius": 1 - rho,
             "slowest_time_constant_s": float(tau), "stable": bool(rho < 1)}
 
 
-def tracking_error(plant, controller, amplitudes, frequencies):
+def tracking_error(plant, controller, amplitudes, frequencies, coupling="gauss-seidel"):
     """Predicted steady-state RMS(e_i) / RMS(r_i) per channel for sinusoidal commands.
 
     Command i is amplitudes[i] sin(2 pi frequencies[i] t) [m, Hz].  The error is
@@ -90,7 +108,7 @@ def tracking_error(plant, controller, amplitudes, frequencies):
     orthogonal, equal ones add as phasors.
     """
     amplitudes, frequencies = np.asarray(amplitudes, float), np.asarray(frequencies, float)
-    G = frequency_response(closed_loop(plant, controller), frequencies, plant.ts)
+    G = frequency_response(closed_loop(plant, controller, coupling), frequencies, plant.ts)
     rms_sq = np.zeros(len(amplitudes))
     for f in np.unique(frequencies):
         cols = np.flatnonzero(frequencies == f)
@@ -105,9 +123,9 @@ def sine_commands(amplitudes, frequencies, n_steps, ts):
     return np.column_stack([a * np.sin(2 * np.pi * f * t) for a, f in zip(amplitudes, frequencies)])
 
 
-def steady_state(plant, controller, amplitudes, frequencies):
+def steady_state(plant, controller, amplitudes, frequencies, coupling="gauss-seidel"):
     """x_cl(0) of the periodic response to the sine commands, so a run from it has no transient."""
-    A, B, _, _ = closed_loop(plant, controller)
+    A, B, _, _ = closed_loop(plant, controller, coupling)
     x0 = np.zeros(A.shape[0])
     for i, (a, f) in enumerate(zip(amplitudes, frequencies)):
         z = np.exp(2j * np.pi * f * plant.ts)
@@ -115,9 +133,9 @@ def steady_state(plant, controller, amplitudes, frequencies):
     return x0
 
 
-def simulate(plant, controller, r, x0=None):
+def simulate(plant, controller, r, x0=None, coupling="gauss-seidel"):
     """Linear closed-loop response: e(k) [m] for commands r (N, q) [m], from rest or x_cl(0) = x0."""
-    A, B, C, D = closed_loop(plant, controller)
+    A, B, C, D = closed_loop(plant, controller, coupling)
     x = np.zeros(A.shape[0]) if x0 is None else np.array(x0, dtype=float)
     e = np.empty_like(r, dtype=float)
     for k, r_k in enumerate(r):
@@ -126,7 +144,8 @@ def simulate(plant, controller, r, x0=None):
     return e
 
 
-def window_tracking_error(plant, controller, amplitudes, frequencies, stop_s, window_s):
+def window_tracking_error(plant, controller, amplitudes, frequencies, stop_s, window_s,
+                          coupling="gauss-seidel"):
     """RMS(e_i) / RMS(r_i) over the last ``window_s`` of a linear run from rest to ``stop_s`` [s].
 
     This, not ``tracking_error``, is what a co-simulation of that length can
@@ -136,7 +155,7 @@ def window_tracking_error(plant, controller, amplitudes, frequencies, stop_s, wi
     """
     n = int(round(stop_s / plant.ts))
     r = sine_commands(amplitudes, frequencies, n, plant.ts)
-    e = simulate(plant, controller, r)
+    e = simulate(plant, controller, r, coupling=coupling)
     tail = slice(n + 1 - int(round(window_s / plant.ts)), None)
     return np.sqrt(np.mean(e[tail] ** 2, axis=0) / np.mean(r[tail] ** 2, axis=0))
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import matrix_file
+from .timing import TIMINGS, check
 
 _MATRICES = ("A", "B", "C", "D")
 
@@ -29,6 +30,10 @@ class Controller:
     D: np.ndarray
     inputs: list = field(default_factory=lambda: ["y_acc1", "y_acc2", "r1", "r2"])
     outputs: list = field(default_factory=lambda: ["u1", "u2"])
+    #: the sample timing the design assumed, one of controllers.timing.TIMINGS
+    timing: str = "paper"
+    #: subtracted from the inputs before use, shape (m,); default zeros
+    input_offset: np.ndarray = None
     provenance: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -52,6 +57,9 @@ class Controller:
         if len(self.inputs) != m or len(self.outputs) != p:
             raise ValueError(f"controller: {len(self.inputs)} input and {len(self.outputs)} "
                              f"output names for {m} inputs and {p} outputs.")
+        check(self.timing, TIMINGS, "controller: timing")
+        self.input_offset = (np.zeros(m) if self.input_offset is None else matrix_file.vector(
+            "controller: input_offset", self.input_offset, self.inputs, "inputs"))
 
     @property
     def n_states(self):
@@ -66,11 +74,13 @@ class Controller:
         """A ``cosim.blocks.StateSpaceBlock`` running this controller."""
         from cosim.blocks import StateSpaceBlock
         return StateSpaceBlock(name, self.A, self.B, self.C, self.D, self.ts,
-                               inputs=self.inputs, outputs=self.outputs)
+                               inputs=self.inputs, outputs=self.outputs,
+                               input_offset=self.input_offset)
 
     def to_dict(self):
         return {"ts": self.ts, **{k: getattr(self, k).tolist() for k in _MATRICES},
-                "inputs": self.inputs, "outputs": self.outputs, "provenance": self.provenance}
+                "inputs": self.inputs, "outputs": self.outputs, "timing": self.timing,
+                "input_offset": self.input_offset.tolist(), "provenance": self.provenance}
 
     def save(self, path):
         matrix_file.write(path, self.to_dict())
@@ -78,5 +88,6 @@ class Controller:
 
 def load(path):
     """Read a controller file; errors name the file and the missing or bad entry."""
-    return matrix_file.read(path, ("ts", *_MATRICES), ("inputs", "outputs", "provenance"),
+    return matrix_file.read(path, ("ts", *_MATRICES),
+                            ("inputs", "outputs", "timing", "input_offset", "provenance"),
                             Controller, "controller")

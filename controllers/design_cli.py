@@ -1,13 +1,18 @@
 """``cosim design`` and ``cosim analyse``: model -> LQG controller file, and its closed loop.
 
-    cosim design MODEL -o controller.json [--mixed] [--wcs-gain G] [--ws-zero Z] [--position-unit m|mm]
-                 [--R rho] [--eps e] [--d2 s] [--plot fig8.png] [--json]
+    cosim design MODEL -o controller.json [--timing delayed|paper] [--mixed] [--wcs-gain G]
+                 [--ws-zero Z] [--position-unit m|mm] [--R rho] [--eps e] [--d2 s]
+                 [--plot fig8.png] [--json]
     cosim analyse controller.json --plant TwoBarLinkage|model.json [--before other.json]
                  [--plot fig8.png] [--commands A1,F1,A2,F2] [--json]
 
 MODEL is a model file (JSON) or a bundled plant name, which means its true
-linear model (the FMU's linearization) at --ts.  --mixed uses the working
-weights by default; ``--wcs-gain 0.2 --ws-zero 1`` gives the paper's.
+linear model (the FMU's linearization) at --ts.  --timing says when the
+accelerometer sample is taken (controllers.timing): ``delayed`` (default; it
+holds the previous torque, as in every Jacobi FMI master and on hardware) or
+``paper`` ((2.8) as printed; only our Gauss-Seidel master runs it).  --mixed
+uses the working weights by default; ``--wcs-gain 0.2 --ws-zero 1`` gives the
+paper's.  ``cosim analyse`` reports the loop under both couplings.
 """
 import json
 from pathlib import Path
@@ -15,6 +20,7 @@ from pathlib import Path
 
 from . import analysis, lqg, robustness
 from . import weights as paper
+from .timing import COUPLINGS, DEFAULT_TIMING, TIMINGS
 from .controller_file import load as load_controller
 from .model import PLANT_PORTS, load as load_model, true_model
 
@@ -34,8 +40,8 @@ def _commands(text):
 
 def cmd_design(args):
     model, source = _model(args.model, args.ts)
-    settings = dict(R=args.R, D2=args.d2, eps=args.eps, position_unit=args.position_unit,
-                    model_file=source)
+    settings = dict(timing=args.timing, R=args.R, D2=args.d2, eps=args.eps,
+                    position_unit=args.position_unit, model_file=source)
     controller = lqg.design(model, mixed=args.mixed, W_cs=paper.w_cs(args.wcs_gain, ts=model.ts),
                             W_s=paper.w_s(model.ts, args.ws_zero), **settings)
     controller.save(args.out)
@@ -49,8 +55,11 @@ def cmd_design(args):
     if args.json:
         print(json.dumps(controller.provenance, indent=1, default=float))
         return 0
-    print(f"{'mixed-sensitivity' if args.mixed else 'plain'} LQG from {source}: "
-          f"{controller.n_states} states -> {args.out}")
+    print(f"{'mixed-sensitivity' if args.mixed else 'plain'} LQG, '{args.timing}' timing, from "
+          f"{source}: {controller.n_states} states -> {args.out}")
+    offset = controller.provenance["acc_offset"]
+    print(f"accelerometer rest reading subtracted by the controller: "
+          f"{', '.join(f'{v:.6g}' for v in offset['m_s2'])} m/s^2 ({offset['source']})")
     ric = controller.provenance["riccati"]
     print(f"DARE residuals: regulator {ric['regulator_residual']:.2g}, predictor "
           f"{ric['predictor_residual']:.2g} (tolerance {ric['residual_tol']:g})")
@@ -68,9 +77,11 @@ def cmd_analyse(args):
     result = {"plant": source, "robustness": rep}
     if args.commands:
         amplitudes, frequencies = _commands(args.commands)
-        result["tracking_error"] = {"amplitudes_m": amplitudes, "frequencies_hz": frequencies,
-                                    "rms_error_over_rms_command": analysis.tracking_error(
-                                        plant, controller, amplitudes, frequencies).tolist()}
+        result["tracking_error"] = {
+            "amplitudes_m": amplitudes, "frequencies_hz": frequencies,
+            "rms_error_over_rms_command": {
+                c: analysis.tracking_error(plant, controller, amplitudes, frequencies, c).tolist()
+                for c in COUPLINGS if rep["couplings"][c]["stable"]}}
     if args.plot:
         curves = {}
         if args.before:
@@ -84,9 +95,9 @@ def cmd_analyse(args):
     for line in robustness.format_report(rep):
         print("  " + line)
     if "tracking_error" in result:
-        te = result["tracking_error"]["rms_error_over_rms_command"]
-        print("  predicted tracking error RMS(e)/RMS(r): "
-              + ", ".join(f"channel {i + 1} {100 * v:.3g} %" for i, v in enumerate(te)))
+        for coupling, te in result["tracking_error"]["rms_error_over_rms_command"].items():
+            print(f"  predicted steady-state tracking error RMS(e)/RMS(r), {coupling}: "
+                  + ", ".join(f"channel {i + 1} {100 * v:.3g} %" for i, v in enumerate(te)))
     if args.plot:
         print(f"plot: {args.plot}")
     return 0
@@ -96,6 +107,10 @@ def register(subparsers):
     d = subparsers.add_parser("design", help="LQG controller from a model (Sec. III, V, VII)")
     d.add_argument("model", help="model file (JSON) or a bundled plant name (its true model)")
     d.add_argument("-o", "--out", required=True, help="controller file to write (JSON)")
+    d.add_argument("--timing", choices=TIMINGS, default=DEFAULT_TIMING,
+                   help="when the accelerometer sample is taken: delayed (it holds u(k-1); "
+                        "runs in Jacobi FMI masters such as libcosim and ecos; default) or paper "
+                        "((2.8): it holds u(k); only in a Gauss-Seidel master)")
     d.add_argument("--mixed", action="store_true", help="mixed weighted sensitivity (Sec. VII)")
     d.add_argument("--wcs-gain", type=float, default=paper.W_CS_GAIN_WORKING,
                    help=f"gain of W_cs (default {paper.W_CS_GAIN_WORKING:g}, the working one; "

@@ -176,6 +176,13 @@ def cartesian_accelerations(experiment):
     return y.T
 
 
+def rest_reading(experiment):
+    """What the accelerometers read at rest [m/s^2], per Cartesian acceleration: the mean of
+    the lead-in before the excitation starts (the 1 g a real accelerometer senses, its
+    biases).  Designs carry it into the controller, which subtracts it."""
+    return cartesian_accelerations(experiment)[:experiment.rest_steps].mean(axis=0)
+
+
 def preprocess(experiment, noise=0.0, noise_seed=None, decimation="sample"):
     """Identification data from an experiment: (u (M, m), y_acc (M, p), ts [s]).
 

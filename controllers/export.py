@@ -174,6 +174,9 @@ def controller_header(controller, rotation, description):
                   f"#define V_Y_ACC2 {controller.inputs.index('y_acc2')}"]
     lines += ["/* FMU input feeding each controller input; -1: formed by (6.14) */",
               f"static const int V_FROM_INPUT[N_V] = {{{', '.join(map(str, source))}}};",
+              f"/* minus the controller file's input_offset; timing '{controller.timing}' */",
+              "static const double V_NEGATED_OFFSET[N_V] = {"
+              + ", ".join(f"{-x:.17g}" for x in controller.input_offset) + "};",
               "#define VAR_TABLE \\\n    " + ", \\\n    ".join(table), ""]
     text = "\n".join(lines)
     for name in ("A", "B", "C"):
@@ -289,7 +292,12 @@ def export(controller, output, rotation=False):
         raise ValueError("controller: it has no states; a static gain needs no FMU.")
     description = (
         f"Discrete controller from {source_name}: {controller.n_states} states, sample time "
-        f"{controller.ts:g} s" + (", accelerometer rotation (6.14) built in" if rotation else ""))
+        f"{controller.ts:g} s, '{controller.timing}' timing"
+        + (" (for Jacobi masters)" if controller.timing == "delayed" else
+           " (for Gauss-Seidel masters only)")
+        + (", input offset " + ", ".join(f"{x:.6g}" for x in controller.input_offset)
+           if np.any(controller.input_offset) else "")
+        + (", accelerometer rotation (6.14) built in" if rotation else ""))
     model_c = (source_folder() / "LqgController" / "model.c").read_text()
     header = controller_header(controller, rotation, description)
     guid = build_sampled_fmu({"model.c": model_c, "controller.h": header}, output,

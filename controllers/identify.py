@@ -264,7 +264,8 @@ def identify_experiment(record, noise=0.0, order=None, horizon=40, weighting="N4
         "trace": record.settings["trace"],
     }
     model = Model(ts, A, B, C_acc, D_acc, C_pos, inputs=record.settings["inputs"],
-                  outputs=ports["outputs"], positions=ports["positions"], provenance=provenance)
+                  outputs=ports["outputs"], positions=ports["positions"],
+                  acc_offset=exp.rest_reading(record).tolist(), provenance=provenance)
     return model, result
 
 

@@ -38,6 +38,7 @@ import scipy.linalg
 
 from . import weights as paper
 from .controller_file import Controller
+from .timing import DEFAULT_TIMING, TIMINGS, check, design_model
 
 #: relative residual a DARE solution must meet
 RESIDUAL_TOL = 1e-8
@@ -284,14 +285,24 @@ def _check_margin(one_minus_radius, margin, what, hint):
                          f"reliably stable. Likely cause: {hint}.")
 
 
-def design(model, mixed=False, R=paper.R_GAIN, D1=None, D2=paper.D2_GAIN, eps=paper.EPS,
-           W_r=None, W_s=None, W_cs=None, position_unit="m", model_file=None, margin=STABILITY_MARGIN):
+def design(model, mixed=False, timing=DEFAULT_TIMING, R=paper.R_GAIN, D1=None, D2=paper.D2_GAIN,
+           eps=paper.EPS, W_r=None, W_s=None, W_cs=None, position_unit="m", model_file=None,
+           margin=STABILITY_MARGIN):
     """A checked LQG controller for ``model``: plain (3.2)-(3.5), or ``mixed`` (7.4)-(7.7).
 
+    ``timing`` is the sample timing designed for (``controllers.timing``):
+    ``"delayed"`` designs on ``with_input_delay(model)`` (the sample holds
+    u(k-1), as in Jacobi masters and on hardware), ``"paper"`` on (2.8) as
+    printed.  D1 defaults to the B of that design model: noise enters with the
+    inputs, and for ``"delayed"`` the remembered input carries it too; a D1
+    given for ``model`` (n rows) is extended by zero rows there.
     ``position_unit`` ("m" or "mm") is the unit positions and commands are
     weighted in; the controller file always takes r in m.  W_s and W_cs default
-    to the paper's (weights.w_s, weights.w_cs).  The robustness report against
-    ``model`` goes into the provenance.
+    to the paper's (weights.w_s, weights.w_cs).  The model's ``acc_offset``
+    becomes the controller's ``input_offset`` on the accelerations (zero, and
+    said so in the provenance, when the model has none).  The robustness report
+    against ``model``, under both couplings, goes into the provenance; the
+    closed loop under the timing's own coupling must be stable by ``margin``.
 
     Returns
     -------
@@ -299,32 +310,43 @@ def design(model, mixed=False, R=paper.R_GAIN, D1=None, D2=paper.D2_GAIN, eps=pa
         Inputs y_acc1, y_acc2 [m/s^2], r1, r2 [m]; outputs u1, u2; D = 0.
     """
     from . import mixed_sensitivity, robustness  # both import this module
+    check(timing, TIMINGS, "timing")
     if position_unit not in paper.POSITION_UNITS:
         raise ValueError(f"position_unit {position_unit!r}; choose one of "
                          f"{', '.join(paper.POSITION_UNITS)}.")
     scale = paper.POSITION_UNITS[position_unit]
-    scaled = _scaled_positions(model, scale)
+    if D1 is not None and timing == "delayed":  # the remembered input gets no noise of its own
+        D1 = _matrix("D1", D1, (model.n_states, None))
+        D1 = np.vstack([D1, np.zeros((model.B.shape[1], D1.shape[1]))])
+    scaled = _scaled_positions(design_model(model, timing), scale)
     if mixed:
         problem = mixed_sensitivity.augmented_problem(scaled, R=R, D1=D1, D2=D2, eps=eps, W_r=W_r,
                                                       W_s=W_s, W_cs=W_cs)
     else:
         problem = standard_problem(scaled, R=R, D1=D1, D2=D2, eps=eps, W_r=W_r)
     sol = solve(problem, margin=margin)
-    p = model.C_acc.shape[0]
+    p, q = model.C_acc.shape[0], model.C_pos.shape[0]
     B_c = sol.B_c.copy()
     B_c[:, p:] *= scale  # the controller takes r in m; the design saw it in position_unit
+    acc_offset = np.zeros(p) if model.acc_offset is None else np.asarray(model.acc_offset)
     controller = Controller(model.ts, sol.A_c, B_c, sol.C_c, np.zeros((sol.C_c.shape[0], B_c.shape[1])),
                             inputs=[f"y_acc{i + 1}" for i in range(p)]
-                            + [f"r{i + 1}" for i in range(model.C_pos.shape[0])],
-                            outputs=[f"u{i + 1}" for i in range(model.B.shape[1])])
+                            + [f"r{i + 1}" for i in range(q)],
+                            outputs=[f"u{i + 1}" for i in range(model.B.shape[1])],
+                            timing=timing, input_offset=np.concatenate([acc_offset, np.zeros(q)]))
     report = robustness.report(model, controller)
     # in exact arithmetic the loop's poles are the regulator's and predictor's, checked above;
     # this checks the loop as it will run, with A_c rounded and the L D K cancellation
-    _check_margin(report["closed_loop_1_minus_radius"], margin, "closed loop (5.2) on the model",
+    nominal = report["nominal_coupling"]
+    _check_margin(report["couplings"][nominal]["closed_loop_1_minus_radius"], margin,
+                  f"closed loop (5.2) on the model under {nominal} coupling",
                   "rounding in A_c + B_c12 D_acc C_c; increase R or eps")
     controller.provenance = {
         "model_file": model_file, "model_provenance": model.provenance,
-        "design": {**problem.settings, "position_unit": position_unit},
+        "design": {**problem.settings, "position_unit": position_unit, "timing": timing},
+        "acc_offset": {"m_s2": acc_offset.tolist(),
+                       "source": "the model's acc_offset" if model.acc_offset is not None
+                       else "the model has no acc_offset: assumed 0"},
         "riccati": sol.checks, "optimal_h2_cost": optimal_cost(problem, sol),
         "robustness": report,
     }
@@ -337,4 +359,4 @@ def _scaled_positions(model, scale):
     from .model import Model
     return Model(model.ts, model.A, model.B, model.C_acc, model.D_acc, scale * model.C_pos,
                  inputs=model.inputs, outputs=model.outputs, positions=model.positions,
-                 provenance=model.provenance)
+                 acc_offset=model.acc_offset, provenance=model.provenance)

@@ -38,6 +38,21 @@ def read(path, required, optional, build, what):
         raise ValueError(f"{path}: {e}") from None
 
 
+def vector(what, values, names, kind):
+    """``values`` as a finite float array of len(names); errors name ``what`` and the sizes."""
+    try:
+        vector = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} = {values!r}; give a list of {len(names)} numbers, one per "
+                         f"{kind[:-1]} ({', '.join(names)}).") from None
+    if vector.ndim != 1 or vector.size != len(names):
+        raise ValueError(f"{what} has {vector.size} value(s) for {len(names)} {kind} "
+                         f"({', '.join(names)}); give one per {kind[:-1]}.")
+    if not np.all(np.isfinite(vector)):
+        raise ValueError(f"{what} = {vector.tolist()} is not finite; give finite numbers.")
+    return vector
+
+
 def write(path, entries):
     """Write ``entries`` as indented JSON; numpy arrays become nested lists."""
     Path(path).write_text(json.dumps(entries, indent=1, default=plain))

@@ -8,7 +8,16 @@ A model is discrete, with sample time ``ts`` [s] and ZOH inputs u [N.m or N]:
 
 It is stored as JSON with the keys ``ts``, ``A``, ``B``, ``C_acc``, ``D_acc`` and
 ``C_pos`` (nested lists, row-major), plus ``inputs``, ``outputs`` (the
-acceleration names), ``positions`` and ``provenance``, so any tool can read it.
+acceleration names), ``positions``, ``acc_offset`` and ``provenance``, so any
+tool can read it.
+
+``acc_offset`` [m/s^2], one value per acceleration, is what the accelerometers
+read with the plant at rest (u = 0): the 1 g a real accelerometer senses and
+its biases.  The model's y_acc is the reading minus it.  The identification
+experiment measures it; a design copies it into the controller's
+``input_offset``, which the controller subtracts from its inputs.  A file
+without it (an older one, or a true model) means "unknown", not zero:
+``None`` here.
 """
 from dataclasses import dataclass, field
 
@@ -43,6 +52,8 @@ class Model:
     inputs: list = field(default_factory=lambda: ["u1", "u2"])
     outputs: list = field(default_factory=lambda: ["y_acc1", "y_acc2"])
     positions: list = field(default_factory=lambda: ["p1", "p2"])
+    #: [m/s^2] the accelerometers' rest reading, one per acceleration, or None (unknown)
+    acc_offset: list = None
     provenance: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -50,6 +61,9 @@ class Model:
             setattr(self, key, np.atleast_2d(np.asarray(getattr(self, key), dtype=float)))
         self.ts = float(self.ts)
         self._check()
+        if self.acc_offset is not None:
+            self.acc_offset = matrix_file.vector("model: acc_offset", self.acc_offset,
+                                                 self.outputs, "accelerations").tolist()
 
     def _check(self):
         n, m, p = self.A.shape[0], self.B.shape[1], self.C_acc.shape[0]
@@ -86,8 +100,10 @@ class Model:
 
     def to_dict(self):
         d = {"ts": self.ts, **{k: getattr(self, k).tolist() for k in _MATRICES}}
-        d.update(inputs=self.inputs, outputs=self.outputs, positions=self.positions,
-                 provenance=self.provenance)
+        d.update(inputs=self.inputs, outputs=self.outputs, positions=self.positions)
+        if self.acc_offset is not None:
+            d["acc_offset"] = self.acc_offset
+        d["provenance"] = self.provenance
         return d
 
     def save(self, path):
@@ -97,7 +113,9 @@ class Model:
 def load(path):
     """Read a model file; errors name the file and the missing or bad entry."""
     return matrix_file.read(path, ("ts", *_MATRICES),
-                            ("inputs", "outputs", "positions", "provenance"), Model, "model")
+                            ("inputs", "outputs", "positions", "acc_offset", "provenance"), Model,
+                            "model")
+
 
 
 def true_model(plant, ts, parameters=None):

@@ -1,8 +1,10 @@
 """How fragile a controller is: the robustness report the paper does not give.
 
-For a plant model and a controller (see ``analysis.closed_loop``):
+For a plant model and a controller (see ``analysis.closed_loop``), the
+spectral radius of A_c (the controller on its own), and under each coupling of
+``controllers.timing.COUPLINGS`` (Gauss-Seidel: the sample holds u(k); Jacobi:
+it holds u(k-1), as in libcosim, ecos and fmpy.ssp):
 
-- the spectral radius of A_c (the controller on its own);
 - the closed loop's spectral radius, its margin 1 - rho from the unit circle,
   and its slowest time constant;
 - the accelerometer gain errors it survives: C_acc and D_acc scaled by
@@ -27,6 +29,13 @@ import numpy as np
 
 from . import analysis
 from .lqg import STABILITY_MARGIN, spectral_radius
+from .timing import COUPLINGS, NOMINAL_COUPLING
+
+#: how each coupling is named in reports
+COUPLING_LABELS = {"gauss-seidel": "Gauss-Seidel coupling (our master's default; the sample "
+                                   "holds u(k))",
+                   "jacobi": "Jacobi coupling (libcosim, ecos, fmpy.ssp; the sample holds "
+                             "u(k-1))"}
 
 GAIN_ERROR_LIMITS = (-0.99, 10.0)  # d is searched within these
 BISECTION_STEPS = 30
@@ -34,22 +43,32 @@ SLOW_GROWTH_S = 1000.0  # [s] the "fast" criterion tolerates growth slower than 
 
 
 def report(plant, controller):
-    """The robustness report (JSON-ready dict) of ``controller`` on ``plant``."""
-    summary = analysis.summary(plant, controller)
-    out = {"controller_spectral_radius": spectral_radius(controller.A), **summary}
-    if not summary["stable"] or summary["closed_loop_1_minus_radius"] <= STABILITY_MARGIN:
+    """The robustness report (JSON-ready dict) of ``controller`` on ``plant``, both couplings.
+
+    Keys: ``controller_spectral_radius``, ``timing``, ``nominal_coupling`` (where the
+    design model is exact) and ``couplings``: {coupling: ``coupling_report``}.
+    """
+    return {"controller_spectral_radius": spectral_radius(controller.A),
+            "timing": controller.timing, "nominal_coupling": NOMINAL_COUPLING[controller.timing],
+            "couplings": {c: coupling_report(plant, controller, c) for c in COUPLINGS}}
+
+
+def coupling_report(plant, controller, coupling):
+    """Stability, gain-error ranges, disk margins and sensitivity peaks under ``coupling``."""
+    out = analysis.summary(plant, controller, coupling)
+    if not out["stable"] or out["closed_loop_1_minus_radius"] <= STABILITY_MARGIN:
         out["note"] = "closed loop not stable by the margin; no margins computed"
         return out
     for key, which in (("acc_gain_error_range", "acc_gain"),
                        ("d_acc_gain_error_range", "feedthrough_gain")):
-        out[key] = {"strict": gain_error_range(plant, controller, which),
-                    "fast": gain_error_range(plant, controller, which, SLOW_GROWTH_S)}
-    out["disk_margins_at_input"] = disk_margins(plant, controller)
-    out["sensitivity_peaks"] = sensitivity_peaks(plant, controller)
+        out[key] = {"strict": gain_error_range(plant, controller, which, coupling=coupling),
+                    "fast": gain_error_range(plant, controller, which, SLOW_GROWTH_S, coupling)}
+    out["disk_margins_at_input"] = disk_margins(plant, controller, coupling)
+    out["sensitivity_peaks"] = sensitivity_peaks(plant, controller, coupling)
     return out
 
 
-def gain_error_range(plant, controller, which="acc_gain", growth_s=None):
+def gain_error_range(plant, controller, which="acc_gain", growth_s=None, coupling="gauss-seidel"):
     """[d_low, d_high]: the stable interval of the gain error d around 0.
 
     ``which`` is "acc_gain" (C_acc and D_acc scaled by 1 + d) or
@@ -60,7 +79,8 @@ def gain_error_range(plant, controller, which="acc_gain", growth_s=None):
     bound = 1 - STABILITY_MARGIN if growth_s is None else np.exp(plant.ts / growth_s)
 
     def stable(d):
-        return spectral_radius(analysis.closed_loop(plant, controller, **{which: 1.0 + d})[0]) < bound
+        A_cl = analysis.closed_loop(plant, controller, coupling, **{which: 1.0 + d})[0]
+        return spectral_radius(A_cl) < bound
 
     ends = []
     for sign, limit in ((-1, GAIN_ERROR_LIMITS[0]), (1, GAIN_ERROR_LIMITS[1])):
@@ -80,13 +100,13 @@ def gain_error_range(plant, controller, which="acc_gain", growth_s=None):
     return ends
 
 
-def input_sensitivity(plant, controller):
+def input_sensitivity(plant, controller, coupling="gauss-seidel"):
     """(A, B, C, D) of S_in = (I - K G)^-1, from a disturbance at the plant input to u + d."""
-    A_cl = analysis.closed_loop(plant, controller)[0]
-    p = plant.C_acc.shape[0]
-    B12 = controller.B[:, :p]
-    B_d = np.vstack([plant.B, B12 @ plant.D_acc])
-    C_u = np.hstack([np.zeros((controller.C.shape[0], plant.n_states)), controller.C])
+    A_cl = analysis.closed_loop(plant, controller, coupling)[0]
+    sampled = analysis.loop_plant(plant, coupling)
+    B12 = controller.B[:, :plant.C_acc.shape[0]]
+    B_d = np.vstack([sampled.B, B12 @ sampled.D_acc])
+    C_u = np.hstack([np.zeros((controller.C.shape[0], sampled.n_states)), controller.C])
     return A_cl, B_d, C_u, np.eye(plant.B.shape[1])
 
 
@@ -101,9 +121,9 @@ def _peak(matrices, ts, value):
     return (float(v_fine[j]), float(fine[j])) if v_fine[j] >= v[k] else (float(v[k]), float(f[k]))
 
 
-def disk_margins(plant, controller):
+def disk_margins(plant, controller, coupling="gauss-seidel"):
     """Per input loop: balanced disk margin alpha, gain range, phase margin [deg], peak f [Hz]."""
-    S_in = input_sensitivity(plant, controller)
+    S_in = input_sensitivity(plant, controller, coupling)
     out = []
     for i in range(plant.B.shape[1]):
         worst, f = _peak(S_in, plant.ts, lambda G: abs(G[i, i] - 0.5))
@@ -117,9 +137,9 @@ def disk_margins(plant, controller):
     return out
 
 
-def sensitivity_peaks(plant, controller):
+def sensitivity_peaks(plant, controller, coupling="gauss-seidel"):
     """Peaks of |G_sens_ii| and of sigma_max(G_sens), with their frequencies [Hz]."""
-    G = analysis.closed_loop(plant, controller)
+    G = analysis.closed_loop(plant, controller, coupling)
     out = {}
     for i in range(plant.C_pos.shape[0]):
         peak, f = _peak(G, plant.ts, lambda M: abs(M[i, i]))
@@ -130,14 +150,24 @@ def sensitivity_peaks(plant, controller):
 
 
 def format_report(rep):
-    """Plain-text lines of a report, fragility first."""
-    lines = [f"controller spectral radius rho(A_c) = {rep['controller_spectral_radius']:.4g}"
-             f"{'  (the controller alone is unstable)' if rep['controller_spectral_radius'] > 1 else ''}",
-             f"closed loop: rho(A_cl) = 1 {-rep['closed_loop_1_minus_radius']:+.3g}, slowest time "
-             f"constant {rep['slowest_time_constant_s']:.3g} s, "
-             f"{'stable' if rep['stable'] else 'UNSTABLE'}"]
+    """Plain-text lines of a report, fragility first, one block per coupling."""
+    rho = rep["controller_spectral_radius"]
+    lines = [f"timing '{rep['timing']}' (its design model is exact under "
+             f"{rep['nominal_coupling']} coupling); controller spectral radius rho(A_c) = "
+             f"{rho:.4g}{'  (the controller alone is unstable)' if rho > 1 + 1e-9 else ''}"]
+    for coupling, sub in rep["couplings"].items():
+        lines.append(f"under {COUPLING_LABELS[coupling]}:")
+        lines += ["  " + line for line in _coupling_lines(sub)]
+    return lines
+
+
+def _coupling_lines(rep):
+    head = f"closed loop: rho(A_cl) = 1 {-rep['closed_loop_1_minus_radius']:+.3g}, "
+    if not rep["stable"]:
+        return [head + "UNSTABLE: a run coupled this way diverges"]
     if "note" in rep:
-        return lines + [rep["note"]]
+        return [head + rep["note"]]
+    lines = [head + f"slowest time constant {rep['slowest_time_constant_s']:.3g} s, stable"]
     for key, text in (("acc_gain_error_range", "accelerometer gain error (C_acc, D_acc x (1+d))"),
                       ("d_acc_gain_error_range", "feedthrough error (D_acc alone x (1+d))        ")):
         (lo, hi), (flo, fhi) = rep[key]["strict"], rep[key]["fast"]

@@ -8,7 +8,11 @@ every step k with t_k = k h:
   feedthrough, from ``u``;
 - ``advance(k)``: move the state from t_k to t_k + h with ``u`` held.
 
-Both work in place, so the 10 kHz loop allocates nothing.
+Both work in place, so the 10 kHz loop allocates nothing.  When the inputs
+of step k arrive is the diagram's choice (``cosim.diagram``): before
+``output(k)`` for a feedthrough block under Gauss-Seidel coupling, after every
+block's ``output(k)`` otherwise.  The diagram sets ``inputs_early`` to say
+which, and a block that reads ``u`` in both methods looks at it.
 """
 import ctypes
 
@@ -22,6 +26,8 @@ class Block:
 
     #: whether ``output`` reads ``u`` (a direct feedthrough path)
     feedthrough = True
+    #: whether step k's inputs are in ``u`` before ``output(k)``; set by the Diagram
+    inputs_early = True
 
     def __init__(self, name, inputs, outputs, units=None):
         self.name = name
@@ -51,13 +57,16 @@ class Block:
 
 
 class StateSpaceBlock(Block):
-    """Discrete state space x(k+1) = A x + B u, y = C x + D u, sample time ``ts`` [s].
+    """Discrete state space x(k+1) = A x + B v, y = C x + D v, v = u - ``input_offset``.
 
-    The step is one fused product ``[x_next; y] = [[A, B], [C, D]] @ [x; u]``
-    into preallocated buffers.  ``ts`` must equal the diagram's step size.
+    Sample time ``ts`` [s], which must equal the diagram's step size.  The step
+    is one fused product ``[x_next; y] = [[A, B], [C, D]] @ [x; v]`` into
+    preallocated buffers.  ``input_offset`` (default none) is e.g. the
+    accelerometers' rest reading, which a controller must not act on.
     """
 
-    def __init__(self, name, A, B, C, D, ts, inputs=None, outputs=None, x0=None, units=None):
+    def __init__(self, name, A, B, C, D, ts, inputs=None, outputs=None, x0=None, units=None,
+                 input_offset=None):
         A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, B, C, D))
         n, m, p = A.shape[0], B.shape[1], C.shape[0]
         shapes = {"A": (n, n), "B": (n, m), "C": (p, n), "D": (p, m)}
@@ -81,10 +90,16 @@ class StateSpaceBlock(Block):
         # next step is ready and output() has nothing to do.
         lower = np.hstack([C, D]) if self.feedthrough else np.hstack([C @ A, C @ B])
         self._M = np.ascontiguousarray(np.vstack([np.hstack([A, B]), lower]))
-        self._z = np.zeros(n + m)          # [x; u]; u is a view into it
+        self._z = np.zeros(n + m)          # [x; v]; without an offset u is v, a view into it
         self._w = np.zeros(n + p)          # [x_next; y]; y is a view into it
-        self.u = self._z[n:]
-        self._x, self._x_next = self._z[:n], self._w[:n]  # views made once, not per step
+        offset = np.zeros(m) if input_offset is None else np.asarray(input_offset, dtype=float)
+        if offset.shape != (m,) or not np.all(np.isfinite(offset)):
+            raise ValueError(f"{name}: input_offset must be {m} finite numbers, one per input "
+                             f"({', '.join(self.inputs)}), not {offset.tolist()}.")
+        # v = u + (-offset): the same bits as u - offset, and as the C loop's affine op
+        self._negated_offset = -offset if np.any(offset) else None
+        self.u = self._z[n:] if self._negated_offset is None else np.zeros(m)
+        self._x, self._x_next, self._v = self._z[:n], self._w[:n], self._z[n:]  # views made once
         self.y = self._w[n:]
         self._x0 = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float)
 
@@ -96,13 +111,20 @@ class StateSpaceBlock(Block):
         self.u[:] = 0.0
         self.y[:] = self._C @ self._x0
 
+    def _product(self):
+        if self._negated_offset is not None:
+            np.add(self.u, self._negated_offset, out=self._v)
+        np.dot(self._M, self._z, out=self._w)
+
     def output(self, k):
         if self.feedthrough:
-            np.dot(self._M, self._z, out=self._w)
+            self._product()
 
     def advance(self, k):
-        if not self.feedthrough:
-            np.dot(self._M, self._z, out=self._w)
+        # Strictly proper: the product forms x_next and y_next.  With feedthrough under
+        # Jacobi coupling, u changed after output(k): form x_next again from it.
+        if not self.inputs_early:
+            self._product()
         np.copyto(self._x, self._x_next)
 
 
@@ -252,9 +274,10 @@ class FmuBlock(Block):
 
     The block has direct feedthrough unless the model description declares
     that none of its outputs depends on an input (``declares_feedthrough``).
-    Without feedthrough, its inputs are set just before ``fmi2DoStep``, after
-    every block's outputs at t_k are known, so it can close a loop with a
-    plant whose accelerations depend directly on the torque.
+    Without feedthrough, or under Jacobi coupling, its inputs are set just
+    before ``fmi2DoStep``, after every block's outputs at t_k are known, so it
+    can close a loop with a plant whose accelerations depend directly on the
+    torque.
 
     Parameters
     ----------
@@ -373,7 +396,7 @@ class FmuBlock(Block):
                        f"{hint} The run stopped there; the trace so far is kept.\n{log}")
 
     def output(self, k):
-        if self.feedthrough:
+        if self.inputs_early:
             self._set_inputs(k)
         status = self._get_raw(*self._get_args)
         if status > 1:
@@ -391,7 +414,7 @@ class FmuBlock(Block):
             self._fail("fmi2SetReal", k, status)
 
     def advance(self, k):
-        if not self.feedthrough:  # its inputs arrive after all outputs of step k are read
+        if not self.inputs_early:  # its inputs arrive after all outputs of step k are read
             self._set_inputs(k)
         self._t.value = k * self._h
         status = self._step_raw(*self._step_args)

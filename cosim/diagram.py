@@ -1,11 +1,30 @@
-"""A diagram: blocks wired output port -> input port by name.
+"""A diagram: blocks wired output port -> input port by name, and the step schedule.
 
-Building a diagram checks every name (errors list the valid ones), requires
-every input to be connected exactly once, and orders the blocks so that each
-block with direct feedthrough comes after the blocks feeding it (Gauss-Seidel
-within a step).  A cycle of direct-feedthrough ports is an algebraic loop; it
-is reported, naming the cycle, when the diagram is built.
+Building a diagram checks every name (errors list the valid ones) and requires
+every input to be connected exactly once.  Its ``coupling`` says when a block
+sees the outputs of the blocks feeding it:
+
+- ``"gauss-seidel"`` (the default): within the step.  Each block with direct
+  feedthrough comes after the blocks feeding it, and its inputs are copied
+  just before its ``output(k)``; a cycle of direct-feedthrough ports is an
+  algebraic loop, reported, naming the cycle, when the diagram is built.
+- ``"jacobi"``: as libcosim, ecos and ``fmpy.ssp`` do.  Every block's
+  ``output(k)`` is evaluated on the inputs of step k - 1, and only then are
+  the inputs of step k copied, so an FMU's output at t_k still carries the
+  previous input through its feedthrough.  There are no algebraic loops.
+
+``schedule`` is the one definition of a step that both executors (the
+simulator's Python loop and ``cosim.native``) run:
+
+1. for each block of ``early``, in order: copy its inputs, if listed, then
+   ``output(k)``;
+2. copy the inputs of ``late``;
+3. record every block's outputs at t_k;
+4. ``advance(k)`` every block.
 """
+from dataclasses import dataclass
+
+from controllers.timing import COUPLINGS
 
 
 def _split(endpoint):
@@ -13,6 +32,17 @@ def _split(endpoint):
     if not dot or not block or not port:
         raise ValueError(f"'{endpoint}' is not of the form 'block.port'.")
     return block, port
+
+
+@dataclass
+class Schedule:
+    """One step (see the module docstring).  A copy is ``(dst block, input index, src block,
+    output index)``: ``dst.u[i] = src.y[j]``."""
+
+    #: [(block, copies before its output)] in evaluation order
+    early: list
+    #: [(block, copies)] made after every output
+    late: list
 
 
 class Diagram:
@@ -23,9 +53,15 @@ class Diagram:
     blocks : list of Block
     connections : list of (str, str)
         ``("source_block.output_port", "destination_block.input_port")`` pairs.
+    coupling : {"gauss-seidel", "jacobi"}
+        When a block's inputs take the values of the step (module docstring).
     """
 
-    def __init__(self, blocks, connections):
+    def __init__(self, blocks, connections, coupling="gauss-seidel"):
+        if coupling not in COUPLINGS:
+            raise ValueError(f"coupling {coupling!r} is unknown; choose one of "
+                             f"{', '.join(COUPLINGS)}.")
+        self.coupling = coupling
         self.blocks = {}
         for b in blocks:
             if b.name in self.blocks:
@@ -44,7 +80,17 @@ class Diagram:
         if missing:
             raise ValueError(f"Unconnected inputs: {', '.join(missing)}. Connect each to an "
                              "output, e.g. a SignalBlock with a 'constant' signal.")
+        for b in blocks:
+            b.inputs_early = b.feedthrough and coupling == "gauss-seidel"
         self.order = self._evaluation_order()
+        self.schedule = self._schedule()
+
+    def _schedule(self):
+        copies = {b: [(dst, i, src, j) for (dst, i), (src, j) in self.sources.items() if dst is b]
+                  for b in self.order}
+        return Schedule(early=[(b, copies[b] if b.inputs_early else []) for b in self.order],
+                        late=[(b, copies[b]) for b in self.order
+                              if not b.inputs_early and copies[b]])
 
     def _port(self, endpoint, kind):
         name, port = _split(endpoint)
@@ -60,7 +106,7 @@ class Diagram:
 
     def feeders(self, block):
         """Blocks whose outputs ``block`` reads within the same step (feedthrough)."""
-        if not block.feedthrough:
+        if not block.inputs_early:
             return []
         return list(dict.fromkeys(src for (dst, _), (src, _) in self.sources.items()
                                   if dst is block))

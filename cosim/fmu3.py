@@ -268,13 +268,17 @@ class Fmu3Block(FmuBlock):
         raise FmuError(f"{self.name}: {problem}. The run stopped there; the trace so far is "
                        f"kept.\n{self.instance.log.text()}")
 
-    def output(self, k):
+    def _set_inputs(self, k):
         if self._u_conv is not None:
             np.multiply(self.u, self._u_conv[0], out=self._u_fmu)
             self._u_fmu += self._u_conv[1]
         status = self._set_float64(*self._set_args)
         if status > 1:
             self._fail("fmi3SetFloat64", k, status)
+
+    def output(self, k):
+        if self.inputs_early:
+            self._set_inputs(k)
         status = self._get_float64(*self._get_args)
         if status > 1:
             self._fail("fmi3GetFloat64", k, status)
@@ -283,6 +287,8 @@ class Fmu3Block(FmuBlock):
             self.y += self._y_conv[1]
 
     def advance(self, k):
+        if not self.inputs_early:  # Jacobi: this step's inputs arrive after every output is read
+            self._set_inputs(k)
         self._time.value = k * self._h
         status = self._do_step(*self._step_args)
         if status > 1 or self._terminate.value or self._early.value:

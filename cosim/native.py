@@ -20,8 +20,7 @@ numpy's operations in numpy's order.
          -o /tmp/cosim_native.so -lm
       export LINKAGE_COSIM_NATIVE_LIB=/tmp/cosim_native.so
 
-- a block is not one it knows: an ``FmuBlock`` with direct feedthrough, a
-  ``SignalBlock``, the ``FunctionBlock`` of ``accelerometer_rotation`` (its
+- a block is not one it knows: an ``FmuBlock``, a ``SignalBlock``, the ``FunctionBlock`` of ``accelerometer_rotation`` (its
   function carries ``native_kind = "rotation"``), and a ``StateSpaceBlock``
   whose fused matrix has more than one row and column (numpy.dot calls gemv
   only then) while numpy's ``cblas_dgemv`` can be found.  Types must match
@@ -178,31 +177,26 @@ class NativeSteps:
 class _Program:
     """A diagram as ops: ``ops[:n_output]`` run every step, the rest advance the blocks.
 
-    The order is PythonSteps': in ``diagram.order`` each feedthrough block's
-    input copies then its outputs; the strictly proper blocks' input copies;
-    the record of row k; then each block's advance.  ``failures[i]`` is
-    ``(block, FMI function)`` for the FMI ops, and ``keep`` holds every array
-    an op points into.
+    The order is ``diagram.schedule``'s, as PythonSteps runs it: the early
+    blocks' input copies and outputs; the late input copies; the record of row
+    k; then each block's advance.  ``failures[i]`` is ``(block, FMI function)``
+    for the FMI ops, and ``keep`` holds every array an op points into.
     """
 
     def __init__(self, diagram, values, n_steps):
         blocks = diagram.order
         self.n_steps = n_steps
         self.ops, self.failures, self.keep = [], {}, [values]
-        copies = {b: [(b, i, src, j) for (dst, i), (src, j) in diagram.sources.items()
-                      if dst is b] for b in blocks}
-        compilers = [_compiler(b) for b in blocks]
-        for b, (output, _) in zip(blocks, compilers):
-            if b.feedthrough:
-                self._copies(copies[b])
-            output(self, b)
-        for b in blocks:
-            if not b.feedthrough:
-                self._copies(copies[b])
+        compilers = {b: _compiler(b) for b in blocks}
+        for b, copies in diagram.schedule.early:
+            self._copies(copies)
+            compilers[b][0](self, b)
+        for _, copies in diagram.schedule.late:
+            self._copies(copies)
         self._record(blocks, values)
         self.n_output = len(self.ops)
-        for b, (_, advance) in zip(blocks, compilers):
-            advance(self, b)
+        for b in blocks:
+            compilers[b][1](self, b)
 
     def add(self, kind, n=0, dst=None, src=None, a=None, b=None, vr=None, c=None, fn=None,
             rows=0, stride=0, failure=None):
@@ -235,9 +229,7 @@ class _Program:
 def _compiler(block):
     """(output, advance) functions adding ``block``'s ops to a _Program."""
     kind = type(block)
-    # The ops mirror FmuBlock.output and advance as written for an FMU with
-    # direct feedthrough; one declared without may be stepped otherwise.
-    if kind is FmuBlock and block.feedthrough:
+    if kind is FmuBlock:
         return _fmu_output, _fmu_advance
     if kind is SignalBlock:
         return _signal_output, _nothing
@@ -253,14 +245,20 @@ def _nothing(program, block):
     pass
 
 
-def _fmu_output(program, fmu):
-    """FmuBlock.output: convert mapped inputs, fmi2SetReal, fmi2GetReal, convert outputs."""
-    n_u, n_y = len(fmu.inputs), len(fmu.outputs)
+def _fmu_inputs(program, fmu):
+    """FmuBlock._set_inputs: convert mapped inputs, fmi2SetReal."""
     if fmu._u_conv is not None:
-        program.add(OP_AFFINE, n_u, dst=fmu._u_fmu, src=fmu.u, a=fmu._u_conv[0],
+        program.add(OP_AFFINE, len(fmu.inputs), dst=fmu._u_fmu, src=fmu.u, a=fmu._u_conv[0],
                     b=fmu._u_conv[1])
-    program.add(OP_SET_REAL, n_u, src=fmu._u_fmu, vr=fmu._u_vr, c=fmu._c,
+    program.add(OP_SET_REAL, len(fmu.inputs), src=fmu._u_fmu, vr=fmu._u_vr, c=fmu._c,
                 fn=_function(fmu._set), failure=(fmu, "fmi2SetReal"))
+
+
+def _fmu_output(program, fmu):
+    """FmuBlock.output: [the inputs,] fmi2GetReal, convert outputs."""
+    n_y = len(fmu.outputs)
+    if fmu.inputs_early:
+        _fmu_inputs(program, fmu)
     program.add(OP_GET_REAL, n_y, dst=fmu._y_fmu, vr=fmu._y_vr, c=fmu._c,
                 fn=_function(fmu._get), failure=(fmu, "fmi2GetReal"))
     if fmu._y_conv is not None:
@@ -269,6 +267,9 @@ def _fmu_output(program, fmu):
 
 
 def _fmu_advance(program, fmu):
+    """FmuBlock.advance: [the inputs,] fmi2DoStep."""
+    if not fmu.inputs_early:
+        _fmu_inputs(program, fmu)
     program.add(OP_DO_STEP, c=fmu._c, fn=_function(fmu._step), failure=(fmu, "fmi2DoStep"))
 
 
@@ -291,7 +292,11 @@ def _rotation_output(program, rotation):
 
 
 def _gemv(program, ss):
-    """np.dot(_M, _z, out=_w) through numpy's own cblas_dgemv."""
+    """StateSpaceBlock._product: v = u + (-offset), then np.dot(_M, _z, out=_w) through
+    numpy's own cblas_dgemv."""
+    if ss._negated_offset is not None:  # u * 1 + b: the same bits as numpy's u + b
+        program.add(OP_AFFINE, len(ss.inputs), dst=ss._v, src=ss.u, a=np.ones(len(ss.inputs)),
+                    b=ss._negated_offset)
     address, kind = numpy_dgemv()
     rows, cols = ss._M.shape
     program.add(kind, cols, dst=ss._w, src=ss._z, a=ss._M, fn=address, rows=rows)
@@ -303,6 +308,6 @@ def _state_space_output(program, ss):
 
 
 def _state_space_advance(program, ss):
-    if not ss.feedthrough:
+    if not ss.inputs_early:
         _gemv(program, ss)
     program.add(OP_COPY, ss.n, dst=ss._z, src=ss._w)  # x = x_next

@@ -50,6 +50,9 @@ PRESETS = {"full": Preset(identification_s=50.0, tracking_s=10.0),
 
 #: The bounds the paper's claims translate to (issue "cosim paper"): RMS error / RMS command.
 BOUNDS = {"two_mass_tracking": 0.05, "linkage_plain_tracking": 0.10}
+#: The accelerometer gain errors a delayed-timing design must survive under both couplings
+#: (issue "controllers that survive deployment")
+DELAYED_GAIN_TOLERANCE = (-0.50, 0.10)
 
 
 def register(sub):
@@ -93,9 +96,10 @@ def run(args):
     say(f"cosim paper ({'quick' if args.quick else 'full'} preset, seed {args.seed}) -> {out}/")
     results = {"preset": "quick" if args.quick else "full", "seed": args.seed,
                "preset_settings": preset.__dict__, "linkage_facts": plant_facts(), "runtime_s": {}}
-    for plant, key, designs in (("TwoMass", "two_mass", ["lqg"]),
+    for plant, key, designs in (("TwoMass", "two_mass", ["lqg", "lqg_delayed"]),
                                 ("TwoBarLinkage", "linkage",
-                                 ["lqg", "mixed_paper_weights", "mixed_working_weights"])):
+                                 ["lqg", "lqg_delayed", "mixed_paper_weights",
+                                  "mixed_working_weights", "mixed_working_delayed"])):
         started = time.perf_counter()
         study = identification_study(plant, key, preset, args.seed, out, say)
         results[key] = closed_loop_study(plant, key, study, designs, COMMANDS[plant], preset,
@@ -128,6 +132,29 @@ def checks(results):
         out.append({"claim": "mixed sensitivity (working weights) beats plain LQG in X and Y",
                     "values": {"mixed": mixed, "plain": plain_lqg},
                     "passed": all(m < p for m, p in zip(mixed, plain_lqg))})
+    for key, bound in (("two_mass", BOUNDS["two_mass_tracking"]),
+                       ("linkage", BOUNDS["linkage_plain_tracking"])):
+        designs = results[key]["designs"]
+        delayed = designs["lqg_delayed"]
+        if "tracking" in delayed:
+            values = delayed["tracking"]["from_trace"]
+            out.append({"claim": f"{key} delayed-timing LQG tracks within {bound:.0%} under Jacobi "
+                                 f"coupling", "values": values, "passed": max(values) <= bound})
+        ranges = [designs["lqg_delayed"].get("robustness_on_true_plant", {}).get("couplings", {})
+                  .get(c, {}).get("acc_gain_error_range", {}).get("strict", [0.0, 0.0])
+                  for c in ("gauss-seidel", "jacobi")]
+        low, high = DELAYED_GAIN_TOLERANCE
+        out.append({"claim": f"{key} delayed-timing LQG survives accelerometer gain errors of "
+                             f"{low:+.0%} .. {high:+.0%} under both couplings",
+                    "values": {"gauss-seidel": ranges[0], "jacobi": ranges[1]},
+                    "passed": all(r[0] <= low and r[1] >= high for r in ranges)})
+        if "refused" not in designs["lqg"]:
+            out.append({"claim": f"{key} paper-timing LQG is unstable under Jacobi coupling (as "
+                                 f"libcosim and ecos run it), as the analysis says",
+                        "values": {"ρ(A_cl) under Jacobi": designs["lqg"][
+                            "robustness_on_true_plant"]["couplings"]["jacobi"][
+                            "closed_loop_spectral_radius"]},
+                        "passed": not designs["lqg"]["runs_under_jacobi"]})
     for key in ("two_mass", "linkage"):
         for name, d in results[key]["designs"].items():
             if "tracking" in d:

@@ -17,7 +17,7 @@ _ACCELERATIONS = {
 }
 
 
-def write_system_file(plant, path, controller_file, commands, stop_time):
+def write_system_file(plant, path, controller_file, commands, stop_time, coupling="gauss-seidel"):
     """A closed-loop system file: plant FMU, [rotation,] controller file, sinusoidal commands."""
     wires, rotation = _ACCELERATIONS[plant]
     wires = wires + ["reference.r1 -> controller.r1", "reference.r2 -> controller.r2",
@@ -26,7 +26,8 @@ def write_system_file(plant, path, controller_file, commands, stop_time):
         f'r{i + 1} = {{ kind = "sines", amplitudes = [{a!r}], frequencies = [{f!r}], unit = "m" }}'
         for i, (a, f) in enumerate(zip(commands["amplitudes"], commands["frequencies"])))
     lines = [f"# {plant} closed loop with {controller_file}, written by `cosim paper`",
-             "step_size = 1e-4", f"stop_time = {float(stop_time)!r}", "connections = ["]
+             "step_size = 1e-4", f"stop_time = {float(stop_time)!r}", f'coupling = "{coupling}"',
+             "connections = ["]
     lines += [f'    "{w}",' for w in wires] + ["]", "", "[blocks.plant]", f'file = "{plant}.fmu"',
                                                  "", "[blocks.controller]",
                                                  f'file = "{controller_file}"', ""]
@@ -156,18 +157,22 @@ def table_rows(results):
 
 
 def _robustness_text(rob):
-    if not rob["stable"]:
-        return (f"closed loop UNSTABLE on the true plant (spectral radius 1 "
-                f"{rob['closed_loop_spectral_radius'] - 1:+.1e})")
-    text = f"ρ(A_c) {rob['controller_spectral_radius']:.3g}"
-    if "acc_gain_error_range" in rob:
-        lo, hi = rob["acc_gain_error_range"]["strict"]
-        text += f"; stable for acc gain errors {lo:+.2%} .. {hi:+.2%}"
-    if "disk_margins_at_input" in rob:
-        text += "; disk margins " + ", ".join(
-            f"{m['loop']} gain ±{m['gain_range'][1] - 1:.2%}, phase ±{m['phase_margin_deg']:.2f}°"
-            for m in rob["disk_margins_at_input"])
-    return text
+    parts = [f"ρ(A_c) {rob['controller_spectral_radius']:.3g}"]
+    for coupling, name in (("gauss-seidel", "Gauss-Seidel"), ("jacobi", "Jacobi")):
+        sub = rob["couplings"][coupling]
+        if not sub["stable"]:
+            parts.append(f"{name}: UNSTABLE (ρ(A_cl) = {sub['closed_loop_spectral_radius']:.3g})")
+            continue
+        text = f"{name}: stable"
+        if "acc_gain_error_range" in sub:
+            lo, hi = sub["acc_gain_error_range"]["strict"]
+            text += f" for acc gain errors {lo:+.1%} .. {hi:+.1%}"
+        if "disk_margins_at_input" in sub:
+            text += ", disk margins " + ", ".join(
+                f"±{m['gain_range'][1] - 1:.1%}" if m["gain_range"][1] else "inf"
+                for m in sub["disk_margins_at_input"])
+        parts.append(text)
+    return "; ".join(parts)
 
 
 def summary_text(results):

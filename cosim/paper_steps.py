@@ -8,6 +8,8 @@ import time
 
 import numpy as np
 
+from controllers.timing import NOMINAL_COUPLING
+
 from . import paper_report
 from .simulator import simulate
 from .system import load as load_system
@@ -24,12 +26,18 @@ HOLD = 100  # steps each excitation value is held: the multi-rate path (docs/ide
 #: points of the error ratio at the paper's millimetre commands (measured).
 LINEAR_AGREEMENT = {"TwoMass": 1e-5, "TwoBarLinkage": 1e-2}
 
+#: Each design, its timing (controllers.timing) and so the coupling it is co-simulated
+#: in: "paper" timing in our Gauss-Seidel master (the paper's figures), "delayed" under
+#: Jacobi coupling, as libcosim and ecos run it.
 DESIGNS = {
-    "lqg": {"label": "plain LQG (3.2)-(3.5)", "mixed": False},
+    "lqg": {"label": "plain LQG (3.2)-(3.5), paper timing", "mixed": False, "timing": "paper"},
+    "lqg_delayed": {"label": "plain LQG, delayed timing", "mixed": False, "timing": "delayed"},
     "mixed_paper_weights": {"label": "mixed sensitivity, paper's weights (W_cs gain 0.2)",
-                            "mixed": True, "weights": "paper"},
-    "mixed_working_weights": {"label": "mixed sensitivity, working weights", "mixed": True,
-                              "weights": "working"},
+                            "mixed": True, "weights": "paper", "timing": "paper"},
+    "mixed_working_weights": {"label": "mixed sensitivity, working weights, paper timing",
+                              "mixed": True, "weights": "working", "timing": "paper"},
+    "mixed_working_delayed": {"label": "mixed sensitivity, working weights, delayed timing",
+                              "mixed": True, "weights": "working", "timing": "delayed"},
 }
 
 
@@ -64,20 +72,23 @@ def closed_loop_study(plant, key, study, designs, commands, preset, out, say):
         if controller is None:
             say(f"{plant} {name}: design refused: {entry['refused']}")
             continue
-        entry.update(_analysis(study["truth"], controller, commands))
+        coupling = NOMINAL_COUPLING[controller.timing]
+        entry.update(_analysis(study["truth"], controller, commands, coupling))
         if not entry["stable_on_true_plant"]:
             say(f"{plant} {name}: unstable on the true plant; no co-simulation")
             continue
         trace = out / f"{key}_{name}.mcap"
         system = paper_report.write_system_file(plant, out / f"{key}_{name}.toml",
                                                 controller_file=f"{key}_{name}_controller.json",
-                                                commands=commands, stop_time=preset.tracking_s)
-        say(f"{plant} {name}: co-simulating {preset.tracking_s:g} s -> {trace.name}")
+                                                commands=commands, stop_time=preset.tracking_s,
+                                                coupling=coupling)
+        say(f"{plant} {name}: co-simulating {preset.tracking_s:g} s, {coupling} coupling -> "
+            f"{trace.name}")
         sim = load_system(system)
         result = simulate(sim.build(), sim.step_size, preset.tracking_s, trace=trace,
                           metadata={"system_file": sim.text, "system_path": str(system)})
         entry["tracking"], runs[name] = _tracking(plant, study["truth"], controller, trace,
-                                                  commands)
+                                                  commands, coupling)
         entry["files"] = {"system": system.name, "trace": trace.name,
                           "controller": f"{key}_{name}_controller.json"}
         entry["runtime_s"] = time.perf_counter() - started
@@ -92,10 +103,11 @@ def closed_loop_study(plant, key, study, designs, commands, preset, out, say):
 def _design(model, name, path, model_file):
     from controllers import lqg, weights
     spec = DESIGNS[name]
-    options, entry = {}, {"label": spec["label"]}
+    options, entry = {"timing": spec["timing"]}, {"label": spec["label"], "timing": spec["timing"],
+                                                  "coupling": NOMINAL_COUPLING[spec["timing"]]}
     if spec["mixed"]:
         mixed = {"paper": weights.paper_mixed, "working": weights.working_mixed}[spec["weights"]]
-        options = {"mixed": True, **mixed(model.ts)}
+        options.update(mixed=True, **mixed(model.ts))
         entry["w_cs_gain"] = {"paper": weights.W_CS_GAIN_PAPER,
                               "working": weights.W_CS_GAIN_WORKING}[spec["weights"]]
     try:
@@ -107,16 +119,19 @@ def _design(model, name, path, model_file):
     return entry, controller
 
 
-def _analysis(truth, controller, commands):
+def _analysis(truth, controller, commands, coupling):
     from controllers import analysis, robustness
     freqs = commands["frequencies"]
-    G = analysis.frequency_response(analysis.closed_loop(truth, controller), freqs, truth.ts)
+    G = analysis.frequency_response(analysis.closed_loop(truth, controller, coupling), freqs,
+                                    truth.ts)
     report = robustness.report(truth, controller)
     return {"sensitivity_at_commands": [float(abs(G[i][i, i])) for i in range(len(freqs))],
-            "stable_on_true_plant": bool(report["stable"]), "robustness_on_true_plant": report}
+            "stable_on_true_plant": bool(report["couplings"][coupling]["stable"]),
+            "runs_under_jacobi": bool(report["couplings"]["jacobi"]["stable"]),
+            "robustness_on_true_plant": report}
 
 
-def _tracking(plant, truth, controller, trace_path, commands):
+def _tracking(plant, truth, controller, trace_path, commands, coupling):
     """Tracking errors from the trace, against the linear closed loop driven by the same commands."""
     from controllers import analysis
     from controllers.model import PLANT_PORTS
@@ -127,13 +142,14 @@ def _tracking(plant, truth, controller, trace_path, commands):
     p = np.column_stack([trace.series(f"plant.{n}")[1] for n in positions])
     r = np.column_stack([trace.series(f"reference.r{i + 1}")[1] for i in range(len(positions))])
     e = (p - p[0]) - r  # the plant starts at rest: p[0] is the equilibrium
-    e_linear = analysis.simulate(truth, controller, r)
+    e_linear = analysis.simulate(truth, controller, r, coupling=coupling)
     last = time_s >= time_s[-1] - 1.0 + 1e-9
     rms = lambda v: np.sqrt(np.mean(v[last] ** 2, axis=0))
     return ({"from_trace": (rms(e) / rms(r)).tolist(),
              "linear_simulation": (rms(e_linear) / rms(r)).tolist(),
              "linear_prediction": analysis.tracking_error(truth, controller, commands["amplitudes"],
-                                                          commands["frequencies"]).tolist(),
+                                                          commands["frequencies"],
+                                                          coupling).tolist(),
              "cosim_vs_linear": float(np.max(np.abs(rms(e) - rms(e_linear)) / rms(r))),
              "tolerance": LINEAR_AGREEMENT[plant]},
             {"time": time_s, "position": p - p[0], "command": r, "error": e})

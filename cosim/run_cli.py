@@ -1,7 +1,7 @@
 """``cosim run``, ``cosim replay`` and ``cosim examples``.
 
     cosim examples                                  the bundled system files
-    cosim run SYSTEM.toml [--stop-time T] [--trace out.mcap] [--json]
+    cosim run SYSTEM.toml [--stop-time T] [--coupling gauss-seidel|jacobi] [--trace out.mcap] [--json]
     cosim replay run.mcap --block controller=controller.json [--tol 1e-9] [--json]
 """
 import json
@@ -11,7 +11,7 @@ from pathlib import Path
 
 from . import system as systems
 from .blocks import SignalBlock
-from .diagram import Diagram
+from .diagram import COUPLINGS, Diagram
 from .simulator import SimulationStopped, simulate
 
 EXAMPLES = Path(__file__).resolve().parent / "examples"
@@ -23,6 +23,10 @@ def register(sub):
     p = sub.add_parser("run", help="co-simulate a system file")
     p.add_argument("system", help="a system file (TOML) or a bundled example name")
     p.add_argument("--stop-time", type=float, help="[s] (default: the file's stop_time)")
+    p.add_argument("--coupling", choices=list(COUPLINGS),
+                   help="when a block sees this step's outputs: gauss-seidel (within the step) "
+                        "or jacobi (the next step, as libcosim and ecos); default: the file's "
+                        "coupling, else gauss-seidel")
     p.add_argument("--trace", help="MCAP file to record every port to")
     p.add_argument("--json", action="store_true", help="print a summary as JSON on stdout")
     p.add_argument("--python-loop", action="store_true",
@@ -85,13 +89,17 @@ class Progress:
 def cmd_run(args):
     path = resolve_system(args.system)
     system = systems.load(path)
+    if args.coupling:
+        system.coupling = args.coupling
     stop = system.stop_time if args.stop_time is None else args.stop_time
     trace = args.trace or system.trace.get("path")
+    for warning in systems.coupling_warnings(system):
+        print(f"cosim: warning: {warning}", file=sys.stderr)
     diagram = system.build()
     progress = Progress(system.step_size)
     start = time.perf_counter()
     summary = {"system": str(path), "step_size_s": system.step_size, "stop_time_s": stop,
-               "trace": trace}
+               "coupling": system.coupling, "trace": trace}
     try:
         result = simulate(diagram, system.step_size, stop, trace=trace, progress=progress,
                           metadata={"system_file": system.text, "system_path": str(path)},
@@ -119,7 +127,8 @@ def cmd_run(args):
     else:
         print(f"{path.name}: {summary['simulated_s']:.6g} s simulated in {wall:.2f} s "
               f"({summary['us_per_step']:.2f} us/step, {summary['realtime_factor'] or 0:.1f}x "
-              f"real time, {result.loop} loop){', trace: ' + trace if trace else ''}")
+              f"real time, {result.loop} loop, {system.coupling} coupling)"
+              f"{', trace: ' + trace if trace else ''}")
     return status
 
 

@@ -1,8 +1,9 @@
 """The fixed-step master: steps a Diagram from t = 0 with t_k = k h.
 
-Per step k: every block's inputs are copied from their sources and its outputs
-evaluated, in the diagram's order; the port values are recorded; then every
-block advances from t_k to t_k + h.  Time is k h from an integer counter, so it
+Per step k: the blocks' inputs are copied from their sources and their outputs
+evaluated, in the diagram's schedule (Gauss-Seidel or Jacobi coupling, see
+``cosim.diagram``); the port values are recorded; then every block advances
+from t_k to t_k + h.  Time is k h from an integer counter, so it
 never drifts.
 
 The steps run in chunks of at most 0.1 s of simulated time.  After each chunk
@@ -58,16 +59,18 @@ class SimulationStopped(RuntimeError):
 class PythonSteps:
     """Steps k0 <= k < k1 of a diagram in Python; ``k`` is the step in progress.
 
-    ``native.build`` offers the same interface in C for diagrams whose blocks
-    it knows; this is the reference it is tested against.
+    It runs ``diagram.schedule`` (see ``cosim.diagram``).  ``native.build``
+    runs the same schedule in C for diagrams whose blocks it knows; this is the
+    reference it is tested against.
     """
 
     def __init__(self, diagram, values, n_steps):
         blocks = diagram.order
-        copies = {b: [(b.u, i, src.y, j) for (dst, i), (src, j) in diagram.sources.items()
-                      if dst is b] for b in blocks}
-        self.plan = [(b, copies[b] if b.feedthrough else []) for b in blocks]
-        self.late = [(b, copies[b]) for b in blocks if not b.feedthrough and copies[b]]
+
+        def buffers(copies):
+            return [(dst.u, i, src.y, j) for dst, i, src, j in copies]
+        self.plan = [(b, buffers(copies)) for b, copies in diagram.schedule.early]
+        self.late = [(b, buffers(copies)) for b, copies in diagram.schedule.late]
         self.record = [(b.y, cols) for b, cols in column_slices(blocks)]
         self.blocks, self.values, self.n_steps, self.k = blocks, values, n_steps, 0
 
@@ -79,7 +82,7 @@ class PythonSteps:
                 for u, i, y, j in copies:
                     u[i] = y[j]
                 b.output(k)
-            for b, copies in self.late:  # strictly proper blocks read inputs after all outputs
+            for b, copies in self.late:  # inputs that arrive after every output
                 for u, i, y, j in copies:
                     u[i] = y[j]
             row = values[k]
@@ -195,7 +198,7 @@ def _open_trace(path, diagram, h, metadata):
 
 def run_metadata(diagram, h):
     """What a trace needs to be understood and replayed: step, wiring, FMUs, versions."""
-    meta = {"step_size_s": repr(h),
+    meta = {"step_size_s": repr(h), "coupling": diagram.coupling,
             "blocks": ", ".join(f"{b.name}:{type(b).__name__}" for b in diagram.order),
             "connections": "; ".join(f"{src.name}.{src.outputs[j]} -> {dst.name}.{dst.inputs[i]}"
                                      for (dst, i), (src, j) in diagram.sources.items())}

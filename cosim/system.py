@@ -4,6 +4,7 @@ A user swaps our plant for a vendor's by editing only this file.  Example::
 
     step_size = 1e-4                      # [s], the master's step
     stop_time = 10.0                      # [s], default for `cosim run`
+    coupling = "gauss-seidel"             # or "jacobi", as libcosim and ecos (cosim.diagram)
     connections = ["reference.r1 -> controller.r1", "plant.acc_n -> rotation.acc_n"]
 
     [blocks.plant]
@@ -39,7 +40,7 @@ from pathlib import Path
 
 from . import fmus
 from .blocks import FmuBlock, SignalBlock, accelerometer_rotation
-from .diagram import Diagram
+from .diagram import COUPLINGS, Diagram
 from .fmi import FmuError, read_fmu, variable
 from .fmu3 import Fmu3Block
 
@@ -48,7 +49,7 @@ _KEYS = {
     "state_space": {"type", "file"},
     "rotation": {"type"},
 }
-_TOP_KEYS = {"step_size", "stop_time", "connections", "blocks", "trace"}
+_TOP_KEYS = {"step_size", "stop_time", "coupling", "connections", "blocks", "trace"}
 
 
 class SystemFileError(ValueError):
@@ -66,9 +67,11 @@ class System:
     connections: list
     blocks: dict
     trace: dict
+    coupling: str = "gauss-seidel"
 
     def build(self, only=None):
-        """Instantiate the blocks (all, or the names in ``only``) and wire them.
+        """Instantiate the blocks (all, or the names in ``only``) and wire them with the
+        file's ``coupling``.
 
         With ``only``, the blocks are returned as a dict and not wired.
         """
@@ -80,7 +83,7 @@ class System:
             name = None
             if only is not None:
                 return built
-            return Diagram(list(built.values()), self.connections)
+            return Diagram(list(built.values()), self.connections, self.coupling)
         except (ValueError, FmuError) as e:
             for b in built.values():
                 b.close()
@@ -114,12 +117,43 @@ def load(path):
             raise SystemFileError(f"{path}: blocks.{name} must be a table.")
         if "type" not in spec:
             spec["type"] = _type_from_file(path, name, spec)
+    coupling = data.get("coupling", "gauss-seidel")
+    if coupling not in COUPLINGS:
+        raise SystemFileError(f"{path}: coupling = {coupling!r}; valid: "
+                              f"{', '.join(map(repr, COUPLINGS))}.")
     connections = [_connection(path, c) for c in data.get("connections", [])]
     trace = data.get("trace", {})
     _no_unknown_keys(path, "[trace]", trace, {"path"})
     if "path" in trace:  # like every path in the file, relative to its folder
         trace = {"path": str(path.parent / trace["path"])}
-    return System(path, text, step, stop, connections, blocks, trace)
+    return System(path, text, step, stop, connections, blocks, trace, coupling)
+
+
+def coupling_warnings(system):
+    """Warnings for controller files whose own analysis finds them unstable under the
+    system's coupling (a paper-timing design in a Jacobi master), with the numbers."""
+    from controllers.controller_file import load as load_controller
+    out = []
+    for name, spec in system.blocks.items():
+        if spec["type"] != "state_space" or "file" not in spec:
+            continue
+        file = _resolve_file(system, name, str(spec["file"]))
+        controller = load_controller(file)
+        couplings = controller.provenance.get("robustness", {}).get("couplings", {})
+        verdict = couplings.get(system.coupling)
+        if verdict is not None and not verdict["stable"]:
+            out.append(f"{system.path}: blocks.{name}: {file.name} has '{controller.timing}' "
+                       f"timing; its design analysis finds the loop UNSTABLE under "
+                       f"{system.coupling} coupling (rho(A_cl) = "
+                       f"{verdict['closed_loop_spectral_radius']:.4g}): expect the run to "
+                       f"diverge. `cosim design --timing "
+                       f"{'delayed' if system.coupling == 'jacobi' else 'paper'}` fits this "
+                       f"coupling.")
+        elif verdict is None and controller.timing == "paper" and system.coupling == "jacobi":
+            out.append(f"{system.path}: blocks.{name}: {file.name} has 'paper' timing and no "
+                       f"analysis under jacobi coupling; such designs are usually unstable "
+                       f"there (check with `cosim analyse`).")
+    return out
 
 
 def _positive(path, key, value):

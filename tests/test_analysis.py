@@ -28,7 +28,7 @@ def plant():
 
 @pytest.fixture(scope="module")
 def controller(plant):
-    return lqg.design(plant)
+    return lqg.design(plant, timing="paper")  # (2.8) as printed, under our Gauss-Seidel master
 
 
 def test_linear_prediction_matches_co_simulation(plant, controller):

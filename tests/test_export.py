@@ -2,7 +2,8 @@
 
 The test controller is a discrete LQR with an observer on the linkage's true
 model, built here with python-control (the design module is not needed for it).
-Independent truths: numpy's recursion, our master's StateSpaceBlock, and ecos.
+Independent truths: numpy's recursion and our master's StateSpaceBlock; the
+external masters are in test_deployment.py.
 """
 import json
 import re
@@ -25,7 +26,7 @@ from cosim.diagram import Diagram
 from cosim.fmi import FmuError, Instance, read_fmu
 from cosim.simulator import simulate
 from controllers.controller_file import Controller
-from controllers.export import build_sampled_fmu, export
+from controllers.export import export
 from controllers.model import true_model
 
 H = 1e-4
@@ -249,53 +250,6 @@ def test_fmu_controller_replaces_the_state_space_block(exported, state_space_run
     diff = max(np.max(np.abs(fmu_result[c] - state_space_run[c])) for c in columns)
     assert np.ptp(state_space_run["plant.X"]) > 1e-3  # the loop tracks the references
     assert diff <= 1e-12
-
-
-class GaussSeidelHandoff:
-    """A pre-step listener for ecos: the plant's outputs go to the controller after
-    ecos has set the plant's new torque, as in our master.
-
-    ecos's fixed-step algorithm carries each output as read right after its FMU's
-    doStep, i.e. the plant's accelerations still with the previous torque; through
-    the plant's direct feedthrough (acc depends on u) that is another coupling.
-    """
-
-    def __init__(self, ecospy, sim):
-        self.sim = sim
-        self.listener = type("Listener", (ecospy.SimulationListener,), {"pre": self.pre})()
-
-    def pre(self, info):
-        for p in RAW:
-            self.sim.set_real(f"controller::{p}", self.sim.get_real(f"plant::{p}"))
-
-
-def test_ecos_runs_the_loop_like_our_master(exported, state_space_run, tmp_path):
-    ecospy = pytest.importorskip("ecospy", reason="ecospy needs Debian's libtbb12")
-    reference = tmp_path / "Reference.fmu"
-    source = Path(__file__).with_name("reference_fmu") / "model.c"
-    build_sampled_fmu({"model.c": source.read_text()}, reference, H, feedthrough=False)
-    structure = ecospy.EcosSimulationStructure()
-    for name, path in (("plant", fmus.path("TwoBarLinkage")), ("controller", exported["rotation"]),
-                       ("reference", reference)):
-        structure.add_model(name, str(path))
-    for src, dst in ([(f"plant::{p}", f"controller::{p}") for p in RAW]
-                     + [("controller::u1", "plant::u1"), ("controller::u2", "plant::u2"),
-                        ("reference::r1", "controller::r1"), ("reference::r2", "controller::r2")]):
-        structure.make_real_connection(src, dst)
-    n = int(round(2.0 / H))
-    tip = np.empty((n + 1, 2))
-    with ecospy.EcosSimulation(structure=structure, step_size=H) as sim:
-        handoff = GaussSeidelHandoff(ecospy, sim)
-        sim.add_listener("gauss_seidel", handoff.listener)
-        sim.init()
-        for k in range(n + 1):
-            tip[k] = sim.get_real("plant::X"), sim.get_real("plant::Y")
-            if k < n:
-                sim.step()
-        sim.terminate()
-    ours = np.column_stack([state_space_run["plant.X"], state_space_run["plant.Y"]])
-    assert np.ptp(ours[:, 0]) > 1e-3
-    assert np.max(np.abs(tip - ours)) <= 1e-9
 
 
 def write_controller(path, controller, **changes):

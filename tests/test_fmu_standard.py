@@ -10,6 +10,7 @@ import pytest
 from fmpy.validation import validate_fmu
 
 from conftest import run_cs
+from external_masters import load_ecospy
 
 MODELS = ["TwoBarLinkage", "TwoMass"]
 
@@ -35,7 +36,7 @@ def test_fmutool_check_passes(model):
 
 def test_ecospy_runs_linkage_like_fmpy(linkage):
     """ecos (C++ master) and fmpy run TwoBarLinkage 1 s at 1e-4 with constant torques."""
-    ecospy = pytest.importorskip("ecospy", reason="ecospy needs Debian's libtbb12")
+    ecospy = load_ecospy()
     names = ["X", "Y", "acc_n", "acc_t"]
     torques = {"u1": 0.1, "u2": -0.05}
     structure = ecospy.EcosSimulationStructure()

@@ -23,7 +23,7 @@ def two_mass_model():
 
 @pytest.fixture(scope="module")
 def two_mass_design(two_mass_model):
-    return lqg.design(two_mass_model)
+    return lqg.design(two_mass_model, timing="paper")  # (3.2)-(3.5) as printed
 
 
 def per_frequency(response):

@@ -17,7 +17,9 @@ def test_design_then_analyse(tmp_path, capsys):
     assert controller.inputs == ["y_acc1", "y_acc2", "r1", "r2"]
     assert controller.outputs == ["u1", "u2"] and not np.any(controller.D)
     assert provenance["riccati"]["regulator_residual"] < lqg.RESIDUAL_TOL
-    assert provenance["robustness"]["controller_spectral_radius"] > 1
+    # the default, delayed timing: the controller is stable on its own (docs/lqg.md)
+    assert provenance["robustness"]["controller_spectral_radius"] <= 1 + 1e-9
+    assert controller.timing == provenance["design"]["timing"] == "delayed"
     same = lqg.design(true_model("TwoMass", 1e-4))
     assert np.allclose(controller.A, same.A, rtol=1e-12, atol=0)
 
@@ -25,17 +27,21 @@ def test_design_then_analyse(tmp_path, capsys):
     assert main(["analyse", str(out), "--plant", "TwoMass", "--commands", "1e-3,1,1e-3,2",
                  "--plot", str(plot), "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
-    predicted = analysis.tracking_error(true_model("TwoMass", 1e-4), controller,
-                                        [1e-3, 1e-3], [1.0, 2.0])
-    assert np.allclose(result["tracking_error"]["rms_error_over_rms_command"], predicted)
+    for coupling in ("gauss-seidel", "jacobi"):
+        predicted = analysis.tracking_error(true_model("TwoMass", 1e-4), controller,
+                                            [1e-3, 1e-3], [1.0, 2.0], coupling)
+        assert np.allclose(result["tracking_error"]["rms_error_over_rms_command"][coupling],
+                           predicted)
     assert plot.stat().st_size > 10_000
 
 
 def test_design_prints_the_fragility(tmp_path, capsys):
-    assert main(["design", "TwoMass", "-o", str(tmp_path / "c.json")]) == 0
+    assert main(["design", "TwoMass", "-o", str(tmp_path / "c.json"), "--timing", "paper"]) == 0
     text = capsys.readouterr().out
     assert "the controller alone is unstable" in text
     assert "accelerometer gain error" in text and "disk margin at input u1" in text
+    jacobi = text[text.index("under Jacobi coupling"):]
+    assert "UNSTABLE: a run coupled this way diverges" in jacobi
 
 
 def test_refusal_is_a_clear_error(tmp_path, capsys):

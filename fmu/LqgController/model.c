@@ -3,7 +3,8 @@
  *
  *   x(k+1) = A x(k) + B v(k),   u(k) = C x(k) + D v(k),   sample time SAMPLE_TIME [s]
  *
- * v are the controller's inputs, u its outputs.  The generated controller.h holds
+ * v are the controller's inputs minus V_OFFSET (the accelerometers' rest reading),
+ * u its outputs.  The generated controller.h holds
  * the matrices as compiled-in constants, the sizes and the variable table.  With
  * ROTATION, the first two accelerations in v are formed here from the linkage's
  * raw outputs by (6.14), so the FMU connects straight to TwoBarLinkage.fmu.
@@ -39,6 +40,8 @@ static void controller_inputs(const double *var, double *v) {
         v[V_Y_ACC2] = n * s + t * c;
     }
 #endif
+    /* + (-offset), as the Python StateSpaceBlock does: the same bits as v - offset */
+    for (int i = 0; i < N_V; i++) v[i] += V_NEGATED_OFFSET[i];
 }
 
 fmi2Status model_check_parameters(ModelInstance *comp) { /* no parameters */

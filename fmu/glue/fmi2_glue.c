@@ -251,8 +251,10 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 
 fmi2Status fmi2Terminate(fmi2Component c) {
     ModelInstance *comp = c;
-    if (not_allowed(comp, "fmi2Terminate", RUNNING)) return fmi2Error;
-    comp->state = STATE_TERMINATED;
+    /* After an error, masters such as libcosim still end the run with fmi2Terminate;
+     * it is accepted and changes nothing: only fmi2Reset or fmi2FreeInstance leave Error. */
+    if (not_allowed(comp, "fmi2Terminate", RUNNING | STATE_ERROR)) return fmi2Error;
+    if (comp->state != STATE_ERROR) comp->state = STATE_TERMINATED;
     return fmi2OK;
 }
 
