@@ -1,7 +1,7 @@
 """Cost per step of the master on the closed loop of issue 3: TwoBarLinkage.fmu, the
 (6.14) rotation, a 16-state StateSpaceBlock and references, h = 1e-4 s, with and
-without an MCAP trace of every port, stepped in C (cosim.native) and in Python,
-against fmpy.simulate_fmu on the plant alone (output every step), all in this
+without an MCAP trace of every port, stepped in C (cosim.native) under both
+couplings (Gauss-Seidel and Jacobi) and in Python, against fmpy.simulate_fmu on the plant alone (output every step), all in this
 process.  Each figure is the best of --repeat runs (the machine is shared).
 
 A run is timed from the FMU file to the result, as simulate_fmu is: building
@@ -40,7 +40,7 @@ def controller(n=16, seed=0):
     return A, 1e-3 * rng.standard_normal((n, 4)), 1e-3 * rng.standard_normal((2, n))
 
 
-def closed_loop():
+def closed_loop(coupling="gauss-seidel"):
     A, B, C = controller()
     blocks = [FmuBlock("plant", fmus.path("TwoBarLinkage")), accelerometer_rotation(),
               StateSpaceBlock("controller", A, B, C, np.zeros((2, 4)), H,
@@ -52,7 +52,11 @@ def closed_loop():
     wires += [("rotation.y_acc1", "controller.y_acc1"), ("rotation.y_acc2", "controller.y_acc2"),
               ("reference.r1", "controller.r1"), ("reference.r2", "controller.r2"),
               ("controller.u1", "plant.u1"), ("controller.u2", "plant.u2")]
-    return Diagram(blocks, wires)
+    return Diagram(blocks, wires, coupling)
+
+
+def jacobi_loop():
+    return closed_loop("jacobi")
 
 
 def plant_from_table():
@@ -124,8 +128,10 @@ def main():
     print(f"TwoBarLinkage closed loop, 16-state controller, h = {H} s, {n} steps, "
           f"best of {args.repeat} interleaved runs", flush=True)
     path = fmus.path("TwoBarLinkage")
-    loops = {(c, trace): (whole_run, closed_loop, n, c, trace)
-             for c in (True, False) for trace in (False, True)}
+    loops = {(c, trace, coupling): (whole_run, make, n, c, trace)
+             for c in (True, False) for trace in (False, True)
+             for coupling, make in (("gauss-seidel", closed_loop), ("jacobi", jacobi_loop))
+             if c or coupling == "gauss-seidel"}
     us = best_of(args.repeat, {
         "simulate_fmu": (simulate_fmu, n), **loops,
         "bare C loop": (c_loop, path, fmpy.read_model_description(str(path)), n),
@@ -133,10 +139,12 @@ def main():
         "loop steps": (native_steps_only, closed_loop, n)})
     peer = us["simulate_fmu"]
     print(f"  fmpy.simulate_fmu, plant alone      {peer:8.3f} us/step   1.000 x")
-    for c, trace in loops:
-        label = f"cosim, {'C' if c else 'Python'} loop, {'trace' if trace else 'no trace'}"
-        print(f"  {label:35s} {us[c, trace]:8.3f} us/step   {us[c, trace] / peer:.3f} x "
-              f"simulate_fmu, {H * 1e6 / us[c, trace]:5.1f} x real time")
+    for key in loops:
+        c, trace, coupling = key
+        label = (f"cosim, {'C' if c else 'Python'} loop, {'trace' if trace else 'no trace'}, "
+                 f"{coupling}")
+        print(f"  {label:48s} {us[key]:8.3f} us/step   {us[key] / peer:.3f} x "
+              f"simulate_fmu, {H * 1e6 / us[key]:5.1f} x real time")
     print("Per-step profile of the traced C loop (differences of the variants above) [us]:")
     for what, cost in [
             ("FMU compute: set/get/step in a bare C loop", us["bare C loop"]),
@@ -144,10 +152,10 @@ def main():
              us["plant steps"] - us["bare C loop"]),
             ("controller (18 x 20 gemv) + rotation", us["loop steps"] - us["plant steps"]),
             ("run setup: FMU unzip, init, close, signal tables",
-             us[True, False] - us["loop steps"]),
-            ("MCAP trace", us[True, True] - us[True, False])]:
+             us[True, False, "gauss-seidel"] - us["loop steps"]),
+            ("MCAP trace", us[True, True, "gauss-seidel"] - us[True, False, "gauss-seidel"])]:
         print(f"  {what:50s} {cost:7.3f}")
-    print(f"  {'total':50s} {us[True, True]:7.3f}")
+    print(f"  {'total':50s} {us[True, True, 'gauss-seidel']:7.3f}")
     return 0
 
 

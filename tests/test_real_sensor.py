@@ -27,7 +27,8 @@ def system_file(folder, name, parameters):
                         f'file = "TwoBarLinkage.fmu"\nparameters = {{ {parameters} }}' if parameters
                         else 'file = "TwoBarLinkage.fmu"')
     text = text.replace('file = "linkage_controller.json"', f'file = "{name}_controller.json"')
-    text = text.replace("stop_time = 5.0", 'stop_time = 5.0\ncoupling = "jacobi"')
+    assert text.count('coupling = "gauss-seidel"') == 1
+    text = text.replace('coupling = "gauss-seidel"', 'coupling = "jacobi"')
     path = folder / f"{name}.toml"
     path.write_text(text)
     return path
