@@ -162,6 +162,26 @@ def test_built_in_rotation_is_6_14(exported, controller):
     np.testing.assert_array_equal(got, expected)
 
 
+def test_input_offset_is_subtracted_after_the_rotation(controller, tmp_path):
+    """An offset on (y_acc1, y_acc2) in the FMU with built-in rotation: the plain FMU fed
+    the rotated accelerations minus the offset; the timing is in the description."""
+    offset = [0.25, -9.81, 0.0, 0.0]
+    c = Controller(H, controller.A, controller.B, controller.C, controller.D,
+                   timing="delayed", input_offset=offset)
+    path = export(c, tmp_path / "Offset.fmu", rotation=True).path
+    assert "'delayed' timing (for Jacobi masters)" in read_fmu(path).description
+    rng = np.random.default_rng(6)
+    raw = np.column_stack([rng.standard_normal((200, 2)), rng.uniform(-2, 2, (200, 2)),
+                           0.01 * rng.standard_normal((200, 2))])
+    angle = raw[:, 2] + raw[:, 3]
+    v = np.column_stack([raw[:, 0] * np.cos(angle) - raw[:, 1] * np.sin(angle),
+                         raw[:, 0] * np.sin(angle) + raw[:, 1] * np.cos(angle), raw[:, 4:]])
+    expected = numpy_run(controller, v - offset)
+    got = fmu_run(path, raw, RAW + ["r1", "r2"])
+    assert np.max(np.abs(got - expected)) <= 1e-12 * np.max(np.abs(expected))
+    assert np.max(np.abs(numpy_run(controller, v) - expected)) > 1e-3  # the offset matters
+
+
 def test_feedthrough_controller_declares_it(controller, tmp_path):
     """D != 0: the outputs depend on the inputs, and the FMU says so."""
     D = np.array([[0.1, 0.0, 0.0, -0.2], [0.0, 0.3, 0.0, 0.0]])
