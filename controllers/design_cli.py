@@ -1,6 +1,6 @@
 """``cosim design`` and ``cosim analyse``: model -> LQG controller file, and its closed loop.
 
-    cosim design MODEL -o controller.json [--timing delayed|paper] [--mixed] [--wcs-gain G]
+    cosim design MODEL -o controller.json [--timing delayed|paper] [--mixed | --mixed-robust] [--wcs-gain G]
                  [--ws-zero Z] [--position-unit m|mm] [--R rho] [--eps e] [--d2 s]
                  [--plot fig8.png] [--json]
     cosim analyse controller.json --plant TwoBarLinkage|model.json [--before other.json]
@@ -12,7 +12,9 @@ accelerometer sample is taken (controllers.timing): ``delayed`` (default; it
 holds the previous torque, as in every Jacobi FMI master and on hardware) or
 ``paper`` ((2.8) as printed; only our Gauss-Seidel master runs it).  --mixed
 uses the working weights by default; ``--wcs-gain 0.2 --ws-zero 1`` gives the
-paper's.  ``cosim analyse`` reports the loop under both couplings.
+paper's.  --mixed-robust is the mixed design that survives deployment
+(weights.ROBUST_MIXED: its weights, R, D2, eps and D1).  ``cosim analyse``
+reports the loop under both couplings.
 """
 import json
 from pathlib import Path
@@ -42,14 +44,20 @@ def cmd_design(args):
     model, source = _model(args.model, args.ts)
     settings = dict(timing=args.timing, R=args.R, D2=args.d2, eps=args.eps,
                     position_unit=args.position_unit, model_file=source)
-    controller = lqg.design(model, mixed=args.mixed, W_cs=paper.w_cs(args.wcs_gain, ts=model.ts),
-                            W_s=paper.w_s(model.ts, args.ws_zero), **settings)
+    if args.mixed_robust:
+        args.mixed = True
+        settings.update(paper.robust_mixed(model.ts))
+    else:
+        settings.update(W_cs=paper.w_cs(args.wcs_gain, ts=model.ts),
+                        W_s=paper.w_s(model.ts, args.ws_zero))
+    controller = lqg.design(model, mixed=args.mixed, **settings)
     controller.save(args.out)
     rep = controller.provenance["robustness"]
     if args.plot:
         curves = {}
         if args.mixed:
-            curves["plain LQG (before)"] = (model, lqg.design(model, **settings))
+            curves["plain LQG (before)"] = (model, lqg.design(model, timing=args.timing,
+                                                              model_file=source))
         curves["mixed sensitivity" if args.mixed else "LQG"] = (model, controller)
         analysis.plot_sensitivity(curves, args.plot, model.ts, title=f"G_sens on {source}")
     if args.json:
@@ -112,6 +120,9 @@ def register(subparsers):
                         "runs in Jacobi FMI masters such as libcosim and ecos; default) or paper "
                         "((2.8): it holds u(k); only in a Gauss-Seidel master)")
     d.add_argument("--mixed", action="store_true", help="mixed weighted sensitivity (Sec. VII)")
+    d.add_argument("--mixed-robust", action="store_true",
+                   help="mixed sensitivity with the settings that survive deployment "
+                        "(weights.ROBUST_MIXED; replaces --wcs-gain, --ws-zero, --R, --eps, --d2)")
     d.add_argument("--wcs-gain", type=float, default=paper.W_CS_GAIN_WORKING,
                    help=f"gain of W_cs (default {paper.W_CS_GAIN_WORKING:g}, the working one; "
                         f"the paper prints {paper.W_CS_GAIN_PAPER:g})")

@@ -102,6 +102,19 @@ def compliance_exact(A, B, C_acc, ts):
     return np.linalg.solve(A_c.T, np.linalg.solve(A_c.T, C_acc.T)).T
 
 
+def zero_dc_inertance(A, B, C_acc):
+    """D_acc = -C_acc (I - A)^-1 B: the feedthrough that makes the inertance zero at DC.
+
+    A stable mechanism held at a constant torque does not accelerate: G_inrt(z = 1) =
+    C_acc (I - A)^-1 B + D_acc = 0 (for the ZOH model as for the continuous one, where
+    it reads D_acc = C_acc A_c^-1 B_c, as relative degree two of the positions says).
+    N4SID fits D_acc on its own, a little off (1e-4 relative on the linkage), and a
+    controller that double-integrates accelerations turns that DC error into a slow
+    drift (docs/identification.md).
+    """
+    return -C_acc @ np.linalg.solve(np.eye(A.shape[0]) - A, B)
+
+
 def to_fast_rate(A_h, B_h, ts_h, ts):
     """Map a ZOH model (A_h, B_h) at ts_h [s] exactly to ts [s], through A_c, B_c = d2c(A_h, B_h, ts_h)."""
     A_c, B_c = d2c(A_h, B_h, ts_h)
@@ -236,6 +249,7 @@ def identify_experiment(record, noise=0.0, order=None, horizon=40, weighting="N4
     C_acc, D_acc = result.C, result.D
     if decimation == "average" and hold > 1:
         C_acc, D_acc = output_map_from_average(A, B, C_acc, D_acc, hold)
+    D_acc_fit, D_acc = D_acc, zero_dc_inertance(A, B, C_acc)
     if compliance == "printed":
         C_pos, _ = compliance_printed(A, B, C_acc, D_acc, ts)
     else:
@@ -258,6 +272,9 @@ def identify_experiment(record, noise=0.0, order=None, horizon=40, weighting="N4
         "order": result.order, "suggested_order": result.suggested_order,
         "order_reason": result.order_reason,
         "stability_enforced": result.stability_enforced,
+        "zero_dc_inertance": {"D_acc": "-C_acc (I - A)^-1 B (identify.zero_dc_inertance)",
+                              "relative_change_of_fitted_D_acc": float(
+                                  np.linalg.norm(D_acc - D_acc_fit) / np.linalg.norm(D_acc_fit))},
         "fit": {"relative_residual": result.relative_residual,
                 "noise_covariance_R": result.R},
         "runtime_s": {"identification": elapsed},

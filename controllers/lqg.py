@@ -294,8 +294,9 @@ def design(model, mixed=False, timing=DEFAULT_TIMING, R=paper.R_GAIN, D1=None, D
     ``"delayed"`` designs on ``with_input_delay(model)`` (the sample holds
     u(k-1), as in Jacobi masters and on hardware), ``"paper"`` on (2.8) as
     printed.  D1 defaults to the B of that design model: noise enters with the
-    inputs, and for ``"delayed"`` the remembered input carries it too; a D1
-    given for ``model`` (n rows) is extended by zero rows there.
+    inputs, and for ``"delayed"`` the remembered input carries it too.  A number
+    D1 means that times this B; a D1 matrix for ``model`` (n rows) is extended
+    by zero rows there.
     ``position_unit`` ("m" or "mm") is the unit positions and commands are
     weighted in; the controller file always takes r in m.  W_s and W_cs default
     to the paper's (weights.w_s, weights.w_cs).  The model's ``acc_offset``
@@ -315,10 +316,13 @@ def design(model, mixed=False, timing=DEFAULT_TIMING, R=paper.R_GAIN, D1=None, D
         raise ValueError(f"position_unit {position_unit!r}; choose one of "
                          f"{', '.join(paper.POSITION_UNITS)}.")
     scale = paper.POSITION_UNITS[position_unit]
-    if D1 is not None and timing == "delayed":  # the remembered input gets no noise of its own
+    plant = design_model(model, timing)
+    if np.isscalar(D1):  # that times the design model's B
+        D1 = float(D1) * plant.B
+    elif D1 is not None and timing == "delayed":  # the remembered input gets no noise of its own
         D1 = _matrix("D1", D1, (model.n_states, None))
         D1 = np.vstack([D1, np.zeros((model.B.shape[1], D1.shape[1]))])
-    scaled = _scaled_positions(design_model(model, timing), scale)
+    scaled = _scaled_positions(plant, scale)
     if mixed:
         problem = mixed_sensitivity.augmented_problem(scaled, R=R, D1=D1, D2=D2, eps=eps, W_r=W_r,
                                                       W_s=W_s, W_cs=W_cs)

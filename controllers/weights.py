@@ -40,6 +40,16 @@ W_S_ZERO_WORKING = 1.0 - 1e-6
 #: position unit -> scale from m; "mm" multiplies positions (and commands) by 1000
 POSITION_UNITS = {"m": 1.0, "mm": 1e3}
 
+#: A mixed design for the delayed timing that keeps mixed sensitivity's tracking
+#: advantage and tolerates wide gain errors under both couplings (docs/lqg.md, "Mixed
+#: sensitivity that survives deployment"): W_s = (z - 0.9999)/((z - 0.995)(z - 0.999)),
+#: flat over both commands and with less gain below 0.2 Hz, where the linkage's
+#: nonlinearity makes DC accelerations of the sines; W_cs = 1e-4 (z - 0.999)/(z - 0.6)
+#: weights high-frequency accelerations more; a cheaper control, a faster estimator.
+ROBUST_MIXED = {"W_s": ([1.0, -0.9999], list(np.polymul([1.0, -0.995], [1.0, -0.999]))),
+                "W_cs": ([1e-4, -1e-4 * 0.999], [1.0, -0.6]),
+                "R": 6e-5, "D2": 5e-3, "eps": 1e-2, "D1": 7.0}
+
 R_GAIN = 1e-6     # R = R_GAIN I
 D2_GAIN = 1e-2    # D_2 = D2_GAIN I  [m/s^2 per unit noise]
 EPS = 1e-2        # eps: noise on the reference measurement [m per unit noise]
@@ -126,6 +136,14 @@ def realization(weight, size, ts, name="weight"):
 def paper_mixed(ts=TS_PAPER):
     """The printed Sec. VIII weights, {"W_s", "W_cs"}, for ``lqg.design(..., mixed=True, **)``."""
     return {"W_s": w_s(ts), "W_cs": w_cs(W_CS_GAIN_PAPER, ts)}
+
+
+def robust_mixed(ts=TS_PAPER):
+    """``ROBUST_MIXED`` as keyword arguments of ``lqg.design(..., mixed=True, **)``: the
+    weights moved to ``ts``, R, D2, eps, and D1 as a multiple of the design model's B."""
+    W_s = at_sample_time(_siso(ROBUST_MIXED["W_s"], TS_PAPER), ts)
+    W_cs = at_sample_time(_siso(ROBUST_MIXED["W_cs"], TS_PAPER), ts)
+    return {"W_s": W_s, "W_cs": W_cs, **{k: ROBUST_MIXED[k] for k in ("R", "D2", "eps", "D1")}}
 
 
 def working_mixed(ts=TS_PAPER):

@@ -17,9 +17,24 @@ _ACCELERATIONS = {
 }
 
 
-def write_system_file(plant, path, controller_file, commands, stop_time, coupling="gauss-seidel"):
-    """A closed-loop system file: plant FMU, [rotation,] controller file, sinusoidal commands."""
+#: The linkage designs whose tip paths Fig. 9 shows: the paper's, and the delayed ones
+FIG9_DESIGNS = ("lqg", "mixed_working_weights", "lqg_delayed", "mixed_robust_delayed")
+
+
+def needs_rotation(plant):
+    """Whether the plant's accelerometers need (6.14) before the controller."""
+    return _ACCELERATIONS[plant][1]
+
+
+def write_system_file(plant, path, controller_file, commands, stop_time, coupling="gauss-seidel",
+                      rotation_built_in=False):
+    """A closed-loop system file: plant FMU, [rotation,] controller (file or FMU), sinusoidal
+    commands.  ``rotation_built_in``: the controller is an FMU exported with --rotation, fed
+    the plant's raw accelerometer and angles."""
     wires, rotation = _ACCELERATIONS[plant]
+    if rotation_built_in:
+        wires = [f"plant.{p} -> controller.{p}" for p in ("acc_n", "acc_t", "theta1", "theta2")]
+        rotation = False
     wires = wires + ["reference.r1 -> controller.r1", "reference.r2 -> controller.r2",
                      "controller.u1 -> plant.u1", "controller.u2 -> plant.u2"]
     refs = "\n".join(
@@ -53,8 +68,9 @@ def figures(plant, key, study, results, runs, commands, out):
         files["fig4"] = _fig4(runs["lqg"], out / "fig4_two_mass_tracking.png")
     if plant == "TwoBarLinkage":
         files["fig8"] = _fig8(study["truth"], results, commands, out / "fig8_sensitivity.png", key, out)
-        if runs:
-            files["fig9"] = _fig9(runs, results, out / "fig9_xy_paths.png")
+        shown = {name: runs[name] for name in FIG9_DESIGNS if name in runs}
+        if shown:
+            files["fig9"] = _fig9(shown, results, out / "fig9_xy_paths.png")
     return files
 
 
@@ -110,8 +126,12 @@ def _fig8(truth, results, commands, path, key, out):
 
 def _fig9(runs, results, path):
     plt = _pyplot()
-    fig, axes = plt.subplots(1, len(runs), figsize=(4.6 * len(runs), 4.6), squeeze=False)
-    for ax, (name, run) in zip(axes[0], runs.items()):
+    columns = min(len(runs), 2)
+    rows = -(-len(runs) // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(4.6 * columns, 4.6 * rows), squeeze=False)
+    for ax in axes.flat[len(runs):]:
+        ax.set_visible(False)
+    for ax, (name, run) in zip(axes.flat, runs.items()):
         last = run["time"] >= run["time"][-1] - 1.0 + 1e-9
         c, p = 1e3 * run["command"][last], 1e3 * run["position"][last]
         ax.plot(c[:, 0], c[:, 1], "k--", lw=1.2, label="command")

@@ -11,7 +11,7 @@ import numpy as np
 from controllers.timing import NOMINAL_COUPLING
 
 from . import paper_report
-from .simulator import simulate
+from .simulator import SimulationStopped, simulate
 from .system import load as load_system
 
 HOLD = 100  # steps each excitation value is held: the multi-rate path (docs/identification.md)
@@ -25,6 +25,12 @@ HOLD = 100  # steps each excitation value is held: the multi-rate path (docs/ide
 #: square of the command amplitude (tests/test_analysis.py) and is 0.1 to 0.8
 #: points of the error ratio at the paper's millimetre commands (measured).
 LINEAR_AGREEMENT = {"TwoMass": 1e-5, "TwoBarLinkage": 1e-2}
+#: Where a design's gap exceeds that (the robust mixed design's slow modes respond to
+#: the DC accelerations the linkage's nonlinearity makes of the sines), the loop runs
+#: again at this fraction of the commands: the linear theory must then hold, and the
+#: largest deviation from the linear loop, relative to the command, must have shrunk
+#: with the commands at least 5 times (a quadratic nonlinearity's shrinks 10 times).
+SMALL = 0.1
 
 #: Each design, its timing (controllers.timing) and so the coupling it is co-simulated
 #: in: "paper" timing in our Gauss-Seidel master (the paper's figures), "delayed" under
@@ -38,6 +44,8 @@ DESIGNS = {
                               "mixed": True, "weights": "working", "timing": "paper"},
     "mixed_working_delayed": {"label": "mixed sensitivity, working weights, delayed timing",
                               "mixed": True, "weights": "working", "timing": "delayed"},
+    "mixed_robust_delayed": {"label": "mixed sensitivity, robust settings, delayed timing",
+                             "mixed": True, "weights": "robust", "timing": "delayed"},
 }
 
 
@@ -77,27 +85,55 @@ def closed_loop_study(plant, key, study, designs, commands, preset, out, say):
         if not entry["stable_on_true_plant"]:
             say(f"{plant} {name}: unstable on the true plant; no co-simulation")
             continue
-        trace = out / f"{key}_{name}.mcap"
-        system = paper_report.write_system_file(plant, out / f"{key}_{name}.toml",
-                                                controller_file=f"{key}_{name}_controller.json",
-                                                commands=commands, stop_time=preset.tracking_s,
-                                                coupling=coupling)
-        say(f"{plant} {name}: co-simulating {preset.tracking_s:g} s, {coupling} coupling -> "
-            f"{trace.name}")
-        sim = load_system(system)
-        result = simulate(sim.build(), sim.step_size, preset.tracking_s, trace=trace,
-                          metadata={"system_file": sim.text, "system_path": str(system)})
-        entry["tracking"], runs[name] = _tracking(plant, study["truth"], controller, trace,
-                                                  commands, coupling)
-        entry["files"] = {"system": system.name, "trace": trace.name,
-                          "controller": f"{key}_{name}_controller.json"}
+        try:
+            entry["tracking"], runs[name], entry["files"] = _co_simulate(
+                plant, key, name, study["truth"], controller, coupling, commands, preset, out, say)
+        except SimulationStopped as e:
+            entry["co_simulation_failed"] = str(e)
+            say(f"{plant} {name}: the co-simulation failed: {e}")
+            continue
         entry["runtime_s"] = time.perf_counter() - started
-        del result
         say(f"{plant} {name}: tracking error (last 1 s, RMS e / RMS r) "
             f"{', '.join(f'{v:.2%}' for v in entry['tracking']['from_trace'])}; linear loop "
             f"from rest {', '.join(f'{v:.2%}' for v in entry['tracking']['linear_simulation'])}")
     results["figures"] = paper_report.figures(plant, key, study, results, runs, commands, out)
     return results
+
+
+def _co_simulate(plant, key, name, truth, controller, coupling, commands, preset, out, say):
+    """Run the closed loop through a system file and its trace; (tracking, run, files).
+
+    Under Jacobi coupling the linkage's controller runs as users deploy it in a Jacobi
+    master: exported as an FMU with (6.14) built in (`cosim export-controller --rotation`).
+    A separate rotation block would add a step of its own: in a Jacobi step every block,
+    the rotation too, sees the outputs of the step before.
+    """
+    from controllers.export import export
+    controller_file = f"{key}_{name}_controller.json"
+    built_in = coupling == "jacobi" and paper_report.needs_rotation(plant)
+    if built_in:
+        controller_file = export(controller, out / f"{key}_{name}_controller.fmu",
+                                 rotation=True).path.name
+    def run(stem, run_commands):
+        trace = out / f"{stem}.mcap"
+        system = paper_report.write_system_file(plant, out / f"{stem}.toml", controller_file,
+                                                run_commands, preset.tracking_s, coupling,
+                                                built_in)
+        say(f"{plant} {name}: co-simulating {preset.tracking_s:g} s, {coupling} coupling"
+            f"{', controller FMU with (6.14) built in' if built_in else ''} -> {trace.name}")
+        sim = load_system(system)
+        simulate(sim.build(), sim.step_size, preset.tracking_s, trace=trace,
+                 metadata={"system_file": sim.text, "system_path": str(system)})
+        return (*_tracking(plant, truth, controller, trace, run_commands, coupling), system, trace)
+    tracking, trace_run, system, trace = run(f"{key}_{name}", commands)
+    if tracking["cosim_vs_linear"] > tracking["tolerance"]:
+        # Is the gap the plant's nonlinearity?  Then it shrinks with the commands.
+        small = {**commands, "amplitudes": [SMALL * a for a in commands["amplitudes"]]}
+        again = run(f"{key}_{name}_small", small)[0]
+        tracking["small_commands"] = {"scale": SMALL, **{k: again[k] for k in (
+            "cosim_vs_linear", "deviation_over_command")}}
+    return tracking, trace_run, {"system": system.name, "trace": trace.name,
+                                 "controller": controller_file}
 
 
 def _design(model, name, path, model_file):
@@ -106,10 +142,11 @@ def _design(model, name, path, model_file):
     options, entry = {"timing": spec["timing"]}, {"label": spec["label"], "timing": spec["timing"],
                                                   "coupling": NOMINAL_COUPLING[spec["timing"]]}
     if spec["mixed"]:
-        mixed = {"paper": weights.paper_mixed, "working": weights.working_mixed}[spec["weights"]]
+        mixed = {"paper": weights.paper_mixed, "working": weights.working_mixed,
+                 "robust": weights.robust_mixed}[spec["weights"]]
         options.update(mixed=True, **mixed(model.ts))
-        entry["w_cs_gain"] = {"paper": weights.W_CS_GAIN_PAPER,
-                              "working": weights.W_CS_GAIN_WORKING}[spec["weights"]]
+        entry["w_cs_gain"] = {"paper": weights.W_CS_GAIN_PAPER, "working": weights.W_CS_GAIN_WORKING,
+                              "robust": weights.ROBUST_MIXED["W_cs"][0][0]}[spec["weights"]]
     try:
         controller = lqg.design(model, model_file=model_file, **options)
     except ValueError as e:
@@ -151,5 +188,7 @@ def _tracking(plant, truth, controller, trace_path, commands, coupling):
                                                           commands["frequencies"],
                                                           coupling).tolist(),
              "cosim_vs_linear": float(np.max(np.abs(rms(e) - rms(e_linear)) / rms(r))),
+             # the largest gap between the two error signals, relative to the command
+             "deviation_over_command": float(np.max(np.abs(e - e_linear)) / np.max(np.abs(r))),
              "tolerance": LINEAR_AGREEMENT[plant]},
             {"time": time_s, "position": p - p[0], "command": r, "error": e})

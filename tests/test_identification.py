@@ -14,7 +14,7 @@ from controllers import experiment as exp
 from controllers.identify import (compliance_exact, compliance_printed, frequency_response,
                                   identify, identify_experiment, interval_average,
                                   output_map_from_average,
-                                  to_fast_rate, validate)
+                                  to_fast_rate, validate, zero_dc_inertance)
 from controllers.model import load, true_model
 from controllers.zoh import c2d
 
@@ -218,3 +218,12 @@ def test_cli_takes_plant_and_parameters_from_a_system_file(tmp_path, capsys):
     assert report["inertance"]["hinf_relative"] < 1e-3
     assert report["modes"][0]["f_true_hz"] < 1.4904 - 0.05
     assert load(out).provenance["experiment"]["start_values"] == {"m2": 3.0}
+
+
+@pytest.mark.parametrize("plant", ["TwoMass", "TwoBarLinkage"])
+def test_zero_dc_inertance_is_the_true_feedthrough(plant):
+    """The identity the identification enforces, D_acc = -C_acc (I - A)^-1 B, holds for the
+    FMUs' exact models (their accelerations are the positions' second derivatives)."""
+    m = true_model(plant, 1e-4)
+    D = zero_dc_inertance(m.A, m.B, m.C_acc)
+    assert np.max(np.abs(D - m.D_acc)) <= 1e-6 * np.max(np.abs(m.D_acc))

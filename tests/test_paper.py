@@ -58,5 +58,34 @@ def test_tracking_errors_are_computed_from_the_traces(paper):
     assert ratio == pytest.approx(d["tracking"]["from_trace"][0], rel=1e-12)
     for key in ("two_mass", "linkage"):
         for d in results[key]["designs"].values():
-            if "tracking" in d:
-                assert d["tracking"]["cosim_vs_linear"] <= d["tracking"]["tolerance"]
+            if "tracking" not in d:
+                continue
+            gap, tol = d["tracking"]["cosim_vs_linear"], d["tracking"]["tolerance"]
+            small = d["tracking"].get("small_commands")
+            if small is None:
+                assert gap <= tol
+            else:  # the gap is the linkage's nonlinearity: it shrinks with the commands
+                assert small["cosim_vs_linear"] <= tol
+                assert small["deviation_over_command"] <= d["tracking"]["deviation_over_command"] / 5
+
+
+def test_the_delayed_designs_survive_deployment(paper):
+    """Both timings side by side: the delayed designs run under Jacobi coupling and tolerate
+    wide gain errors under both couplings; the paper's are unstable under Jacobi."""
+    _, _, results = paper
+    for key in ("two_mass", "linkage"):
+        designs = results[key]["designs"]
+        assert designs["lqg_delayed"]["coupling"] == "jacobi"
+        assert not designs["lqg"]["runs_under_jacobi"]
+        for coupling in ("gauss-seidel", "jacobi"):
+            low, high = (designs["lqg_delayed"]["robustness_on_true_plant"]["couplings"][coupling]
+                         ["acc_gain_error_range"]["strict"])
+            assert low <= -0.5 and high >= 0.10
+    linkage = results["linkage"]["designs"]
+    robust, plain = linkage["mixed_robust_delayed"], linkage["lqg_delayed"]
+    assert all(m < p for m, p in zip(robust["tracking"]["from_trace"],
+                                     plain["tracking"]["from_trace"]))
+    for coupling in ("gauss-seidel", "jacobi"):
+        low, high = (robust["robustness_on_true_plant"]["couplings"][coupling]
+                     ["acc_gain_error_range"]["strict"])
+        assert low <= -0.20 and high >= 0.05

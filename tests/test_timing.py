@@ -123,12 +123,16 @@ def test_paper_timing_diverges_under_jacobi_as_the_analysis_predicts(two_mass):
     assert paper.provenance["robustness"]["couplings"]["gauss-seidel"]["stable"]
 
 
-@pytest.mark.parametrize("plant", ["TwoMass", "TwoBarLinkage"])
-def test_default_design_tolerates_wide_gain_errors_in_both_couplings(plant, tmp_path, capsys):
-    """-50 % .. +10 % accelerometer gain error, from `cosim design` and `cosim analyse --json`,
-    against an eigenvalue scan of the explicit closed loop."""
+@pytest.mark.parametrize("plant, options, bounds", [
+    ("TwoMass", [], (-0.5, 0.10)), ("TwoBarLinkage", [], (-0.5, 0.10)),
+    ("TwoBarLinkage", ["--mixed-robust"], (-0.20, 0.05))])
+def test_default_design_tolerates_wide_gain_errors_in_both_couplings(plant, options, bounds,
+                                                                     tmp_path, capsys):
+    """-50 % .. +10 % accelerometer gain error (the robust mixed design: -20 % .. +5 %), from
+    `cosim design` and `cosim analyse --json`, against an eigenvalue scan of the explicit
+    closed loop."""
     path = tmp_path / "c.json"
-    assert main(["design", plant, "-o", str(path)]) == 0
+    assert main(["design", plant, "-o", str(path), *options]) == 0
     capsys.readouterr()
     assert main(["analyse", str(path), "--plant", plant, "--json"]) == 0
     report = json.loads(capsys.readouterr().out)["robustness"]
@@ -136,8 +140,8 @@ def test_default_design_tolerates_wide_gain_errors_in_both_couplings(plant, tmp_
     model, controller = true_model(plant, TS), load_controller(path)
     for coupling in COUPLINGS:
         low, high = report["couplings"][coupling]["acc_gain_error_range"]["strict"]
-        assert low <= -0.5 and high >= 0.10, (coupling, low, high)
-        for d in np.linspace(-0.5, 0.10, 25):
+        assert low <= bounds[0] and high >= bounds[1], (coupling, low, high)
+        for d in np.linspace(*bounds, 25):
             assert rho(explicit_closed_loop(model, controller, coupling, 1 + d)) < 1
         if high < 10.0:  # a reported end below the search limit is an instability
             assert rho(explicit_closed_loop(model, controller, coupling, 1 + high * 1.001)) > 1
