@@ -12,21 +12,33 @@ subprocess), the plant alone fed from a table in our C loop (adding the loop's
 dispatch, copies and record), then the controller and rotation, the run's
 fixed costs, and the trace.
 
+Then, as whole processes (what a user waits for): `cosim run` of the bundled
+linkage closed loop for 10 s, traced, against a process running
+fmpy.simulate_fmu of the plant alone for 10 s; and the peak RSS of `cosim run`
+traced every 10th step for 36 s and for 600 s.
+
 Usage: python benchmarks/bench_master.py [--seconds 10] [--repeat 3]
 """
 import argparse
+import functools
+import json
+import subprocess
 import sys
 import tempfile
 import time
+import unittest.mock
 from pathlib import Path
 
 import fmpy
 import numpy as np
 
 from cosim import fmus, native
-from cosim.blocks import FmuBlock, SignalBlock, StateSpaceBlock, accelerometer_rotation
+from cosim.blocks import (FmuBlock, SignalBlock, StateSpaceBlock, accelerometer_rotation,
+                          chunk_rows)
 from cosim.diagram import Diagram
-from cosim.simulator import CHUNK_TIME, simulate
+from cosim.simulator import simulate
+import traces.writer
+from traces.writer import TraceWriter
 from step_linkage import c_loop
 
 H = 1e-4
@@ -67,28 +79,34 @@ def plant_from_table():
     return Diagram(blocks, [("torque.u1", "plant.u1"), ("torque.u2", "plant.u2")])
 
 
-def whole_run(make_diagram, n_steps, use_native, trace):
-    """us/step of building the diagram and simulate(), FMU file to result."""
-    with tempfile.TemporaryDirectory() as tmp:
+def whole_run(make_diagram, n_steps, use_native, trace, background=True):
+    """us/step of building the diagram and simulate(), FMU file to result; ``background``:
+    the trace compressed on the writer thread (else on the stepping thread)."""
+    with tempfile.TemporaryDirectory() as tmp, unittest.mock.patch.object(
+            traces.writer, "TraceWriter", functools.partial(TraceWriter, background=background)):
         start = time.perf_counter()
-        simulate(make_diagram(), H, n_steps * H, use_native=use_native,
+        simulate(make_diagram(), H, n_steps * H, use_native=use_native, keep=None,
                  trace=Path(tmp, "run.mcap") if trace else None)
         return 1e6 * (time.perf_counter() - start) / n_steps
 
 
 def native_steps_only(make_diagram, n_steps):
-    """us/step of the native stepper's calls alone, in simulate()'s chunks."""
+    """us/step of the native stepper's calls alone (and the signals' chunks), in simulate()'s
+    chunks."""
     diagram = make_diagram()
     blocks = diagram.order
-    values = np.empty((n_steps + 1, sum(len(b.outputs) for b in blocks)))
+    chunk = chunk_rows(H)
+    values = np.empty((chunk, sum(len(b.outputs) for b in blocks)))
     for b in blocks:
         b.initialize(H, n_steps)
     stepper = native.build(diagram, values, n_steps, H)
-    chunk = int(round(CHUNK_TIME / H))
     try:
         start = time.perf_counter()
         for k in range(0, n_steps + 1, chunk):
-            stepper(k, min(k + chunk, n_steps + 1))
+            k1 = min(k + chunk, n_steps + 1)
+            for b in blocks:
+                b.prepare(k, k1)
+            stepper(k, k1)
         return 1e6 * (time.perf_counter() - start) / n_steps
     finally:
         for b in blocks:
@@ -100,6 +118,45 @@ def simulate_fmu(n_steps):
     fmpy.simulate_fmu(str(fmus.path("TwoBarLinkage")), stop_time=n_steps * H, step_size=H,
                       output_interval=H)
     return 1e6 * (time.perf_counter() - start) / n_steps
+
+
+#: VmHWM is this process's own peak RSS; ru_maxrss would keep the parent's RSS at fork.
+_MEASURED = """
+import json, re, sys, time
+from pathlib import Path
+start = time.perf_counter()
+exec(sys.argv[1])
+peak_kb = int(re.search(r"VmHWM:\\s+(\\d+) kB", Path("/proc/self/status").read_text()).group(1))
+print(json.dumps({"wall_s": time.perf_counter() - start, "max_rss_mb": peak_kb / 1024}))
+"""
+
+
+def process(code):
+    """Run ``code`` in a fresh Python: (wall time of the whole process [s], peak RSS [MB])."""
+    start = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", _MEASURED, code], capture_output=True,
+                         text=True, check=True)
+    return time.perf_counter() - start, json.loads(out.stdout.strip().splitlines()[-1])["max_rss_mb"]
+
+
+def cosim_run(seconds, every, trace):
+    argv = ["run", "linkage_closed_loop", "--stop-time", str(seconds), "--trace", str(trace),
+            "--trace-every", str(every)]
+    return process(f"from cosim.cli import main; main({argv!r})")
+
+
+def whole_processes(repeat):
+    """Best-of wall times of `cosim run` 10 s traced and of simulate_fmu 10 s, and the peak
+    RSS of 36 s and 600 s runs."""
+    plant = str(fmus.path("TwoBarLinkage"))
+    fmpy_code = (f"import fmpy; fmpy.simulate_fmu({plant!r}, stop_time=10.0, step_size={H}, "
+                 f"output_interval={H})")
+    with tempfile.TemporaryDirectory() as tmp:
+        trace = Path(tmp, "run.mcap")
+        ours = min(cosim_run(10.0, 1, trace)[0] for _ in range(repeat))
+        peer = min(process(fmpy_code)[0] for _ in range(repeat))
+        rss = {s: cosim_run(s, 10, trace)[1] for s in (36.0, 600.0)}
+    return ours, peer, rss
 
 
 def best_of(repeat, variants):
@@ -134,6 +191,7 @@ def main():
              if c or coupling == "gauss-seidel"}
     us = best_of(args.repeat, {
         "simulate_fmu": (simulate_fmu, n), **loops,
+        "trace on the stepping thread": (whole_run, closed_loop, n, True, True, False),
         "bare C loop": (c_loop, path, fmpy.read_model_description(str(path)), n),
         "plant steps": (native_steps_only, plant_from_table, n),
         "loop steps": (native_steps_only, closed_loop, n)})
@@ -145,6 +203,10 @@ def main():
                  f"{coupling}")
         print(f"  {label:48s} {us[key]:8.3f} us/step   {us[key] / peer:.3f} x "
               f"simulate_fmu, {H * 1e6 / us[key]:5.1f} x real time")
+    single = us["trace on the stepping thread"]
+    print(f"  {'cosim, C loop, trace on the stepping thread':48s} {single:8.3f} us/step   "
+          f"{single / peer:.3f} x simulate_fmu (the writer thread saves "
+          f"{single - us[True, True, 'gauss-seidel']:.3f} us/step)")
     print("Per-step profile of the traced C loop (differences of the variants above) [us]:")
     for what, cost in [
             ("FMU compute: set/get/step in a bare C loop", us["bare C loop"]),
@@ -156,6 +218,11 @@ def main():
             ("MCAP trace", us[True, True, "gauss-seidel"] - us[True, False, "gauss-seidel"])]:
         print(f"  {what:50s} {cost:7.3f}")
     print(f"  {'total':50s} {us[True, True, 'gauss-seidel']:7.3f}")
+    ours, peer, rss = whole_processes(args.repeat)
+    print(f"Whole processes: `cosim run` linkage closed loop 10 s traced {ours:.2f} s, "
+          f"fmpy.simulate_fmu plant alone 10 s {peer:.2f} s: ratio {ours / peer:.3f}")
+    print(f"Peak RSS of `cosim run`, traced every 10th step: 36 s {rss[36.0]:.0f} MB, "
+          f"600 s {rss[600.0]:.0f} MB")
     return 0
 
 

@@ -112,7 +112,7 @@ def cmd_analyse(args):
 
 
 def register(subparsers):
-    d = subparsers.add_parser("design", help="LQG controller from a model (Sec. III, V, VII)")
+    d = subparsers.add_parser("design")
     d.add_argument("model", help="model file (JSON) or a bundled plant name (its true model)")
     d.add_argument("-o", "--out", required=True, help="controller file to write (JSON)")
     d.add_argument("--timing", choices=TIMINGS, default=DEFAULT_TIMING,
@@ -138,7 +138,7 @@ def register(subparsers):
     d.add_argument("--plot", help="write the Fig. 8 style G_sens magnitude plot (PNG)")
     d.add_argument("--json", action="store_true", help="print the provenance as JSON")
     d.set_defaults(func=cmd_design)
-    a = subparsers.add_parser("analyse", help="closed loop, sensitivities and robustness")
+    a = subparsers.add_parser("analyse")
     a.add_argument("controller", help="controller file (JSON)")
     a.add_argument("--plant", required=True, help="a bundled plant name or a model file")
     a.add_argument("--before", help="a second controller file drawn dashed as 'before'")

@@ -5,7 +5,7 @@ import time
 
 def register(subparsers):
     p = subparsers.add_parser(
-        "export-controller", help="compile a controller file into an FMI 2.0 Co-Simulation FMU",
+        "export-controller",
         description="Generate C for the controller on the shared FMI glue, compile it with the "
                     "system C compiler ($CC, else cc) and pack the FMU with its sources.")
     p.add_argument("controller", help="controller file (JSON: ts, A, B, C, D, inputs, outputs)")

@@ -123,9 +123,7 @@ def _print_report(plant, model, result, report, args, wall):
 
 
 def register(subparsers):
-    p = subparsers.add_parser("identify", help="identify a plant's inertance and compliance "
-                                               "from acceleration data (Sec. IV)",
-                              description=__doc__,
+    p = subparsers.add_parser("identify", description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("plant", help=f"a bundled plant ({', '.join(PLANT_PORTS)}) or a system file "
                                  f"(.toml) with one; the file gives the plant's parameters and "

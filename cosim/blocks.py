@@ -46,6 +46,9 @@ class Block:
     def initialize(self, h, n_steps):
         """Prepare for ``n_steps`` steps of ``h`` seconds."""
 
+    def prepare(self, k0, k1):
+        """Get ready for the chunk of steps k0 <= k < k1 (e.g. compute its source values)."""
+
     def output(self, k):
         """Compute ``self.y`` at step k."""
 
@@ -154,6 +157,16 @@ def accelerometer_rotation(name="rotation"):
                           "y_acc1": "m/s2", "y_acc2": "m/s2"})
 
 
+#: Longest stretch of simulated time [s] the loop steps between two returns to Python:
+#: the trace is written, progress is reported and signals are computed per chunk.
+CHUNK_TIME = 0.1
+
+
+def chunk_rows(h):
+    """Steps per chunk at step ``h`` [s]."""
+    return max(1, int(round(CHUNK_TIME / h)))
+
+
 class SignalBlock(Block):
     """Sources: references and excitation, one output per signal, no inputs.
 
@@ -172,8 +185,10 @@ class SignalBlock(Block):
 
         Any spec may give a ``unit`` (e.g. ``"m"``), which the trace records.
 
-    The whole run is tabulated at ``initialize``, from the integer step index,
-    so the values never drift and the stepping loop only copies a row.
+    Values are computed a chunk at a time (``prepare``), from the integer step
+    index, so they never drift, memory does not grow with the run, and the
+    stepping loop only copies a row.  Noise is drawn from its seeded generator
+    in order, chunk after chunk: the same values as drawing the whole run at once.
     """
 
     feedthrough = False
@@ -184,16 +199,25 @@ class SignalBlock(Block):
         super().__init__(name, [], list(signals),
                          {out: spec["unit"] for out, spec in signals.items() if "unit" in spec})
         self.specs = [dict(spec) for spec in signals.values()]
-        self._table = np.zeros((0, len(self.outputs)))
+        self._table, self._k0, self._h, self._sources = np.zeros((0, len(self.outputs))), 0, 0.0, []
 
     def initialize(self, h, n_steps):
-        t = np.arange(n_steps + 1) * h
-        self._table = np.column_stack(
-            [_generate(spec, t) for spec in self.specs]
-        ) if self.outputs else np.zeros((n_steps + 1, 0))
+        self._h, self._k0 = h, 0
+        self._table = np.zeros((min(n_steps + 1, chunk_rows(h)), len(self.outputs)))
+        self._sources = [_source(spec, n_steps) for spec in self.specs]  # fresh noise streams
+
+    def values(self, k0, k1):
+        """The signals at steps k0 <= k < k1, shape (k1 - k0, outputs); calls must go forward."""
+        t = np.arange(k0, k1) * self._h
+        return np.column_stack([source(k0, k1, t) for source in self._sources]) \
+            if self._sources else np.zeros((k1 - k0, 0))
+
+    def prepare(self, k0, k1):
+        self._table[:k1 - k0] = self.values(k0, k1)
+        self._k0 = k0
 
     def output(self, k):
-        self.y[:] = self._table[k]
+        self.y[:] = self._table[k - self._k0]
 
 
 #: Per signal kind: (required keys, optional keys); every kind may have a "unit".
@@ -229,27 +253,47 @@ def _check_spec(block, out, spec):
                          + f". Its keys: {', '.join(sorted(required | optional))}, unit.")
 
 
-def _held(values, hold):
-    return np.repeat(values, hold)
+class _HeldNoise:
+    """A seeded noise stream, each value held for ``hold`` steps, read chunk after chunk."""
+
+    def __init__(self, spec, draw):
+        self.hold, self.draw = int(spec.get("hold", 1)), draw
+        self.rng = np.random.default_rng(spec.get("seed", 0))
+        self.drawn, self.first = np.zeros(0), 0  # held values, the first one's interval index
+
+    def __call__(self, k0, k1):
+        j0, j1 = k0 // self.hold, (k1 - 1) // self.hold + 1
+        missing = j1 - (self.first + self.drawn.size)
+        if missing > 0:
+            self.drawn = np.concatenate([self.drawn[j0 - self.first:], self.draw(self.rng, missing)])
+            self.first = j0
+        held = np.repeat(self.drawn[j0 - self.first:j1 - self.first], self.hold)
+        return held[k0 - j0 * self.hold:k1 - j0 * self.hold]
 
 
-def _noise(spec, n, draw):
-    hold = int(spec.get("hold", 1))
-    rng = np.random.default_rng(spec.get("seed", 0))
-    return _held(draw(rng, -(-n // hold)), hold)[:n]
+def _source(spec, n_steps):
+    """f(k0, k1, t) -> the values of ``spec`` at steps k0..k1-1 (times t [s])."""
+    kind = spec["kind"]
+    if kind in ("white", "prbs"):
+        noise = _HeldNoise(spec, _DRAWS[kind])
+        scale = spec["std"] if kind == "white" else spec["amplitude"]
+        return lambda k0, k1, t: scale * noise(k0, k1)
+    if kind == "samples":
+        values = _samples(spec["values"], n_steps + 1)
+        return lambda k0, k1, t: values[k0:k1]
+    return lambda k0, k1, t: np.broadcast_to(_FUNCTIONS[kind](spec, t), t.shape).astype(float)
 
 
-_GENERATORS = {
+_DRAWS = {"white": lambda rng, m: rng.standard_normal(m),
+          "prbs": lambda rng, m: 2.0 * rng.integers(0, 2, m) - 1.0}
+
+_FUNCTIONS = {
     "sines": lambda s, t: sum(a * np.sin(2 * np.pi * f * t + p) for a, f, p in zip(
         s["amplitudes"], s["frequencies"], s.get("phases", [0.0] * len(s["amplitudes"])))),
-    "white": lambda s, t: s["std"] * _noise(s, t.size, lambda r, m: r.standard_normal(m)),
-    "prbs": lambda s, t: s["amplitude"] * _noise(s, t.size,
-                                                 lambda r, m: 2.0 * r.integers(0, 2, m) - 1.0),
     "step": lambda s, t: s.get("offset", 0.0) + s["amplitude"] * (t >= s["time"]),
     "chirp": lambda s, t: s["amplitude"] * np.sin(
         2 * np.pi * (s["f0"] * t + 0.5 * (s["f1"] - s["f0"]) / s["duration"] * t**2)),
     "constant": lambda s, t: np.full(t.size, float(s["value"])),
-    "samples": lambda s, t: _samples(s["values"], t.size),
 }
 
 
@@ -259,10 +303,6 @@ def _samples(values, n):
         raise ValueError(f"'samples' holds {values.size} values for a run of {n} steps; give "
                          f"one value per step including t = 0.")
     return values[:n]
-
-
-def _generate(spec, t):
-    return np.broadcast_to(_GENERATORS[spec["kind"]](spec, t), t.shape).astype(float)
 
 
 class FmuBlock(Block):

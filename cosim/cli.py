@@ -20,16 +20,23 @@ from . import fmus
 from .fmi import FmuError, Instance, read_fmu
 
 
-#: Modules that add subcommands: each has ``register(subparsers)``, which adds its
-#: parsers and sets ``func(args) -> exit code`` on them.
-_COMMAND_MODULES = [
-    "cosim.paper",
-    "cosim.run_cli",
-    "traces.cli",
-    "controllers.design_cli",
-    "controllers.export_cli",
-    "controllers.identify_cli",
-]
+#: Each subcommand: the module whose ``register(subparsers)`` adds its parser and
+#: sets ``func(args) -> exit code`` on it, and its line in ``cosim --help``.  Only
+#: the module of the command given is imported, so no command pays for the
+#: others' imports (control, scipy.signal and matplotlib take seconds).
+COMMANDS = {
+    "paper": ("cosim.paper", "reproduce the paper end to end (Figs. 4, 8, 9 and a report)"),
+    "examples": ("cosim.run_cli", "list the bundled system files"),
+    "run": ("cosim.run_cli", "co-simulate a system file"),
+    "replay": ("cosim.run_cli", "feed a block's recorded inputs to a fresh instance"),
+    "trace": ("traces.cli", "info, plot, export, compare and recover MCAP traces"),
+    "identify": ("controllers.identify_cli",
+                 "identify a plant's inertance and compliance from acceleration data (Sec. IV)"),
+    "design": ("controllers.design_cli", "LQG controller from a model (Sec. III, V, VII)"),
+    "analyse": ("controllers.design_cli", "closed loop, sensitivities and robustness"),
+    "export-controller": ("controllers.export_cli",
+                          "compile a controller file into an FMI 2.0 Co-Simulation FMU"),
+}
 
 
 def _resolve(name_or_path):
@@ -94,9 +101,17 @@ def cmd_validate(args):
 
 
 def main(argv=None):
+    argv = sys.argv[1:] if argv is None else list(argv)
     parser = argparse.ArgumentParser(prog="cosim", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
+    chosen = COMMANDS.get(next((a for a in argv if not a.startswith("-")), ""), (None,))[0]
+    for name, (module, text) in COMMANDS.items():
+        if module == chosen:
+            continue
+        sub.add_parser(name, help=text, add_help=False)  # listed; never run without its module
+    if chosen:
+        importlib.import_module(chosen).register(sub)
     fmu = sub.add_parser("fmu", help="list, describe and validate FMUs").add_subparsers(
         dest="action", required=True)
     fmu.add_parser("list", help="the bundled plant FMUs").set_defaults(func=cmd_list)
@@ -105,8 +120,6 @@ def main(argv=None):
         p = fmu.add_parser(action, help=text)
         p.add_argument("fmu", help="a bundled model name (see `cosim fmu list`) or an .fmu path")
         p.set_defaults(func=func)
-    for module in _COMMAND_MODULES:
-        importlib.import_module(module).register(sub)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

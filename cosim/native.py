@@ -127,18 +127,18 @@ def build(diagram, values, n_steps, h):
     """A C stepper with the interface of ``PythonSteps``, or None.
 
     Call it after every block is initialized: the ops point into the buffers
-    the blocks hold then.
+    the blocks hold then.  ``values`` is the chunk buffer: step k of a chunk
+    that starts at k0 is recorded in row k - k0.
 
     Raises
     ------
     ValueError
-        If ``values`` is not of shape (n_steps + 1, number of outputs), or a
-        SignalBlock was tabulated for another number of steps.
+        If ``values`` does not have one column per output.
     """
     n_columns = sum(len(b.outputs) for b in diagram.order)
-    if values.shape != (n_steps + 1, n_columns):  # C would write past its end
-        raise ValueError(f"values has shape {values.shape}; a run of {n_steps} steps records "
-                         f"({n_steps + 1}, {n_columns}).")
+    if values.ndim != 2 or values.shape[1] != n_columns:  # C would write past its end
+        raise ValueError(f"values has shape {values.shape}; the diagram records {n_columns} "
+                         f"outputs per step.")
     lib = library()
     if lib is None or values.dtype != np.float64 or not values.flags.c_contiguous:
         return None
@@ -161,6 +161,9 @@ class NativeSteps:
     def __call__(self, k0, k1):
         if not 0 <= k0 <= k1 <= self.n_steps + 1:
             raise ValueError(f"steps {k0} to {k1} are outside the run's 0 to {self.n_steps}.")
+        if k1 - k0 > self._program.rows:  # C would run past the chunk buffers
+            raise ValueError(f"a chunk of {k1 - k0} steps; the buffers hold "
+                             f"{self._program.rows}.")
         # Rows before k0 are complete; an interrupt that lands right after the
         # C call returns costs this chunk and no more.
         self.k = k0
@@ -185,7 +188,7 @@ class _Program:
 
     def __init__(self, diagram, values, n_steps):
         blocks = diagram.order
-        self.n_steps = n_steps
+        self.n_steps, self.rows = n_steps, values.shape[0]  # rows: the longest chunk
         self.ops, self.failures, self.keep = [], {}, [values]
         compilers = {b: _compiler(b) for b in blocks}
         for b, copies in diagram.schedule.early:
@@ -279,11 +282,11 @@ def _function(ctypes_function):
 
 
 def _signal_output(program, signal):
-    # A C-contiguous table, so that row k starts at k * (number of outputs).
-    table = np.ascontiguousarray(signal._table)
-    if table.shape[0] != program.n_steps + 1:  # row k of a shorter table is past its end
-        raise ValueError(f"{signal.name}: tabulated for {table.shape[0] - 1} steps, the run "
-                         f"has {program.n_steps}; initialize the blocks for this run.")
+    """SignalBlock.output: the row of its chunk table (filled by prepare, in place)."""
+    table = signal._table
+    if not table.flags.c_contiguous:  # row r must start at r * (number of outputs)
+        raise _Unsupported(signal.name)
+    program.rows = min(program.rows, table.shape[0])
     program.add(OP_TABLE, len(signal.outputs), dst=signal.y, src=table, stride=table.shape[1])
 
 

@@ -58,7 +58,7 @@ MIXED_GAIN_TOLERANCE = (-0.20, 0.05)
 
 
 def register(sub):
-    p = sub.add_parser("paper", help="reproduce the paper end to end (Figs. 4, 8, 9 and a report)")
+    p = sub.add_parser("paper")
     p.add_argument("--quick", action="store_true",
                    help="shorter experiments and runs (under a minute), for CI and a first look")
     p.add_argument("--seed", type=int, default=1, help="seed of the excitation (default 1)")

@@ -122,7 +122,7 @@ def _co_simulate(plant, key, name, truth, controller, coupling, commands, preset
         say(f"{plant} {name}: co-simulating {preset.tracking_s:g} s, {coupling} coupling"
             f"{', controller FMU with (6.14) built in' if built_in else ''} -> {trace.name}")
         sim = load_system(system)
-        simulate(sim.build(), sim.step_size, preset.tracking_s, trace=trace,
+        simulate(sim.build(), sim.step_size, preset.tracking_s, trace=trace, keep=None,
                  metadata={"system_file": sim.text, "system_path": str(system)})
         return (*_tracking(plant, truth, controller, trace, run_commands, coupling), system, trace)
     tracking, trace_run, system, trace = run(f"{key}_{name}", commands)

@@ -1,7 +1,8 @@
 """``cosim run``, ``cosim replay`` and ``cosim examples``.
 
     cosim examples                                  the bundled system files
-    cosim run SYSTEM.toml [--stop-time T] [--coupling gauss-seidel|jacobi] [--trace out.mcap] [--json]
+    cosim run SYSTEM.toml [--stop-time T] [--coupling gauss-seidel|jacobi] [--trace out.mcap]
+              [--trace-every N] [--trace-channels a,b] [--json]
     cosim replay run.mcap --block controller=controller.json [--tol 1e-9] [--json]
 """
 import json
@@ -18,9 +19,9 @@ EXAMPLES = Path(__file__).resolve().parent / "examples"
 
 
 def register(sub):
-    p = sub.add_parser("examples", help="list the bundled system files")
+    p = sub.add_parser("examples")
     p.set_defaults(func=cmd_examples)
-    p = sub.add_parser("run", help="co-simulate a system file")
+    p = sub.add_parser("run")
     p.add_argument("system", help="a system file (TOML) or a bundled example name")
     p.add_argument("--stop-time", type=float, help="[s] (default: the file's stop_time)")
     p.add_argument("--coupling", choices=list(COUPLINGS),
@@ -28,11 +29,16 @@ def register(sub):
                         "or jacobi (the next step, as libcosim and ecos); default: the file's "
                         "coupling, else gauss-seidel")
     p.add_argument("--trace", help="MCAP file to record every port to")
+    p.add_argument("--trace-every", type=int, default=None, metavar="N",
+                   help="record every N-th step (default: the file's [trace] every, else 1)")
+    p.add_argument("--trace-channels", default=None, metavar="BLOCKS",
+                   help="comma-separated blocks to record (default: the file's [trace] "
+                        "channels, else all)")
     p.add_argument("--json", action="store_true", help="print a summary as JSON on stdout")
     p.add_argument("--python-loop", action="store_true",
                    help="step in Python even where the C loop could (for comparison)")
     p.set_defaults(func=cmd_run)
-    p = sub.add_parser("replay", help="feed a block's recorded inputs to a fresh instance")
+    p = sub.add_parser("replay")
     p.add_argument("trace")
     p.add_argument("--block", required=True, metavar="NAME=FILE",
                    help="the block to replay and its new file: controller.json, an .fmu, or a "
@@ -75,6 +81,7 @@ class Progress:
         if elapsed < 1.0 or (now - self.last < 0.1 and k < n_steps):
             return
         self.last, self.shown = now, True
+        k = max(k, 0)  # -1: nothing on disk yet
         done = k / n_steps
         bar = "#" * int(30 * done) + "." * (30 - int(30 * done))
         self.stream.write(f"\r[{bar}] t = {k * self.h:.3f} / {n_steps * self.h:.3f} s  "
@@ -100,10 +107,15 @@ def cmd_run(args):
     start = time.perf_counter()
     summary = {"system": str(path), "step_size_s": system.step_size, "stop_time_s": stop,
                "coupling": system.coupling, "trace": trace}
+    every = args.trace_every if args.trace_every is not None else system.trace.get("every", 1)
+    channels = (args.trace_channels.split(",") if args.trace_channels
+                else system.trace.get("channels"))
     try:
+        # keep=None: only the last row stays in memory, so a run of any length fits
         result = simulate(diagram, system.step_size, stop, trace=trace, progress=progress,
                           metadata={"system_file": system.text, "system_path": str(path)},
-                          use_native=not args.python_loop)
+                          use_native=not args.python_loop, keep=None, trace_every=every,
+                          trace_channels=channels)
         status = 0
     except SimulationStopped as e:
         progress.finish()
@@ -115,7 +127,7 @@ def cmd_run(args):
         print(f"cosim: {e}", file=sys.stderr)
     progress.finish()
     wall = time.perf_counter() - start
-    steps = max(0, len(result.time) - 1)
+    steps = int(round(result.time[-1] / system.step_size)) if len(result.time) else 0
     summary.update(complete=result.complete, loop=result.loop, steps=steps,
                    simulated_s=steps * system.step_size,
                    wall_s=wall, us_per_step=1e6 * wall / max(steps, 1),
@@ -143,6 +155,10 @@ def cmd_replay(args):
     if "connections" not in meta or "step_size_s" not in meta:
         raise ValueError(f"{args.trace} has no cosim metadata with the step size and the wiring; "
                          f"only traces written by the master can be replayed.")
+    if meta.get("trace_every", "1") != "1":
+        raise ValueError(f"{args.trace} records every {meta['trace_every']}th step only; replay "
+                         f"feeds a block every step's inputs, so it needs a trace of every step "
+                         f"([trace] every = 1).")
     h = float(meta["step_size_s"])
     sources = dict(reversed(c.split(" -> ")) for c in meta["connections"].split("; ") if c)
     block = _fresh_block(name, Path(file))

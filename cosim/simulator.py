@@ -6,10 +6,13 @@ evaluated, in the diagram's schedule (Gauss-Seidel or Jacobi coupling, see
 from t_k to t_k + h.  Time is k h from an integer counter, so it
 never drifts.
 
-The steps run in chunks of at most 0.1 s of simulated time.  After each chunk
-the recorded rows go to the MCAP trace (if any) and the progress callback is
-called, so a killed process loses at most one chunk and Ctrl-C or SIGTERM
-leave a finished, readable trace.
+The steps run in chunks of at most ``blocks.CHUNK_TIME`` = 0.1 s of simulated
+time, into a buffer of one chunk.  After each chunk the rows go to the MCAP
+trace (if any), to the rows the caller keeps (all, the last seconds, or the
+last row) and the progress callback is called.  Memory therefore does not grow
+with the run unless the caller keeps every row; a killed process loses at most
+the chunks not yet written, and Ctrl-C or SIGTERM leave a finished, readable
+trace.
 """
 import contextlib
 import signal
@@ -19,9 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import native
-
-#: Longest chunk of simulated time between trace writes [s].
-CHUNK_TIME = 0.1
+from .blocks import chunk_rows
 
 
 @dataclass
@@ -59,9 +60,10 @@ class SimulationStopped(RuntimeError):
 class PythonSteps:
     """Steps k0 <= k < k1 of a diagram in Python; ``k`` is the step in progress.
 
-    It runs ``diagram.schedule`` (see ``cosim.diagram``).  ``native.build``
-    runs the same schedule in C for diagrams whose blocks it knows; this is the
-    reference it is tested against.
+    It runs ``diagram.schedule`` (see ``cosim.diagram``), recording step k into
+    row k - k0 of ``values`` (one chunk).  ``native.build`` runs the same
+    schedule in C for diagrams whose blocks it knows; this is the reference it is
+    tested against.
     """
 
     def __init__(self, diagram, values, n_steps):
@@ -85,7 +87,7 @@ class PythonSteps:
             for b, copies in self.late:  # inputs that arrive after every output
                 for u, i, y, j in copies:
                     u[i] = y[j]
-            row = values[k]
+            row = values[k - k0]
             for y, cols in self.record:
                 row[cols] = y
             if k < n_steps:
@@ -104,26 +106,36 @@ def column_slices(blocks):
 
 
 def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
-             use_native=True):
+             use_native=True, keep="all", trace_every=1, trace_channels=None):
     """Run ``diagram`` at step ``h`` [s] from 0 to ``stop_time`` [s].
 
     Parameters
     ----------
     trace : str or Path, optional
         Write an MCAP trace there: one channel ``/<block>/outputs`` per block,
-        one message per step.
+        one message per recorded step.
     metadata : dict of str, optional
         Extra entries of the trace's ``cosim`` metadata record (e.g. the system file).
     progress : callable, optional
-        ``progress(k, n_steps)`` after each chunk of steps.
+        ``progress(k, n_steps)`` after each chunk of steps.  With a trace, k is the
+        last step whose trace rows are on disk (the trace is compressed and written
+        on a second thread), so a killed run keeps at least what was reported.
     use_native : bool
         Step in C when every block allows it (``cosim.native``); False forces
         the Python loop.
+    keep : "all", float or None
+        The rows the Result holds: every step ("all"; memory grows with the
+        run), the last ``keep`` seconds (a ring buffer, e.g. for a live plot), or
+        only the last row (None; memory independent of the run's length).
+    trace_every : int
+        Record every ``trace_every``-th step (k = 0, N, 2N, ...) in the trace.
+    trace_channels : list of str, optional
+        The blocks whose outputs the trace records (default all).
 
     Returns
     -------
     Result
-        Rows at t_k = k h for k = 0 .. N, N = stop_time / h.
+        The kept rows at t_k = k h, N = stop_time / h.
 
     Raises
     ------
@@ -132,19 +144,29 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
         attached; the trace then holds the same rows and is finished.
     """
     blocks = diagram.order
+    columns = [f"{b.name}.{p}" for b in blocks for p in b.outputs]
     try:  # the run owns the blocks: a refused start closes them too
         n_steps = _step_count(h, stop_time)
-        writer = _open_trace(trace, diagram, h, metadata)
+        kept = _Kept(keep, n_steps, len(columns), h)
+        traced = _traced_blocks(blocks, trace_channels, trace_every)
+        writer = _open_trace(trace, diagram, h, traced, trace_every, metadata)
     except Exception:
         for b in blocks:
             b.close()
         raise
-    columns = [f"{b.name}.{p}" for b in blocks for p in b.outputs]
-    values = np.empty((n_steps + 1, len(columns)))
-    time = np.arange(n_steps + 1) * h
-    traced = [cols for b, cols in column_slices(blocks) if b.outputs]
-    chunk = max(1, int(round(CHUNK_TIME / h)))
-    stepper, k = PythonSteps(diagram, values, n_steps), 0
+    chunk = chunk_rows(h)
+    values = np.empty((min(chunk, n_steps + 1), len(columns)))
+    traced_columns = [cols for b, cols in column_slices(blocks) if b in traced]
+    stepper, k, done = PythonSteps(diagram, values, n_steps), 0, 0
+
+    def hand_on(k0, k1):
+        """Steps k0..k1-1, in rows 0.. of values, to the trace and the kept rows."""
+        rows, time = values[:k1 - k0], np.arange(k0, k1) * h
+        if writer:
+            every = slice((-k0) % trace_every, None, trace_every)
+            writer.write(time[every], [rows[every, cols] for cols in traced_columns])
+        kept.add(k0, rows)
+        return k1
     try:
         with _sigterm_as_interrupt():
             for b in blocks:
@@ -152,27 +174,63 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
             stepper = (use_native and native.build(diagram, values, n_steps, h)) or stepper
             while k <= n_steps:
                 k1 = min(k + chunk, n_steps + 1)
+                for b in blocks:
+                    b.prepare(k, k1)
                 stepper(k, k1)
-                if writer:
-                    writer.write(time[k:k1], [values[k:k1, cols] for cols in traced])
-                k = k1
+                done = k = hand_on(k, k1)
                 if progress:
-                    progress(k - 1, n_steps)
+                    progress(_durable_step(writer, k - 1, h), n_steps)
     except (KeyboardInterrupt, Exception) as e:
         k = stepper.k
-        if writer and k > 0:
-            done = writer.rows_written
-            writer.write(time[done:k], [values[done:k, cols] for cols in traced])
-        partial = Result(time[:k].copy(), values[:k].copy(), columns, complete=False,
-                         loop=_loop_name(stepper))
+        if k > done:  # the complete steps of the chunk in progress
+            hand_on(done, k)
         reason = "interrupted" if isinstance(e, KeyboardInterrupt) else str(e)
-        raise SimulationStopped(f"Run stopped at t = {k * h:.6g} s: {reason}", partial) from e
+        raise SimulationStopped(f"Run stopped at t = {k * h:.6g} s: {reason}",
+                                kept.result(columns, False, _loop_name(stepper))) from e
     finally:
         for b in blocks:
             b.close()
         if writer:
             writer.close()
-    return Result(time, values, columns, loop=_loop_name(stepper))
+    return kept.result(columns, True, _loop_name(stepper))
+
+
+def _durable_step(writer, k, h):
+    """Step k, or with a trace the last step whose rows are on disk (not past k)."""
+    if writer is None:
+        return k
+    stored = writer.stored_time_s
+    return -1 if stored is None else min(k, int(round(stored / h)))
+
+
+class _Kept:
+    """The rows a run keeps for its Result: all, a ring of the last seconds, or the last."""
+
+    def __init__(self, keep, n_steps, n_columns, h):
+        if keep == "all":
+            rows = n_steps + 1
+        elif keep is None:
+            rows = 1
+        elif isinstance(keep, (int, float)) and np.isfinite(keep) and keep > 0:
+            rows = min(n_steps + 1, max(1, int(round(keep / h))))
+        else:
+            raise ValueError(f"keep = {keep!r}; give \"all\", a positive number of seconds "
+                             f"(the last ones) or None (the last row only).")
+        self.h, self.values, self.count = h, np.empty((rows, n_columns)), 0
+
+    def add(self, k0, rows):
+        """Steps k0 .. k0 + len(rows) - 1 (k0 is the next step after the last added)."""
+        size, end = len(self.values), k0 + len(rows)
+        first = max(k0, end - size)  # earlier rows of this chunk would be overwritten anyway
+        self.values[np.arange(first, end) % size] = rows[first - k0:]
+        self.count = end
+
+    def result(self, columns, complete, loop):
+        size = len(self.values)
+        start = max(0, self.count - size)
+        order = np.arange(start, self.count) % size
+        return Result(np.arange(start, self.count) * self.h, self.values[order], columns,
+                      complete=complete, loop=loop)
 
 
 def _loop_name(stepper):
@@ -187,13 +245,28 @@ def _step_count(h, stop_time):
     return n_steps
 
 
-def _open_trace(path, diagram, h, metadata):
+def _traced_blocks(blocks, channels, every):
+    """The blocks a trace records, checked: known names, ``every`` a whole number >= 1."""
+    if not (isinstance(every, (int, np.integer)) and not isinstance(every, bool) and every >= 1):
+        raise ValueError(f"trace every = {every!r}; give a whole number of steps >= 1.")
+    names = [b.name for b in blocks if b.outputs]
+    if channels is None:
+        return [b for b in blocks if b.outputs]
+    unknown = [c for c in channels if c not in names]
+    if unknown or not channels:
+        raise ValueError(f"trace channels {list(channels)!r}: "
+                         + (f"no block {', '.join(map(repr, unknown))}" if unknown else "none given")
+                         + f"; blocks with outputs: {', '.join(names)}.")
+    return [b for b in blocks if b.name in channels]
+
+
+def _open_trace(path, diagram, h, traced, every, metadata):
     if path is None:
         return None
     from traces.writer import TraceWriter
-    blocks = diagram.order
-    channels = [(f"/{b.name}/outputs", b.outputs, b.units) for b in blocks if b.outputs]
-    return TraceWriter(path, channels, {**run_metadata(diagram, h), **(metadata or {})})
+    channels = [(f"/{b.name}/outputs", b.outputs, b.units) for b in traced]
+    options = {"trace_every": str(every), "trace_channels": ", ".join(b.name for b in traced)}
+    return TraceWriter(path, channels, {**run_metadata(diagram, h), **options, **(metadata or {})})
 
 
 def run_metadata(diagram, h):

@@ -26,6 +26,8 @@ A user swaps our plant for a vendor's by editing only this file.  Example::
 
     [trace]
     path = "run.mcap"                     # optional; `cosim run --trace` overrides it
+    every = 10                            # optional: record every 10th step (long runs)
+    channels = ["plant", "controller"]    # optional: only these blocks' outputs
 
 The block type follows from ``file`` (``.fmu``: an FMU, ``.json``: a
 controller file run by a StateSpaceBlock) unless ``type`` says otherwise.  An
@@ -122,10 +124,11 @@ def load(path):
         raise SystemFileError(f"{path}: coupling = {coupling!r}; valid: "
                               f"{', '.join(map(repr, COUPLINGS))}.")
     connections = [_connection(path, c) for c in data.get("connections", [])]
-    trace = data.get("trace", {})
-    _no_unknown_keys(path, "[trace]", trace, {"path"})
+    trace = dict(data.get("trace", {}))
+    _no_unknown_keys(path, "[trace]", trace, {"path", "every", "channels"})
     if "path" in trace:  # like every path in the file, relative to its folder
-        trace = {"path": str(path.parent / trace["path"])}
+        trace["path"] = str(path.parent / trace["path"])
+    _check_trace_options(path, trace, blocks)
     return System(path, text, step, stop, connections, blocks, trace, coupling)
 
 
@@ -154,6 +157,19 @@ def coupling_warnings(system):
                        f"analysis under jacobi coupling; such designs are usually unstable "
                        f"there (check with `cosim analyse`).")
     return out
+
+
+def _check_trace_options(path, trace, blocks):
+    every = trace.get("every", 1)
+    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+        raise SystemFileError(f"{path}: [trace] every = {every!r}; give a whole number of steps "
+                              f">= 1 (1 records every step).")
+    channels = trace.get("channels")
+    if channels is not None:
+        unknown = [c for c in channels if c not in blocks] if isinstance(channels, list) else None
+        if unknown is None or unknown or not channels:
+            raise SystemFileError(f"{path}: [trace] channels = {channels!r}; give a list of "
+                                  f"block names from: {', '.join(blocks)}.")
 
 
 def _positive(path, key, value):

@@ -102,7 +102,7 @@ def test_signals_are_tabulated_from_the_step_index():
                             "p": {"kind": "prbs", "amplitude": 0.1, "seed": 1, "hold": 10},
                             "st": {"kind": "step", "time": 0.5, "amplitude": 1.0}})
     sig.initialize(1e-2, 99)
-    w, p, st = sig._table.T
+    w, p, st = sig.values(0, 100).T
     assert np.all(w[:50] == w[0]) and w[50] != w[49]
     assert set(np.round(p, 12)) == {-0.1, 0.1}
     assert st[49] == 0.0 and st[50] == 1.0
@@ -117,11 +117,28 @@ def test_a_sine_late_in_a_long_run_is_exact_and_noise_repeats_with_its_seed():
     sig = SignalBlock("s", {"r": spec, "w": {"kind": "white", "std": 1.0, "seed": 7}})
     n = 10**6
     sig.initialize(H, n)
+    whole = sig.values(0, n + 1)
     k = np.array([0, 12345, n])
-    np.testing.assert_array_equal(sig._table[k, 0], np.sin(2 * np.pi * 6.36 * (k * H)))
+    np.testing.assert_array_equal(whole[k, 0], np.sin(2 * np.pi * 6.36 * (k * H)))
     again = SignalBlock("s", {"r": spec, "w": {"kind": "white", "std": 1.0, "seed": 7}})
     again.initialize(H, n)
-    np.testing.assert_array_equal(again._table[:, 1], sig._table[:, 1])
+    np.testing.assert_array_equal(again.values(0, n + 1)[:, 1], whole[:, 1])
     other = SignalBlock("s", {"w": {"kind": "white", "std": 1.0, "seed": 8}})
     other.initialize(H, 10)
-    assert not np.array_equal(other._table[:, 0], sig._table[:11, 1])
+    assert not np.array_equal(other.values(0, 11)[:, 0], whole[:11, 1])
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 50, 1000])
+def test_signals_computed_chunk_by_chunk_equal_the_whole_run(chunk):
+    """The simulator computes signals a chunk at a time; the values must not depend on
+    the chunks (noise is drawn in order from its generator)."""
+    specs = {"w": {"kind": "white", "std": 2.0, "seed": 3, "hold": 13},
+             "p": {"kind": "prbs", "amplitude": 0.1, "seed": 1, "hold": 4},
+             "c": {"kind": "chirp", "amplitude": 1.0, "f0": 0.5, "f1": 40.0, "duration": 0.5},
+             "s": {"kind": "samples", "values": list(np.linspace(0, 1, 3001))}}
+    whole, pieces = SignalBlock("a", specs), SignalBlock("b", specs)
+    whole.initialize(H, 3000)
+    pieces.initialize(H, 3000)
+    expected = whole.values(0, 3001)
+    got = np.vstack([pieces.values(k, min(k + chunk, 3001)) for k in range(0, 3001, chunk)])
+    np.testing.assert_array_equal(got, expected)

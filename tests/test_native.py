@@ -156,14 +156,17 @@ def test_stepper_keeps_to_the_run(two_mass):
         b.initialize(H, 10)
     try:
         with pytest.raises(ValueError, match="values has shape"):
-            native.build(diagram, np.empty((10, 6)), 10, H)
-        values = np.full((11, 6), np.nan)
+            native.build(diagram, np.empty((11, 5)), 10, H)
+        values = np.full((4, 6), np.nan)  # a chunk buffer of 4 steps
         stepper = native.build(diagram, values, 10, H)
         with pytest.raises(ValueError, match="outside the run"):
             stepper(5, 12)
-        stepper(0, 4)
-        assert stepper.k == 4
-        assert np.all(np.isfinite(values[:4])) and np.all(np.isnan(values[4:]))
+        with pytest.raises(ValueError, match="a chunk of 5 steps; the buffers hold 4"):
+            stepper(0, 5)
+        diagram.blocks["u"].prepare(0, 3)
+        stepper(0, 3)  # steps 0..2 go to rows 0..2 of the chunk buffer
+        assert stepper.k == 3
+        assert np.all(np.isfinite(values[:3])) and np.all(np.isnan(values[3:]))
     finally:
         for b in diagram.order:
             b.close()

@@ -1,11 +1,15 @@
 """MCAP traces: write -> read bit-exact, recovery of cut and killed files, compare,
 replay, and the trace CLI.  The files are read back with the ``mcap`` library,
 an implementation independent of our writer."""
+import errno
+import re
 import signal
 import struct
 import subprocess
 import sys
 import textwrap
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -21,6 +25,7 @@ from cosim.system import load
 from test_master import AC, BC, CC
 from traces.reader import TraceError, read
 from traces.recover import recover
+from traces.writer import QUEUE_CHUNKS, TraceWriteError, TraceWriter
 
 H = 1e-4
 
@@ -137,7 +142,7 @@ from cosim.system import load
 from cosim.simulator import simulate
 
 # Once past 2 s of simulated time, the process dies halfway through writing a chunk.
-write_chunk = traces.writer.TraceWriter._write_chunk
+store = traces.writer.TraceWriter._store
 
 
 class DiesHalfway:
@@ -153,27 +158,65 @@ class DiesHalfway:
         return getattr(self.file, name)
 
 
-def dying(writer, time_s, columns):
-    if time_s[0] >= 2.0:
+def dying(writer, records, t_ns):  # on the writer thread
+    if t_ns[0] >= 2e9:
         writer._file = DiesHalfway(writer._file)
-    write_chunk(writer, time_s, columns)
+    store(writer, records, t_ns)
 
 
-traces.writer.TraceWriter._write_chunk = dying
+traces.writer.TraceWriter._store = dying
+system = load(sys.argv[1])
+simulate(system.build(), system.step_size, 10.0, trace=sys.argv[2])
+"""
+
+KILLED_WHILE_QUEUED = """
+import os, signal, sys
+import traces.writer
+from cosim.system import load
+from cosim.simulator import simulate
+
+# Once past 2 s of simulated time, the stepping thread dies, whatever is still queued.
+write = traces.writer.TraceWriter.write
+
+
+def dying(writer, time_s, columns):
+    if len(time_s) and time_s[0] >= 2.0:
+        os.kill(os.getpid(), signal.SIGKILL)
+    write(writer, time_s, columns)
+
+
+traces.writer.TraceWriter.write = dying
 system = load(sys.argv[1])
 simulate(system.build(), system.step_size, 10.0, trace=sys.argv[2])
 """
 
 
-def test_sigkill_after_2s_loses_at_most_a_tenth_of_a_second(tmp_path):
+def _killed_run(tmp_path, script):
+    """Time of the last recovered message of a run ``script`` kills [s]."""
     system = two_mass_system(tmp_path, stop_time=10.0)
     trace = tmp_path / "killed.mcap"
-    run = subprocess.run([sys.executable, "-c", KILLED_RUN, str(system), str(trace)],
+    run = subprocess.run([sys.executable, "-c", script, str(system), str(trace)],
                          cwd=tmp_path)
     assert run.returncode == -signal.SIGKILL
     report = recover(trace, tmp_path / "recovered.mcap")
-    assert report["end_time_s"] >= 1.9
-    assert read(tmp_path / "recovered.mcap")["/plant/outputs"].time[-1] >= 1.9
+    last = read(tmp_path / "recovered.mcap")["/plant/outputs"].time[-1]
+    assert last == pytest.approx(report["end_time_s"], abs=1e-9)
+    return last
+
+
+def test_sigkill_after_2s_loses_at_most_a_tenth_of_a_second(tmp_path):
+    """Killed while the writer thread writes the chunk from 2 s on: every chunk before
+    it is in the file."""
+    assert _killed_run(tmp_path, KILLED_RUN) >= 2.0 - H - 1e-9
+
+
+def test_sigkill_loses_at_most_the_queue_and_a_tenth_of_a_second(tmp_path):
+    """Killed on the stepping thread at 2 s: the queued chunks and the one in flight are
+    lost, each at most one write of the simulator, 0.1 s of simulated time."""
+    from traces.writer import QUEUE_CHUNKS
+    chunk_time = 0.1  # the simulator's CHUNK_TIME [s]
+    assert _killed_run(tmp_path, KILLED_WHILE_QUEUED) >= (
+        2.0 - chunk_time * (QUEUE_CHUNKS + 1) - H - 1e-9)
 
 
 def test_ctrl_c_during_cosim_run_leaves_a_finished_trace(tmp_path):
@@ -205,7 +248,6 @@ def test_sigterm_during_a_run_leaves_a_finished_trace(tmp_path):
 
 
 def _wait_for_growth(path, proc, size=300_000):
-    import time
     deadline = time.time() + 60
     while not (path.exists() and path.stat().st_size > size):
         assert proc.poll() is None, proc.stderr.read()
@@ -280,10 +322,120 @@ def test_reading_through_the_indexes_equals_reading_message_by_message(recorded,
         with open(file, "rb") as f:
             reader = make_reader(f)
             summary = reader.get_summary()
-            topics = {c.topic: c for c in summary.channels.values()}
-            names = {t: float64_fields(summary.schemas[c.schema_id]) for t, c in topics.items()}
-            reference = _one_by_one(reader, list(topics), names)
+            topics = {c.topic: c.metadata.get("topic", c.topic)
+                      for c in summary.channels.values()}
+            names = {topics[c.topic]: float64_fields(summary.schemas[c.schema_id])
+                     for c in summary.channels.values()}
+            reference = _one_by_one(reader, topics, names)
         for topic, (time_ns, values) in reference.items():
             np.testing.assert_array_equal(trace[topic].time_ns, time_ns)
-            for i, name in enumerate(names[topic]):
-                np.testing.assert_array_equal(trace[topic][name], values[:, i])
+            for i, got in enumerate(trace[topic].fields.values()):
+                np.testing.assert_array_equal(got, values[:, i])
+
+
+def test_the_background_writer_reads_back_bit_identical(tmp_path):
+    """Blocks of 1 to 9000 rows (some split into several chunks) from buffers the caller
+    overwrites as soon as ``write`` returns, as the simulator does."""
+    rng = np.random.default_rng(1)
+    n = 20_000
+    values = [rng.normal(size=(n, 2)), rng.normal(size=(n, 1))]
+    values[0][:4, 0] = [np.nan, -0.0, np.inf, 5e-324]
+    t = np.arange(n) * H
+    path = tmp_path / "background.mcap"
+    with TraceWriter(path, [("/a/outputs", ["p", "q"]), ("/b/outputs", ["r"])], {}) as writer:
+        bounds = [0, 1, 1000, 1999, 11_000, n]
+        for start, stop in zip(bounds[:-1], bounds[1:]):
+            buffers = [v[start:stop].copy() for v in values]
+            writer.write(t[start:stop], buffers)
+            for b in buffers:
+                b[:] = np.nan
+        assert writer.rows_written == n
+    trace = read(path)
+    for topic, expected in zip(("/a/outputs", "/b/outputs"), values):
+        got = np.column_stack(list(trace[topic].fields.values()))
+        np.testing.assert_array_equal(got.view(np.uint64), expected.view(np.uint64))
+        np.testing.assert_array_equal(trace[topic].time_ns, np.arange(n) * 100_000)
+
+
+class FailingCompressor:
+    def compress(self, data):
+        raise zstandard.ZstdError("compressor out of memory")
+
+
+def test_an_error_on_the_writer_thread_surfaces_on_write_and_close(tmp_path):
+    path = tmp_path / "failing.mcap"
+    writer = TraceWriter(path, [("/a/outputs", ["p"])], {})
+    writer._zstd = FailingCompressor()
+    expected = rf"{re.escape(str(path))}.*ZstdError: compressor out of memory"
+    deadline = time.time() + 10
+    with pytest.raises(TraceWriteError, match=expected):
+        while time.time() < deadline:  # the thread fails some time after the first write
+            writer.write(np.arange(10) * H, [np.ones((10, 1))])
+            time.sleep(0.01)
+    with pytest.raises(TraceWriteError, match=expected):
+        writer.close()
+    writer.close()  # already reported and closed
+    with pytest.raises(TraceError, match="unfinished"):
+        read(path)
+
+
+class FullDisk:
+    def __init__(self, file):
+        self.file = file
+
+    def write(self, data):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    def __getattr__(self, name):
+        return getattr(self.file, name)
+
+
+def test_a_full_disk_surfaces_on_close_and_the_chunks_before_are_recovered(tmp_path):
+    path = tmp_path / "full.mcap"
+    writer = TraceWriter(path, [("/a/outputs", ["p"], {"p": "m"})], {"system": "s.toml"})
+    writer.write(np.arange(10) * H, [np.ones((10, 1))])
+    _wait_for(lambda: len(writer._chunk_indexes) == 1)  # the first chunk is on disk
+    writer._file = FullDisk(writer._file)
+    writer.write(np.arange(10, 20) * H, [np.ones((10, 1))])
+    with pytest.raises(TraceWriteError, match=rf"{re.escape(str(path))}.*No space left"):
+        writer.close()
+    report = recover(path, tmp_path / "recovered.mcap")
+    assert report["messages"] == 10
+    assert read(tmp_path / "recovered.mcap").unit("a.p") == "m"
+
+
+class GatedCompressor:
+    """Compresses once ``gate`` is set."""
+
+    def __init__(self):
+        self.gate, self.zstd = threading.Event(), zstandard.ZstdCompressor()
+
+    def compress(self, data):
+        self.gate.wait()
+        return self.zstd.compress(data)
+
+
+def test_a_slow_writer_thread_holds_at_most_the_queue_and_one_chunk(tmp_path):
+    """``write`` blocks once QUEUE_CHUNKS chunks wait behind the one in flight, which
+    bounds what a kill can lose; the chunks are all written once the thread catches up."""
+    writer = TraceWriter(tmp_path / "slow.mcap", [("/a/outputs", ["p"])], {})
+    gated = writer._zstd = GatedCompressor()
+    rows = writer.chunk_rows()
+    n = rows * (QUEUE_CHUNKS + 4)
+    values = np.random.default_rng(2).normal(size=(n, 1))
+    producer = threading.Thread(target=writer.write, args=(np.arange(n) * H, [values]))
+    producer.start()
+    _wait_for(lambda: writer.rows_written == rows * (QUEUE_CHUNKS + 1))
+    time.sleep(0.2)
+    assert producer.is_alive() and writer.rows_written == rows * (QUEUE_CHUNKS + 1)
+    gated.gate.set()
+    producer.join(timeout=30)
+    writer.close()
+    np.testing.assert_array_equal(read(tmp_path / "slow.mcap").series("a.p")[1], values[:, 0])
+
+
+def _wait_for(condition, timeout=10.0):
+    deadline = time.time() + timeout
+    while not condition():
+        assert time.time() < deadline, "the writer thread did not get there in time"
+        time.sleep(0.005)

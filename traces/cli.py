@@ -18,7 +18,7 @@ from .recover import recover
 
 
 def register(sub):
-    trace = sub.add_parser("trace", help="info, plot, export, compare and recover MCAP traces")
+    trace = sub.add_parser("trace")
     actions = trace.add_subparsers(dest="action", required=True)
     p = actions.add_parser("info", help="channels, fields, counts, duration and metadata")
     p.add_argument("trace")

@@ -34,8 +34,13 @@ def compare(a, b, rtol=1e-9, atol=0.0):
     Raises
     ------
     TraceError
-        If the traces share no field or no sample time.
+        If the traces share no field or no sample time, or record every n-th step for
+        different n (a decimated trace cannot stand for the steps it skips).
     """
+    every = [t.metadata.get("cosim", {}).get("trace_every", "1") for t in (a, b)]
+    if every[0] != every[1]:
+        raise TraceError(f"{a.path} was recorded with [trace] every = {every[0]} and {b.path} "
+                         f"with every = {every[1]}; compare traces recorded alike.")
     rows, unmatched = [], []
     for topic in sorted(set(a.channels) | set(b.channels)):
         if topic not in a.channels or topic not in b.channels:

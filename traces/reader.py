@@ -2,6 +2,9 @@
 
 Any MCAP file whose channels carry CDR messages with a ``ros2msg`` schema of
 ``float64`` fields can be read, which covers every trace the master writes.
+Topics and fields come back under the names the writer was given: a channel's
+``topic`` and ``field.<ros field>`` metadata (``traces.writer``) map the ROS 2
+names back; traces written before that mapping have none and keep their names.
 """
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -59,7 +62,7 @@ class Trace:
 
     def unit(self, name):
         """The unit of a field (as ``series`` names it), or '' if the trace does not say."""
-        topic, field_name = split_field_name(name)
+        topic, field_name = self._locate(name)
         return self[topic].units.get(field_name, "")
 
     def label(self, name):
@@ -70,9 +73,18 @@ class Trace:
     def series(self, name):
         """``(time, values)`` of a field named ``"block.port"`` (topic ``/block/outputs``)
         or ``"/topic:field"``."""
-        topic, field_name = split_field_name(name)
+        topic, field_name = self._locate(name)
         channel = self[topic]
         return channel.time, channel[field_name]
+
+    def _locate(self, name):
+        """``(topic, field)`` of a name; ports may contain dots (``plant.tipAccel.n``), so
+        the first block whose channel has the rest as a field wins."""
+        for i, char in enumerate(name):
+            topic = f"/{name[:i]}/outputs"
+            if char == "." and topic in self.channels and name[i + 1:] in self[topic].fields:
+                return topic, name[i + 1:]
+        return split_field_name(name)
 
     def field_names(self):
         """Every field, named as ``series`` takes it."""
@@ -154,7 +166,7 @@ def read(path, channels=None):
         if summary is None:
             raise TraceError(f"{path} has no summary section; run `cosim trace recover {path} "
                              f"recovered.mcap` to index it.")
-        known = {c.topic: c for c in summary.channels.values()}
+        known = {c.metadata.get("topic", c.topic): c for c in summary.channels.values()}
         wanted = list(known) if channels is None else list(channels)
         for topic in wanted:
             if topic not in known:
@@ -164,12 +176,18 @@ def read(path, channels=None):
         try:
             arrays = _from_indexes(f, summary, {t: (known[t].id, len(names[t])) for t in wanted})
         except _NotIndexed:
-            arrays = _one_by_one(reader, wanted, names)
+            arrays = _one_by_one(reader, {known[t].topic: t for t in wanted}, names)
         metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-    units = {t: {k[5:]: v for k, v in known[t].metadata.items() if k.startswith("unit.")}
-             for t in wanted}
-    return Trace(path, {t: Channel(t, arrays[t][0], dict(zip(names[t], arrays[t][1].T.copy())),
-                                   units[t]) for t in wanted}, metadata)
+    return Trace(path, {t: _channel(t, known[t].metadata, names[t], *arrays[t]) for t in wanted},
+                 metadata)
+
+
+def _channel(topic, metadata, ros_fields, time_ns, values):
+    """A Channel under the original field names and with their units."""
+    original = {f: metadata.get(f"field.{f}", f) for f in ros_fields}
+    units = {original[f]: metadata[f"unit.{f}"] for f in ros_fields if f"unit.{f}" in metadata}
+    return Channel(topic, time_ns, {original[f]: v for f, v in zip(ros_fields, values.T.copy())},
+                   units)
 
 
 class _NotIndexed(Exception):
@@ -238,13 +256,16 @@ def _message_index(f, offset):
 
 
 def _one_by_one(reader, wanted, names):
-    """The same arrays through the mcap library, message by message (any layout)."""
-    data = {t: [] for t in wanted}
-    times = {t: [] for t in wanted}
-    for _, channel, message in reader.iter_messages(topics=wanted, log_time_order=True):
-        data[channel.topic].append(message.data[4:])
-        times[channel.topic].append(message.log_time)
-    return {t: _payloads(t, names[t], times[t], data[t]) for t in wanted}
+    """The same arrays through the mcap library, message by message (any layout).
+
+    ``wanted`` maps the topics in the file to the names ``names`` and the result use.
+    """
+    data = {t: [] for t in wanted.values()}
+    times = {t: [] for t in wanted.values()}
+    for _, channel, message in reader.iter_messages(topics=list(wanted), log_time_order=True):
+        data[wanted[channel.topic]].append(message.data[4:])
+        times[wanted[channel.topic]].append(message.log_time)
+    return {t: _payloads(t, names[t], times[t], data[t]) for t in wanted.values()}
 
 
 def _payloads(topic, names, times, payloads):

@@ -10,19 +10,45 @@ Why not ``mcap.writer.Writer``: it adds messages one by one in Python, about
 step budget.  Here a chunk of steps is laid out at once with numpy record
 arrays, compressed with zstd, and written with its message indexes; the file
 layout is plain MCAP (v0) and the tests read it back with the ``mcap``
-library.  Every chunk is flushed to the OS when written, so a killed process
-loses at most the chunk in progress, and ``traces.recover`` rebuilds a
-finished file from the complete chunks.
+library.
+
+Compression and writing run on a second thread (zstandard and file writes
+release the GIL), behind a queue of at most ``QUEUE_CHUNKS`` chunks; the
+stepping thread only lays the records out, and waits when the queue is full.
+Every chunk is flushed to the OS when written, so a SIGKILL loses the rows
+not yet handed to ``write`` plus at most ``QUEUE_CHUNKS + 1`` chunks (queued
+and in flight), and ``traces.recover`` rebuilds a finished file from the
+complete chunks.  A chunk never spans two ``write`` calls, and the simulator
+calls ``write`` at least every ``CHUNK_TIME`` = 0.1 s of simulated time, so a
+killed run loses at most 0.1 s + (QUEUE_CHUNKS + 1) x 0.1 s = 0.6 s of
+simulated time (0.2 s when the writer thread keeps up and the queue is empty).
+``close`` writes the queued chunks before the summary.  An error on the writer
+thread (a full disk) is raised as ``TraceWriteError`` by the next ``write`` or
+``close``; the file then keeps the chunks written before it.
+
+Names follow the ROS 2 rules (``traces.naming``), so Foxglove and ``mcap_ros2``
+decode every trace: a channel's topic, message type and fields are mapped from
+the block's topic and port names, and the channel's metadata keeps the
+originals, which ``traces.read`` gives back:
+
+- ``topic``: the topic as the caller named it, e.g. ``/plant/outputs``;
+- ``field.<ros field>``: the port's name, e.g. ``field.x_2 = X``;
+- ``unit.<ros field>``: the port's unit, e.g. ``unit.x_2 = m``.
 
 MCAP record layout: https://mcap.dev/spec (opcode u8, length u64, fields
 little-endian; strings u32 length + UTF-8; maps u32 byte length + entries).
 """
+import contextlib
+import queue
 import struct
+import threading
 import zlib
 from pathlib import Path
 
 import numpy as np
 import zstandard
+
+from .naming import field_names, message_names, topic_names
 
 MAGIC = b"\x89MCAP0\r\n"
 PROFILE = "ros2"
@@ -30,6 +56,9 @@ LIBRARY = "linkage-cosim traces"
 CDR_HEADER = b"\x00\x01\x00\x00"  # CDR, little endian
 #: Size a chunk aims at before compression [bytes]; Foxglove reads 64-256 KiB well.
 CHUNK_BYTES = 192 * 1024
+#: Chunks laid out but not yet compressed that may wait for the writer thread
+#: [chunks]; enough to ride out a slow write, small enough to bound what a kill loses.
+QUEUE_CHUNKS = 4
 
 OP = dict(header=0x01, footer=0x02, schema=0x03, channel=0x04, message=0x05, chunk=0x06,
           message_index=0x07, chunk_index=0x08, statistics=0x0B, metadata=0x0C,
@@ -52,6 +81,10 @@ def _record(op, body):
     return struct.pack("<BQ", OP[op], len(body)) + body
 
 
+class TraceWriteError(RuntimeError):
+    """Compressing or writing a chunk failed on the writer thread; the message names the file."""
+
+
 def schema_text(fields):
     """The ros2msg schema of a group of float64 fields."""
     return "".join(f"float64 {f}\n" for f in fields)
@@ -72,29 +105,44 @@ class TraceWriter:
     path : str or Path
     channels : list of (str, list of str) or (str, list of str, dict)
         ``(topic, field names[, units])``, e.g. ``("/plant/outputs", ["theta1", "X"],
-        {"theta1": "rad", "X": "m"})``; units go into the channel's metadata as
-        ``unit.<field>``.
+        {"theta1": "rad", "X": "m"})``; any names, mapped to ROS 2 names as the
+        module docstring says.
     metadata : dict of str
         The ``cosim`` metadata record (system file, parameters, GUIDs, versions);
         values are converted with ``str``.
+    background : bool
+        Compress and write on the writer thread (default); False does it in
+        ``write`` itself (for measuring what the thread saves).
+
+    Attributes
+    ----------
+    rows_written : int
+        Rows handed to ``write`` so far (on disk once ``close`` returns).
     """
 
-    def __init__(self, path, channels, metadata):
-        channels = [(c[0], list(c[1]), dict(c[2]) if len(c) > 2 else {}) for c in channels]
-        for topic, fields, _ in channels:
-            bad = [f for f in fields if not f.isidentifier()]
-            if bad:
-                raise ValueError(f"trace channel {topic}: field names {bad} are not valid "
-                                 f"ros2msg field names (letters, digits, underscore).")
+    def __init__(self, path, channels, metadata, background=True):
         self.path = Path(path)
-        self.channels = channels
+        self.channels = [(c[0], list(c[1]), dict(c[2]) if len(c) > 2 else {}) for c in channels]
+        self._check_unique()
+        ros_topics = topic_names([topic for topic, _, _ in self.channels])
+        types = message_names(list(ros_topics.values()))
+        self._names = [(ros_topics[topic], types[ros_topics[topic]], field_names(fields))
+                       for topic, fields, _ in self.channels]
         self._dtypes = [_message_dtype(len(f)) for _, f, _ in self.channels]
         self._step_bytes = sum(d.itemsize for d in self._dtypes)
+        # Where each channel's message starts within a step's records [bytes].
+        self._positions = [sum(d.itemsize for d in self._dtypes[:i])
+                           for i in range(len(self._dtypes))]
         self._file = open(self.path, "wb")
-        self._zstd = zstandard.ZstdCompressor(level=3)
-        self._chunk_indexes, self._counts = [], np.zeros(len(channels), dtype=np.int64)
+        # Level 1: on trace chunks as small as level 3's (0.42 vs 0.43 of the size) in
+        # half the time, and the writer thread is what limits a traced run.
+        self._zstd = zstandard.ZstdCompressor(level=1)
+        self._chunk_indexes, self._counts = [], np.zeros(len(self.channels), dtype=np.int64)
         self._start_ns = self._end_ns = None
         self.rows_written = 0
+        #: log time [s] of the last message flushed to the OS (None before the first chunk):
+        #: what a killed run keeps, for progress reports that promise no more than that
+        self.stored_time_s = None
         self._file.write(MAGIC)
         self._file.write(_record("header", _string(PROFILE) + _string(LIBRARY)))
         for i in range(len(self.channels)):  # in the data section too, for recovery
@@ -104,18 +152,37 @@ class TraceWriter:
         self._metadata_offset = self._file.tell()
         self._file.write(self._metadata)
         self._file.flush()
+        self._queue, self._error, self._thread = queue.Queue(maxsize=QUEUE_CHUNKS), None, None
+        if background:  # a daemon, so a program that never calls close() can still exit
+            self._thread = threading.Thread(target=self._drain, daemon=True,
+                                            name=f"trace writer {self.path.name}")
+            self._thread.start()
+
+    def _check_unique(self):
+        """Topics, and fields within a channel, must be distinct to be told apart on reading."""
+        topics = [topic for topic, _, _ in self.channels]
+        twice = sorted({t for t in topics if topics.count(t) > 1})
+        if twice:
+            raise ValueError(f"trace {self.path}: topics {twice} appear more than once; give "
+                             f"each channel its own topic.")
+        for topic, fields, _ in self.channels:
+            twice = sorted({f for f in fields if fields.count(f) > 1})
+            if twice:
+                raise ValueError(f"trace {self.path}: channel {topic} has the fields {twice} "
+                                 f"more than once; field names must be distinct in a channel.")
 
     def _schema_record(self, i):
-        topic, fields, _ = self.channels[i]
-        name = "cosim_msgs/" + (topic.strip("/").replace("/", "_") or "channel")
+        _, name, fields = self._names[i]
         return _record("schema", struct.pack("<H", i + 1) + _string(name) + _string("ros2msg") +
-                       _string(schema_text(fields)))
+                       _string(schema_text(fields.values())))
 
     def _channel_record(self, i):
         topic, fields, units = self.channels[i]
-        meta = sorted((f"unit.{f}", str(units[f])) for f in fields if units.get(f))
-        return _record("channel", struct.pack("<HH", i + 1, i + 1) + _string(topic) +
-                       _string("cdr") + _map(meta))
+        ros_topic, _, ros_fields = self._names[i]
+        meta = [("topic", topic)] + [(f"field.{ros_fields[f]}", f) for f in fields]
+        meta += [(f"unit.{ros_fields[f]}", str(units[f])) for f in fields if units.get(f)]
+        return _record("channel", struct.pack("<HH", i + 1, i + 1) + _string(ros_topic) +
+                       _string("cdr") + _map(sorted(meta)))
 
     def chunk_rows(self):
         """Rows per chunk that keep a chunk near ``CHUNK_BYTES`` uncompressed."""
@@ -124,8 +191,17 @@ class TraceWriter:
     def write(self, time_s, columns):
         """Append rows: ``time_s`` (n,) [s] and one (n, fields) array per channel.
 
-        Large blocks are split into chunks of about ``CHUNK_BYTES``.
+        Large blocks are split into chunks of about ``CHUNK_BYTES``.  The rows are
+        copied before this returns, so the caller may reuse its arrays.
+
+        Raises
+        ------
+        TraceWriteError
+            If the writer thread failed on an earlier chunk.
         """
+        self._raise_thread_error()
+        if self._file.closed:
+            raise ValueError(f"trace {self.path} is closed; write before close().")
         n = len(time_s)
         step = self.chunk_rows()
         for start in range(0, n, step):
@@ -133,12 +209,13 @@ class TraceWriter:
             self._write_chunk(time_s[start:stop], [c[start:stop] for c in columns])
 
     def _write_chunk(self, time_s, columns):
+        """Lay out the Message records of a chunk and queue them for the writer thread."""
         n = len(time_s)
         if n == 0:
             return
         t_ns = np.rint(np.asarray(time_s) * 1e9).astype(np.uint64)
         sequence = np.arange(self.rows_written, self.rows_written + n, dtype=np.uint32)
-        parts, offsets, position = [], [], 0
+        parts = []
         for i, (dtype, values) in enumerate(zip(self._dtypes, columns)):
             rec = np.empty(n, dtype=dtype)
             rec["op"], rec["length"] = OP["message"], dtype.itemsize - 9
@@ -147,9 +224,30 @@ class TraceWriter:
             rec["cdr"] = CDR_HEADER
             rec["values"] = values
             parts.append(rec.view(np.uint8).reshape(n, dtype.itemsize))
-            offsets.append(position + np.arange(n, dtype=np.uint64) * self._step_bytes)
-            position += dtype.itemsize
         records = np.concatenate(parts, axis=1).tobytes()  # step-major: time-ordered
+        if self._thread is not None:
+            self._queue.put((records, t_ns))  # blocks while QUEUE_CHUNKS chunks wait
+        else:
+            try:
+                self._store(records, t_ns)
+            except Exception as e:  # reported like the thread's errors, naming the file
+                self._error = e
+                self._raise_thread_error()
+        self.rows_written += n
+
+    def _drain(self):
+        """The writer thread: store queued chunks until ``None``; after a failure keep
+        taking them (so ``write`` never blocks on a full queue) but store none."""
+        for records, t_ns in iter(self._queue.get, None):
+            if self._error is None:
+                try:
+                    self._store(records, t_ns)
+                except BaseException as e:  # noqa: B036 -- handed to the main thread
+                    self._error = e
+
+    def _store(self, records, t_ns):
+        """Compress a chunk, write it with its message indexes and flush it to the OS."""
+        n = len(t_ns)
         compressed = self._zstd.compress(records)
         start, end = int(t_ns[0]), int(t_ns[-1])
         chunk_offset = self._file.tell()
@@ -158,10 +256,11 @@ class TraceWriter:
                         _string("zstd") + struct.pack("<Q", len(compressed)) + compressed)
         self._file.write(chunk)
         index_offsets, index_start = [], self._file.tell()
-        for i, offs in enumerate(offsets):
+        for i, first in enumerate(self._positions):
             index_offsets.append((i + 1, self._file.tell()))
             pairs = np.empty((n, 2), dtype="<u8")
-            pairs[:, 0], pairs[:, 1] = t_ns, offs
+            pairs[:, 0] = t_ns
+            pairs[:, 1] = first + np.arange(n, dtype=np.uint64) * self._step_bytes
             self._file.write(_record("message_index", struct.pack("<HI", i + 1, pairs.nbytes) +
                                      pairs.tobytes()))
         self._chunk_indexes.append(_record(
@@ -171,14 +270,34 @@ class TraceWriter:
             struct.pack("<QQ", len(compressed), len(records))))
         self._file.flush()
         self._counts += n
-        self.rows_written += n
         self._start_ns = start if self._start_ns is None else self._start_ns
         self._end_ns = end
+        self.stored_time_s = end * 1e-9  # read by the stepping thread: a float, set once
+
+    def _raise_thread_error(self):
+        if self._error is not None:
+            e = self._error
+            raise TraceWriteError(f"trace {self.path}: writing a chunk failed on the writer "
+                                  f"thread ({type(e).__name__}: {e}); the chunks before it are "
+                                  f"in the file, `cosim trace recover` rebuilds them.") from e
 
     def close(self):
-        """Write the summary and footer; safe to call twice."""
+        """Write the queued chunks, the summary and the footer; safe to call twice.
+
+        Raises
+        ------
+        TraceWriteError
+            If the writer thread failed; the file is then closed without a summary.
+        """
         if self._file.closed:
             return
+        if self._thread is not None:
+            self._queue.put(None)
+            self._thread.join()
+        if self._error is not None:
+            with contextlib.suppress(OSError):  # the thread's error is the one to report
+                self._file.close()
+            self._raise_thread_error()
         f = self._file
         f.write(_record("data_end", struct.pack("<I", 0)))
         summary_start = f.tell()

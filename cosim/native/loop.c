@@ -32,8 +32,8 @@ enum {
     OP_DO_STEP,  /* fn = fmi2DoStep(c, k h, h, fmi2True) */
     OP_GEMV64,   /* dst = a src, a of rows x n, row-major: fn = cblas_dgemv, 64-bit ints */
     OP_GEMV32,   /* the same with 32-bit ints */
-    OP_TABLE,    /* dst[i] = src[k stride + i]: row k of a SignalBlock's table */
-    OP_RECORD,   /* dst[k stride + i] = src[i]: a block's outputs into row k of values */
+    OP_TABLE,    /* dst[i] = src[(k - k0) stride + i]: this chunk's row of a SignalBlock */
+    OP_RECORD,   /* dst[(k - k0) stride + i] = src[i]: outputs into the chunk's row */
     OP_ROTATION  /* (6.14): dst = rotation by src[2] + src[3] of (src[0], src[1]) */
 };
 
@@ -78,8 +78,9 @@ static void rotation(const Op *op) {
     op->dst[1] = n * s + t * c;
 }
 
-/* Runs one op at step k; returns its FMI status (fmi2OK for the others). */
-static fmi2Status run_op(const Op *op, int64_t k, double h) {
+/* Runs one op at step k of the chunk that starts at k0; returns its FMI status
+ * (fmi2OK for the others). */
+static fmi2Status run_op(const Op *op, int64_t k, int64_t k0, double h) {
     switch (op->kind) {
     case OP_COPY:
         memcpy(op->dst, op->src, (size_t)op->n * sizeof(double));
@@ -101,10 +102,10 @@ static fmi2Status run_op(const Op *op, int64_t k, double h) {
         gemv(op);
         break;
     case OP_TABLE:
-        memcpy(op->dst, op->src + k * op->stride, (size_t)op->n * sizeof(double));
+        memcpy(op->dst, op->src + (k - k0) * op->stride, (size_t)op->n * sizeof(double));
         break;
     case OP_RECORD:
-        memcpy(op->dst + k * op->stride, op->src, (size_t)op->n * sizeof(double));
+        memcpy(op->dst + (k - k0) * op->stride, op->src, (size_t)op->n * sizeof(double));
         break;
     case OP_ROTATION:
         rotation(op);
@@ -113,8 +114,10 @@ static fmi2Status run_op(const Op *op, int64_t k, double h) {
     return fmi2OK;
 }
 
-/* Steps k0 <= k < k1: ops[0 .. n_output) every step (outputs, copies, the
- * record), ops[n_output .. n_ops) too while k < n_steps (the advance).
+/* Steps k0 <= k < k1, one chunk: ops[0 .. n_output) every step (outputs, copies,
+ * the record), ops[n_output .. n_ops) too while k < n_steps (the advance).  The
+ * chunk's buffers (signal tables, recorded values) hold steps k0 .. k1 - 1 as rows
+ * 0 .. k1 - k0 - 1.
  *
  * Returns -1 after the last step, or the index of the op whose FMI call
  * returned a status above fmi2Warning, with that step and status in *k_failed
@@ -126,7 +129,7 @@ EXPORT int64_t cosim_run(const Op *ops, int64_t n_ops, int64_t n_output, int64_t
     for (int64_t k = k0; k < k1; k++) {
         const int64_t end = k < n_steps ? n_ops : n_output;
         for (int64_t i = 0; i < end; i++) {
-            const fmi2Status s = run_op(&ops[i], k, h);
+            const fmi2Status s = run_op(&ops[i], k, k0, h);
             if (s > fmi2Warning) {
                 *k_failed = k;
                 *status = (int32_t)s;
