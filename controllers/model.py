@@ -23,11 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cosim import fmus
-from cosim.linearize import linearize
-
 from . import matrix_file
-from .zoh import c2d
 
 _MATRICES = ("A", "B", "C_acc", "D_acc", "C_pos")
 
@@ -135,6 +131,11 @@ def true_model(plant, ts, parameters=None):
     if plant not in PLANT_PORTS:
         raise ValueError(f"true_model: unknown plant {plant!r}; known: {', '.join(PLANT_PORTS)}.")
     ports = PLANT_PORTS[plant]
+    # here, not at the top: a run that only loads model or controller files needs neither
+    # the FMU linearization nor scipy.linalg (half a second of start-up)
+    from cosim import fmus
+    from cosim.linearize import linearize
+    from .zoh import c2d
     lin = linearize(fmus.path(plant), outputs=ports["positions"], parameters=parameters)
     if np.max(np.abs(lin.dx0)) > 1e-9:
         raise ValueError(f"true_model: {plant} is not at an equilibrium at its initial state "

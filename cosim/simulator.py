@@ -15,7 +15,9 @@ the chunks not yet written, and Ctrl-C or SIGTERM leave a finished, readable
 trace.
 """
 import contextlib
+import functools
 import signal
+import sys
 import threading
 from dataclasses import dataclass
 
@@ -280,17 +282,26 @@ def run_metadata(diagram, h):
             meta[f"fmu.{b.name}.guid"] = b.instance.md.guid
             meta[f"fmu.{b.name}.path"] = str(b.path)
             meta[f"fmu.{b.name}.start_values"] = repr(b.start_values)
-    for package in ("linkage-cosim", "fmpy", "numpy", "scipy", "control", "mcap"):
+    meta["version.linkage-cosim"] = _own_version()
+    for package in ("fmpy", "numpy", "scipy", "control", "zstandard"):
         meta[f"version.{package}"] = _version(package)
     return meta
 
 
-def _version(package):
+def _version(module):
+    """The version of a module this run loaded; one it did not load played no part in it
+    (and looking it up through importlib.metadata costs a tenth of a second)."""
+    loaded = sys.modules.get(module)
+    return "not loaded" if loaded is None else str(getattr(loaded, "__version__", "unknown"))
+
+
+@functools.cache
+def _own_version():
     from importlib.metadata import PackageNotFoundError, version
     try:
-        return version(package)
+        return version("linkage-cosim")
     except PackageNotFoundError:
-        return "not installed"
+        return "not installed (a source tree)"
 
 
 @contextlib.contextmanager
