@@ -5,6 +5,7 @@ The truths: the peak resident memory of a fresh process (ru_maxrss), the trace r
 and the same run kept whole.
 """
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -140,7 +141,7 @@ def test_bad_trace_options_in_a_system_file(tmp_path, capsys, table, message):
     shutil.copy(EXAMPLES / "two_mass_controller.json", tmp_path)
     assert main(["run", str(path), "--stop-time", "0.01"]) == 2
     err = capsys.readouterr().err
-    assert "s.toml" in err and __import__("re").search(message, err), err
+    assert "s.toml" in err and re.search(message, err), err
 
 
 def test_the_first_chunk_is_on_disk_within_0_2_s_of_simulated_time(tmp_path):
