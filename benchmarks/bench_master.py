@@ -1,6 +1,6 @@
 """Cost per step of the master on the closed loop of issue 3: TwoBarLinkage.fmu, the
 (6.14) rotation, a 16-state StateSpaceBlock and references, h = 1e-4 s, with and
-without an MCAP trace of every port, stepped in C (cosim.native) under both
+without an MCAP trace of every port (lz4 chunks; zstd once), stepped in C (cosim.native) under both
 couplings (Gauss-Seidel and Jacobi) and in Python, against fmpy.simulate_fmu on the plant alone (output every step), all in this
 process.  Each figure is the best of --repeat runs (the machine is shared).
 
@@ -79,14 +79,14 @@ def plant_from_table():
     return Diagram(blocks, [("torque.u1", "plant.u1"), ("torque.u2", "plant.u2")])
 
 
-def whole_run(make_diagram, n_steps, use_native, trace, background=True):
+def whole_run(make_diagram, n_steps, use_native, trace, background=True, compression="lz4"):
     """us/step of building the diagram and simulate(), FMU file to result; ``background``:
     the trace compressed on the writer thread (else on the stepping thread)."""
     with tempfile.TemporaryDirectory() as tmp, unittest.mock.patch.object(
             traces.writer, "TraceWriter", functools.partial(TraceWriter, background=background)):
         start = time.perf_counter()
         simulate(make_diagram(), H, n_steps * H, use_native=use_native, keep=None,
-                 trace=Path(tmp, "run.mcap") if trace else None)
+                 trace=Path(tmp, "run.mcap") if trace else None, trace_compression=compression)
         return 1e6 * (time.perf_counter() - start) / n_steps
 
 
@@ -192,6 +192,7 @@ def main():
     us = best_of(args.repeat, {
         "simulate_fmu": (simulate_fmu, n), **loops,
         "trace on the stepping thread": (whole_run, closed_loop, n, True, True, False),
+        "zstd chunks": (whole_run, closed_loop, n, True, True, True, "zstd"),
         "bare C loop": (c_loop, path, fmpy.read_model_description(str(path)), n),
         "plant steps": (native_steps_only, plant_from_table, n),
         "loop steps": (native_steps_only, closed_loop, n)})
@@ -207,6 +208,10 @@ def main():
     print(f"  {'cosim, C loop, trace on the stepping thread':48s} {single:8.3f} us/step   "
           f"{single / peer:.3f} x simulate_fmu (the writer thread saves "
           f"{single - us[True, True, 'gauss-seidel']:.3f} us/step)")
+    zstd = us["zstd chunks"]
+    print(f"  {'cosim, C loop, trace in zstd chunks':48s} {zstd:8.3f} us/step   "
+          f"{zstd / peer:.3f} x simulate_fmu (lz4, the default: "
+          f"{us[True, True, 'gauss-seidel']:.3f})")
     print("Per-step profile of the traced C loop (differences of the variants above) [us]:")
     for what, cost in [
             ("FMU compute: set/get/step in a bare C loop", us["bare C loop"]),

@@ -2,13 +2,16 @@
 
     cosim examples                                  the bundled system files
     cosim run SYSTEM.toml [--stop-time T] [--coupling gauss-seidel|jacobi] [--trace out.mcap]
-              [--trace-every N] [--trace-channels a,b] [--json]
+              [--trace-every N] [--trace-channels a,b]
+              [--trace-compression lz4|zstd] [--json]
     cosim replay run.mcap --block controller=controller.json [--tol 1e-9] [--json]
 """
 import json
 import sys
 import time
 from pathlib import Path
+
+from traces.writer import COMPRESSORS
 
 from . import system as systems
 from .blocks import SignalBlock
@@ -34,6 +37,9 @@ def register(sub):
     p.add_argument("--trace-channels", default=None, metavar="BLOCKS",
                    help="comma-separated blocks to record (default: the file's [trace] "
                         "channels, else all)")
+    p.add_argument("--trace-compression", choices=list(COMPRESSORS), default=None,
+                   help="chunk compression: lz4 (fast) or zstd (smaller); default: the file's "
+                        "[trace] compression, else lz4")
     p.add_argument("--json", action="store_true", help="print a summary as JSON on stdout")
     p.add_argument("--python-loop", action="store_true",
                    help="step in Python even where the C loop could (for comparison)")
@@ -115,7 +121,9 @@ def cmd_run(args):
         result = simulate(diagram, system.step_size, stop, trace=trace, progress=progress,
                           metadata={"system_file": system.text, "system_path": str(path)},
                           use_native=not args.python_loop, keep=None, trace_every=every,
-                          trace_channels=channels)
+                          trace_channels=channels,
+                          trace_compression=args.trace_compression
+                          or system.trace.get("compression", "lz4"))
         status = 0
     except SimulationStopped as e:
         progress.finish()

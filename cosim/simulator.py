@@ -108,7 +108,8 @@ def column_slices(blocks):
 
 
 def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
-             use_native=True, keep="all", trace_every=1, trace_channels=None):
+             use_native=True, keep="all", trace_every=1, trace_channels=None,
+             trace_compression="lz4"):
     """Run ``diagram`` at step ``h`` [s] from 0 to ``stop_time`` [s].
 
     Parameters
@@ -133,6 +134,8 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
         Record every ``trace_every``-th step (k = 0, N, 2N, ...) in the trace.
     trace_channels : list of str, optional
         The blocks whose outputs the trace records (default all).
+    trace_compression : str
+        The trace's chunk compression, ``"lz4"`` or ``"zstd"`` (``traces.writer``).
 
     Returns
     -------
@@ -151,7 +154,7 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
         n_steps = _step_count(h, stop_time)
         kept = _Kept(keep, n_steps, len(columns), h)
         traced = _traced_blocks(blocks, trace_channels, trace_every)
-        writer = _open_trace(trace, diagram, h, traced, trace_every, metadata)
+        writer = _open_trace(trace, diagram, h, traced, trace_every, metadata, trace_compression)
     except Exception:
         for b in blocks:
             b.close()
@@ -262,13 +265,14 @@ def _traced_blocks(blocks, channels, every):
     return [b for b in blocks if b.name in channels]
 
 
-def _open_trace(path, diagram, h, traced, every, metadata):
+def _open_trace(path, diagram, h, traced, every, metadata, compression):
     if path is None:
         return None
     from traces.writer import TraceWriter
     channels = [(f"/{b.name}/outputs", b.outputs, b.units) for b in traced]
     options = {"trace_every": str(every), "trace_channels": ", ".join(b.name for b in traced)}
-    return TraceWriter(path, channels, {**run_metadata(diagram, h), **options, **(metadata or {})})
+    return TraceWriter(path, channels, {**run_metadata(diagram, h), **options, **(metadata or {})},
+                       compression=compression)
 
 
 def run_metadata(diagram, h):
@@ -283,7 +287,7 @@ def run_metadata(diagram, h):
             meta[f"fmu.{b.name}.path"] = str(b.path)
             meta[f"fmu.{b.name}.start_values"] = repr(b.start_values)
     meta["version.linkage-cosim"] = _own_version()
-    for package in ("fmpy", "numpy", "scipy", "control", "zstandard"):
+    for package in ("fmpy", "numpy", "scipy", "control", "lz4", "zstandard"):
         meta[f"version.{package}"] = _version(package)
     return meta
 

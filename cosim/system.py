@@ -28,6 +28,7 @@ A user swaps our plant for a vendor's by editing only this file.  Example::
     path = "run.mcap"                     # optional; `cosim run --trace` overrides it
     every = 10                            # optional: record every 10th step (long runs)
     channels = ["plant", "controller"]    # optional: only these blocks' outputs
+    compression = "zstd"                  # optional: smaller files; default "lz4", faster
 
 The block type follows from ``file`` (``.fmu``: an FMU, ``.json``: a
 controller file run by a StateSpaceBlock) unless ``type`` says otherwise.  An
@@ -125,7 +126,7 @@ def load(path):
                               f"{', '.join(map(repr, COUPLINGS))}.")
     connections = [_connection(path, c) for c in data.get("connections", [])]
     trace = dict(data.get("trace", {}))
-    _no_unknown_keys(path, "[trace]", trace, {"path", "every", "channels"})
+    _no_unknown_keys(path, "[trace]", trace, {"path", "every", "channels", "compression"})
     if "path" in trace:  # like every path in the file, relative to its folder
         trace["path"] = str(path.parent / trace["path"])
     _check_trace_options(path, trace, blocks)
@@ -164,6 +165,11 @@ def _check_trace_options(path, trace, blocks):
     if isinstance(every, bool) or not isinstance(every, int) or every < 1:
         raise SystemFileError(f"{path}: [trace] every = {every!r}; give a whole number of steps "
                               f">= 1 (1 records every step).")
+    from traces.writer import COMPRESSORS
+    compression = trace.get("compression", "lz4")
+    if compression not in COMPRESSORS:
+        raise SystemFileError(f"{path}: [trace] compression = {compression!r}; valid: "
+                              f"{', '.join(map(repr, COMPRESSORS))}.")
     channels = trace.get("channels")
     if channels is not None:
         unknown = [c for c in channels if c not in blocks] if isinstance(channels, list) else None

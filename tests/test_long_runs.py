@@ -12,6 +12,7 @@ import sys
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
 
 from cosim import fmus
 from cosim.blocks import FmuBlock, SignalBlock
@@ -115,6 +116,22 @@ def test_compare_refuses_traces_decimated_differently(tmp_path, capsys):
     assert "with [trace] every = 1 and" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("compression", ["lz4", "zstd"])
+def test_the_chosen_compression_reads_back_the_same_values(tmp_path, compression):
+    """Chunks in each compression, checked by the mcap library's reader (CRCs on) against
+    the other compression's trace of the same run."""
+    paths = {c: tmp_path / f"{c}.mcap" for c in ("lz4", "zstd")}
+    for c, path in paths.items():
+        assert main(["run", "two_mass_closed_loop", "--stop-time", "0.3", "--trace", str(path),
+                     "--trace-compression", c]) == 0
+    with open(paths[compression], "rb") as f:
+        summary = make_reader(f, validate_crcs=True).get_summary()
+    assert {c.compression for c in summary.chunk_indexes} == {compression}
+    a, b = (read(p) for p in paths.values())
+    for name in a.field_names():
+        np.testing.assert_array_equal(a.series(name)[1], b.series(name)[1])
+
+
 def test_commands_import_only_what_they_use(tmp_path):
     """`cosim --help` and `cosim run` import no matplotlib, control or scipy.signal (seconds of
     start-up); checked on a fresh interpreter's sys.modules."""
@@ -132,6 +149,7 @@ def test_commands_import_only_what_they_use(tmp_path):
     ("every = 0", r"\[trace\] every = 0; give a whole number"),
     ("every = 2.5", r"\[trace\] every = 2.5"),
     ('channels = ["nope"]', r"\[trace\] channels = \['nope'\]; give a list of block names"),
+    ('compression = "gzip"', r"\[trace\] compression = 'gzip'; valid: 'lz4', 'zstd'"),
 ])
 def test_bad_trace_options_in_a_system_file(tmp_path, capsys, table, message):
     from cosim.run_cli import EXAMPLES

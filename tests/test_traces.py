@@ -11,6 +11,7 @@ import textwrap
 import threading
 import time
 
+import lz4.frame
 import numpy as np
 import pytest
 import zstandard
@@ -54,13 +55,14 @@ def two_mass_system(folder, gain=1.0, stop_time=1.0):
     return path
 
 
-@pytest.fixture(scope="module")
-def recorded(tmp_path_factory):
-    """One traced closed-loop run: (system path, trace path, Result)."""
+@pytest.fixture(scope="module", params=["lz4", "zstd"])
+def recorded(tmp_path_factory, request):
+    """One traced closed-loop run, in each chunk compression: (system path, trace path,
+    Result)."""
     folder = tmp_path_factory.mktemp("traced")
     system = two_mass_system(folder)
     trace = folder / "run.mcap"
-    result = simulate(load(system).build(), H, 1.0, trace=trace)
+    result = simulate(load(system).build(), H, 1.0, trace=trace, trace_compression=request.param)
     return system, trace, result
 
 
@@ -89,6 +91,15 @@ def test_the_mcap_library_reads_our_indexes_and_crcs(recorded):
     assert max(sizes) <= 256 * 1024 and min(sizes[:-1]) >= 64 * 1024
 
 
+def _decompressed(chunk):
+    """A chunk's records, by the official lz4 and zstd decoders."""
+    if chunk.compression == "lz4":
+        return lz4.frame.decompress(chunk.data)
+    assert chunk.compression == "zstd"
+    return zstandard.ZstdDecompressor().decompress(chunk.data,
+                                                   max_output_size=chunk.uncompressed_size)
+
+
 def test_every_message_index_entry_points_at_its_message(recorded):
     """Foxglove seeks through the message indexes, which the mcap reader itself never
     checks: each (log_time, offset) must land on a Message record of that channel and
@@ -99,8 +110,7 @@ def test_every_message_index_entry_points_at_its_message(recorded):
     checked, chunk = 0, None
     for record in records:
         if isinstance(record, Chunk):
-            chunk = zstandard.ZstdDecompressor().decompress(
-                record.data, max_output_size=record.uncompressed_size)
+            chunk = _decompressed(record)
         elif isinstance(record, MessageIndex):
             for log_time, offset in record.records:
                 opcode, _, channel, _, stamp = struct.unpack_from("<BQHIQ", chunk, offset)
@@ -158,10 +168,10 @@ class DiesHalfway:
         return getattr(self.file, name)
 
 
-def dying(writer, records, t_ns):  # on the writer thread
-    if t_ns[0] >= 2e9:
+def dying(writer, time_s, columns, first_sequence):  # on the writer thread
+    if time_s[0] >= 2.0:
         writer._file = DiesHalfway(writer._file)
-    store(writer, records, t_ns)
+    store(writer, time_s, columns, first_sequence)
 
 
 traces.writer.TraceWriter._store = dying
@@ -365,7 +375,7 @@ class FailingCompressor:
 def test_an_error_on_the_writer_thread_surfaces_on_write_and_close(tmp_path):
     path = tmp_path / "failing.mcap"
     writer = TraceWriter(path, [("/a/outputs", ["p"])], {})
-    writer._zstd = FailingCompressor()
+    writer._compressor = FailingCompressor()
     expected = rf"{re.escape(str(path))}.*ZstdError: compressor out of memory"
     deadline = time.time() + 10
     with pytest.raises(TraceWriteError, match=expected):
@@ -405,21 +415,21 @@ def test_a_full_disk_surfaces_on_close_and_the_chunks_before_are_recovered(tmp_p
 
 
 class GatedCompressor:
-    """Compresses once ``gate`` is set."""
+    """Compresses with ``compressor`` once ``gate`` is set."""
 
-    def __init__(self):
-        self.gate, self.zstd = threading.Event(), zstandard.ZstdCompressor()
+    def __init__(self, compressor):
+        self.gate, self.compressor = threading.Event(), compressor
 
     def compress(self, data):
         self.gate.wait()
-        return self.zstd.compress(data)
+        return self.compressor.compress(data)
 
 
 def test_a_slow_writer_thread_holds_at_most_the_queue_and_one_chunk(tmp_path):
     """``write`` blocks once QUEUE_CHUNKS chunks wait behind the one in flight, which
     bounds what a kill can lose; the chunks are all written once the thread catches up."""
     writer = TraceWriter(tmp_path / "slow.mcap", [("/a/outputs", ["p"])], {})
-    gated = writer._zstd = GatedCompressor()
+    gated = writer._compressor = GatedCompressor(writer._compressor)
     rows = writer.chunk_rows()
     n = rows * (QUEUE_CHUNKS + 4)
     values = np.random.default_rng(2).normal(size=(n, 1))

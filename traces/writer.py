@@ -8,13 +8,14 @@ fields, which Foxglove plots field by field.
 Why not ``mcap.writer.Writer``: it adds messages one by one in Python, about
 3 us each, i.e. 13 us per step for four channels, more than the whole 10 kHz
 step budget.  Here a chunk of steps is laid out at once with numpy record
-arrays, compressed with zstd, and written with its message indexes; the file
+arrays, compressed (lz4 or zstd), and written with its message indexes; the file
 layout is plain MCAP (v0) and the tests read it back with the ``mcap``
 library.
 
-Compression and writing run on a second thread (zstandard and file writes
-release the GIL), behind a queue of at most ``QUEUE_CHUNKS`` chunks; the
-stepping thread only lays the records out, and waits when the queue is full.
+Compression and writing run on a second thread (lz4, zstandard and file
+writes release the GIL), behind a queue of at most ``QUEUE_CHUNKS`` chunks; the
+writer thread also lays the records out, so the stepping thread only copies a
+chunk's rows into the queue, and waits when the queue is full.
 Every chunk is flushed to the OS when written, so a SIGKILL loses the rows
 not yet handed to ``write`` plus at most ``QUEUE_CHUNKS + 1`` chunks (queued
 and in flight), and ``traces.recover`` rebuilds a finished file from the
@@ -45,6 +46,7 @@ import threading
 import zlib
 from pathlib import Path
 
+import lz4.frame
 import numpy as np
 import zstandard
 
@@ -56,9 +58,14 @@ LIBRARY = "linkage-cosim traces"
 CDR_HEADER = b"\x00\x01\x00\x00"  # CDR, little endian
 #: Size a chunk aims at before compression [bytes]; Foxglove reads 64-256 KiB well.
 CHUNK_BYTES = 192 * 1024
-#: Chunks laid out but not yet compressed that may wait for the writer thread
+#: Chunks of rows not yet laid out and compressed that may wait for the writer thread
 #: [chunks]; enough to ride out a slow write, small enough to bound what a kill loses.
 QUEUE_CHUNKS = 4
+#: Chunk compressions, by their MCAP names, the default first.  lz4 (frame format, level
+#: 0): 0.64 us per linkage step on this project's 2-core machine, files 0.50 of raw;
+#: zstd level 1: 2.2 us per step, 0.44 of raw.  The writer thread must outpace the
+#: stepping thread (about 2.5 us per step there), or the run waits on the queue.
+COMPRESSORS = {"lz4": lambda: lz4.frame, "zstd": lambda: zstandard.ZstdCompressor(level=1)}
 
 OP = dict(header=0x01, footer=0x02, schema=0x03, channel=0x04, message=0x05, chunk=0x06,
           message_index=0x07, chunk_index=0x08, statistics=0x0B, metadata=0x0C,
@@ -113,6 +120,8 @@ class TraceWriter:
     background : bool
         Compress and write on the writer thread (default); False does it in
         ``write`` itself (for measuring what the thread saves).
+    compression : str
+        ``"lz4"`` (default, fast) or ``"zstd"`` (smaller files); see ``COMPRESSORS``.
 
     Attributes
     ----------
@@ -120,23 +129,36 @@ class TraceWriter:
         Rows handed to ``write`` so far (on disk once ``close`` returns).
     """
 
-    def __init__(self, path, channels, metadata, background=True):
+    def __init__(self, path, channels, metadata, background=True, compression="lz4"):
         self.path = Path(path)
+        if compression not in COMPRESSORS:
+            raise ValueError(f"trace {self.path}: compression {compression!r}; valid: "
+                             f"{', '.join(map(repr, COMPRESSORS))}.")
         self.channels = [(c[0], list(c[1]), dict(c[2]) if len(c) > 2 else {}) for c in channels]
         self._check_unique()
         ros_topics = topic_names([topic for topic, _, _ in self.channels])
         types = message_names(list(ros_topics.values()))
         self._names = [(ros_topics[topic], types[ros_topics[topic]], field_names(fields))
                        for topic, fields, _ in self.channels]
-        self._dtypes = [_message_dtype(len(f)) for _, f, _ in self.channels]
-        self._step_bytes = sum(d.itemsize for d in self._dtypes)
+        # One step's records, a message per channel, packed; its constant fields are set
+        # once, in a buffer the writer thread reuses for every chunk.
+        self._step = np.dtype([(f"m{i}", _message_dtype(len(f)))
+                               for i, (_, f, _) in enumerate(self.channels)])
+        self._step_bytes = self._step.itemsize
         # Where each channel's message starts within a step's records [bytes].
-        self._positions = [sum(d.itemsize for d in self._dtypes[:i])
-                           for i in range(len(self._dtypes))]
+        positions = [self._step.fields[f"m{i}"][1] for i in range(len(self.channels))]
+        self._chunk = np.zeros(self.chunk_rows(), dtype=self._step)
+        # Each channel's message index of a full chunk, (log_time, offset) pairs [ns, bytes];
+        # a chunk sets the times of its first rows.
+        self._indexes = np.zeros((len(self.channels), len(self._chunk), 2), dtype="<u8")
+        self._indexes[:, :, 1] = (np.array(positions, dtype=np.uint64)[:, None] +
+                                  np.arange(len(self._chunk), dtype=np.uint64) * self._step_bytes)
+        for i in range(len(self.channels)):
+            message = self._chunk[f"m{i}"]
+            message["op"], message["channel"], message["cdr"] = OP["message"], i + 1, CDR_HEADER
+            message["length"] = message.dtype.itemsize - 9
         self._file = open(self.path, "wb")
-        # Level 1: on trace chunks as small as level 3's (0.42 vs 0.43 of the size) in
-        # half the time, and the writer thread is what limits a traced run.
-        self._zstd = zstandard.ZstdCompressor(level=1)
+        self.compression, self._compressor = compression, COMPRESSORS[compression]()
         self._chunk_indexes, self._counts = [], np.zeros(len(self.channels), dtype=np.int64)
         self._start_ns = self._end_ns = None
         self.rows_written = 0
@@ -209,64 +231,72 @@ class TraceWriter:
             self._write_chunk(time_s[start:stop], [c[start:stop] for c in columns])
 
     def _write_chunk(self, time_s, columns):
-        """Lay out the Message records of a chunk and queue them for the writer thread."""
+        """Queue a copy of a chunk's rows for the writer thread (or store it here)."""
         n = len(time_s)
         if n == 0:
             return
-        t_ns = np.rint(np.asarray(time_s) * 1e9).astype(np.uint64)
-        sequence = np.arange(self.rows_written, self.rows_written + n, dtype=np.uint32)
-        parts = []
-        for i, (dtype, values) in enumerate(zip(self._dtypes, columns)):
-            rec = np.empty(n, dtype=dtype)
-            rec["op"], rec["length"] = OP["message"], dtype.itemsize - 9
-            rec["channel"], rec["sequence"] = i + 1, sequence
-            rec["log_time"] = rec["publish_time"] = t_ns
-            rec["cdr"] = CDR_HEADER
-            rec["values"] = values
-            parts.append(rec.view(np.uint8).reshape(n, dtype.itemsize))
-        records = np.concatenate(parts, axis=1).tobytes()  # step-major: time-ordered
+        # Copies, so the caller may reuse its arrays; laying out, compressing and writing
+        # happen on the writer thread while the stepping thread runs C without the GIL.
+        rows = (np.array(time_s, dtype=np.float64), [np.array(c, dtype=np.float64)
+                                                      for c in columns], self.rows_written)
         if self._thread is not None:
-            self._queue.put((records, t_ns))  # blocks while QUEUE_CHUNKS chunks wait
+            self._queue.put(rows)  # blocks while QUEUE_CHUNKS chunks wait
         else:
             try:
-                self._store(records, t_ns)
+                self._store(*rows)
             except Exception as e:  # reported like the thread's errors, naming the file
                 self._error = e
                 self._raise_thread_error()
         self.rows_written += n
 
+    def _records(self, t_ns, columns, first_sequence):
+        """The Message records of a chunk, step-major (time-ordered), as a buffer that
+        the next chunk overwrites."""
+        n = len(t_ns)
+        chunk = self._chunk[:n]
+        sequence = np.arange(first_sequence, first_sequence + n, dtype=np.uint32)
+        for i, values in enumerate(columns):
+            message = chunk[f"m{i}"]
+            message["sequence"] = sequence
+            message["log_time"] = message["publish_time"] = t_ns
+            message["values"] = values
+        return memoryview(chunk.view(np.uint8))
+
     def _drain(self):
         """The writer thread: store queued chunks until ``None``; after a failure keep
         taking them (so ``write`` never blocks on a full queue) but store none."""
-        for records, t_ns in iter(self._queue.get, None):
+        for rows in iter(self._queue.get, None):
             if self._error is None:
                 try:
-                    self._store(records, t_ns)
+                    self._store(*rows)
                 except BaseException as e:  # noqa: B036 -- handed to the main thread
                     self._error = e
 
-    def _store(self, records, t_ns):
-        """Compress a chunk, write it with its message indexes and flush it to the OS."""
-        n = len(t_ns)
-        compressed = self._zstd.compress(records)
+    def _store(self, time_s, columns, first_sequence):
+        """Lay out a chunk, compress it, write it with its message indexes and flush it to
+        the OS."""
+        n = len(time_s)
+        t_ns = np.rint(time_s * 1e9).astype(np.uint64)
+        records = self._records(t_ns, columns, first_sequence)
+        compressed = self._compressor.compress(records)
         start, end = int(t_ns[0]), int(t_ns[-1])
         chunk_offset = self._file.tell()
         chunk = _record("chunk", struct.pack("<QQQI", start, end, len(records),
                                              zlib.crc32(records)) +
-                        _string("zstd") + struct.pack("<Q", len(compressed)) + compressed)
+                        _string(self.compression) + struct.pack("<Q", len(compressed)) +
+                        compressed)
         self._file.write(chunk)
         index_offsets, index_start = [], self._file.tell()
-        for i, first in enumerate(self._positions):
+        indexes = self._indexes[:, :n]
+        indexes[:, :, 0] = t_ns
+        for i, pairs in enumerate(indexes):
             index_offsets.append((i + 1, self._file.tell()))
-            pairs = np.empty((n, 2), dtype="<u8")
-            pairs[:, 0] = t_ns
-            pairs[:, 1] = first + np.arange(n, dtype=np.uint64) * self._step_bytes
             self._file.write(_record("message_index", struct.pack("<HI", i + 1, pairs.nbytes) +
                                      pairs.tobytes()))
         self._chunk_indexes.append(_record(
             "chunk_index", struct.pack("<QQQQ", start, end, chunk_offset, len(chunk)) +
             _map(index_offsets, "<H", "<Q") +
-            struct.pack("<Q", self._file.tell() - index_start) + _string("zstd") +
+            struct.pack("<Q", self._file.tell() - index_start) + _string(self.compression) +
             struct.pack("<QQ", len(compressed), len(records))))
         self._file.flush()
         self._counts += n
