@@ -17,8 +17,10 @@ paper's.  --mixed-robust is the mixed design that survives deployment
 reports the loop under both couplings.
 """
 import json
+import sys
 from pathlib import Path
 
+from traces.files import check_outputs
 
 from . import analysis, lqg, robustness
 from . import weights as paper
@@ -41,6 +43,7 @@ def _commands(text):
 
 
 def cmd_design(args):
+    check_outputs({"-o": args.out, "--plot": args.plot}, [args.model])
     model, source = _model(args.model, args.ts)
     settings = dict(timing=args.timing, R=args.R, D2=args.d2, eps=args.eps,
                     position_unit=args.position_unit, model_file=source)
@@ -79,10 +82,11 @@ def cmd_design(args):
 
 
 def cmd_analyse(args):
+    check_outputs({"--plot": args.plot}, [args.controller, args.plant, args.before])
     controller = load_controller(args.controller)
     plant, source = _model(args.plant, controller.ts)
     rep = robustness.report(plant, controller)
-    result = {"plant": source, "robustness": rep}
+    result = {"plant": source, "verdict": _verdict(rep), "robustness": rep}
     if args.commands:
         amplitudes, frequencies = _commands(args.commands)
         result["tracking_error"] = {
@@ -96,9 +100,10 @@ def cmd_analyse(args):
             curves[f"before: {Path(args.before).name}"] = (plant, load_controller(args.before))
         curves[Path(args.controller).name] = (plant, controller)
         analysis.plot_sensitivity(curves, args.plot, plant.ts, title=f"G_sens on {source}")
+    status = 0 if result["verdict"]["stable"] else 1
     if args.json:
         print(json.dumps(result, indent=1, default=float))
-        return 0
+        return status
     print(f"{args.controller} on {source}:")
     for line in robustness.format_report(rep):
         print("  " + line)
@@ -108,7 +113,22 @@ def cmd_analyse(args):
                   + ", ".join(f"channel {i + 1} {100 * v:.3g} %" for i, v in enumerate(te)))
     if args.plot:
         print(f"plot: {args.plot}")
-    return 0
+    if not result["verdict"]["stable"]:
+        print(f"cosim analyse: {result['verdict']['reason']}", file=sys.stderr)
+    return status
+
+
+def _verdict(rep):
+    """Stable under the coupling the controller's timing is for (its ``nominal_coupling``):
+    what `analyse`'s exit code says, and why."""
+    coupling = rep["nominal_coupling"]
+    loop = rep["couplings"][coupling]
+    if loop["stable"]:
+        return {"stable": True, "coupling": coupling, "reason": None}
+    return {"stable": False, "coupling": coupling,
+            "reason": f"the closed loop is UNSTABLE under {coupling} coupling, the one its "
+                      f"'{rep['timing']}' timing is for: rho(A_cl) = "
+                      f"{loop['closed_loop_spectral_radius']:.6g} >= 1"}
 
 
 def register(subparsers):

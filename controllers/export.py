@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from traces.files import atomic_output, refuse_inputs
+
 from .controller_file import Controller, load
 
 #: The linkage's raw outputs that replace (y_acc1, y_acc2) with ``rotation=True``.
@@ -285,6 +287,7 @@ def export(controller, output, rotation=False):
     """
     source_name = "a Controller"
     if not isinstance(controller, Controller):
+        refuse_inputs(output, [controller], "-o")
         source_name = Path(controller).name
         controller = load(controller)
     output = _check_output(output)
@@ -311,9 +314,8 @@ def _zip(stage, output):
     """Zip the staged FMU; written beside ``output`` and renamed, so a failed export
     never leaves a half-written FMU."""
     output.parent.mkdir(parents=True, exist_ok=True)
-    partial = output.with_name(output.name + ".partial")
-    with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as z:
+    with atomic_output(output) as partial, zipfile.ZipFile(partial, "w",
+                                                           zipfile.ZIP_DEFLATED) as z:
         for path in sorted(stage.rglob("*")):
             if path.is_file():
                 z.write(path, path.relative_to(stage).as_posix())
-    os.replace(partial, output)

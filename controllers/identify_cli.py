@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from cosim import system as systems
+from traces.files import check_outputs
 
 from . import identify as ident
 from .model import PLANT_PORTS
@@ -67,6 +68,8 @@ def plant_from_system_file(path):
 
 
 def cmd_identify(args):
+    check_outputs({"-o": args.out, "--trace": args.trace, "--plot": args.plot,
+                   "--bode": args.bode}, [args.plant])
     start = time.perf_counter()
     plant, start_values, ts = args.plant, {}, args.ts
     if args.plant.endswith(".toml"):

@@ -316,6 +316,7 @@ def design(model, mixed=False, timing=DEFAULT_TIMING, R=paper.R_GAIN, D1=None, D
         raise ValueError(f"position_unit {position_unit!r}; choose one of "
                          f"{', '.join(paper.POSITION_UNITS)}.")
     scale = paper.POSITION_UNITS[position_unit]
+    _check_meaningful(model)
     plant = design_model(model, timing)
     if np.isscalar(D1):  # that times the design model's B
         D1 = float(D1) * plant.B
@@ -355,6 +356,49 @@ def design(model, mixed=False, timing=DEFAULT_TIMING, R=paper.R_GAIN, D1=None, D
         "robustness": report,
     }
     return controller
+
+
+#: Relative size [of the largest Markov parameter] below which an input-to-output map is
+#: taken as zero, and a mode as uncontrollable or unobservable (PBH test).
+DEGENERATE_TOLERANCE = 1e-10
+
+
+def _check_meaningful(model):
+    """Refuse a model an LQG design cannot act on, naming the cause: inputs that reach
+    neither the accelerations nor the positions, or an unstable mode the inputs cannot
+    move or the accelerations cannot see (then no stabilizing controller exists)."""
+    for name, C, D in (("accelerations", model.C_acc, model.D_acc),
+                       ("positions", model.C_pos, None)):
+        if not _depends_on_inputs(model.A, model.B, C, D):
+            raise ValueError(f"model: its {name} do not depend on its inputs (every Markov "
+                             f"parameter {'D, ' if D is not None else ''}C A^k B is zero); a "
+                             f"controller could not act on them. Check B, C_"
+                             f"{'acc and D_acc' if D is not None else 'pos'}.")
+    for name, rank_matrix in (("controllable from the inputs (B)",
+                               lambda lam: np.hstack([model.A - lam * np.eye(len(model.A)),
+                                                      model.B])),
+                              ("observable from the accelerations (C_acc)",
+                               lambda lam: np.vstack([model.A - lam * np.eye(len(model.A)),
+                                                      model.C_acc]))):
+        for lam in np.linalg.eigvals(model.A):
+            if abs(lam) < 1.0:
+                continue  # stable modes need not be reached: they decay on their own
+            s = np.linalg.svd(rank_matrix(lam), compute_uv=False)
+            if s[-1] <= DEGENERATE_TOLERANCE * max(s[0], 1.0):
+                f_hz = abs(np.angle(lam)) / (2 * np.pi * model.ts)
+                raise ValueError(f"model: the mode at z = {lam:.6g} (|z| = {abs(lam):.6g}, "
+                                 f"{f_hz:.4g} Hz) is not decaying and not {name}; no "
+                                 f"controller can stabilize the loop.")
+
+
+def _depends_on_inputs(A, B, C, D):
+    """Whether y = C x (+ D u) depends on u at all: a Markov parameter D, C A^k B (k < n)
+    is non-zero relative to |C| |B| + |D|."""
+    markov = ([] if D is None else [D]) + [C @ np.linalg.matrix_power(A, k) @ B
+                                           for k in range(len(A))]
+    largest = max(np.abs(m).max(initial=0.0) for m in markov)
+    scale = np.linalg.norm(C) * np.linalg.norm(B) + (0.0 if D is None else np.linalg.norm(D))
+    return largest > DEGENERATE_TOLERANCE * scale and largest > 0
 
 
 def _scaled_positions(model, scale):

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from traces.files import atomic_output
+
 
 def read(path, required, optional, build, what):
     """``build(**entries)`` from the JSON file ``path``.
@@ -54,8 +56,11 @@ def vector(what, values, names, kind):
 
 
 def write(path, entries):
-    """Write ``entries`` as indented JSON; numpy arrays become nested lists."""
-    Path(path).write_text(json.dumps(entries, indent=1, default=plain))
+    """Write ``entries`` as indented JSON; numpy arrays become nested lists.  The file is
+    replaced only once it is whole (``traces.files.atomic_output``)."""
+    text = json.dumps(entries, indent=1, default=plain)
+    with atomic_output(path) as tmp:
+        tmp.write_text(text)
 
 
 def plain(value):

@@ -251,6 +251,52 @@ def _check_spec(block, out, spec):
                          + ("; " if missing and unknown else "")
                          + (f"has unknown key(s) {', '.join(unknown)}" if unknown else "")
                          + f". Its keys: {', '.join(sorted(required | optional))}, unit.")
+    for key, rule in _RULES.items():
+        if key in spec:
+            rule(f"{where}: {key}", spec[key])
+    if kind == "sines":
+        lengths = {k: len(spec[k]) for k in ("amplitudes", "frequencies", "phases") if k in spec}
+        if len(set(lengths.values())) > 1:
+            raise ValueError(f"{where}: a 'sines' signal needs as many of each as of the "
+                             f"others; it has {', '.join(f'{n} {k}' for k, n in lengths.items())}.")
+
+
+def _number(where, value, minimum=-np.inf, above=False):
+    """A finite real number >= ``minimum`` (> with ``above``)."""
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value)
+    if not ok or value < minimum or (above and value == minimum):
+        bound = "" if minimum == -np.inf else f" {'>' if above else '>='} {minimum:g}"
+        raise ValueError(f"{where} = {value!r}; give a finite number{bound}.")
+
+
+def _whole(where, value, minimum):
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ValueError(f"{where} = {value!r}; give a whole number >= {minimum}.")
+
+
+def _numbers(where, values, minimum=-np.inf):
+    """A non-empty list (or array) of finite real numbers >= ``minimum``."""
+    array = np.asarray(values) if isinstance(values, (list, tuple, np.ndarray)) else None
+    if array is None or array.ndim != 1 or array.size == 0 or array.dtype.kind not in "iuf":
+        raise ValueError(f"{where} = {values!r}; give a non-empty list of numbers.")
+    bad = ~np.isfinite(array) | (array < minimum)
+    if bad.any():
+        i = int(np.argmax(bad))
+        bound = "" if minimum == -np.inf else f" >= {minimum:g}"
+        raise ValueError(f"{where}[{i}] = {array[i]!r}; give finite numbers{bound}.")
+
+
+#: How each key's value is checked: finite numbers, with the bounds that make sense.
+_RULES = {
+    "amplitudes": _numbers, "phases": _numbers,
+    "frequencies": lambda w, v: _numbers(w, v, 0.0),
+    "std": lambda w, v: _number(w, v, 0.0),
+    "amplitude": _number, "offset": _number, "value": _number, "time": _number,
+    "f0": lambda w, v: _number(w, v, 0.0), "f1": lambda w, v: _number(w, v, 0.0),
+    "duration": lambda w, v: _number(w, v, 0.0, above=True),
+    "seed": lambda w, v: _whole(w, v, 0), "hold": lambda w, v: _whole(w, v, 1),
+    "values": _numbers,
+}
 
 
 class _HeldNoise:

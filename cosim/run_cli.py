@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+from traces.files import check_outputs
 from traces.writer import COMPRESSORS
 
 from . import system as systems
@@ -106,6 +107,7 @@ def cmd_run(args):
         system.coupling = args.coupling
     stop = system.stop_time if args.stop_time is None else args.stop_time
     trace = args.trace or system.trace.get("path")
+    check_outputs({"--trace": trace}, system.input_files())
     for warning in systems.coupling_warnings(system):
         print(f"cosim: warning: {warning}", file=sys.stderr)
     diagram = system.build()

@@ -189,6 +189,8 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
         k = stepper.k
         if k > done:  # the complete steps of the chunk in progress
             hand_on(done, k)
+        if writer and k == 0:  # refused before its first step: an existing trace stays
+            writer.discard()
         reason = "interrupted" if isinstance(e, KeyboardInterrupt) else str(e)
         raise SimulationStopped(f"Run stopped at t = {k * h:.6g} s: {reason}",
                                 kept.result(columns, False, _loop_name(stepper))) from e
@@ -196,7 +198,7 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
         for b in blocks:
             b.close()
         if writer:
-            writer.close()
+            writer.close()  # after discard, nothing to do
     return kept.result(columns, True, _loop_name(stepper))
 
 

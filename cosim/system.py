@@ -37,6 +37,7 @@ FMU block's ports are the FMU's inputs and outputs, renamed by ``mapping``;
 are relative to the system file's folder.  Every error names the file, the
 block and the valid choices.
 """
+import contextlib
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -71,6 +72,16 @@ class System:
     blocks: dict
     trace: dict
     coupling: str = "gauss-seidel"
+
+    def input_files(self):
+        """The files a run reads: this system file and its blocks' files (FMUs, controller
+        files) that exist."""
+        files = [self.path]
+        for name, spec in self.blocks.items():
+            if "file" in spec:
+                with contextlib.suppress(SystemFileError):  # reported when the block is built
+                    files.append(_resolve_file(self, name, str(spec["file"])))
+        return files
 
     def build(self, only=None):
         """Instantiate the blocks (all, or the names in ``only``) and wire them with the

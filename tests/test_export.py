@@ -359,7 +359,12 @@ def test_a_one_line_change_in_the_system_file_swaps_in_the_fmu(exported, control
                      "--trace", str(tmp_path / f"{name}.mcap")]) == 0
     # 1e-12 absolute, as the acceptance reads; the rounding differences are
     # 4e-14 (the StateSpaceBlock's BLAS product and [CA CB] form against the FMU's loop)
-    assert main(["trace", "compare", str(tmp_path / "ss.mcap"), str(tmp_path / "fmu.mcap"),
-                 "--tol", "0", "--atol", "1e-12"]) == 0
+    # two systems, on purpose: compare lists the differences and fails unless allowed
+    runs = [str(tmp_path / "ss.mcap"), str(tmp_path / "fmu.mcap"), "--tol", "0", "--atol", "1e-12"]
+    capsys.readouterr()
+    assert main(["trace", "compare", *runs]) == 1
+    assert "STRUCTURE: metadata system_file differs: line" in capsys.readouterr().out
+    assert main(["trace", "compare", *runs, "--allow-other-system"]) == 0
     out = capsys.readouterr().out
     assert "controller.u1" in out and "plant.X" in out and "all" in out
+    assert "allowed: metadata blocks differs" in out

@@ -21,6 +21,7 @@ from cosim.diagram import Diagram
 from cosim.simulator import simulate
 from traces.reader import read
 from traces.recover import recover
+from traces.writer import partial_path
 
 H = 1e-4
 #: The peak RSS of this process's own memory: VmHWM, not ru_maxrss, which on Linux keeps
@@ -169,7 +170,7 @@ def test_the_first_chunk_is_on_disk_within_0_2_s_of_simulated_time(tmp_path):
 
     def progress(k, n_steps):
         if "messages" not in seen and k * H >= 0.2:
-            shutil.copy(path, tmp_path / "so_far.mcap")
+            shutil.copy(partial_path(path), tmp_path / "so_far.mcap")
             seen["messages"] = recover(tmp_path / "so_far.mcap", tmp_path / "fixed.mcap")["messages"]
     simulate(loop(), H, 2.0, trace=path, progress=progress, keep=None)
     assert seen["messages"] > 0
@@ -204,5 +205,6 @@ def test_sigkill_keeps_what_the_last_progress_report_said(tmp_path):
     assert run.returncode == -9, run.stderr
     reported = float(log.read_text().split()[-1])
     assert reported >= 2.0
-    summary = recover(trace, tmp_path / "fixed.mcap")
+    assert not trace.exists()  # a killed run leaves its partial file only
+    summary = recover(partial_path(trace), tmp_path / "fixed.mcap")
     assert summary["end_time_s"] >= reported, (summary, reported)

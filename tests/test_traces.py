@@ -2,6 +2,7 @@
 replay, and the trace CLI.  The files are read back with the ``mcap`` library,
 an implementation independent of our writer."""
 import errno
+import json
 import re
 import signal
 import struct
@@ -26,7 +27,7 @@ from cosim.system import load
 from test_master import AC, BC, CC
 from traces.reader import TraceError, read
 from traces.recover import recover
-from traces.writer import QUEUE_CHUNKS, TraceWriteError, TraceWriter
+from traces.writer import QUEUE_CHUNKS, TraceWriteError, TraceWriter, partial_path
 
 H = 1e-4
 
@@ -208,7 +209,7 @@ def _killed_run(tmp_path, script):
     run = subprocess.run([sys.executable, "-c", script, str(system), str(trace)],
                          cwd=tmp_path)
     assert run.returncode == -signal.SIGKILL
-    report = recover(trace, tmp_path / "recovered.mcap")
+    report = recover(partial_path(trace), tmp_path / "recovered.mcap")
     last = read(tmp_path / "recovered.mcap")["/plant/outputs"].time[-1]
     assert last == pytest.approx(report["end_time_s"], abs=1e-9)
     return last
@@ -235,7 +236,7 @@ def test_ctrl_c_during_cosim_run_leaves_a_finished_trace(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", str(system),
                              "--trace", str(trace)], stderr=subprocess.PIPE, text=True,
                             cwd=tmp_path)  # not the repo root, whose cosim/ has no FMUs
-    _wait_for_growth(trace, proc)
+    _wait_for_growth(partial_path(trace), proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
@@ -250,7 +251,7 @@ def test_sigterm_during_a_run_leaves_a_finished_trace(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", str(system),
                              "--trace", str(trace)], stderr=subprocess.PIPE, text=True,
                             cwd=tmp_path)  # not the repo root, whose cosim/ has no FMUs
-    _wait_for_growth(trace, proc)
+    _wait_for_growth(partial_path(trace), proc)
     proc.terminate()
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "interrupted" in err, err
@@ -336,7 +337,7 @@ def test_reading_through_the_indexes_equals_reading_message_by_message(recorded,
                       for c in summary.channels.values()}
             names = {topics[c.topic]: float64_fields(summary.schemas[c.schema_id])
                      for c in summary.channels.values()}
-            reference = _one_by_one(reader, topics, names)
+            reference = _one_by_one(file, reader, topics, names)
         for topic, (time_ns, values) in reference.items():
             np.testing.assert_array_equal(trace[topic].time_ns, time_ns)
             for i, got in enumerate(trace[topic].fields.values()):
@@ -385,8 +386,9 @@ def test_an_error_on_the_writer_thread_surfaces_on_write_and_close(tmp_path):
     with pytest.raises(TraceWriteError, match=expected):
         writer.close()
     writer.close()  # already reported and closed
+    assert not path.exists()
     with pytest.raises(TraceError, match="unfinished"):
-        read(path)
+        read(partial_path(path))
 
 
 class FullDisk:
@@ -409,7 +411,8 @@ def test_a_full_disk_surfaces_on_close_and_the_chunks_before_are_recovered(tmp_p
     writer.write(np.arange(10, 20) * H, [np.ones((10, 1))])
     with pytest.raises(TraceWriteError, match=rf"{re.escape(str(path))}.*No space left"):
         writer.close()
-    report = recover(path, tmp_path / "recovered.mcap")
+    assert not path.exists()  # never renamed: the partial file keeps the chunks
+    report = recover(partial_path(path), tmp_path / "recovered.mcap")
     assert report["messages"] == 10
     assert read(tmp_path / "recovered.mcap").unit("a.p") == "m"
 
@@ -449,3 +452,222 @@ def _wait_for(condition, timeout=10.0):
     while not condition():
         assert time.time() < deadline, "the writer thread did not get there in time"
         time.sleep(0.005)
+
+
+def _two_mass_trace(tmp_path, stop_time=0.5):
+    path = tmp_path / "clean.mcap"
+    simulate(load(two_mass_system(tmp_path)).build(), H, stop_time, trace=path)
+    return path
+
+
+def _chunk_spans(path):
+    """[(start, end)] byte ranges of the chunk records."""
+    with open(path, "rb") as f:
+        return [(c.chunk_start_offset, c.chunk_start_offset + c.chunk_length)
+                for c in make_reader(f).get_summary().chunk_indexes]
+
+
+def _records_at(path, spans, at):
+    """The decompressed records of the chunk record holding byte ``at``, parsed here."""
+    start = next(start for start, end in spans if start <= at < end)
+    data = path.read_bytes()
+    (name_length,) = struct.unpack_from("<I", data, start + 37)
+    compression = data[start + 41:start + 41 + name_length].decode()
+    (size,) = struct.unpack_from("<Q", data, start + 41 + name_length)
+    body = data[start + 49 + name_length:start + 49 + name_length + size]
+    return lz4.frame.decompress(body) if compression == "lz4" else compression
+
+
+def _read_or_error(path):
+    """{field: values} of a read, or the TraceError's message (any other error fails)."""
+    try:
+        trace = read(path)
+    except TraceError as e:
+        return str(e)
+    return {name: trace.series(name) for name in trace.field_names()}
+
+
+def _assert_exact(got, clean):
+    assert got.keys() == clean.keys()
+    for name, (t, v) in got.items():
+        np.testing.assert_array_equal(t, clean[name][0])
+        np.testing.assert_array_equal(v.view(np.uint64), clean[name][1].view(np.uint64))
+
+
+def test_a_flipped_byte_anywhere_is_an_error_or_changes_nothing(tmp_path):
+    """Property over 400 seeds: a byte of a real trace set to another value, anywhere.
+    The read raises a TraceError (naming the chunk when the byte is in one) or returns
+    exactly the clean values; never a wrong value."""
+    clean_path = _two_mass_trace(tmp_path)
+    data, clean = clean_path.read_bytes(), _read_or_error(clean_path)
+    spans = _chunk_spans(clean_path)
+    assert len(spans) >= 3
+    rng, damaged, errors = np.random.default_rng(15), tmp_path / "damaged.mcap", 0
+    for seed in range(400):
+        at = int(rng.integers(len(data)))
+        flipped = bytearray(data)
+        flipped[at] ^= int(rng.integers(1, 256))
+        damaged.write_bytes(flipped)
+        got = _read_or_error(damaged)
+        if isinstance(got, str):
+            errors += 1
+            assert str(damaged) in got
+            # a chunk's fixed head (opcode, length) fails its index check instead; and a
+            # compressed byte may change only how lz4 spells the same records (a match's
+            # offset into a run of zeros), which leaves the data CRC to catch it
+            if any(start + 9 <= at < end for start, end in spans) and "chunk at byte" not in got:
+                assert "data section" in got and _records_at(damaged, spans, at) == \
+                    _records_at(clean_path, spans, at), (at, got)
+        else:
+            _assert_exact(got, clean)
+    assert errors > 300  # nearly every byte matters; the few that do not are padding-like
+
+
+def test_a_cut_trace_is_an_error_never_a_wrong_value(tmp_path):
+    clean_path = _two_mass_trace(tmp_path)
+    data = clean_path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    for at in np.random.default_rng(16).integers(0, len(data) - 1, 60):
+        cut.write_bytes(data[:at])
+        got = _read_or_error(cut)
+        assert isinstance(got, str) and ("unfinished" in got or "not an MCAP" in got), got
+
+
+def test_a_big_endian_cdr_message_is_decoded_by_its_header(tmp_path):
+    """CDR's encapsulation header says the byte order (0x0000 big endian); the mcap
+    library's writer writes the messages, so the reader's record-by-record path reads
+    them, as it would a ROS 2 bag from a big-endian machine."""
+    from mcap.writer import Writer
+    path = tmp_path / "big_endian.mcap"
+    with open(path, "wb") as f:
+        writer = Writer(f)
+        writer.start(profile="ros2")
+        schema = writer.register_schema("pkg/msg/Point", "ros2msg", b"float64 x\nfloat64 y\n")
+        channel = writer.register_channel("/p", "cdr", schema)
+        for k, (order, header) in enumerate([(">", b"\x00\x00\x00\x00"),
+                                             ("<", b"\x00\x01\x00\x00")]):
+            writer.add_message(channel, k, header + struct.pack(f"{order}dd", 0.5, -2.25), k)
+        writer.add_message(channel, 2, b"\x00\x07\x00\x00" + struct.pack("<dd", 1, 2), 2)
+        writer.finish()
+    with pytest.raises(TraceError, match="CDR encapsulation 0x0007"):
+        read(path)  # XCDR2 is refused by name, not guessed
+    with open(path, "wb") as f:
+        writer = Writer(f)
+        writer.start(profile="ros2")
+        schema = writer.register_schema("pkg/msg/Point", "ros2msg", b"float64 x\nfloat64 y\n")
+        channel = writer.register_channel("/p", "cdr", schema)
+        writer.add_message(channel, 0, b"\x00\x00\x00\x00" + struct.pack(">dd", 0.5, -2.25), 0)
+        writer.add_message(channel, 1, b"\x00\x01\x00\x00" + struct.pack("<dd", 0.5, -2.25), 1)
+        writer.finish()
+    trace = read(path)
+    np.testing.assert_array_equal(trace["/p"]["x"], [0.5, 0.5])
+    np.testing.assert_array_equal(trace["/p"]["y"], [-2.25, -2.25])
+
+
+def test_a_message_index_that_moves_a_sample_is_an_error_without_the_data_crc(tmp_path):
+    """Writers that leave the data-section CRC at 0 (allowed) still get their indexes
+    checked: an index entry whose log time is off names the index."""
+    path = _two_mass_trace(tmp_path)
+    data = bytearray(path.read_bytes())
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    data_end = data.rindex(b"\x0f\x04\x00\x00\x00\x00\x00\x00\x00", 0,
+                           summary.chunk_indexes[-1].chunk_start_offset + 10**9)
+    data[data_end + 9:data_end + 13] = b"\x00\x00\x00\x00"  # "no data CRC"
+    index = summary.chunk_indexes[1].message_index_offsets[1]
+    data[index + 15 + 16 * 3 + 7] ^= 0x40  # the top byte of the 4th entry's log time
+    path.write_bytes(data)
+    with pytest.raises(TraceError, match=r"message index of channel 1 for the chunk at byte"):
+        read(path)
+
+
+def test_recover_keeps_every_chunk_around_a_corrupt_one(tmp_path, capsys):
+    """One flipped byte in the middle chunk's data: recover lists that chunk as lost and
+    keeps every message of the others, bit for bit."""
+    path = _two_mass_trace(tmp_path, stop_time=0.5)
+    clean, spans = read(path), _chunk_spans(path)
+    data = bytearray(path.read_bytes())
+    middle = spans[len(spans) // 2]
+    data[(middle[0] + middle[1]) // 2] ^= 0xFF
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(data)
+    with pytest.raises(TraceError, match=rf"chunk at byte {middle[0]} "):
+        read(damaged)
+    assert main(["trace", "recover", str(damaged), str(tmp_path / "fixed.mcap")]) == 0
+    out = capsys.readouterr().out
+    assert f"lost: chunk at byte {middle[0]} (t = " in out and "CRC" in out, out
+    assert out.count("lost:") == 1, out
+    fixed = read(tmp_path / "fixed.mcap")
+    with open(path, "rb") as f:
+        lost = [c for c in make_reader(f).get_summary().chunk_indexes
+                if c.chunk_start_offset == middle[0]][0]
+    for topic, channel in clean.channels.items():
+        keep = (channel.time_ns < lost.message_start_time) | (
+            channel.time_ns > lost.message_end_time)
+        np.testing.assert_array_equal(fixed[topic].time_ns, channel.time_ns[keep])
+        for name, values in channel.fields.items():
+            np.testing.assert_array_equal(fixed[topic][name], values[keep])
+
+
+def test_recover_finds_the_chunks_after_a_damaged_record_length(tmp_path):
+    """A record length pointing past the file: the walk resumes at the next intact chunk."""
+    path = _two_mass_trace(tmp_path, stop_time=0.5)
+    spans = _chunk_spans(path)
+    data = bytearray(path.read_bytes())
+    data[spans[1][0] + 8] = 0x7F  # the top byte of the second chunk's length
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(data)
+    report = recover(damaged, tmp_path / "fixed.mcap")
+    assert len(report["lost"]) == 1 and "damaged record framing" in report["lost"][0]
+    fixed, clean = read(tmp_path / "fixed.mcap"), read(path)
+    assert fixed["/plant/outputs"].time[-1] == clean["/plant/outputs"].time[-1]
+    assert fixed["/plant/outputs"].time.size < clean["/plant/outputs"].time.size
+
+
+def _synthetic(path, fields, step, n):
+    """A trace of one channel /a/outputs with ``fields`` (of "xy") of random values at
+    ``step`` [s]; a field's values are the same in every such trace."""
+    table = np.random.default_rng(0).normal(size=(n, 2))
+    values = table[:, ["xy".index(f) for f in fields]]
+    with TraceWriter(path, [("/a/outputs", fields)], {}) as writer:
+        writer.write(np.arange(n) * step, [values])
+    return path
+
+
+@pytest.mark.parametrize("make_other, expected", [
+    (lambda p: _synthetic(p, ["x", "y"], 1e-3, 50), r"/a/outputs: 100 samples in .*, 50 in"),
+    (lambda p: _synthetic(p, ["x"], 1e-3, 100), r"field a\.y is only in .*reference\.mcap"),
+    (lambda p: _synthetic(p, ["x", "y"], 2e-3, 50), r"/a/outputs: steps 0\.001 s in .*, 0\.002 s"),
+])
+def test_compare_fails_on_each_structural_difference(tmp_path, capsys, make_other, expected):
+    """The shared samples agree bit for bit, so only the structure can fail the compare."""
+    reference = _synthetic(tmp_path / "reference.mcap", ["x", "y"], 1e-3, 100)
+    other = make_other(tmp_path / "other.mcap")
+    if "steps" in expected:  # the same values at the shared times (every other step)
+        trace = read(reference)
+        with TraceWriter(other, [("/a/outputs", ["x", "y"])], {}) as writer:
+            writer.write(trace["/a/outputs"].time[::2],
+                         [np.column_stack([trace["/a/outputs"][f][::2] for f in "xy"])])
+    assert main(["trace", "compare", str(reference), str(other)]) == 1
+    out = capsys.readouterr().out
+    assert re.search("STRUCTURE: " + expected, out), out
+    assert "--allow-subset compares what they share" in out
+    assert main(["trace", "compare", str(reference), str(other), "--allow-subset"]) == 0
+    assert re.search("allowed: " + expected, capsys.readouterr().out)
+
+
+def test_compare_fails_on_a_truncated_run_and_a_missing_channel(tmp_path, capsys):
+    paths = {name: tmp_path / f"{name}.mcap" for name in ("full", "half", "plant_only")}
+    for name, extra in (("full", []), ("half", ["--stop-time", "0.1"]),
+                        ("plant_only", ["--trace-channels", "plant"])):
+        assert main(["run", "two_mass_closed_loop", "--trace", str(paths[name]),
+                     *(extra if name == "half" else ["--stop-time", "0.2", *extra])]) == 0
+    capsys.readouterr()
+    assert main(["trace", "compare", str(paths["full"]), str(paths["half"]), "--json"]) == 1
+    report = json.loads(capsys.readouterr().out)
+    assert not report["passed"] and all(r["passed"] for r in report["fields"])
+    assert any("1001 samples in" in line or "2001 samples" in line
+               for line in report["structural"]["subset"]), report["structural"]
+    assert main(["trace", "compare", str(paths["full"]), str(paths["plant_only"])]) == 1
+    out = capsys.readouterr().out
+    assert "STRUCTURE: channel /controller/outputs is only in" in out

@@ -4,15 +4,18 @@
     cosim trace plot run.mcap plant.X plant.Y -o run.png
     cosim trace export run.mcap --csv run.csv  [fields ...]
     cosim trace compare a.mcap b.mcap --tol 1e-9 [-o overlay.png] [--json]
+                        [--allow-subset] [--allow-other-system]
     cosim trace recover cut.mcap fixed.mcap
 """
 import csv
 import json
 import sys
+from pathlib import Path
 
 import numpy as np
 
 from .compare import compare, overlay_plot
+from .files import atomic_output, check_folder, refuse_inputs
 from .reader import TraceError, read
 from .recover import recover
 
@@ -42,6 +45,12 @@ def register(sub):
     p.add_argument("--atol", type=float, default=0.0, help="absolute tolerance (default 0)")
     p.add_argument("-o", "--output", help="overlay PNG of the fields that differ most")
     p.add_argument("--json", action="store_true", help="print the table as JSON")
+    p.add_argument("--allow-subset", action="store_true",
+                   help="compare only what both traces hold: channels or fields in one trace "
+                        "only, and other time ranges, counts or steps, are listed but do not fail")
+    p.add_argument("--allow-other-system", action="store_true",
+                   help="the traces come from different system files, blocks or wiring (e.g. a "
+                        "controller file and its exported FMU); listed but do not fail")
     p.set_defaults(func=cmd_compare)
     p = actions.add_parser("recover", help="rebuild a finished file from a cut or killed trace")
     p.add_argument("source")
@@ -80,6 +89,8 @@ def cmd_plot(args):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    out = args.output or str(Path(args.trace).with_suffix(".png"))
+    refuse_inputs(out, [args.trace], "-o")
     trace = read(args.trace)
     names = _fields(trace, args.fields)
     fig, axes = plt.subplots(len(names), 1, sharex=True, squeeze=False,
@@ -91,13 +102,15 @@ def cmd_plot(args):
     axes[-1, 0].set_xlabel("time [s]")
     fig.suptitle(trace.path.name)
     fig.tight_layout()
-    out = args.output or str(trace.path.with_suffix(".png"))
-    fig.savefig(out, dpi=120)
+    with atomic_output(out) as tmp:
+        fig.savefig(tmp, dpi=120, format="png")
     print(f"wrote {out}")
     return 0
 
 
 def cmd_export(args):
+    refuse_inputs(args.csv, [args.trace], "--csv")
+    check_folder(args.csv, "--csv")
     trace = read(args.trace)
     names = _fields(trace, args.fields)
     series = [trace.series(n) for n in names]
@@ -107,7 +120,7 @@ def cmd_export(args):
             raise TraceError(f"{name} is sampled at other times than {names[0]}; export fields "
                              f"of one time base at a time.")
     table = np.column_stack([time] + [v for _, v in series])
-    with open(args.csv, "w", newline="") as f:
+    with atomic_output(args.csv) as tmp, open(tmp, "w", newline="") as f:
         csv.writer(f).writerow(["time [s]"] + [trace.label(n) for n in names])
         np.savetxt(f, table, fmt="%.17g", delimiter=",")  # 17 digits: float64 round-trips
     print(f"wrote {args.csv}: {time.size} rows, {len(names)} fields")
@@ -115,31 +128,44 @@ def cmd_export(args):
 
 
 def cmd_compare(args):
+    if args.output:
+        refuse_inputs(args.output, [args.reference, args.other], "-o")
     a, b = read(args.reference), read(args.other)
-    rows, unmatched = compare(a, b, rtol=args.tol, atol=args.atol)
+    rows, structural = compare(a, b, rtol=args.tol, atol=args.atol)
+    allowed = {"subset": args.allow_subset, "system": args.allow_other_system}
+    blocking = [line for kind, lines in structural.items() if not allowed[kind] for line in lines]
     failed = [r for r in rows if not r.passed]
     if args.json:
         print(json.dumps({"reference": str(a.path), "other": str(b.path), "rtol": args.tol,
-                          "atol": args.atol, "passed": not failed, "unmatched": unmatched,
+                          "atol": args.atol, "passed": not failed and not blocking,
+                          "structural": structural, "allowed": allowed,
                           "fields": [r.__dict__ for r in rows]}, indent=1))
     else:
         print(f"{'field':28s} {'samples':>8s} {'rms':>11s} {'max abs':>11s} {'relative':>10s}")
         for r in rows:
             print(f"{r.name:28s} {r.samples:8d} {r.rms:11.3e} {r.max_abs:11.3e} "
                   f"{r.relative:10.2e}  {'ok' if r.passed else 'DIFFERS'}")
-        if unmatched:
-            print(f"in one trace only: {', '.join(unmatched)}")
+        for kind, lines in structural.items():
+            for line in lines:
+                print(f"{'allowed' if allowed[kind] else 'STRUCTURE'}: {line}")
         print(f"{len(failed)} of {len(rows)} fields differ beyond max|a-b| <= {args.atol:g} + "
               f"{args.tol:g} max|a|" if failed else f"all {len(rows)} fields agree")
+        if blocking:
+            flags = " / ".join(f"--allow-{'subset' if k == 'subset' else 'other-system'}"
+                               for k, lines in structural.items() if lines and not allowed[k])
+            print(f"the traces differ in structure ({len(blocking)} line(s) above); {flags} "
+                  f"compares what they share")
     if args.output:
         worst = sorted(rows, key=lambda r: -r.relative)[:4]
         overlay_plot(a, b, [r.name for r in worst], args.output)
         print(f"wrote {args.output}", file=sys.stderr if args.json else sys.stdout)
-    return 1 if failed else 0
+    return 1 if failed or blocking else 0
 
 
 def cmd_recover(args):
     report = recover(args.source, args.target)
+    for line in report["lost"]:
+        print(f"lost: {line}")
     print(f"recovered {report['messages']} messages up to t = {report['end_time_s']:.6g} s "
           f"into {args.target} (reading stopped at: {report['stopped']})")
     return 0

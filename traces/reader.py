@@ -12,15 +12,12 @@ from pathlib import Path
 import struct
 
 import numpy as np
-import zstandard
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
+from .integrity import (TraceError, check_data_section, check_footer, check_message_index,
+                        chunk_records)
 from .writer import MAGIC
-
-
-class TraceError(ValueError):
-    """A trace file that cannot be read as asked; the message says what to do."""
 
 
 @dataclass
@@ -127,7 +124,7 @@ def float64_fields(schema):
 
 
 def read(path, channels=None):
-    """Read a finished trace.
+    """Read a finished trace, every CRC and index checked (``traces.integrity``).
 
     Parameters
     ----------
@@ -144,24 +141,27 @@ def read(path, channels=None):
     ------
     TraceError
         If the file is missing, unfinished (no summary: a killed run, use
-        ``cosim trace recover``), or a channel is not float64 CDR.
+        ``cosim trace recover``), damaged (a CRC or an index fails: the message
+        names the chunk), or a channel is not float64 CDR.
     """
     path = Path(path)
     if not path.is_file():
         raise TraceError(f"Trace file not found: {path}")
+    size = path.stat().st_size
     with open(path, "rb") as f:
         if f.read(len(MAGIC)) != MAGIC:
             raise TraceError(f"{path} is not an MCAP file (it does not start with the MCAP magic).")
-        f.seek(max(0, path.stat().st_size - len(MAGIC)))
+        f.seek(max(0, size - len(MAGIC)))
         if f.read() != MAGIC:
             raise TraceError(f"{path} is unfinished (it does not end with the MCAP footer: the "
                              f"writer was killed or the file was cut). Run `cosim trace recover "
                              f"{path} recovered.mcap` to rebuild it from its complete chunks.")
+        summary_start = check_footer(path, f, size)
         f.seek(0)
         try:
-            reader = make_reader(f)
+            reader = make_reader(f, validate_crcs=True)
             summary = reader.get_summary()
-        except (McapError, ValueError, EOFError) as e:
+        except (McapError, ValueError, EOFError, KeyError, struct.error) as e:
             raise TraceError(f"{path} is not a readable MCAP file ({e}).") from None
         if summary is None:
             raise TraceError(f"{path} has no summary section; run `cosim trace recover {path} "
@@ -172,12 +172,17 @@ def read(path, channels=None):
             if topic not in known:
                 raise TraceError(f"{path} has no channel '{topic}'; channels: "
                                  f"{', '.join(known)}.")
+            if known[topic].message_encoding != "cdr":
+                raise TraceError(f"{path}: channel {topic} is encoded as "
+                                 f"{known[topic].message_encoding!r}; only 'cdr' can be read.")
         names = {t: float64_fields(summary.schemas.get(known[t].schema_id)) for t in wanted}
         try:
-            arrays = _from_indexes(f, summary, {t: (known[t].id, len(names[t])) for t in wanted})
+            arrays = _from_indexes(path, f, summary, {t: (known[t].id, len(names[t]))
+                                                      for t in wanted})
         except _NotIndexed:
-            arrays = _one_by_one(reader, {known[t].topic: t for t in wanted}, names)
+            arrays = _one_by_one(path, reader, {known[t].topic: t for t in wanted}, names)
         metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        check_data_section(path, f, summary_start)  # last: a damaged chunk is named above
     return Trace(path, {t: _channel(t, known[t].metadata, names[t], *arrays[t]) for t in wanted},
                  metadata)
 
@@ -191,7 +196,8 @@ def _channel(topic, metadata, ros_fields, time_ns, values):
 
 
 class _NotIndexed(Exception):
-    """The file's chunks cannot be read through their message indexes; read message by message."""
+    """The chunks hold more than fixed-size messages, each in a message index; read them
+    message by message."""
 
 
 #: Bytes of a Message record before its CDR payload's values: opcode, length,
@@ -199,25 +205,30 @@ class _NotIndexed(Exception):
 _HEAD = 1 + 8 + 2 + 4 + 8 + 8 + 4
 
 
-def _from_indexes(f, summary, wanted):
+def _from_indexes(path, f, summary, wanted):
     """{topic: (time_ns (N,), values (N, fields))} gathered with numpy through the
-    message indexes; every message of a channel has the same size."""
+    message indexes, checked against the chunks' records, which they must cover exactly
+    with messages of one size per channel."""
     parts = {t: ([], []) for t in wanted}
+    by_id = {channel_id: topic for topic, (channel_id, _) in wanted.items()}
     for index in sorted(summary.chunk_indexes, key=lambda c: c.message_start_time):
-        records = _chunk_records(f, index)
-        for topic, (channel_id, n_fields) in wanted.items():
-            if channel_id not in index.message_index_offsets:
-                continue
-            log_time, offsets = _message_index(f, index.message_index_offsets[channel_id])
-            gather = offsets[:, None] + np.arange(_HEAD + 8 * n_fields)
-            if gather.size and gather.max() >= records.size:
-                raise _NotIndexed()
-            raw = records[gather]
-            length = raw[:, 1:9].copy().view("<u8")[:, 0]
-            if np.any(raw[:, 0] != 0x05) or np.any(length != _HEAD - 9 + 8 * n_fields):
-                raise _NotIndexed()  # not plain float64 messages of one size
-            parts[topic][0].append(log_time)
-            parts[topic][1].append(raw[:, _HEAD:].copy().view("<f8"))
+        records = chunk_records(path, f, index)
+        starts, ends = [], []
+        for channel_id, offset in index.message_index_offsets.items():
+            log_time, offsets = _message_index(path, f, offset, index)
+            check_message_index(path, index, channel_id, records, log_time, offsets)
+            length = records[offsets[:, None] + np.arange(1, 9)].copy().view("<u8")[:, 0]
+            starts.append(offsets)
+            ends.append(offsets + 9 + length.astype(np.int64))
+            if channel_id in by_id:
+                topic = by_id[channel_id]
+                n_fields = wanted[topic][1]
+                if np.any(length != _HEAD - 9 + 8 * n_fields):
+                    raise _NotIndexed()  # not plain float64 messages of one size
+                raw = records[offsets[:, None] + np.arange(_HEAD + 8 * n_fields)]
+                parts[topic][0].append(log_time)
+                parts[topic][1].append(_cdr_values(path, topic, raw[:, _HEAD - 4:]))
+        _check_covered(records, starts, ends)
     out = {}
     for topic, (times, values) in parts.items():
         time_ns = np.concatenate(times) if times else np.zeros(0, np.uint64)
@@ -227,52 +238,74 @@ def _from_indexes(f, summary, wanted):
     return out
 
 
-def _chunk_records(f, index):
-    """The decompressed records of the chunk at ``index`` (uint8 array)."""
-    f.seek(index.chunk_start_offset)
-    head = f.read(9 + 8 * 3 + 4 + 4)
-    (name_length,) = struct.unpack_from("<I", head, 9 + 8 * 3 + 4)
-    compression = f.read(name_length).decode()
-    (size,) = struct.unpack("<Q", f.read(8))
-    data = f.read(size)
-    if compression == "zstd":
-        data = zstandard.ZstdDecompressor().decompress(data,
-                                                       max_output_size=index.uncompressed_size)
-    elif compression == "lz4":
-        import lz4.frame
-        data = lz4.frame.decompress(data)
-    elif compression != "":
+def _check_covered(records, starts, ends):
+    """The indexed messages must tile the chunk; otherwise it holds other records (or
+    messages no index lists), which only a record-by-record read sees."""
+    start = np.concatenate(starts) if starts else np.zeros(0, np.int64)
+    end = np.concatenate(ends) if ends else np.zeros(0, np.int64)
+    order = np.argsort(start)
+    start, end = start[order], end[order]
+    if not (start.size and start[0] == 0 and end[-1] == records.size
+            and np.array_equal(start[1:], end[:-1])):
         raise _NotIndexed()
-    return np.frombuffer(data, dtype=np.uint8)
 
 
-def _message_index(f, offset):
+#: CDR encapsulation ids (the payload's first two bytes, big endian) this reader decodes:
+#: plain CDR, big and little endian (OMG DDS-XTypes 7.6.3.1.2).
+_CDR_BYTE_ORDER = {0x0000: ">f8", 0x0001: "<f8"}
+
+
+def _cdr_values(path, topic, payloads):
+    """(N, fields) float64 of CDR payloads (N, 4 + 8 fields) uint8, each decoded in the
+    byte order its encapsulation header gives."""
+    kinds = payloads[:, 0].astype(np.uint16) << 8 | payloads[:, 1]
+    values = np.empty((len(payloads), (payloads.shape[1] - 4) // 8))
+    for kind in np.unique(kinds):
+        if int(kind) not in _CDR_BYTE_ORDER:
+            raise TraceError(f"{path}: channel {topic} has a message with CDR encapsulation "
+                             f"{int(kind):#06x}; only plain CDR (0x0000 big endian, 0x0001 "
+                             f"little endian) can be read.")
+        rows = kinds == kind
+        values[rows] = payloads[rows, 4:].copy().view(_CDR_BYTE_ORDER[int(kind)])
+    return values
+
+
+def _message_index(path, f, offset, index):
     f.seek(offset)
-    opcode, _, _, size = struct.unpack("<BQHI", f.read(1 + 8 + 2 + 4))
-    if opcode != 0x07:
-        raise _NotIndexed()
+    head = f.read(1 + 8 + 2 + 4)
+    opcode, _, _, size = struct.unpack("<BQHI", head) if len(head) == 15 else (0, 0, 0, 0)
+    if opcode != 0x07 or size % 16:
+        raise TraceError(f"{path}: the message index at byte {offset} of the chunk at byte "
+                         f"{index.chunk_start_offset} is damaged; `cosim trace recover {path} "
+                         f"recovered.mcap` rebuilds the indexes.")
     pairs = np.frombuffer(f.read(size), dtype="<u8").reshape(-1, 2)
     return pairs[:, 0], pairs[:, 1].astype(np.int64)
 
 
-def _one_by_one(reader, wanted, names):
-    """The same arrays through the mcap library, message by message (any layout).
+def _one_by_one(path, reader, wanted, names):
+    """The same arrays through the mcap library, message by message (any layout; chunk
+    CRCs checked by the library).
 
     ``wanted`` maps the topics in the file to the names ``names`` and the result use.
     """
     data = {t: [] for t in wanted.values()}
     times = {t: [] for t in wanted.values()}
-    for _, channel, message in reader.iter_messages(topics=list(wanted), log_time_order=True):
-        data[wanted[channel.topic]].append(message.data[4:])
-        times[wanted[channel.topic]].append(message.log_time)
-    return {t: _payloads(t, names[t], times[t], data[t]) for t in wanted.values()}
+    try:
+        for _, channel, message in reader.iter_messages(topics=list(wanted), log_time_order=True):
+            data[wanted[channel.topic]].append(message.data)
+            times[wanted[channel.topic]].append(message.log_time)
+    except (McapError, ValueError, EOFError, KeyError, struct.error) as e:
+        raise TraceError(f"{path}: a chunk is damaged ({type(e).__name__}: {e}); `cosim trace "
+                         f"recover {path} recovered.mcap` keeps the intact chunks.") from None
+    return {t: _payloads(path, t, names[t], times[t], data[t]) for t in wanted.values()}
 
 
-def _payloads(topic, names, times, payloads):
-    width = 8 * len(names)
+def _payloads(path, topic, names, times, payloads):
+    width = 4 + 8 * len(names)
     bad = [i for i, p in enumerate(payloads) if len(p) != width]
     if bad:
-        raise TraceError(f"channel {topic}: message {bad[0]} has {len(payloads[bad[0]])} bytes "
-                         f"of data, expected {width} for {len(names)} float64 fields.")
-    values = np.frombuffer(b"".join(payloads), dtype="<f8").reshape(-1, len(names))
-    return np.array(times, dtype=np.int64), values
+        raise TraceError(f"{path}: channel {topic}: message {bad[0]} has "
+                         f"{len(payloads[bad[0]])} bytes, expected {width} (a CDR header and "
+                         f"{len(names)} float64 fields).")
+    raw = np.frombuffer(b"".join(payloads), dtype=np.uint8).reshape(-1, width)
+    return np.array(times, dtype=np.int64), _cdr_values(path, topic, raw)

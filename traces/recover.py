@@ -1,20 +1,38 @@
-"""Rebuilding a finished trace from a file cut short (a killed run, a full disk).
+"""Rebuilding a finished trace from a file cut short or damaged (a killed run, a
+full disk, a flipped byte).
 
-The file is read record by record from the start, with CRCs checked.  Schemas,
-channels, metadata and every message of every complete chunk are written anew
-with the ``mcap`` library's writer, which adds the summary and the indexes; the
-first incomplete or corrupt record ends the data.
+The file is walked record by record from the start.  Each chunk is checked
+(``traces.integrity``: it must decompress to its size and match its CRC); a
+chunk that fails is skipped and listed, and the walk goes on with the next
+record.  Where a record's framing itself is damaged (a length pointing past the
+file), the walk resumes at the next chunk that checks out, so every intact
+chunk after the damage is kept.  Schemas, channels, metadata and the messages
+of the intact chunks are parsed by the ``mcap`` library's stream reader and
+written anew with its writer, which adds the summary and the indexes.  The
+output is written beside the target and renamed into place only when complete.
 """
+import contextlib
+import io
 import struct
+import zlib
 from pathlib import Path
 
-from mcap.exceptions import McapError
+from mcap.exceptions import EndOfFile, McapError
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from .reader import TraceError
+from .files import atomic_output, refuse_inputs
+from .integrity import TraceError, decompress
 from .writer import MAGIC
+
+_RECORD_HEAD = struct.Struct("<BQ")
+#: A chunk's head after the record head: start, end [ns], uncompressed size and CRC.
+_CHUNK = struct.Struct("<QQQI")
+_OPCODES = set(range(0x01, 0x10))
+_DATA_END, _CHUNK_OP, _FOOTER = 0x0F, 0x06, 0x02
+#: Bytes read at a time when searching for the next intact chunk.
+_SCAN = 1 << 20
 
 
 def recover(source, target):
@@ -23,45 +41,145 @@ def recover(source, target):
     Returns
     -------
     dict
-        ``messages`` recovered, ``end_time_s`` of the last one, and ``stopped``,
-        why reading stopped (``"end of file"`` for a finished file).
+        ``messages`` recovered, ``end_time_s`` of the last one, ``stopped``, why
+        reading stopped (``"end of file"`` for a whole file), and ``lost``, one line
+        per skipped part (``"chunk at byte 1234 (t = 0.1 to 0.2 s): CRC fails"``).
     """
     source, target = Path(source), Path(target)
-    if source.resolve() == target.resolve():
-        raise TraceError("recover writes a new file; give a target other than the source.")
     if not source.is_file():
         raise TraceError(f"Trace file not found: {source}")
+    refuse_inputs(target, [source], "recover's target")
     with open(source, "rb") as f:
         if f.read(len(MAGIC)) != MAGIC:
             raise TraceError(f"{source} is not an MCAP file (it does not start with the MCAP "
                              f"magic); there is nothing to recover.")
-    schemas, channels, count, end, stopped = {}, {}, 0, 0, "end of file"
-    with open(source, "rb") as f, open(target, "wb") as out:
-        writer = Writer(out, compression=CompressionType.ZSTD)
-        writer.start(profile="ros2", library="linkage-cosim recover")
-        try:
-            for record in StreamReader(f, skip_magic=False, emit_chunks=False,
+    with atomic_output(target) as tmp, open(source, "rb") as f, open(tmp, "wb") as out:
+        rebuild = _Rebuild(out)
+        stopped, lost = _walk(f, source.stat().st_size, rebuild)
+        rebuild.writer.finish()
+    return {"messages": rebuild.count, "end_time_s": rebuild.end * 1e-9, "stopped": stopped,
+            "lost": lost}
+
+
+class _Rebuild:
+    """The new file: records parsed by the mcap library, added to its writer."""
+
+    def __init__(self, out):
+        self.writer = Writer(out, compression=CompressionType.ZSTD)
+        self.writer.start(profile="ros2", library="linkage-cosim recover")
+        self.schemas, self.channels, self.count, self.end = {}, {}, 0, 0
+
+    def add(self, records):
+        """Add the records in ``records`` (bytes of whole records, no magic)."""
+        with contextlib.suppress(EndOfFile):  # the stream reader wants a footer at the end
+            for record in StreamReader(io.BytesIO(records), skip_magic=True,
                                        validate_crcs=True).records:
-                if isinstance(record, Schema) and record.id not in schemas:
-                    schemas[record.id] = writer.register_schema(record.name, record.encoding,
-                                                                record.data)
-                elif isinstance(record, Channel) and record.id not in channels:
-                    channels[record.id] = writer.register_channel(
-                        record.topic, record.message_encoding, schemas.get(record.schema_id, 0),
-                        dict(record.metadata))
-                elif isinstance(record, Metadata):
-                    writer.add_metadata(record.name, dict(record.metadata))
-                elif isinstance(record, Message) and record.channel_id in channels:
-                    writer.add_message(channels[record.channel_id], record.log_time,
-                                       record.data, record.publish_time, record.sequence)
-                    count, end = count + 1, record.log_time
-        # A cut file ends inside some record: mcap reports that as one of these,
-        # struct.error when the cut falls inside a record's fixed-size fields.
-        except (McapError, EOFError, ValueError, KeyError, struct.error) as e:
-            stopped = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
-        finally:
-            writer.finish()
-    return {"messages": count, "end_time_s": end * 1e-9, "stopped": stopped}
+                self._add(record)
+
+    def _add(self, record):
+        if isinstance(record, Schema) and record.id not in self.schemas:
+            self.schemas[record.id] = self.writer.register_schema(
+                record.name, record.encoding, record.data)
+        elif isinstance(record, Channel) and record.id not in self.channels:
+            self.channels[record.id] = self.writer.register_channel(
+                record.topic, record.message_encoding, self.schemas.get(record.schema_id, 0),
+                dict(record.metadata))
+        elif isinstance(record, Metadata):
+            self.writer.add_metadata(record.name, dict(record.metadata))
+        elif isinstance(record, Message) and record.channel_id in self.channels:
+            self.writer.add_message(self.channels[record.channel_id], record.log_time,
+                                    record.data, record.publish_time, record.sequence)
+            self.count, self.end = self.count + 1, record.log_time
 
 
+def _walk(f, size, rebuild):
+    """Add every intact record of the data section to ``rebuild``; (stopped, lost)."""
+    position, lost = len(MAGIC), []
+    while position < size:
+        f.seek(position)
+        head = f.read(_RECORD_HEAD.size)
+        if len(head) < _RECORD_HEAD.size:
+            return f"the file ends inside a record's head at byte {position}", lost
+        opcode, length = _RECORD_HEAD.unpack(head)
+        end = position + _RECORD_HEAD.size + length
+        if opcode in (_DATA_END, _FOOTER):
+            return "end of file", lost
+        if opcode not in _OPCODES or end > size:
+            resume = _next_chunk(f, position + 1, size)
+            where = f"bytes {position} to {resume if resume is not None else size}"
+            if resume is None:
+                return (f"a damaged or cut record at byte {position} (opcode {opcode:#x}, "
+                        f"length {length}), no intact chunk after it"), lost + [where]
+            lost.append(f"{where}: damaged record framing, skipped to the next intact chunk")
+            position = resume
+            continue
+        body = f.read(length)
+        problem = _add_record(rebuild, opcode, head + body)
+        if problem:
+            lost.append(f"{_describe(opcode, position, body)}: {problem}")
+        position = end
+    return "the file ends without a DataEnd record (cut short)", lost
 
+
+def _add_record(rebuild, opcode, record):
+    """Add one top-level record; what is wrong with it, or None."""
+    try:
+        if opcode == _CHUNK_OP:
+            rebuild.add(_chunk_records(record))
+        else:
+            rebuild.add(record)
+    except (TraceError, McapError, ValueError, EOFError, KeyError, struct.error) as e:
+        return str(e) or type(e).__name__
+    return None
+
+
+def _chunk_records(record):
+    """The checked, decompressed records of a whole chunk record."""
+    start, end, size, crc = _CHUNK.unpack_from(record, _RECORD_HEAD.size)
+    at = _RECORD_HEAD.size + _CHUNK.size
+    (name_length,) = struct.unpack_from("<I", record, at)
+    compression = record[at + 4:at + 4 + name_length].decode("utf-8", "replace")
+    at += 4 + name_length
+    (stored,) = struct.unpack_from("<Q", record, at)
+    records = decompress(compression, record[at + 8:at + 8 + stored], size)
+    if len(records) != size or (crc and zlib.crc32(records) != crc):
+        raise TraceError("its data fails its CRC")
+    return records
+
+
+def _describe(opcode, position, body):
+    if opcode == _CHUNK_OP and len(body) >= 16:
+        start, end = struct.unpack_from("<QQ", body)
+        return f"chunk at byte {position} (t = {start * 1e-9:.6g} to {end * 1e-9:.6g} s)"
+    return f"record {opcode:#x} at byte {position}"
+
+
+def _next_chunk(f, start, size):
+    """The offset of the first chunk record at or after ``start`` that checks out, or None."""
+    position = start
+    while position < size:
+        f.seek(position)
+        block = f.read(_SCAN)
+        at = block.find(bytes([_CHUNK_OP]))
+        while at >= 0:
+            if _intact_chunk_at(f, position + at, size):
+                return position + at
+            at = block.find(bytes([_CHUNK_OP]), at + 1)
+        position += len(block)
+    return None
+
+
+def _intact_chunk_at(f, offset, size):
+    f.seek(offset)
+    head = f.read(_RECORD_HEAD.size)
+    if len(head) < _RECORD_HEAD.size:
+        return False
+    opcode, length = _RECORD_HEAD.unpack(head)
+    if opcode != _CHUNK_OP or offset + _RECORD_HEAD.size + length > size or length < 40:
+        return False
+    record = head + f.read(length)
+    try:
+        _chunk_records(record)
+    except (TraceError, ValueError, struct.error):
+        return False
+    return struct.unpack_from("<I", record, _RECORD_HEAD.size + 24)[0] != 0  # a CRC to trust

@@ -16,16 +16,23 @@ Compression and writing run on a second thread (lz4, zstandard and file
 writes release the GIL), behind a queue of at most ``QUEUE_CHUNKS`` chunks; the
 writer thread also lays the records out, so the stepping thread only copies a
 chunk's rows into the queue, and waits when the queue is full.
+
+The file is written as ``run.mcap.partial`` beside ``run.mcap``, under an
+exclusive ``fcntl`` lock (a second writer of the same path fails at once), and
+renamed to ``run.mcap`` by ``close``, so an existing trace is replaced only by
+a finished one; ``discard`` (a run refused before its first step) deletes the
+partial file and leaves ``run.mcap`` as it was.
+
 Every chunk is flushed to the OS when written, so a SIGKILL loses the rows
 not yet handed to ``write`` plus at most ``QUEUE_CHUNKS + 1`` chunks (queued
 and in flight), and ``traces.recover`` rebuilds a finished file from the
-complete chunks.  A chunk never spans two ``write`` calls, and the simulator
-calls ``write`` at least every ``CHUNK_TIME`` = 0.1 s of simulated time, so a
+complete chunks of the partial file it leaves.  A chunk never spans two
+``write`` calls, and the simulator calls ``write`` at least every ``CHUNK_TIME`` = 0.1 s of simulated time, so a
 killed run loses at most 0.1 s + (QUEUE_CHUNKS + 1) x 0.1 s = 0.6 s of
 simulated time (0.2 s when the writer thread keeps up and the queue is empty).
 ``close`` writes the queued chunks before the summary.  An error on the writer
 thread (a full disk) is raised as ``TraceWriteError`` by the next ``write`` or
-``close``; the file then keeps the chunks written before it.
+``close``; the partial file then keeps the chunks written before it.
 
 Names follow the ROS 2 rules (``traces.naming``), so Foxglove and ``mcap_ros2``
 decode every trace: a channel's topic, message type and fields are mapped from
@@ -40,6 +47,7 @@ MCAP record layout: https://mcap.dev/spec (opcode u8, length u64, fields
 little-endian; strings u32 length + UTF-8; maps u32 byte length + entries).
 """
 import contextlib
+import os
 import queue
 import struct
 import threading
@@ -50,6 +58,7 @@ import lz4.frame
 import numpy as np
 import zstandard
 
+from .files import OutputError, check_folder, exclusive_lock
 from .naming import field_names, message_names, topic_names
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -90,6 +99,13 @@ def _record(op, body):
 
 class TraceWriteError(RuntimeError):
     """Compressing or writing a chunk failed on the writer thread; the message names the file."""
+
+
+def partial_path(path):
+    """Where the trace ``path`` is written until it is finished: ``run.mcap.partial``
+    beside ``run.mcap``, renamed over it by ``close``."""
+    path = Path(path)
+    return path.with_name(path.name + ".partial")
 
 
 def schema_text(fields):
@@ -157,7 +173,8 @@ class TraceWriter:
             message = self._chunk[f"m{i}"]
             message["op"], message["channel"], message["cdr"] = OP["message"], i + 1, CDR_HEADER
             message["length"] = message.dtype.itemsize - 9
-        self._file = open(self.path, "wb")
+        self.partial_path = partial_path(self.path)
+        self._file = self._open_partial()
         self.compression, self._compressor = compression, COMPRESSORS[compression]()
         self._chunk_indexes, self._counts = [], np.zeros(len(self.channels), dtype=np.int64)
         self._start_ns = self._end_ns = None
@@ -165,20 +182,38 @@ class TraceWriter:
         #: log time [s] of the last message flushed to the OS (None before the first chunk):
         #: what a killed run keeps, for progress reports that promise no more than that
         self.stored_time_s = None
-        self._file.write(MAGIC)
-        self._file.write(_record("header", _string(PROFILE) + _string(LIBRARY)))
+        self._data_crc = 0  # of every byte before the DataEnd record, for readers to check
+        self._emit(MAGIC)
+        self._emit(_record("header", _string(PROFILE) + _string(LIBRARY)))
         for i in range(len(self.channels)):  # in the data section too, for recovery
-            self._file.write(self._schema_record(i) + self._channel_record(i))
+            self._emit(self._schema_record(i) + self._channel_record(i))
         self._metadata = _record("metadata", _string("cosim") +
                                  _map(sorted((k, str(v)) for k, v in metadata.items())))
         self._metadata_offset = self._file.tell()
-        self._file.write(self._metadata)
+        self._emit(self._metadata)
         self._file.flush()
         self._queue, self._error, self._thread = queue.Queue(maxsize=QUEUE_CHUNKS), None, None
         if background:  # a daemon, so a program that never calls close() can still exit
             self._thread = threading.Thread(target=self._drain, daemon=True,
                                             name=f"trace writer {self.path.name}")
             self._thread.start()
+
+    def _open_partial(self):
+        """The locked, empty partial file; a second writer of the path, or a killed run's
+        partial file not yet recovered, is refused before anything is written."""
+        check_folder(self.path, "trace")
+        file = os.fdopen(os.open(self.partial_path, os.O_RDWR | os.O_CREAT, 0o644), "r+b")
+        try:
+            exclusive_lock(file, self.path)
+            if file.seek(0, os.SEEK_END):
+                raise OutputError(
+                    f"{self.partial_path} holds the unfinished trace of a run that was killed; "
+                    f"`cosim trace recover {self.partial_path} {self.path}` rebuilds it, or "
+                    f"delete it to start over.")
+        except BaseException:
+            file.close()
+            raise
+        return file
 
     def _check_unique(self):
         """Topics, and fields within a channel, must be distinct to be told apart on reading."""
@@ -285,14 +320,14 @@ class TraceWriter:
                                              zlib.crc32(records)) +
                         _string(self.compression) + struct.pack("<Q", len(compressed)) +
                         compressed)
-        self._file.write(chunk)
+        self._emit(chunk)
         index_offsets, index_start = [], self._file.tell()
         indexes = self._indexes[:, :n]
         indexes[:, :, 0] = t_ns
         for i, pairs in enumerate(indexes):
             index_offsets.append((i + 1, self._file.tell()))
-            self._file.write(_record("message_index", struct.pack("<HI", i + 1, pairs.nbytes) +
-                                     pairs.tobytes()))
+            self._emit(_record("message_index", struct.pack("<HI", i + 1, pairs.nbytes) +
+                               pairs.tobytes()))
         self._chunk_indexes.append(_record(
             "chunk_index", struct.pack("<QQQQ", start, end, chunk_offset, len(chunk)) +
             _map(index_offsets, "<H", "<Q") +
@@ -304,12 +339,18 @@ class TraceWriter:
         self._end_ns = end
         self.stored_time_s = end * 1e-9  # read by the stepping thread: a float, set once
 
+    def _emit(self, data):
+        """Write data-section bytes, keeping their CRC."""
+        self._file.write(data)
+        self._data_crc = zlib.crc32(data, self._data_crc)
+
     def _raise_thread_error(self):
         if self._error is not None:
             e = self._error
             raise TraceWriteError(f"trace {self.path}: writing a chunk failed on the writer "
                                   f"thread ({type(e).__name__}: {e}); the chunks before it are "
-                                  f"in the file, `cosim trace recover` rebuilds them.") from e
+                                  f"in {self.partial_path}, `cosim trace recover "
+                                  f"{self.partial_path} {self.path}` rebuilds them.") from e
 
     def close(self):
         """Write the queued chunks, the summary and the footer; safe to call twice.
@@ -329,7 +370,7 @@ class TraceWriter:
                 self._file.close()
             self._raise_thread_error()
         f = self._file
-        f.write(_record("data_end", struct.pack("<I", 0)))
+        f.write(_record("data_end", struct.pack("<I", self._data_crc)))
         summary_start = f.tell()
         groups = []
 
@@ -348,11 +389,25 @@ class TraceWriter:
             f.write(_record("summary_offset", struct.pack("<BQQ", op, start, length)))
         f.flush()
         footer_head = struct.pack("<BQQQ", OP["footer"], 20, summary_start, offset_start)
-        with open(self.path, "rb") as r:
+        with open(self.partial_path, "rb") as r:
             r.seek(summary_start)
             crc = zlib.crc32(footer_head, zlib.crc32(r.read()))
         f.write(footer_head + struct.pack("<I", crc) + MAGIC)
+        f.flush()
+        os.replace(self.partial_path, self.path)  # still locked: a finished file or none
         f.close()
+
+    def discard(self):
+        """Close and delete the partial file, leaving ``path`` as it was (for a run refused
+        before its first step)."""
+        if self._file.closed:
+            return
+        if self._thread is not None:
+            self._error = self._error or TraceWriteError("discarded")  # store no more chunks
+            self._queue.put(None)
+            self._thread.join()
+        self.partial_path.unlink(missing_ok=True)
+        self._file.close()
 
     def _statistics(self):
         counts = [(i + 1, int(c)) for i, c in enumerate(self._counts)]

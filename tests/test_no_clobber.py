@@ -1,0 +1,132 @@
+"""No command destroys data (issue 15): an output that is one of the command's inputs
+(the same path, a hard link or a symlink) is refused and the input stays byte-identical;
+a run refused before its first step leaves an existing trace as it was; a second writer
+of a trace being written fails at once."""
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+import pytest
+
+from cosim.cli import main
+from cosim.run_cli import EXAMPLES
+from traces.reader import read
+from traces.writer import partial_path
+
+
+@pytest.fixture
+def system(tmp_path):
+    """The bundled two-mass closed loop, copied with its controller into tmp_path."""
+    path = tmp_path / "s.toml"
+    shutil.copy(EXAMPLES / "two_mass_closed_loop.toml", path)
+    shutil.copy(EXAMPLES / "two_mass_controller.json", tmp_path)
+    return path
+
+
+@pytest.fixture
+def trace(system, tmp_path):
+    path = tmp_path / "run.mcap"
+    assert main(["run", str(system), "--stop-time", "0.05", "--trace", str(path)]) == 0
+    return path
+
+
+def _alias(path, how):
+    """``path`` itself, a hard link to it or a symlink to it."""
+    if how == "same path":
+        return path
+    alias = path.with_name(f"{how.replace(' ', '_')}_{path.name}")
+    (os.link if how == "hard link" else os.symlink)(path, alias)
+    return alias
+
+
+ALIASES = ["same path", "hard link", "symlink"]
+
+
+def _refused(argv, kept, capsys, words="is the input file"):
+    before = kept.read_bytes()
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert words in err and "Traceback" not in err, err
+    assert kept.read_bytes() == before
+
+
+@pytest.mark.parametrize("how", ALIASES)
+def test_run_refuses_a_trace_path_that_is_its_system_file(system, capsys, how):
+    _refused(["run", str(system), "--stop-time", "0.01", "--trace", str(_alias(system, how))],
+             system, capsys)
+
+
+@pytest.mark.parametrize("how", ALIASES)
+def test_export_refuses_to_write_the_csv_over_its_trace(trace, capsys, how):
+    _refused(["trace", "export", str(trace), "--csv", str(_alias(trace, how))], trace, capsys)
+
+
+@pytest.mark.parametrize("how", ALIASES)
+def test_recover_refuses_a_target_that_is_its_source(trace, capsys, how):
+    _refused(["trace", "recover", str(trace), str(_alias(trace, how))], trace, capsys)
+
+
+@pytest.mark.parametrize("how", ALIASES)
+def test_design_refuses_to_write_over_its_model(tmp_path, capsys, how):
+    model = tmp_path / "model.json"
+    assert main(["identify", "TwoMass", "-o", str(model), "--duration", "6"]) == 0
+    capsys.readouterr()
+    _refused(["design", str(model), "-o", str(_alias(model, how))], model, capsys)
+
+
+def test_compare_and_plot_refuse_to_write_over_a_trace(trace, capsys):
+    _refused(["trace", "compare", str(trace), str(trace), "-o", str(trace)], trace, capsys)
+    _refused(["trace", "plot", str(trace), "-o", str(trace)], trace, capsys)
+
+
+def test_an_output_folder_that_does_not_exist_is_refused_before_the_work(system, capsys):
+    assert main(["run", str(system), "--trace", str(system.parent / "nope" / "r.mcap")]) == 2
+    err = capsys.readouterr().err
+    assert "nope does not exist" in err and "Traceback" not in err, err
+
+
+def test_a_run_refused_at_initialization_leaves_the_existing_trace(system, trace, capsys):
+    before = trace.read_bytes()
+    bad = system.with_name("bad.toml")
+    text = system.read_text()
+    bad.write_text(text.replace("[blocks.plant]", "[blocks.plant]\nparameters = { m1 = -1.0 }"))
+    assert main(["run", str(bad), "--trace", str(trace)]) == 2
+    assert "could not start" in capsys.readouterr().err
+    assert trace.read_bytes() == before
+    assert not partial_path(trace).exists()
+
+
+def test_a_second_writer_of_the_same_trace_fails_at_once(system, tmp_path):
+    path = tmp_path / "shared.mcap"
+    first = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", str(system),
+                              "--stop-time", "200", "--trace", str(path)],
+                             stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    try:
+        deadline = time.time() + 60
+        while not (partial_path(path).exists() and partial_path(path).stat().st_size > 50_000):
+            assert first.poll() is None and time.time() < deadline, first.stderr.read()
+            time.sleep(0.05)
+        second = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(system),
+                                 "--stop-time", "1", "--trace", str(path)],
+                                capture_output=True, text=True, cwd=tmp_path, timeout=60)
+        assert second.returncode == 2, second.stderr
+        assert "being written by another process" in second.stderr
+        assert "Traceback" not in second.stderr
+        assert first.poll() is None  # the first run goes on
+    finally:
+        first.send_signal(2)  # Ctrl-C: it finishes its trace
+        first.communicate(timeout=60)
+    assert first.returncode == 130
+    assert read(path)["/plant/outputs"].time[-1] > 0.1
+
+
+def test_a_killed_runs_partial_file_is_not_overwritten_by_the_next_run(system, tmp_path, capsys):
+    path = tmp_path / "run.mcap"
+    partial_path(path).write_bytes(b"\x89MCAP0\r\n unfinished chunks of a killed run")
+    before = partial_path(path).read_bytes()
+    assert main(["run", str(system), "--stop-time", "0.01", "--trace", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "killed" in err and "cosim trace recover" in err
+    assert partial_path(path).read_bytes() == before and not path.exists()

@@ -1,0 +1,134 @@
+"""Checking an MCAP file before trusting a byte of it.
+
+Every CRC the file carries is verified, and a mismatch is a ``TraceError``
+that names the file and the part of it that is wrong:
+
+- the footer's summary CRC (schemas, channels, chunk and message indexes);
+- the DataEnd record's data-section CRC, where the writer set one (non-zero);
+- each chunk's CRC of its decompressed records, after checking that the
+  chunk index points at a chunk record with the same time range;
+- each message index entry, which must point at a Message record of its
+  channel and log time inside the chunk (a flipped index byte would move a
+  sample in time, and the MCAP CRCs do not cover the indexes' meaning).
+
+MCAP layout: https://mcap.dev/spec.  A zero CRC means "not computed" there.
+"""
+import struct
+import zlib
+
+import lz4.frame
+import numpy as np
+import zstandard
+
+from .writer import MAGIC
+
+#: Footer: opcode, length, summary start, summary offset start, summary CRC.
+_FOOTER = struct.Struct("<BQQQI")
+#: DataEnd: opcode, length, data section CRC.
+_DATA_END = struct.Struct("<BQI")
+#: A chunk's fixed head: opcode, length, start, end, uncompressed size and CRC, then the
+#: compression's name length.
+_CHUNK_HEAD = struct.Struct("<BQQQQII")
+
+
+class TraceError(ValueError):
+    """A trace file that cannot be read as asked; the message says what to do."""
+
+
+def _recover_hint(path):
+    return f"`cosim trace recover {path} recovered.mcap` keeps the intact chunks"
+
+
+def check_footer(path, f, size):
+    """The summary start [bytes] of a finished file, after checking the summary CRC."""
+    if size < len(MAGIC) * 2 + _FOOTER.size:
+        raise TraceError(f"{path} is too short ({size} bytes) to be a finished MCAP file.")
+    f.seek(size - len(MAGIC) - _FOOTER.size)
+    opcode, length, summary_start, offset_start, crc = _FOOTER.unpack(f.read(_FOOTER.size))
+    if opcode != 0x02 or length != 20 or not summary_start <= offset_start <= size:
+        raise TraceError(f"{path}: the footer is damaged (opcode {opcode:#x}, summary at "
+                         f"{summary_start}); {_recover_hint(path)}.")
+    if summary_start and crc:
+        f.seek(summary_start)
+        covered = f.read(size - len(MAGIC) - 4 - summary_start)  # up to the CRC field itself
+        if zlib.crc32(covered) != crc:
+            raise TraceError(f"{path}: the summary section (bytes {summary_start} to "
+                             f"{size - len(MAGIC)}) fails its CRC: its indexes cannot be "
+                             f"trusted; {_recover_hint(path)}.")
+    return summary_start
+
+
+def check_data_section(path, f, summary_start):
+    """Verify the data section's CRC when the DataEnd record before the summary has one."""
+    if summary_start < len(MAGIC) + _DATA_END.size:
+        return
+    f.seek(summary_start - _DATA_END.size)
+    opcode, length, crc = _DATA_END.unpack(f.read(_DATA_END.size))
+    if opcode != 0x0F or length != 4 or crc == 0:
+        return  # no DataEnd just before the summary, or no CRC written
+    f.seek(0)
+    end, value = summary_start - _DATA_END.size, 0
+    while f.tell() < end:
+        value = zlib.crc32(f.read(min(1 << 24, end - f.tell())), value)
+    if value != crc:
+        raise TraceError(f"{path}: the data section (bytes 0 to {end}) fails its CRC; a "
+                         f"chunk CRC may still hold, so {_recover_hint(path)}.")
+
+
+def chunk_records(path, f, index):
+    """The decompressed records (uint8 array) of the chunk ``index`` points at, checked."""
+    where = (f"chunk at byte {index.chunk_start_offset} (t = {index.message_start_time * 1e-9:.6g}"
+             f" to {index.message_end_time * 1e-9:.6g} s)")
+    f.seek(index.chunk_start_offset)
+    head = f.read(_CHUNK_HEAD.size)
+    if len(head) < _CHUNK_HEAD.size:
+        raise TraceError(f"{path}: the {where} lies past the end of the file.")
+    opcode, length, start, end, size, crc, name_length = _CHUNK_HEAD.unpack(head)
+    if (opcode, start, end) != (0x06, index.message_start_time, index.message_end_time) or \
+            length != index.chunk_length - 9 or size != index.uncompressed_size:
+        raise TraceError(f"{path}: the {where} does not match its chunk index (opcode "
+                         f"{opcode:#x}, t = {start} to {end} ns); {_recover_hint(path)}.")
+    compression = f.read(name_length).decode("utf-8", "replace")
+    (stored,) = struct.unpack("<Q", f.read(8))
+    data = f.read(stored)
+    try:
+        records = decompress(compression, data, size)
+    except TraceError as e:
+        raise TraceError(f"{path}: the {where}: {e}") from None
+    if len(records) != size or (crc and zlib.crc32(records) != crc):
+        raise TraceError(f"{path}: the {where} fails its CRC (its data is damaged); "
+                         f"{_recover_hint(path)}.")
+    return np.frombuffer(records, dtype=np.uint8)
+
+
+def decompress(compression, data, size):
+    """Chunk records by MCAP's compressions ("", "lz4", "zstd"), with their official decoders."""
+    try:
+        if compression == "zstd":
+            return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+        if compression == "lz4":
+            return lz4.frame.decompress(data)
+    except (zstandard.ZstdError, RuntimeError, ValueError) as e:
+        raise TraceError(f"{compression} data does not decompress ({e})") from None
+    if compression == "":
+        return data
+    raise TraceError(f"compression {compression!r} is not one MCAP defines ('', 'lz4', 'zstd')")
+
+
+def check_message_index(path, index, channel_id, records, log_time, offsets):
+    """Each (log_time, offset) of a channel's message index must land on a Message record
+    of that channel and time, wholly inside ``records``."""
+    inside = (offsets >= 0) & (offsets + 23 <= records.size)
+    ok = inside.all()
+    if ok and offsets.size:
+        head = records[offsets[:, None] + np.arange(23)]
+        opcode, channel = head[:, 0], head[:, 9:11].copy().view("<u2")[:, 0]
+        stamp = head[:, 15:23].copy().view("<u8")[:, 0]
+        ok = bool(np.all(opcode == 0x05) and np.all(channel == channel_id)
+                  and np.array_equal(stamp, log_time))
+    if not ok:
+        raise TraceError(f"{path}: the message index of channel {channel_id} for the chunk at "
+                         f"byte {index.chunk_start_offset} (t = "
+                         f"{index.message_start_time * 1e-9:.6g} s on) does not match the "
+                         f"chunk's records; `cosim trace recover {path} recovered.mcap` "
+                         f"rebuilds the indexes from the records.")
