@@ -18,6 +18,8 @@ function here takes ``coupling`` ("gauss-seidel", the default, or "jacobi").
 """
 import numpy as np
 
+from traces.files import save_figure
+
 from .lqg import spectral_radius
 from .model import Model
 from .timing import as_sampled
@@ -187,6 +189,6 @@ def plot_sensitivity(curves, path, ts, f_min=0.01, title=None):
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path

@@ -20,6 +20,7 @@ import json
 import sys
 from pathlib import Path
 
+from traces.arguments import FINITE, NONNEGATIVE, POSITIVE
 from traces.files import check_outputs
 
 from . import analysis, lqg, robustness
@@ -143,18 +144,18 @@ def register(subparsers):
     d.add_argument("--mixed-robust", action="store_true",
                    help="mixed sensitivity with the settings that survive deployment "
                         "(weights.ROBUST_MIXED; replaces --wcs-gain, --ws-zero, --R, --eps, --d2)")
-    d.add_argument("--wcs-gain", type=float, default=paper.W_CS_GAIN_WORKING,
+    d.add_argument("--wcs-gain", type=NONNEGATIVE, default=paper.W_CS_GAIN_WORKING,
                    help=f"gain of W_cs (default {paper.W_CS_GAIN_WORKING:g}, the working one; "
                         f"the paper prints {paper.W_CS_GAIN_PAPER:g})")
-    d.add_argument("--ws-zero", type=float, default=paper.W_S_ZERO_WORKING,
+    d.add_argument("--ws-zero", type=FINITE, default=paper.W_S_ZERO_WORKING,
                    help=f"zero of W_s (default {paper.W_S_ZERO_WORKING!r}, the working one; "
                         f"the paper's W_s = W_r has 1)")
     d.add_argument("--position-unit", choices=list(paper.POSITION_UNITS), default="m",
                    help="unit positions are weighted in (default m)")
-    d.add_argument("--R", type=float, default=paper.R_GAIN, help="R = this times I")
-    d.add_argument("--eps", type=float, default=paper.EPS, help="noise on the measured reference")
-    d.add_argument("--d2", type=float, default=paper.D2_GAIN, help="D_2 = this times I")
-    d.add_argument("--ts", type=float, default=paper.TS_PAPER, help="sample time for a plant name [s]")
+    d.add_argument("--R", type=POSITIVE, default=paper.R_GAIN, help="R = this times I")
+    d.add_argument("--eps", type=POSITIVE, default=paper.EPS, help="noise on the measured reference")
+    d.add_argument("--d2", type=POSITIVE, default=paper.D2_GAIN, help="D_2 = this times I")
+    d.add_argument("--ts", type=POSITIVE, default=paper.TS_PAPER, help="sample time for a plant name [s]")
     d.add_argument("--plot", help="write the Fig. 8 style G_sens magnitude plot (PNG)")
     d.add_argument("--json", action="store_true", help="print the provenance as JSON")
     d.set_defaults(func=cmd_design)

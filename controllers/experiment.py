@@ -30,7 +30,7 @@ from cosim import fmus
 from cosim.blocks import FmuBlock, FunctionBlock, SignalBlock, accelerometer_rotation
 from cosim.diagram import Diagram
 from cosim.fmi import read_fmu
-from cosim.simulator import simulate
+from cosim.simulator import SimulationStopped, simulate
 
 from .model import PLANT_PORTS
 
@@ -140,7 +140,12 @@ def run_excitation(plant, duration, amplitude, seed=0, hold=1, ts=1e-4, rest=0.1
                       + [(f"gate.{n}", f"plant.{n}") for n in inputs])
     extra = {key: value for key, value in (("trace", None if trace is None else str(trace)),
                                            ("progress", progress)) if value is not None}
-    result = simulate(diagram, ts, rest_steps * ts + duration, **extra)
+    try:
+        result = simulate(diagram, ts, rest_steps * ts + duration, **extra)
+    except SimulationStopped as e:  # an identification needs the whole experiment
+        if isinstance(e.__cause__, KeyboardInterrupt):
+            raise
+        raise ValueError(f"experiment on {plant}: {e}") from None
     settings = {"plant": plant, "duration_s": duration, "amplitude": amplitude, "seed": seed,
                 "hold": hold, "ts_s": ts, "rest_s": rest_steps * ts, "inputs": inputs,
                 "start_values": dict(start_values or {}),

@@ -24,6 +24,8 @@ import time
 
 import numpy as np
 
+from traces.files import save_figure
+
 from . import experiment as exp
 from .model import PLANT_PORTS, Model, true_model
 from .n4sid import n4sid
@@ -404,7 +406,7 @@ def plot_singular_values(result, path):
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -438,7 +440,7 @@ def plot_bode(report, path):
     fig.suptitle(f"{report['plant']}: identified vs true linearization (ts = {report['ts_s']:g} s)",
                  fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 

@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from cosim import system as systems
+from traces.arguments import COUNT, NONNEGATIVE, NONNEGATIVE_WHOLE, POSITIVE
 from traces.files import check_outputs
 
 from . import identify as ident
@@ -132,17 +133,17 @@ def register(subparsers):
                                  f"(.toml) with one; the file gives the plant's parameters and "
                                  f"the step")
     p.add_argument("-o", "--out", default="model.json", help="model file to write (JSON)")
-    p.add_argument("--hold", type=int, default=100,
+    p.add_argument("--hold", type=COUNT, default=100,
                    help="steps each white-noise value is held; 1 is the paper's path (default 100)")
-    p.add_argument("--duration", type=float, default=50.0, help="excitation length [s] (default 50)")
-    p.add_argument("--amplitude", type=float, default=None,
+    p.add_argument("--duration", type=POSITIVE, default=50.0, help="excitation length [s] (default 50)")
+    p.add_argument("--amplitude", type=POSITIVE, default=None,
                    help="excitation std [N.m or N] (default per plant: "
                         + ", ".join(f"{k} {v:g}" for k, v in ident.DEFAULT_AMPLITUDE.items()) + ")")
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--noise", type=float, default=0.0,
+    p.add_argument("--seed", type=NONNEGATIVE_WHOLE, default=1)
+    p.add_argument("--noise", type=NONNEGATIVE, default=0.0,
                    help="white sensor noise on y_acc, relative to each channel's std (0.01 = 1 %%)")
-    p.add_argument("--order", type=int, default=None, help="model order (default: suggested)")
-    p.add_argument("--horizon", type=int, default=40, help="N4SID block rows (default 40)")
+    p.add_argument("--order", type=COUNT, default=None, help="model order (default: suggested)")
+    p.add_argument("--horizon", type=COUNT, default=40, help="N4SID block rows (default 40)")
     p.add_argument("--weighting", choices=WEIGHTINGS, default="N4SID")
     p.add_argument("--compliance", choices=ident.COMPLIANCE_METHODS, default="exact",
                    help="C_pos: exact C_acc A_c^-2, or the paper's Markov least squares (4.11)")
@@ -150,7 +151,7 @@ def register(subparsers):
                    help="with --hold > 1: mean of y_acc over each hold interval (default), or "
                         "every hold-th sample")
     p.add_argument("--no-stability", action="store_true", help="do not enforce a stable A")
-    p.add_argument("--ts", type=float, default=None,
+    p.add_argument("--ts", type=POSITIVE, default=None,
                    help="master step and model sample time [s] (default: the system file's "
                         "step_size, else 1e-4)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",

@@ -358,15 +358,16 @@ def design(model, mixed=False, timing=DEFAULT_TIMING, R=paper.R_GAIN, D1=None, D
     return controller
 
 
-#: Relative size [of the largest Markov parameter] below which an input-to-output map is
-#: taken as zero, and a mode as uncontrollable or unobservable (PBH test).
+#: Relative size (of the largest Markov parameter, to |C| |B| + |D|) below which an
+#: input-to-output map is taken as zero.
 DEGENERATE_TOLERANCE = 1e-10
 
 
 def _check_meaningful(model):
     """Refuse a model an LQG design cannot act on, naming the cause: inputs that reach
-    neither the accelerations nor the positions, or an unstable mode the inputs cannot
-    move or the accelerations cannot see (then no stabilizing controller exists)."""
+    neither the accelerations nor the positions.  (Modes the inputs cannot move or the
+    measurements cannot see, on or outside the unit circle, are refused by ``solve``'s
+    stabilizability and detectability checks of the design problem.)"""
     for name, C, D in (("accelerations", model.C_acc, model.D_acc),
                        ("positions", model.C_pos, None)):
         if not _depends_on_inputs(model.A, model.B, C, D):
@@ -374,21 +375,6 @@ def _check_meaningful(model):
                              f"parameter {'D, ' if D is not None else ''}C A^k B is zero); a "
                              f"controller could not act on them. Check B, C_"
                              f"{'acc and D_acc' if D is not None else 'pos'}.")
-    for name, rank_matrix in (("controllable from the inputs (B)",
-                               lambda lam: np.hstack([model.A - lam * np.eye(len(model.A)),
-                                                      model.B])),
-                              ("observable from the accelerations (C_acc)",
-                               lambda lam: np.vstack([model.A - lam * np.eye(len(model.A)),
-                                                      model.C_acc]))):
-        for lam in np.linalg.eigvals(model.A):
-            if abs(lam) < 1.0:
-                continue  # stable modes need not be reached: they decay on their own
-            s = np.linalg.svd(rank_matrix(lam), compute_uv=False)
-            if s[-1] <= DEGENERATE_TOLERANCE * max(s[0], 1.0):
-                f_hz = abs(np.angle(lam)) / (2 * np.pi * model.ts)
-                raise ValueError(f"model: the mode at z = {lam:.6g} (|z| = {abs(lam):.6g}, "
-                                 f"{f_hz:.4g} Hz) is not decaying and not {name}; no "
-                                 f"controller can stabilize the loop.")
 
 
 def _depends_on_inputs(A, B, C, D):

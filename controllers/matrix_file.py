@@ -30,6 +30,9 @@ def read(path, required, optional, build, what):
         d = json.loads(path.read_text())
     except json.JSONDecodeError as e:
         raise ValueError(f"{path}: not valid JSON ({e}).") from None
+    if not isinstance(d, dict):
+        raise ValueError(f"{path}: a {what} file is a JSON object with {', '.join(required)}; "
+                         f"this one holds {type(d).__name__} {str(d)[:40]}.")
     missing = [k for k in required if k not in d]
     if missing:
         raise ValueError(f"{path}: {what} file lacks {', '.join(missing)}; a {what} needs "

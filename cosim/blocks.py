@@ -283,7 +283,7 @@ def _numbers(where, values, minimum=-np.inf):
     if bad.any():
         i = int(np.argmax(bad))
         bound = "" if minimum == -np.inf else f" >= {minimum:g}"
-        raise ValueError(f"{where}[{i}] = {array[i]!r}; give finite numbers{bound}.")
+        raise ValueError(f"{where}[{i}] = {array[i].item()!r}; give finite numbers{bound}.")
 
 
 #: How each key's value is checked: finite numbers, with the bounds that make sense.

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from . import fmus
 from .fmi import FmuError, Instance, read_fmu
+from .simulator import SimulationStopped, interrupted_status
 
 
 #: Each subcommand: the module whose ``register(subparsers)`` adds its parser and
@@ -127,9 +128,15 @@ def main(argv=None):
         message = e.args[0] if isinstance(e, KeyError) and e.args else e
         print(f"cosim: error: {message}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
         print("cosim: interrupted", file=sys.stderr)
-        return 130
+        return interrupted_status(e)
+    except SimulationStopped as e:  # a run inside a command (identify, paper) stopped
+        if isinstance(e.__cause__, KeyboardInterrupt):
+            print(f"cosim: {e}", file=sys.stderr)
+            return interrupted_status(e.__cause__)
+        print(f"cosim: error: {e}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -99,6 +99,22 @@ def fmu_errors(log, context):
         raise FmuError(f"{context}: {e}\n{log.text()}") from None
 
 
+def load_binary(path, md, cls, identifier, platform, instance_name=None):
+    """Unzip the FMU ``path`` and load its binary for ``platform`` as fmpy's ``cls``:
+    ``(unzip folder, fmpy object)``.  If the binary cannot be loaded (none for this
+    platform, or a broken one), the folder is removed and FmuError says what is missing."""
+    unzip_dir = fmpy.extract(str(path))
+    try:
+        return unzip_dir, cls(guid=md.guid, unzipDirectory=unzip_dir, modelIdentifier=identifier,
+                              instanceName=instance_name or md.modelName)
+    except Exception as e:  # fmpy raises a bare Exception for a missing or bad library
+        offered = sorted(p.name for p in (Path(unzip_dir) / "binaries").glob("*"))
+        shutil.rmtree(unzip_dir, ignore_errors=True)
+        raise FmuError(f"{path}: cannot load its {platform} binary ({e}). The FMU must contain "
+                       f"binaries/{platform}/{identifier}{fmpy.sharedLibraryExtension}; it has "
+                       f"binaries for: {', '.join(offered) or 'no platform'}.") from None
+
+
 class Instance:
     """One instantiated FMU (Co-Simulation or Model Exchange) with its log.
 
@@ -120,13 +136,13 @@ class Instance:
         if offered is None:
             raise FmuError(f"{path} does not offer {interface}.")
         self.log = FmuLog()
-        self.unzip_dir = fmpy.extract(str(path))
-        self.fmu = cls(guid=self.md.guid, unzipDirectory=self.unzip_dir,
-                       modelIdentifier=offered.modelIdentifier,
-                       instanceName=instance_name or self.md.modelName)
+        self.unzip_dir, self.fmu = load_binary(path, self.md, cls, offered.modelIdentifier,
+                                               fmpy.platform, instance_name)
         try:
             self.fmu.instantiate(callbacks=self.log.callbacks, loggingOn=logging_on)
         except Exception as e:
+            self.fmu.freeLibrary()
+            shutil.rmtree(self.unzip_dir, ignore_errors=True)
             raise FmuError(f"fmi2Instantiate of {path} failed.\n{self.log.text()}") from e
 
     def errors(self, context):

@@ -26,7 +26,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave
 
 from .blocks import Block, FmuBlock
-from .fmi import FmuError, FmuLog, fmu_errors, read_fmu, variable
+from .fmi import FmuError, FmuLog, fmu_errors, load_binary, read_fmu, variable
 
 _STATUS = ["fmi3OK", "fmi3Warning", "fmi3Discard", "fmi3Error", "fmi3Fatal"]
 
@@ -66,17 +66,9 @@ class Instance3:
         if self.md.coSimulation is None:
             raise FmuError(f"{path} does not offer CoSimulation.")
         self.log = Fmu3Log()
-        self.unzip_dir = fmpy.extract(str(path))
-        try:
-            self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
-                                 modelIdentifier=self.md.coSimulation.modelIdentifier,
-                                 instanceName=instance_name or self.md.modelName)
-        except Exception as e:  # fmpy raises a bare Exception for a missing or bad library
-            shutil.rmtree(self.unzip_dir, ignore_errors=True)
-            raise FmuError(f"{path}: cannot load its {fmpy.platform_tuple} binary ({e}). The FMU "
-                           f"must contain binaries/{fmpy.platform_tuple}/"
-                           f"{self.md.coSimulation.modelIdentifier}"
-                           f"{fmpy.sharedLibraryExtension}.") from None
+        self.unzip_dir, self.fmu = load_binary(path, self.md, FMU3Slave,
+                                               self.md.coSimulation.modelIdentifier,
+                                               fmpy.platform_tuple, instance_name)
         try:
             # No Event Mode and no early return: the FMU steps on its own between
             # communication points, which is what a fixed-step master needs.

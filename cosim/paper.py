@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from controllers.matrix_file import plain
+from traces.arguments import NONNEGATIVE_WHOLE
 
 from . import fmus
 from .linearize import linearize
@@ -61,7 +62,7 @@ def register(sub):
     p = sub.add_parser("paper")
     p.add_argument("--quick", action="store_true",
                    help="shorter experiments and runs (under a minute), for CI and a first look")
-    p.add_argument("--seed", type=int, default=1, help="seed of the excitation (default 1)")
+    p.add_argument("--seed", type=NONNEGATIVE_WHOLE, default=1, help="seed of the excitation (default 1)")
     p.add_argument("-o", "--output", default="paper_output",
                    help="folder for the report, figures, traces and files (default paper_output)")
     p.add_argument("--json", action="store_true", help="print the results table as JSON on stdout")

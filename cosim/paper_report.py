@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from traces.files import save_figure
+
 #: What feeds the controller's y_acc inputs, per plant: TwoMass senses Cartesian
 #: accelerations directly; the linkage's (acc_n, acc_t) go through (6.14).
 _ACCELERATIONS = {
@@ -86,7 +88,7 @@ def _fig4(run, path):
     axes[-1].set_xlabel("time [s]")
     fig.suptitle("Fig. 4: two-mass position tracking with LQG from accelerometers (co-simulation)")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path.name
 
@@ -119,7 +121,7 @@ def _fig8(truth, results, commands, path, key, out):
     axes[1].legend(loc="lower right", fontsize=8)
     fig.suptitle("Fig. 8: sensitivities on the true linearization of TwoBarLinkage.fmu")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path.name
 
@@ -146,7 +148,7 @@ def _fig9(runs, results, path):
         ax.legend(loc="upper right", fontsize=8)
     fig.suptitle("Fig. 9: commanded and co-simulated tip paths, last second")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path.name
 

@@ -11,13 +11,14 @@ import sys
 import time
 from pathlib import Path
 
+from traces.arguments import COUNT, NONNEGATIVE, POSITIVE
 from traces.files import check_outputs
 from traces.writer import COMPRESSORS
 
 from . import system as systems
 from .blocks import SignalBlock
 from .diagram import COUPLINGS, Diagram
-from .simulator import SimulationStopped, simulate
+from .simulator import SimulationStopped, interrupted_status, simulate
 
 EXAMPLES = Path(__file__).resolve().parent / "examples"
 
@@ -27,13 +28,13 @@ def register(sub):
     p.set_defaults(func=cmd_examples)
     p = sub.add_parser("run")
     p.add_argument("system", help="a system file (TOML) or a bundled example name")
-    p.add_argument("--stop-time", type=float, help="[s] (default: the file's stop_time)")
+    p.add_argument("--stop-time", type=POSITIVE, help="[s] (default: the file's stop_time)")
     p.add_argument("--coupling", choices=list(COUPLINGS),
                    help="when a block sees this step's outputs: gauss-seidel (within the step) "
                         "or jacobi (the next step, as libcosim and ecos); default: the file's "
                         "coupling, else gauss-seidel")
     p.add_argument("--trace", help="MCAP file to record every port to")
-    p.add_argument("--trace-every", type=int, default=None, metavar="N",
+    p.add_argument("--trace-every", type=COUNT, default=None, metavar="N",
                    help="record every N-th step (default: the file's [trace] every, else 1)")
     p.add_argument("--trace-channels", default=None, metavar="BLOCKS",
                    help="comma-separated blocks to record (default: the file's [trace] "
@@ -50,7 +51,7 @@ def register(sub):
     p.add_argument("--block", required=True, metavar="NAME=FILE",
                    help="the block to replay and its new file: controller.json, an .fmu, or a "
                         "system file holding a block of that name")
-    p.add_argument("--tol", type=float, default=1e-9,
+    p.add_argument("--tol", type=NONNEGATIVE, default=1e-9,
                    help="relative tolerance per output (default 1e-9), as in `trace compare`")
     p.add_argument("--json", action="store_true", help="print the differences as JSON")
     p.set_defaults(func=cmd_replay)
@@ -132,7 +133,9 @@ def cmd_run(args):
         if not len(e.result.time) and not isinstance(e.__cause__, KeyboardInterrupt):
             # refused before the first step: a setting of the file, not a failed run
             raise systems.SystemFileError(f"{path}: the run could not start: {e.__cause__}") from None
-        result, status = e.result, 130 if isinstance(e.__cause__, KeyboardInterrupt) else 1
+        result = e.result
+        status = interrupted_status(e.__cause__) if isinstance(e.__cause__, KeyboardInterrupt) \
+            else 1
         summary["error"] = str(e)
         print(f"cosim: {e}", file=sys.stderr)
     progress.finish()

@@ -16,10 +16,12 @@ trace.
 """
 import contextlib
 import functools
+import shutil
 import signal
 import sys
 import threading
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -154,7 +156,8 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
         n_steps = _step_count(h, stop_time)
         kept = _Kept(keep, n_steps, len(columns), h)
         traced = _traced_blocks(blocks, trace_channels, trace_every)
-        writer = _open_trace(trace, diagram, h, traced, trace_every, metadata, trace_compression)
+        writer = _open_trace(trace, diagram, h, n_steps, traced, trace_every, metadata,
+                             trace_compression)
     except Exception:
         for b in blocks:
             b.close()
@@ -191,7 +194,8 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
             hand_on(done, k)
         if writer and k == 0:  # refused before its first step: an existing trace stays
             writer.discard()
-        reason = "interrupted" if isinstance(e, KeyboardInterrupt) else str(e)
+        reason = ("terminated (SIGTERM)" if isinstance(e, Terminated) else "interrupted"
+                  if isinstance(e, KeyboardInterrupt) else str(e))
         raise SimulationStopped(f"Run stopped at t = {k * h:.6g} s: {reason}",
                                 kept.result(columns, False, _loop_name(stepper))) from e
     finally:
@@ -223,6 +227,12 @@ class _Kept:
         else:
             raise ValueError(f"keep = {keep!r}; give \"all\", a positive number of seconds "
                              f"(the last ones) or None (the last row only).")
+        need, free = 8 * rows * (n_columns + 1), _available_memory()  # values + the time
+        if free is not None and need > free:
+            raise ValueError(f"keep = {keep!r}: the result would hold {rows} rows x "
+                             f"{n_columns} columns = {need / 1e9:.3g} GB, more than the "
+                             f"{free / 1e9:.3g} GB of memory available; keep the last seconds "
+                             f"(keep = 10.0) or only the last row (keep = None).")
         self.h, self.values, self.count = h, np.empty((rows, n_columns)), 0
 
     def add(self, k0, rows):
@@ -240,12 +250,42 @@ class _Kept:
                       complete=complete, loop=loop)
 
 
+def _available_memory():
+    """MemAvailable [bytes] from /proc/meminfo, or None where there is none."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
+#: The smallest size of a compressed trace relative to its records (lz4 gives 0.50 and
+#: zstd 0.44 on the linkage): a run whose trace surely does not fit is refused.
+SMALLEST_COMPRESSION = 0.25
+
+
+def _check_disk(path, rows, writer_step_bytes):
+    """Refuse a trace that could not fit on the disk even at the best compression."""
+    need = SMALLEST_COMPRESSION * rows * writer_step_bytes
+    free = shutil.disk_usage(Path(path).parent if str(Path(path).parent) else ".").free
+    if need > free:
+        raise ValueError(f"trace {path}: {rows} recorded steps of {writer_step_bytes} bytes "
+                         f"would take at least {need / 1e9:.3g} GB (compressed), more than "
+                         f"the {free / 1e9:.3g} GB free there; record fewer steps ([trace] "
+                         f"every = N, channels = [...]) or a shorter run.")
+
+
 def _loop_name(stepper):
     return "Python" if isinstance(stepper, PythonSteps) else "C"
 
 
 def _step_count(h, stop_time):
-    n_steps = int(round(stop_time / h)) if h > 0 else 0
+    if not (np.isfinite(h) and h > 0 and np.isfinite(stop_time)):
+        raise ValueError(f"step {h} s and stop_time {stop_time} s must be finite, the step "
+                         f"positive.")
+    n_steps = int(round(stop_time / h))
     if n_steps < 1 or abs(n_steps * h - stop_time) > 1e-9 * max(1.0, stop_time):
         raise ValueError(f"stop_time {stop_time} s must be a positive whole multiple of the "
                          f"step {h} s.")
@@ -267,10 +307,11 @@ def _traced_blocks(blocks, channels, every):
     return [b for b in blocks if b.name in channels]
 
 
-def _open_trace(path, diagram, h, traced, every, metadata, compression):
+def _open_trace(path, diagram, h, n_steps, traced, every, metadata, compression):
     if path is None:
         return None
-    from traces.writer import TraceWriter
+    from traces.writer import TraceWriter, step_bytes
+    _check_disk(path, n_steps // every + 1, step_bytes([len(b.outputs) for b in traced]))
     channels = [(f"/{b.name}/outputs", b.outputs, b.units) for b in traced]
     options = {"trace_every": str(every), "trace_channels": ", ".join(b.name for b in traced)}
     return TraceWriter(path, channels, {**run_metadata(diagram, h), **options, **(metadata or {})},
@@ -310,15 +351,29 @@ def _own_version():
         return "not installed (a source tree)"
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM during a run: a KeyboardInterrupt, so it gets Ctrl-C's clean-up (a finished
+    trace); the command line exits with 143 (128 + SIGTERM) for it, 130 for Ctrl-C."""
+
+
+#: Exit statuses of an interrupted command, by convention 128 + the signal.
+EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143
+
+
+def interrupted_status(error):
+    """The exit status for a KeyboardInterrupt (Ctrl-C, or SIGTERM as Terminated)."""
+    return EXIT_TERMINATED if isinstance(error, Terminated) else EXIT_INTERRUPTED
+
+
 @contextlib.contextmanager
 def _sigterm_as_interrupt():
-    """Turn SIGTERM into KeyboardInterrupt, so a terminated run finishes its trace."""
+    """Turn SIGTERM into Terminated, so a terminated run finishes its trace."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
 
     def interrupt(signum, frame):
-        raise KeyboardInterrupt(f"signal {signum}")
+        raise Terminated(f"signal {signum}")
     previous = signal.signal(signal.SIGTERM, interrupt)
     try:
         yield

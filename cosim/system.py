@@ -124,6 +124,9 @@ def load(path):
     step = _positive(path, "step_size", data["step_size"])
     stop = _positive(path, "stop_time", data.get("stop_time", 1.0))
     blocks = data.get("blocks", {})
+    if not isinstance(blocks, dict):
+        raise SystemFileError(f"{path}: blocks = {blocks!r}; blocks are tables, "
+                              f"[blocks.<name>], one per block.")
     if not blocks:
         raise SystemFileError(f"{path}: no [blocks.<name>] tables; a system needs blocks.")
     for name, spec in blocks.items():
@@ -135,10 +138,21 @@ def load(path):
     if coupling not in COUPLINGS:
         raise SystemFileError(f"{path}: coupling = {coupling!r}; valid: "
                               f"{', '.join(map(repr, COUPLINGS))}.")
-    connections = [_connection(path, c) for c in data.get("connections", [])]
-    trace = dict(data.get("trace", {}))
+    connections = data.get("connections", [])
+    if not isinstance(connections, list):
+        raise SystemFileError(f"{path}: connections = {connections!r}; give a list of "
+                              f"\"block.output -> block.input\" strings.")
+    connections = [_connection(path, c) for c in connections]
+    trace = data.get("trace", {})
+    if not isinstance(trace, dict):
+        raise SystemFileError(f"{path}: trace = {trace!r}; the trace options are a table, "
+                              f"[trace], with path, every, channels, compression.")
+    trace = dict(trace)
     _no_unknown_keys(path, "[trace]", trace, {"path", "every", "channels", "compression"})
     if "path" in trace:  # like every path in the file, relative to its folder
+        if not isinstance(trace["path"], str) or not trace["path"]:
+            raise SystemFileError(f"{path}: [trace] path = {trace['path']!r}; give a file "
+                                  f"name, e.g. \"run.mcap\".")
         trace["path"] = str(path.parent / trace["path"])
     _check_trace_options(path, trace, blocks)
     return System(path, text, step, stop, connections, blocks, trace, coupling)

@@ -223,8 +223,11 @@ def test_cli_bad_settings_exit_2_with_the_file_named(tmp_path, capsys):
     assert main(["run", str(path)]) == 2  # refused by the FMU at initialization
     err = capsys.readouterr().err
     assert str(path) in err and "m1" in err and "could not start" in err
-    assert main(["run", str(path), "--stop-time", "0"]) == 2
+    assert main(["run", str(path), "--stop-time", "0.00005"]) == 2
     assert "positive whole multiple" in capsys.readouterr().err
+    with pytest.raises(SystemExit, match="2"):  # argparse refuses it: not > 0
+        main(["run", str(path), "--stop-time", "0"])
+    assert "--stop-time: 0: give a finite number > 0" in capsys.readouterr().err
     (tmp_path / "file").write_text("")
     assert main(["paper", "-o", str(tmp_path / "file")]) == 2
     assert "file" in capsys.readouterr().err

@@ -245,19 +245,6 @@ def test_ctrl_c_during_cosim_run_leaves_a_finished_trace(tmp_path):
     assert 0.1 < got.time[-1] < 600.0
 
 
-def test_sigterm_during_a_run_leaves_a_finished_trace(tmp_path):
-    system = two_mass_system(tmp_path, stop_time=600.0)
-    trace = tmp_path / "terminated.mcap"
-    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", str(system),
-                             "--trace", str(trace)], stderr=subprocess.PIPE, text=True,
-                            cwd=tmp_path)  # not the repo root, whose cosim/ has no FMUs
-    _wait_for_growth(partial_path(trace), proc)
-    proc.terminate()
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "interrupted" in err, err
-    assert read(trace)["/plant/outputs"].time[-1] > 0.1
-
-
 def _wait_for_growth(path, proc, size=300_000):
     deadline = time.time() + 60
     while not (path.exists() and path.stat().st_size > size):
@@ -671,3 +658,17 @@ def test_compare_fails_on_a_truncated_run_and_a_missing_channel(tmp_path, capsys
     assert main(["trace", "compare", str(paths["full"]), str(paths["plant_only"])]) == 1
     out = capsys.readouterr().out
     assert "STRUCTURE: channel /controller/outputs is only in" in out
+
+
+def test_sigterm_during_cosim_run_exits_143_with_a_finished_trace(tmp_path):
+    system = two_mass_system(tmp_path, stop_time=600.0)
+    trace = tmp_path / "terminated.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", str(system),
+                             "--trace", str(trace)], stderr=subprocess.PIPE, text=True,
+                            cwd=tmp_path)
+    _wait_for_growth(partial_path(trace), proc)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert "terminated (SIGTERM)" in err and "Traceback" not in err
+    assert 0.1 < read(trace)["/plant/outputs"].time[-1] < 600.0

@@ -14,8 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .arguments import NONNEGATIVE
 from .compare import compare, overlay_plot
-from .files import atomic_output, check_folder, refuse_inputs
+from .files import atomic_output, check_folder, refuse_inputs, save_figure
 from .reader import TraceError, read
 from .recover import recover
 
@@ -39,10 +40,10 @@ def register(sub):
     p = actions.add_parser("compare", help="differences per field; exit 1 above the tolerance")
     p.add_argument("reference")
     p.add_argument("other")
-    p.add_argument("--tol", type=float, default=1e-9,
+    p.add_argument("--tol", type=NONNEGATIVE, default=1e-9,
                    help="relative tolerance: a field passes if max|a-b| <= atol + tol*max|a| "
                         "(default 1e-9)")
-    p.add_argument("--atol", type=float, default=0.0, help="absolute tolerance (default 0)")
+    p.add_argument("--atol", type=NONNEGATIVE, default=0.0, help="absolute tolerance (default 0)")
     p.add_argument("-o", "--output", help="overlay PNG of the fields that differ most")
     p.add_argument("--json", action="store_true", help="print the table as JSON")
     p.add_argument("--allow-subset", action="store_true",
@@ -102,8 +103,7 @@ def cmd_plot(args):
     axes[-1, 0].set_xlabel("time [s]")
     fig.suptitle(trace.path.name)
     fig.tight_layout()
-    with atomic_output(out) as tmp:
-        fig.savefig(tmp, dpi=120, format="png")
+    save_figure(fig, out)
     print(f"wrote {out}")
     return 0
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .files import atomic_output
+from .files import save_figure
 from .reader import TraceError, join_field_name
 
 
@@ -145,6 +145,5 @@ def overlay_plot(a, b, names, path):
     axes[-1, 0].set_xlabel("time [s]")
     fig.suptitle(f"{a.path.name} (solid) vs {b.path.name} (dashed)")
     fig.tight_layout()
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, dpi=120, format="png")
+    save_figure(fig, path)
     plt.close(fig)

@@ -88,6 +88,12 @@ def atomic_output(path):
         raise
 
 
+def save_figure(fig, path, dpi=120):
+    """Save a matplotlib figure as PNG through ``atomic_output``."""
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
+
+
 def exclusive_lock(file, path):
     """Lock the open ``file`` (being written as ``path``) for this process, or raise
     OutputError at once if another process holds it."""

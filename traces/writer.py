@@ -120,6 +120,11 @@ def _message_dtype(n_fields):
                      ("values", "<f8", (n_fields,))])
 
 
+def step_bytes(field_counts):
+    """Bytes of one step's Message records, for channels of these many float64 fields."""
+    return sum(_message_dtype(n).itemsize for n in field_counts)
+
+
 class TraceWriter:
     """Write channels of float64 fields, one message per step, to an MCAP file.
 

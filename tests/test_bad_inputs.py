@@ -1,0 +1,152 @@
+"""Every bad input gets one clear message and exit code 2: no traceback, no leftover
+temporary folder, the file and the field named (issue 15).  The inputs are the ones the
+adversarial pass found, and more of the same kinds."""
+import copy
+import json
+import re
+import shutil
+import tempfile
+import zipfile
+
+import numpy as np
+import pytest
+
+from cosim import fmus
+from cosim.cli import main
+from cosim.run_cli import EXAMPLES
+from controllers.model import true_model
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    """A folder of good and bad input files the cases below name."""
+    d = tmp_path_factory.mktemp("inputs")
+    system = (EXAMPLES / "two_mass_closed_loop.toml").read_text()
+    shutil.copy(EXAMPLES / "two_mass_controller.json", d)
+    (d / "s.toml").write_text(system)
+    files = {
+        "blocks5.toml": system.split("[blocks.plant]")[0] + "blocks = 5\n",
+        "connections5.toml": re.sub(r"connections = \[.*?\]\n", "connections = 5\n", system,
+                                    flags=re.S),
+        "trace5.toml": "trace = 5\n" + system,
+        "tracepath5.toml": system + "\n[trace]\npath = 5\n",
+        "amplitudes.toml": system.replace("amplitudes = [1e-3], frequencies = [1.0]",
+                                          "amplitudes = [1, 2], frequencies = [1.0]"),
+        "negative_std.toml": system.replace(
+            'r2 = { kind = "sines", amplitudes = [1e-3], frequencies = [2.0], unit = "m" }',
+            'r2 = { kind = "white", std = -1.0 }'),
+        "hold0.toml": system.replace(
+            'r2 = { kind = "sines", amplitudes = [1e-3], frequencies = [2.0], unit = "m" }',
+            'r2 = { kind = "prbs", amplitude = 1.0, hold = 0 }'),
+        "nan_amplitude.toml": system.replace("amplitudes = [1e-3], frequencies = [1.0]",
+                                             "amplitudes = [nan], frequencies = [1.0]"),
+        "huge.toml": system.replace("stop_time = 5.0", "stop_time = 1e9"),
+        "nolinux.toml": system.replace('file = "TwoMass.fmu"', 'file = "NoLinux.fmu"'),
+        "model5.json": "5",
+        "not_json.json": "{",
+    }
+    for name, text in files.items():
+        (d / name).write_text(text)
+    with zipfile.ZipFile(fmus.path("TwoMass")) as z, zipfile.ZipFile(d / "NoLinux.fmu", "w") as o:
+        for info in z.infolist():
+            if "binaries/" not in info.filename:
+                o.writestr(info, z.read(info))
+    model = true_model("TwoMass", 1e-4)
+    for name, change in {"no_acc": {"C_acc": 0, "D_acc": 0}, "no_b": {"B": 0},
+                         "no_pos": {"C_pos": 0}, "flipped": {"B": -1}}.items():
+        m = copy.deepcopy(model)
+        for key, factor in change.items():
+            setattr(m, key, factor * getattr(m, key))
+        m.save(d / f"{name}.json")
+    assert main(["run", str(d / "s.toml"), "--stop-time", "0.05", "--trace",
+                 str(d / "ok.mcap")]) == 0
+    return d
+
+
+#: (command line, words the message must hold); {d} is the folder of input files.
+CASES = [
+    ("run {d}/blocks5.toml", "blocks = 5"),
+    ("run {d}/connections5.toml", "connections = 5"),
+    ("run {d}/trace5.toml", "trace = 5"),
+    ("run {d}/tracepath5.toml", "[trace] path = 5"),
+    ("run {d}/amplitudes.toml --stop-time 0.01", "2 amplitudes, 1 frequencies"),
+    ("run {d}/negative_std.toml --stop-time 0.01", "std = -1.0"),
+    ("run {d}/hold0.toml --stop-time 0.01", "hold = 0"),
+    ("run {d}/nan_amplitude.toml --stop-time 0.01", "amplitudes[0] = nan"),
+    ("run {d}/huge.toml --trace {d}/huge.mcap", "GB free"),
+    ("run {d}/nolinux.toml --stop-time 0.01", "binaries/linux64/TwoMass"),
+    ("run {d}/s.toml --stop-time inf", "--stop-time: inf"),
+    ("run {d}/s.toml --stop-time nan", "--stop-time: nan"),
+    ("run {d}/s.toml --stop-time 0", "--stop-time: 0"),
+    ("run {d}/s.toml --stop-time 0.00005", "whole multiple of the step"),
+    ("run {d}/s.toml --trace-every 0", "--trace-every: 0"),
+    ("run {d}/s.toml --trace-channels nope --trace {d}/x.mcap", "no block 'nope'"),
+    ("run {d}/s.toml --trace {d}/s.toml", "is the input file"),
+    ("run {d}/nothere.toml", "System file not found"),
+    ("design {d}/model5.json -o {d}/c.json", "model5.json: a model file is a JSON object"),
+    ("design {d}/not_json.json -o {d}/c.json", "not valid JSON"),
+    ("design {d}/no_acc.json -o {d}/c.json", "accelerations do not depend on its inputs"),
+    ("design {d}/no_b.json -o {d}/c.json", "do not depend on its inputs"),
+    ("design {d}/no_pos.json -o {d}/c.json", "positions do not depend on its inputs"),
+    ("design TwoMass -o {d}/c.json --ts 0", "--ts: 0"),
+    ("design TwoMass -o {d}/c.json --R -1", "--R: -1"),
+    ("design TwoMass -o {d}/c.json --eps nan", "--eps: nan"),
+    ("design TwoMass -o {d}/nofolder/c.json", "does not exist"),
+    ("identify TwoMass -o {d}/m.json --set m9=1 --duration 6", "no variable 'm9'"),
+    ("identify TwoMass -o {d}/m.json --noise -1", "--noise: -1"),
+    ("identify TwoMass -o {d}/m.json --hold 0", "--hold: 0"),
+    ("identify TwoMass -o {d}/m.json --duration -5", "--duration: -5"),
+    ("identify TwoMass -o {d}/m.json --amplitude inf", "--amplitude: inf"),
+    ("identify {d}/s.toml -o {d}/s.toml", "is the input file"),
+    ("export-controller {d}/model5.json -o {d}/C.fmu", "a controller file is a JSON object"),
+    ("export-controller {d}/two_mass_controller.json -o {d}/bad-name.fmu", "C identifier"),
+    ("trace info {d}/s.toml", "not an MCAP file"),
+    ("trace info {d}/nothere.mcap", "Trace file not found"),
+    ("trace compare {d}/ok.mcap {d}/ok.mcap --tol -1", "--tol: -1"),
+    ("trace compare {d}/ok.mcap {d}/ok.mcap --atol nan", "--atol: nan"),
+    ("trace export {d}/ok.mcap --csv {d}/ok.mcap", "is the input file"),
+    ("trace recover {d}/ok.mcap {d}/ok.mcap", "is the input file"),
+    ("trace recover {d}/s.toml {d}/r.mcap", "nothing to recover"),
+    ("replay {d}/ok.mcap --block controller={d}/two_mass_controller.json --tol -1", "--tol: -1"),
+    ("analyse {d}/two_mass_controller.json --plant TwoMass --commands 1,2", "A1,F1,A2,F2"),
+    ("fmu info nothere", "No FMU named 'nothere'"),
+]
+
+
+@pytest.mark.parametrize("argv, words", CASES, ids=[c[0].replace("{d}/", "") for c in CASES])
+def test_a_bad_input_is_one_clear_message_and_exit_2(folder, argv, words, tmp_path, capsys,
+                                                     monkeypatch):
+    temp = tmp_path / "temp"
+    temp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))
+    inputs = {p: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+    try:
+        status = main(argv.format(d=folder).split())
+    except SystemExit as e:  # argparse's own errors
+        status = e.code
+    err = capsys.readouterr().err
+    assert status == 2, err
+    last = err.strip().splitlines()[-1]
+    assert words in last and "Traceback" not in err, err
+    assert last.startswith("cosim") and "error: " in last, err
+    assert list(temp.iterdir()) == []
+    assert {p: p.read_bytes() for p in inputs} == inputs  # no input touched
+
+
+def test_analyse_exits_1_on_an_unstable_loop_and_says_why(folder, capsys):
+    argv = ["analyse", str(folder / "two_mass_controller.json"), "--plant",
+            str(folder / "flipped.json")]
+    assert main(argv + ["--json"]) == 1
+    verdict = json.loads(capsys.readouterr().out)["verdict"]
+    assert not verdict["stable"] and "UNSTABLE" in verdict["reason"]
+    assert main(argv) == 1
+    assert "UNSTABLE" in capsys.readouterr().err
+    assert main(["analyse", str(folder / "two_mass_controller.json"), "--plant", "TwoMass"]) == 0
+
+
+def test_the_degenerate_models_are_real_models(folder):
+    """The refusals above are about meaning, not format: the same files load."""
+    from controllers.model import load
+    for name in ("no_acc", "no_b", "no_pos"):
+        m = load(folder / f"{name}.json")
+        assert np.all(np.isfinite(m.A))
