@@ -20,7 +20,7 @@ import numpy as np
 
 from traces.files import save_figure
 
-from .lqg import spectral_radius
+from .h2 import spectral_radius
 from .model import Model
 from .timing import as_sampled
 

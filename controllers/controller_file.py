@@ -70,13 +70,6 @@ class Controller:
         import control
         return control.ss(self.A, self.B, self.C, self.D, self.ts)
 
-    def to_block(self, name="controller"):
-        """A ``cosim.blocks.StateSpaceBlock`` running this controller."""
-        from cosim.blocks import StateSpaceBlock
-        return StateSpaceBlock(name, self.A, self.B, self.C, self.D, self.ts,
-                               inputs=self.inputs, outputs=self.outputs,
-                               input_offset=self.input_offset)
-
     def to_dict(self):
         return {"ts": self.ts, **{k: getattr(self, k).tolist() for k in _MATRICES},
                 "inputs": self.inputs, "outputs": self.outputs, "timing": self.timing,

@@ -1,13 +1,13 @@
-"""Identification experiments run through the co-simulation master, and their preprocessing.
+"""Identification experiments: their record, and its preprocessing into identification data.
 
-An experiment drives a bundled plant FMU with uncorrelated white torques (or
-forces), each value optionally held for ``hold`` steps, and records every
-plant output at the master step ``ts``.  Preprocessing turns the record into
-identification data:
+An experiment (run through the master by ``cosim.experiment``) drives a plant
+with uncorrelated white torques (or forces), each value optionally held for
+``hold`` steps, and records every plant output at the master step ``ts``.
+Preprocessing turns the record into identification data:
 
 1. the Cartesian accelerations y_acc: for the linkage, the rotation (6.14) of
-   (acc_n, acc_t) by the measured angle theta1 + theta2, evaluated by the same
-   function as the master's ``accelerometer_rotation`` block; for the two-mass
+   (acc_n, acc_t) by the measured angle theta1 + theta2, by
+   ``controllers.rotation`` as the master's rotation block; for the two-mass
    system, the accelerometer outputs as they are;
 2. optional white sensor noise on y_acc, relative to each channel's standard
    deviation (for robustness studies; the linkage FMU also has its own noise
@@ -26,16 +26,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cosim import fmus
-from cosim.blocks import FmuBlock, FunctionBlock, SignalBlock, accelerometer_rotation
-from cosim.diagram import Diagram
-from cosim.fmi import read_fmu
-from cosim.simulator import SimulationStopped, simulate
-
+from . import rotation
 from .model import PLANT_PORTS
-
-#: FMU outputs from which (6.14) forms the Cartesian accelerations.
-_ROTATION_INPUTS = ["acc_n", "acc_t", "theta1", "theta2"]
 
 
 @dataclass
@@ -71,95 +63,6 @@ class Experiment:
     rest_steps: int = 0
 
 
-def excitation_signals(inputs, amplitude, seed, hold):
-    """SignalBlock specs: independent white noise of std ``amplitude`` per input, held ``hold`` steps.
-
-    The streams are seeded from ``numpy.random.SeedSequence(seed)``, so they are
-    uncorrelated for any seed.
-    """
-    seeds = np.random.SeedSequence(seed).generate_state(len(inputs))
-    return {name: {"kind": "white", "std": float(amplitude), "seed": int(s), "hold": int(hold)}
-            for name, s in zip(inputs, seeds)}
-
-
-def run_excitation(plant, duration, amplitude, seed=0, hold=1, ts=1e-4, rest=0.1,
-                   start_values=None, trace=None, progress=None):
-    """Drive ``plant`` with held white noise through the master and record it.
-
-    The run is a lead-in of ``rest`` seconds at u = 0 (for the bias), then
-    ``duration`` seconds of excitation.
-
-    Parameters
-    ----------
-    plant : str
-        A bundled plant, a key of ``controllers.model.PLANT_PORTS``.
-    duration : float
-        Length of the excitation [s]; a whole multiple of ``ts * hold``.
-    amplitude : float
-        Standard deviation of each input [N.m or N].
-    seed : int
-    hold : int
-        Steps each value is held (1: plain white noise at ts, as in the paper).
-    ts : float
-        Master step [s].
-    rest : float
-        Lead-in at rest [s], rounded up to whole hold intervals.
-    start_values : dict, optional
-        FMU parameters (e.g. ``acc_noise_std``, ``acc_gravity``).
-    trace : str or Path, optional
-        MCAP file to record the run to; passed to the simulator only when given.
-    progress : callable(k, n_steps), optional
-        Passed to the simulator only when given.
-
-    Returns
-    -------
-    Experiment
-    """
-    if plant not in PLANT_PORTS:
-        raise ValueError(f"experiment: unknown plant {plant!r}; known: {', '.join(PLANT_PORTS)}.")
-    hold = int(hold)
-    if hold < 1:
-        raise ValueError(f"experiment: hold must be at least 1 step, not {hold}.")
-    if not amplitude > 0:
-        raise ValueError(f"experiment: amplitude must be positive, not {amplitude}.")
-    n_held = duration / (ts * hold)
-    if abs(n_held - round(n_held)) > 1e-9 * max(1.0, n_held) or round(n_held) < 1:
-        raise ValueError(f"experiment: duration {duration} s is not a whole multiple of the hold "
-                         f"interval {ts * hold:g} s (ts {ts:g} s x hold {hold}).")
-    rest_steps = hold * max(1, int(np.ceil(rest / (ts * hold) - 1e-9)))
-    md = read_fmu(fmus.path(plant))
-    inputs = [v.name for v in md.modelVariables if v.causality == "input"]
-    source = SignalBlock("excitation", {**excitation_signals(inputs, amplitude, seed, hold),
-                                        "on": {"kind": "step", "time": (rest_steps - 0.5) * ts,
-                                               "amplitude": 1.0}})
-    gate = FunctionBlock("gate", _gate, [*inputs, "on"], inputs)
-    block = FmuBlock("plant", fmus.path(plant), start_values=start_values)
-    diagram = Diagram([source, gate, block],
-                      [(f"excitation.{n}", f"gate.{n}") for n in inputs]
-                      + [("excitation.on", "gate.on")]
-                      + [(f"gate.{n}", f"plant.{n}") for n in inputs])
-    extra = {key: value for key, value in (("trace", None if trace is None else str(trace)),
-                                           ("progress", progress)) if value is not None}
-    try:
-        result = simulate(diagram, ts, rest_steps * ts + duration, **extra)
-    except SimulationStopped as e:  # an identification needs the whole experiment
-        if isinstance(e.__cause__, KeyboardInterrupt):
-            raise
-        raise ValueError(f"experiment on {plant}: {e}") from None
-    settings = {"plant": plant, "duration_s": duration, "amplitude": amplitude, "seed": seed,
-                "hold": hold, "ts_s": ts, "rest_s": rest_steps * ts, "inputs": inputs,
-                "start_values": dict(start_values or {}),
-                "trace": None if trace is None else str(trace)}
-    u = np.column_stack([result[f"gate.{n}"] for n in inputs])
-    return Experiment(plant, ts, hold, result.time, u,
-                      {n: result[f"plant.{n}"] for n in block.outputs}, settings, rest_steps)
-
-
-def _gate(u, y):
-    """Pass the excitation (u[:-1]) once the switch u[-1] is on."""
-    y[:] = u[:-1] * u[-1]
-
-
 def cartesian_accelerations(experiment):
     """y_acc (N, p) [m/s^2] in the order of ``PLANT_PORTS[plant]["outputs"]``.
 
@@ -170,14 +73,13 @@ def cartesian_accelerations(experiment):
     out = experiment.outputs
     if all(n in out for n in names):
         return np.column_stack([out[n] for n in names])
-    missing = [n for n in _ROTATION_INPUTS if n not in out]
+    inputs = [n for n, _, _ in rotation.INPUTS]
+    missing = [n for n in inputs if n not in out]
     if missing:
         raise ValueError(f"experiment: {experiment.plant} records neither {', '.join(names)} nor "
                          f"the (6.14) inputs (missing {', '.join(missing)}).")
-    rotation = accelerometer_rotation()
-    y = np.empty((len(rotation.outputs), experiment.time.size))
-    # The block's function is elementwise, so it takes whole columns at once.
-    rotation.function(np.vstack([out[n] for n in rotation.inputs]), y)
+    y = np.empty((len(rotation.OUTPUTS), experiment.time.size))
+    rotation.rotate(np.vstack([out[n] for n in inputs]), y)  # elementwise: whole columns
     return y.T
 
 

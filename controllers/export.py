@@ -27,14 +27,12 @@ import numpy as np
 
 from traces.files import atomic_output, refuse_inputs
 
+from . import rotation
 from .controller_file import Controller, load
 
 #: The linkage's raw outputs that replace (y_acc1, y_acc2) with ``rotation=True``.
-RAW_INPUTS = [("acc_n", "m/s2", "Tip accelerometer along link 2 (TwoBarLinkage.acc_n)"),
-              ("acc_t", "m/s2", "Tip accelerometer normal to link 2 (TwoBarLinkage.acc_t)"),
-              ("theta1", "rad", "Angle of joint 1 (TwoBarLinkage.theta1)"),
-              ("theta2", "rad", "Angle of joint 2 (TwoBarLinkage.theta2)")]
-ROTATED = ("y_acc1", "y_acc2")
+RAW_INPUTS = list(rotation.INPUTS)
+ROTATED = rotation.OUTPUTS
 _FLAGS = ["-O2", "-Wall", "-Wextra",
           # no fused multiply-add: every product and sum rounds on its own, as in
           # numpy's elementwise arithmetic, on every compiler and CPU

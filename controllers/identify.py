@@ -27,15 +27,12 @@ import numpy as np
 from traces.files import save_figure
 
 from . import experiment as exp
-from .model import PLANT_PORTS, Model, true_model
+from .model import PLANT_PORTS, Model
 from .n4sid import n4sid
 from .zoh import c2d, d2c
 
 #: Number of Markov parameters in (4.11).
 MARKOV_PARAMETERS = 6
-#: Default experiment per plant: excitation std [N.m or N]. The linkage's
-#: nonlinear distortion grows with the amplitude (see docs/identification.md).
-DEFAULT_AMPLITUDE = {"TwoBarLinkage": 0.1, "TwoMass": 1.0}
 #: Frequencies [Hz] at which the validation report gives pointwise errors:
 #: 1 and 2 Hz (two-mass), 3.18 and 6.36 Hz (the linkage's commands, Sec. VIII).
 REPORT_FREQUENCIES = (1.0, 2.0, 3.18, 6.36)
@@ -149,58 +146,6 @@ def output_map_from_average(A, B, C_avg, D_avg, hold):
     M, P = interval_average(A, B, hold)
     C = np.linalg.solve(M.T, C_avg.T).T
     return C, D_avg - C @ P
-
-
-def identify(plant, duration=50.0, hold=100, amplitude=None, seed=1, ts=1e-4,
-             start_values=None, trace=None, progress=None, **options):
-    """Run the excitation experiment on ``plant`` and identify its inertance and compliance.
-
-    Parameters
-    ----------
-    plant : str
-        A bundled plant, a key of ``PLANT_PORTS``.
-    duration : float
-        Length of the excitation [s].
-    hold : int
-        Steps each white-noise value is held; 1 is the paper's path, > 1 the multi-rate path.
-    amplitude : float, optional
-        Excitation std [N.m or N]; default ``DEFAULT_AMPLITUDE[plant]``.
-    seed : int
-    ts : float
-        The master step and the model's sample time [s].
-    start_values : dict, optional
-        FMU parameters for the experiment.
-    trace : str or Path, optional
-        MCAP file for the experiment.
-    progress : callable(str), optional
-        Receives a line per stage.
-    **options
-        Passed to ``identify_experiment``.
-
-    Returns
-    -------
-    (Model, N4sidResult)
-    """
-    say = progress or (lambda text: None)
-    if amplitude is None:
-        amplitude = DEFAULT_AMPLITUDE.get(plant)
-    start = time.perf_counter()
-    say(f"simulating {duration:g} s of {plant} at ts = {ts:g} s, white excitation std "
-        f"{amplitude:g}, hold {hold} ...")
-    shown = [0.0]
-
-    def sim_progress(k, n_steps):
-        if k / n_steps - shown[0] >= 0.25:
-            shown[0] = k / n_steps
-            say(f"  simulated {k * ts:.1f} s of {n_steps * ts:.1f} s")
-    record = exp.run_excitation(plant, duration, amplitude, seed=seed, hold=hold, ts=ts,
-                                start_values=start_values, trace=trace,
-                                progress=sim_progress if progress else None)
-    elapsed = time.perf_counter() - start
-    say(f"  done in {elapsed:.1f} s; preprocessing and N4SID ...")
-    model, result = identify_experiment(record, progress=progress, **options)
-    model.provenance["runtime_s"]["simulation"] = elapsed
-    return model, result
 
 
 def identify_experiment(record, noise=0.0, order=None, horizon=40, weighting="N4SID",
@@ -347,8 +292,9 @@ def match_modes(identified, true):
             for r, c in pairs]
 
 
-def validate(model, plant, parameters=None):
-    """The validation report of ``model`` against the FMU's true linearization at model.ts.
+def validate(model, truth, plant):
+    """The validation report of ``model`` against ``truth``, the true model of ``plant`` at
+    model.ts (``cosim.linearize.true_model``).
 
     Returns
     -------
@@ -357,7 +303,6 @@ def validate(model, plant, parameters=None):
         ``D_error`` (max abs), ``modes`` (see ``match_modes``) and
         ``max_mode_error``; plus the responses for plotting under ``_curves``.
     """
-    truth = true_model(plant, model.ts, parameters)
     modes_true = continuous_modes(truth.A, model.ts)
     modes_id = continuous_modes(model.A, model.ts)
     freqs = frequency_grid(model.ts, np.abs(modes_true) / (2 * np.pi))

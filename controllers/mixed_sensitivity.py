@@ -20,7 +20,7 @@ only the z_cs row matters; with its W_cs (D_cs = 0.2 I) the terms are needed.
 import numpy as np
 
 from . import weights as paper
-from .lqg import StandardProblem, check_settings, noise_inputs
+from .h2 import StandardProblem, check_settings, noise_inputs
 
 
 def augmented_problem(model, R=paper.R_GAIN, D1=None, D2=paper.D2_GAIN, eps=paper.EPS, W_r=None,
@@ -33,7 +33,7 @@ def augmented_problem(model, R=paper.R_GAIN, D1=None, D2=paper.D2_GAIN, eps=pape
     W_s, W_cs : python-control discrete systems (SISO, applied diagonally, or square)
         Sensitivity weight on y_pos - r and model-error weight on y_acc;
         defaults weights.w_s() and weights.w_cs() (the paper's, gain 0.2),
-        moved to the model's ts.  Other arguments as in ``lqg.standard_problem``.
+        moved to the model's ts.  Other arguments as in ``h2.standard_problem``.
     """
     D1_setting = "B" if D1 is None else np.asarray(D1, dtype=float).tolist()
     R, D1, D2, eps = check_settings(model, R, D1, D2, eps)

@@ -12,7 +12,7 @@ it holds u(k-1), as in libcosim, ecos and fmpy.ssp):
   around 0 where the closed loop stays stable, found by doubling |d| from 1e-6
   until unstable and bisecting; islands of stability beyond the first
   instability are not looked for.  Two criteria: "strict", 1 - rho(A_cl) >
-  lqg.STABILITY_MARGIN; and "fast", no mode grows faster than exp(t / 1000 s).
+  h2.STABILITY_MARGIN; and "fast", no mode grows faster than exp(t / 1000 s).
   They differ when the nominal loop has real poles within ~1e-9 of z = 1 (the
   mixed designs do: DC position is invisible to accelerometers), which a tiny
   gain error pushes just outside, into a drift with a time constant of hours;
@@ -28,7 +28,7 @@ and refined by a finer grid around the peak.
 import numpy as np
 
 from . import analysis
-from .lqg import STABILITY_MARGIN, spectral_radius
+from .h2 import STABILITY_MARGIN, spectral_radius
 from .timing import COUPLINGS, NOMINAL_COUPLING
 
 #: how each coupling is named in reports

@@ -18,6 +18,8 @@ import ctypes
 
 import numpy as np
 
+from controllers import rotation
+
 from .fmi import FmuError, Instance, variable
 
 
@@ -142,19 +144,21 @@ class FunctionBlock(Block):
         self.function(self.u, self.y)
 
 
+def controller_block(controller, name="controller"):
+    """A StateSpaceBlock running ``controller`` (``controllers.controller_file.Controller``)."""
+    return StateSpaceBlock(name, controller.A, controller.B, controller.C, controller.D,
+                           controller.ts, inputs=controller.inputs, outputs=controller.outputs,
+                           input_offset=controller.input_offset)
+
+
 def accelerometer_rotation(name="rotation"):
-    """(6.14): (acc_n, acc_t, theta1, theta2) -> Cartesian (y_acc1, y_acc2) [m/s^2]."""
+    """(6.14): (acc_n, acc_t, theta1, theta2) -> Cartesian (y_acc1, y_acc2) [m/s^2], the
+    function of ``controllers.rotation``; ``cosim.native`` steps it in C."""
     def rotate(u, y):
-        n, t, angle = u[0], u[1], u[2] + u[3]
-        # np, not math: controllers.experiment applies the same function to whole columns
-        c, s = np.cos(angle), np.sin(angle)
-        y[0] = n * c - t * s
-        y[1] = n * s + t * c
-    rotate.native_kind = "rotation"  # cosim.native steps this function in C
-    return FunctionBlock(name, rotate, ["acc_n", "acc_t", "theta1", "theta2"],
-                         ["y_acc1", "y_acc2"],
-                         {"acc_n": "m/s2", "acc_t": "m/s2", "theta1": "rad", "theta2": "rad",
-                          "y_acc1": "m/s2", "y_acc2": "m/s2"})
+        rotation.rotate(u, y)
+    rotate.native_kind = "rotation"
+    return FunctionBlock(name, rotate, [n for n, _, _ in rotation.INPUTS],
+                         list(rotation.OUTPUTS), rotation.UNITS)
 
 
 #: Longest stretch of simulated time [s] the loop steps between two returns to Python:

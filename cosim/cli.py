@@ -31,11 +31,11 @@ COMMANDS = {
     "run": ("cosim.run_cli", "co-simulate a system file"),
     "replay": ("cosim.run_cli", "feed a block's recorded inputs to a fresh instance"),
     "trace": ("traces.cli", "info, plot, export, compare and recover MCAP traces"),
-    "identify": ("controllers.identify_cli",
+    "identify": ("cosim.identify_cli",
                  "identify a plant's inertance and compliance from acceleration data (Sec. IV)"),
-    "design": ("controllers.design_cli", "LQG controller from a model (Sec. III, V, VII)"),
-    "analyse": ("controllers.design_cli", "closed loop, sensitivities and robustness"),
-    "export-controller": ("controllers.export_cli",
+    "design": ("cosim.design_cli", "LQG controller from a model (Sec. III, V, VII)"),
+    "analyse": ("cosim.design_cli", "closed loop, sensitivities and robustness"),
+    "export-controller": ("cosim.export_cli",
                           "compile a controller file into an FMI 2.0 Co-Simulation FMU"),
 }
 

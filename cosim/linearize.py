@@ -8,6 +8,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from controllers.model import PLANT_PORTS, Model
+from controllers.zoh import c2d
+
+from . import fmus
 from .fmi import FmuError, Instance
 
 
@@ -115,3 +119,38 @@ def _jacobian(f, m, at, relative_step):
 def _double_p():
     from ctypes import POINTER, c_double
     return POINTER(c_double)
+
+
+def true_model(plant, ts, parameters=None):
+    """The plant's exact linear model at ``ts`` [s], from the FMU's linearization.
+
+    A and B are the ZOH discretization of the Model Exchange Jacobians at the
+    initial (equilibrium) state.  The accelerations are taken as the second
+    derivative of the positions, C_acc = C_pos A_c^2 and D_acc = C_pos A_c B_c
+    (the positions have relative degree two, C_pos B_c = 0), which for the
+    linkage is exactly the linearized rotation (6.14) of (acc_n, acc_t).
+
+    Parameters
+    ----------
+    plant : str
+        A bundled plant name, a key of ``controllers.model.PLANT_PORTS``.
+    """
+    if plant not in PLANT_PORTS:
+        raise ValueError(f"true_model: unknown plant {plant!r}; known: {', '.join(PLANT_PORTS)}.")
+    ports = PLANT_PORTS[plant]
+    lin = linearize(fmus.path(plant), outputs=ports["positions"], parameters=parameters)
+    if np.max(np.abs(lin.dx0)) > 1e-9:
+        raise ValueError(f"true_model: {plant} is not at an equilibrium at its initial state "
+                         f"(|dx/dt| = {np.max(np.abs(lin.dx0)):.3g}); linearize at rest.")
+    C_pos = lin.C
+    relative = np.max(np.abs(C_pos @ lin.B)) / max(1.0, np.max(np.abs(C_pos @ lin.A @ lin.B)))
+    if relative > 1e-8:
+        raise ValueError(f"true_model: the positions of {plant} respond directly to u "
+                         f"(|C_pos B| = {relative:.3g}); the acceleration model needs relative "
+                         f"degree two.")
+    A, B = c2d(lin.A, lin.B, ts)
+    return Model(ts, A, B, C_pos @ lin.A @ lin.A, C_pos @ lin.A @ lin.B, C_pos,
+                 inputs=lin.inputs, outputs=ports["outputs"], positions=ports["positions"],
+                 provenance={"source": f"linearization of {plant}.fmu", "states": lin.states,
+                             "discretization": "ZOH, block-matrix exponential",
+                             "parameters": parameters or {}})

@@ -51,19 +51,21 @@ DESIGNS = {
 
 def identification_study(plant, key, preset, seed, out, say):
     """Experiment, N4SID, compliance and validation; the model file and figures go to ``out``."""
-    from controllers.identify import identify, plot_bode, plot_singular_values, summary, validate
-    from controllers.model import true_model
+    from controllers import identify as ident
+    from .identification import identify
+    from .linearize import true_model
     started = time.perf_counter()
     model, result = identify(plant, duration=preset.identification_s, hold=HOLD, seed=seed,
                              trace=out / f"{key}_experiment.mcap", progress=say)
     model.save(out / f"{key}_model.json")
-    report = validate(model, plant)
-    plot_singular_values(result, out / f"{key}_singular_values.png")
-    plot_bode(report, out / f"{key}_identification.png")
+    truth = true_model(plant, model.ts)
+    report = ident.validate(model, truth, plant)
+    ident.plot_singular_values(result, out / f"{key}_singular_values.png")
+    ident.plot_bode(report, out / f"{key}_identification.png")
     say(f"{plant}: identified order {model.n_states} (true {report['order_true']}), inertance "
         f"error {report['inertance']['hinf_relative']:.2e}, compliance error "
         f"{report['compliance']['hinf_relative']:.2e} in band")
-    return {"model": model, "truth": true_model(plant, model.ts), "validation": summary(report),
+    return {"model": model, "truth": truth, "validation": ident.summary(report),
             "runtime_s": time.perf_counter() - started}
 
 

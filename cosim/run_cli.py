@@ -16,7 +16,7 @@ from traces.files import check_outputs
 from traces.writer import COMPRESSORS
 
 from . import system as systems
-from .blocks import SignalBlock
+from .blocks import SignalBlock, controller_block
 from .diagram import COUPLINGS, Diagram
 from .simulator import SimulationStopped, interrupted_status, simulate
 
@@ -220,7 +220,7 @@ def cmd_replay(args):
 def _fresh_block(name, file):
     if file.suffix == ".json":
         from controllers.controller_file import load
-        return load(file).to_block(name)
+        return controller_block(load(file), name)
     if file.suffix == ".fmu":
         return systems.fmu_block(name, file)
     if file.suffix == ".toml":

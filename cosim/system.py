@@ -43,7 +43,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import fmus
-from .blocks import FmuBlock, SignalBlock, accelerometer_rotation
+from .blocks import FmuBlock, SignalBlock, accelerometer_rotation, controller_block
 from .diagram import COUPLINGS, Diagram
 from .fmi import FmuError, read_fmu, variable
 from .fmu3 import Fmu3Block
@@ -268,7 +268,7 @@ def _build_block(system, name):
             raise SystemFileError(f"{system.path}: blocks.{name}: {file.name} has the sample time "
                                   f"{controller.ts} s, but step_size is {system.step_size} s; "
                                   f"set step_size = {controller.ts} or resample the controller.")
-        return controller.to_block(name)
+        return controller_block(controller, name)
     return _fmu_block(system, name, spec, file)
 
 

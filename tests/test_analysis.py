@@ -8,12 +8,13 @@ import control
 import numpy as np
 import pytest
 
-from controllers import analysis, lqg, robustness
+from controllers import analysis, h2, lqg, robustness
 from controllers import weights as paper
 from controllers.controller_file import Controller
-from controllers.model import Model, true_model
+from controllers.model import Model
+from cosim.linearize import true_model
 from cosim import fmus
-from cosim.blocks import FmuBlock, SignalBlock, accelerometer_rotation
+from cosim.blocks import FmuBlock, SignalBlock, accelerometer_rotation, controller_block
 from cosim.diagram import Diagram
 from cosim.simulator import simulate
 
@@ -36,7 +37,7 @@ def test_linear_prediction_matches_co_simulation(plant, controller):
     stop = 1.0
     blocks = [FmuBlock("plant", fmus.path("TwoMass"), inputs=["u1", "u2"],
                        outputs=["x1", "x2", "acc1", "acc2"]),
-              controller.to_block("lqg"),
+              controller_block(controller, "lqg"),
               SignalBlock("ref", {f"r{i + 1}": {"kind": "sines", "amplitudes": [a],
                                                 "frequencies": [f]}
                                   for i, (a, f) in enumerate(zip(*COMMANDS))})]
@@ -94,7 +95,7 @@ def test_gain_error_range_brackets_the_instability(plant, controller):
     def rho(d, feedthrough_only):
         scaled = Model(TS, plant.A, plant.B, plant.C_acc * (1 if feedthrough_only else 1 + d),
                        plant.D_acc * (1 + d), plant.C_pos)
-        return lqg.spectral_radius(analysis.closed_loop(scaled, controller)[0])
+        return h2.spectral_radius(analysis.closed_loop(scaled, controller)[0])
 
     for which, only in (("acc_gain", False), ("feedthrough_gain", True)):
         low, high = robustness.gain_error_range(plant, controller, which)
@@ -134,7 +135,7 @@ def linkage_departure(controller, model, scale, stop=0.5):
     amplitudes, frequencies = [1e-3 * scale, 2e-3 * scale], [6.36, 3.18]
     blocks = [FmuBlock("plant", fmus.path("TwoBarLinkage"), inputs=["u1", "u2"],
                        outputs=["theta1", "theta2", "acc_n", "acc_t", "X", "Y"]),
-              accelerometer_rotation(), controller.to_block("lqg"),
+              accelerometer_rotation(), controller_block(controller, "lqg"),
               SignalBlock("ref", {f"r{i + 1}": {"kind": "sines", "amplitudes": [a],
                                                 "frequencies": [f]}
                                   for i, (a, f) in enumerate(zip(amplitudes, frequencies))})]

@@ -14,7 +14,7 @@ import pytest
 from cosim import fmus
 from cosim.cli import main
 from cosim.run_cli import EXAMPLES
-from controllers.model import true_model
+from cosim.linearize import true_model
 
 
 @pytest.fixture(scope="module")

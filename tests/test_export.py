@@ -20,14 +20,14 @@ import pytest
 from fmpy.validation import validate_fmu
 
 from cosim import fmus
-from cosim.blocks import FmuBlock, SignalBlock, accelerometer_rotation
+from cosim.blocks import FmuBlock, SignalBlock, accelerometer_rotation, controller_block
 from cosim.cli import main
 from cosim.diagram import Diagram
 from cosim.fmi import FmuError, Instance, read_fmu
 from cosim.simulator import simulate
 from controllers.controller_file import Controller
 from controllers.export import export
-from controllers.model import true_model
+from cosim.linearize import true_model
 
 H = 1e-4
 RAW = ["acc_n", "acc_t", "theta1", "theta2"]
@@ -253,7 +253,7 @@ def linkage_loop(controller_block, rotation_built_in):
 
 @pytest.fixture(scope="module")
 def state_space_run(controller):
-    return linkage_loop(controller.to_block("controller"), rotation_built_in=False)
+    return linkage_loop(controller_block(controller, "controller"), rotation_built_in=False)
 
 
 @pytest.mark.parametrize("kind", ["plain", "rotation"])

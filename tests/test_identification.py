@@ -1,6 +1,6 @@
 """Acceleration-based identification through the FMUs, against their true linearization.
 
-The truth is ``controllers.model.true_model``: the exact ZOH of the FMU's
+The truth is ``cosim.linearize.true_model``: the exact ZOH of the FMU's
 Model Exchange Jacobians, independent of the experiment and of N4SID.
 """
 import json
@@ -12,11 +12,14 @@ import scipy.signal
 
 from controllers import experiment as exp
 from controllers.identify import (compliance_exact, compliance_printed, frequency_response,
-                                  identify, identify_experiment, interval_average,
-                                  output_map_from_average,
-                                  to_fast_rate, validate, zero_dc_inertance)
-from controllers.model import load, true_model
+                                  identify_experiment, interval_average,
+                                  output_map_from_average, to_fast_rate, zero_dc_inertance)
+from controllers.model import load
 from controllers.zoh import c2d
+from cosim.blocks import accelerometer_rotation
+from cosim.experiment import run_excitation
+from cosim.identification import identify, validate
+from cosim.linearize import true_model
 
 TS = 1e-4
 
@@ -30,13 +33,13 @@ def _quiet(function, *args, **kwargs):
 @pytest.fixture(scope="module")
 def two_mass_raw():
     """10 s of plain white force (std 1 N) at 1e-4 s, noise-free."""
-    return exp.run_excitation("TwoMass", 10.0, 1.0, seed=1, hold=1)
+    return run_excitation("TwoMass", 10.0, 1.0, seed=1, hold=1)
 
 
 @pytest.fixture(scope="module")
 def linkage_held():
     """100 s of white torque (std 0.1 N.m) held 100 steps, noise-free (noise is added later)."""
-    return exp.run_excitation("TwoBarLinkage", 100.0, 0.1, seed=1, hold=100)
+    return run_excitation("TwoBarLinkage", 100.0, 0.1, seed=1, hold=100)
 
 
 def test_two_mass_raw_noise_free_matches_true_model(two_mass_raw):
@@ -125,7 +128,7 @@ def test_multi_rate_map_is_exact_on_the_true_model():
 
 def test_decimated_held_data_obey_the_zoh_model_at_the_hold_rate():
     hold = 50
-    record = exp.run_excitation("TwoMass", 2.0, 1.0, seed=4, hold=hold)
+    record = run_excitation("TwoMass", 2.0, 1.0, seed=4, hold=hold)
     u, y, ts_h = exp.preprocess(record)
     assert ts_h == pytest.approx(TS * hold)
     # The hold is exact: u is constant over each interval.
@@ -138,7 +141,7 @@ def test_decimated_held_data_obey_the_zoh_model_at_the_hold_rate():
 
 def test_interval_means_obey_the_averaged_model_at_the_hold_rate():
     hold = 50
-    record = exp.run_excitation("TwoMass", 2.0, 1.0, seed=4, hold=hold)
+    record = run_excitation("TwoMass", 2.0, 1.0, seed=4, hold=hold)
     u, y, ts_h = exp.preprocess(record, decimation="average")
     slow, fast = true_model("TwoMass", ts_h), true_model("TwoMass", TS)
     M, P = interval_average(fast.A, fast.B, hold)
@@ -151,12 +154,12 @@ def test_interval_means_obey_the_averaged_model_at_the_hold_rate():
 
 
 def test_rotation_and_rest_bias_removal():
-    plain = exp.run_excitation("TwoBarLinkage", 0.5, 0.1, seed=2, hold=10)
-    biased = exp.run_excitation("TwoBarLinkage", 0.5, 0.1, seed=2, hold=10,
-                                start_values={"acc_gravity": True})
+    plain = run_excitation("TwoBarLinkage", 0.5, 0.1, seed=2, hold=10)
+    biased = run_excitation("TwoBarLinkage", 0.5, 0.1, seed=2, hold=10,
+                            start_values={"acc_gravity": True})
     y_plain = exp.cartesian_accelerations(plain)
     # Vectorized (6.14) equals the master's block, sample by sample.
-    block = exp.accelerometer_rotation()
+    block = accelerometer_rotation()
     for k in (0, 1234, 5999):
         block.u[:] = [plain.outputs[n][k] for n in block.inputs]
         block.output(k)
@@ -175,7 +178,7 @@ def test_rotation_and_rest_bias_removal():
 def test_experiment_refuses_bad_settings(kwargs, message):
     settings = {"plant": "TwoMass", "duration": 1.0, "amplitude": 1.0, "hold": 10, **kwargs}
     with pytest.raises(ValueError, match=message):
-        exp.run_excitation(**settings)
+        run_excitation(**settings)
 
 
 def test_exact_compliance_refuses_an_integrator():

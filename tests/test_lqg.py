@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from controllers import analysis, lqg, mixed_sensitivity
+from controllers import analysis, h2, lqg, mixed_sensitivity
 from controllers import weights as paper
-from controllers.model import Model, true_model
+from controllers.model import Model
+from cosim.linearize import true_model
 
 TS = paper.TS_PAPER
 
@@ -66,15 +67,15 @@ def test_closed_loop_matches_explicit_simulation(two_mass_model, two_mass_design
 
 
 def test_gains_match_python_control(two_mass_model):
-    P = lqg.standard_problem(two_mass_model)
-    sol = lqg.solve(P)
+    P = h2.standard_problem(two_mass_model)
+    sol = h2.solve(P)
     K, _, _ = control.dlqr(P.A, P.B, P.E1.T @ P.E1, P.E2.T @ P.E2, P.E1.T @ P.E2)
     assert np.allclose(sol.K, K, rtol=1e-6, atol=1e-9 * np.max(np.abs(K)))
     assert np.allclose(P.D1 @ P.D2.T, 0)  # D_r = 0: no cross covariance, so dlqe applies
     L, _, _ = control.dlqe(P.A, P.D1, P.C, np.eye(P.D1.shape[1]), P.D2 @ P.D2.T)
     assert np.allclose(sol.L, L, rtol=1e-6, atol=1e-9 * np.max(np.abs(L)))
-    assert sol.checks["regulator_residual"] < lqg.RESIDUAL_TOL
-    assert sol.checks["predictor_residual"] < lqg.RESIDUAL_TOL
+    assert sol.checks["regulator_residual"] < h2.RESIDUAL_TOL
+    assert sol.checks["predictor_residual"] < h2.RESIDUAL_TOL
 
 
 def test_controller_is_optimal(two_mass_model):
@@ -86,10 +87,10 @@ def test_controller_is_optimal(two_mass_model):
     model without that zero is used here.
     """
     W_r = control.tf([1e-3], [1.0, -0.999], TS)
-    P = lqg.standard_problem(two_mass_model, W_r=W_r)
-    sol = lqg.solve(P)
+    P = h2.standard_problem(two_mass_model, W_r=W_r)
+    sol = h2.solve(P)
     optimum = closed_loop_h2(P, sol.A_c, sol.B_c, sol.C_c)
-    assert optimum == pytest.approx(lqg.optimal_cost(P, sol), rel=1e-8)
+    assert optimum == pytest.approx(h2.optimal_cost(P, sol), rel=1e-8)
     rng = np.random.default_rng(7)
     for _ in range(20):
         dA, dB, dC = (1e-5 * rng.standard_normal(M.shape) * np.max(np.abs(M))
@@ -219,13 +220,13 @@ def test_mixed_problem_cross_term_is_optimal(two_mass_model):
     W_s = control.tf([1e-3], [1.0, -0.999], TS)
     P = mixed_sensitivity.augmented_problem(two_mass_model, W_r=W_r, W_s=W_s,
                                             W_cs=paper.w_cs(paper.W_CS_GAIN_WORKING))
-    sol = lqg.solve(P)
+    sol = h2.solve(P)
     S = P.E1.T @ P.E2
     assert np.max(np.abs(S)) > 0
     K, _, _ = control.dlqr(P.A, P.B, P.E1.T @ P.E1, P.E2.T @ P.E2, S)
     assert np.allclose(sol.K, K, rtol=1e-6, atol=1e-9 * np.max(np.abs(K)))
     optimum = closed_loop_h2(P, sol.A_c, sol.B_c, sol.C_c)
-    assert optimum == pytest.approx(lqg.optimal_cost(P, sol), rel=1e-8)
+    assert optimum == pytest.approx(h2.optimal_cost(P, sol), rel=1e-8)
     rng = np.random.default_rng(3)
     for _ in range(5):
         dA, dB, dC = (1e-5 * rng.standard_normal(M.shape) * np.max(np.abs(M))

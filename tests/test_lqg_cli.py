@@ -3,9 +3,9 @@ import json
 
 import numpy as np
 
-from controllers import analysis, lqg
+from controllers import analysis, h2, lqg
 from controllers.controller_file import load
-from controllers.model import true_model
+from cosim.linearize import true_model
 from cosim.cli import main
 
 
@@ -16,7 +16,7 @@ def test_design_then_analyse(tmp_path, capsys):
     controller = load(out)
     assert controller.inputs == ["y_acc1", "y_acc2", "r1", "r2"]
     assert controller.outputs == ["u1", "u2"] and not np.any(controller.D)
-    assert provenance["riccati"]["regulator_residual"] < lqg.RESIDUAL_TOL
+    assert provenance["riccati"]["regulator_residual"] < h2.RESIDUAL_TOL
     # the default, delayed timing: the controller is stable on its own (docs/lqg.md)
     assert provenance["robustness"]["controller_spectral_radius"] <= 1 + 1e-9
     assert controller.timing == provenance["design"]["timing"] == "delayed"

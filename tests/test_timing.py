@@ -12,10 +12,11 @@ import pytest
 
 from controllers import analysis, lqg
 from controllers.controller_file import Controller, load as load_controller
-from controllers.model import Model, true_model
+from controllers.model import Model
+from cosim.linearize import true_model
 from controllers.timing import with_input_delay
 from cosim import fmus
-from cosim.blocks import FmuBlock, SignalBlock, accelerometer_rotation
+from cosim.blocks import FmuBlock, SignalBlock, accelerometer_rotation, controller_block
 from cosim.cli import main
 from cosim.diagram import Diagram
 from cosim.simulator import SimulationStopped, simulate
@@ -38,7 +39,7 @@ def delayed(two_mass):
 def two_mass_loop(controller, coupling, stop=1.0, use_native=True, parameters=None):
     blocks = [FmuBlock("plant", fmus.path("TwoMass"), inputs=["u1", "u2"],
                        outputs=["x1", "x2", "acc1", "acc2"], start_values=parameters),
-              controller.to_block("lqg"),
+              controller_block(controller, "lqg"),
               SignalBlock("ref", {f"r{i + 1}": {"kind": "sines", "amplitudes": [a],
                                                 "frequencies": [f]}
                                   for i, (a, f) in enumerate(zip(*TWO_MASS_COMMANDS))})]
@@ -95,7 +96,8 @@ def test_c_loop_equals_python_loop_with_offset_rotation_and_mapping(coupling):
 
     def run(use_native):
         blocks = [FmuBlock("plant", fmus.path("TwoBarLinkage"),
-                           mapping={"acc_t": ("acc_t", 1.01, 0.0)}), c.to_block("controller"),
+                           mapping={"acc_t": ("acc_t", 1.01, 0.0)}),
+                  controller_block(c, "controller"),
                   accelerometer_rotation("rotation"),
                   SignalBlock("ref", {"r1": {"kind": "sines", "amplitudes": [1e-3],
                                              "frequencies": [6.36]},
@@ -167,7 +169,7 @@ def test_the_offset_cancels_a_constant_sensor_reading(two_mass, delayed):
                            outputs=["x1", "x2", "acc1", "acc2"],
                            mapping={f"acc{i + 1}": (f"acc{i + 1}", 1.0, offset[i])
                                     for i in range(2)}),
-                  controller.to_block("lqg"),
+                  controller_block(controller, "lqg"),
                   SignalBlock("ref", {"r1": {"kind": "sines", "amplitudes": [1e-3],
                                              "frequencies": [1.0]},
                                       "r2": {"kind": "constant", "value": 0.0}})]

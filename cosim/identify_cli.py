@@ -19,13 +19,14 @@ import sys
 import time
 from pathlib import Path
 
-from cosim import system as systems
+from controllers import identify as ident
+from controllers.model import PLANT_PORTS
+from controllers.n4sid import WEIGHTINGS
 from traces.arguments import COUNT, NONNEGATIVE, NONNEGATIVE_WHOLE, POSITIVE
 from traces.files import check_outputs
 
-from . import identify as ident
-from .model import PLANT_PORTS
-from .n4sid import WEIGHTINGS
+from . import identification
+from . import system as systems
 
 
 def _assignment(text):
@@ -81,14 +82,14 @@ def cmd_identify(args):
                          f"or a system file (.toml).")
     start_values.update(_assignment(s) for s in args.set)
     ts = 1e-4 if ts is None else ts
-    model, result = ident.identify(
+    model, result = identification.identify(
         plant, duration=args.duration, hold=args.hold, amplitude=args.amplitude,
         seed=args.seed, noise=args.noise, order=args.order, horizon=args.horizon,
         weighting=args.weighting, compliance=args.compliance, decimation=args.decimation,
         enforce_stability=not args.no_stability, ts=ts,
         start_values=start_values, trace=args.trace, progress=None if args.json else _say)
     # The truth is linearized with the same FMU parameters as the experiment.
-    report = ident.validate(model, plant, parameters=start_values or None)
+    report = identification.validate(model, plant, parameters=start_values or None)
     model.provenance["validation"] = ident.summary(report)
     model.save(args.out)
     if args.plot:
@@ -138,7 +139,7 @@ def register(subparsers):
     p.add_argument("--duration", type=POSITIVE, default=50.0, help="excitation length [s] (default 50)")
     p.add_argument("--amplitude", type=POSITIVE, default=None,
                    help="excitation std [N.m or N] (default per plant: "
-                        + ", ".join(f"{k} {v:g}" for k, v in ident.DEFAULT_AMPLITUDE.items()) + ")")
+                        + ", ".join(f"{k} {v:g}" for k, v in identification.DEFAULT_AMPLITUDE.items()) + ")")
     p.add_argument("--seed", type=NONNEGATIVE_WHOLE, default=1)
     p.add_argument("--noise", type=NONNEGATIVE, default=0.0,
                    help="white sensor noise on y_acc, relative to each channel's std (0.01 = 1 %%)")

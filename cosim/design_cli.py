@@ -20,14 +20,15 @@ import json
 import sys
 from pathlib import Path
 
+from controllers import analysis, lqg, robustness
+from controllers import weights as paper
+from controllers.controller_file import load as load_controller
+from controllers.model import PLANT_PORTS, load as load_model
+from controllers.timing import COUPLINGS, DEFAULT_TIMING, TIMINGS
 from traces.arguments import FINITE, NONNEGATIVE, POSITIVE
 from traces.files import check_outputs
 
-from . import analysis, lqg, robustness
-from . import weights as paper
-from .timing import COUPLINGS, DEFAULT_TIMING, TIMINGS
-from .controller_file import load as load_controller
-from .model import PLANT_PORTS, load as load_model, true_model
+from .linearize import true_model
 
 
 def _model(spec, ts):

@@ -19,7 +19,7 @@ def register(subparsers):
 
 
 def run(args):
-    from .export import export
+    from controllers.export import export
     start = time.perf_counter()
     try:
         result = export(args.controller, args.output, rotation=args.rotation)
