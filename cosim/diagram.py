@@ -25,13 +25,7 @@ simulator's Python loop and ``cosim.native``) run:
 from dataclasses import dataclass
 
 from controllers.timing import COUPLINGS
-
-
-def _split(endpoint):
-    block, dot, port = endpoint.partition(".")
-    if not dot or not block or not port:
-        raise ValueError(f"'{endpoint}' is not of the form 'block.port'.")
-    return block, port
+from traces.naming import split_port
 
 
 @dataclass
@@ -66,6 +60,9 @@ class Diagram:
         for b in blocks:
             if b.name in self.blocks:
                 raise ValueError(f"Two blocks are named '{b.name}'; block names must be unique.")
+            if "." in b.name or not b.name:
+                raise ValueError(f"block name {b.name!r}: a block name is not empty and has no "
+                                 f"dot ('block.port' names split at the first dot).")
             self.blocks[b.name] = b
         self.sources = {}  # (dst block, input index) -> (src block, output index)
         for src, dst in connections:
@@ -93,7 +90,7 @@ class Diagram:
                               if not b.inputs_early and copies[b]])
 
     def _port(self, endpoint, kind):
-        name, port = _split(endpoint)
+        name, port = split_port(endpoint)
         if name not in self.blocks:
             raise ValueError(f"Unknown block '{name}' in '{endpoint}'. Blocks: "
                              f"{', '.join(self.blocks)}.")

@@ -169,3 +169,17 @@ def test_a_trace_in_the_old_layout_still_reads(tmp_path):
     np.testing.assert_array_equal(trace.series("plant.theta1")[1], 0.5 * np.arange(50))
     assert trace.unit("plant.X") == "m" and trace.metadata["cosim"]["step_size_s"] == "0.001"
     assert trace.field_names() == ["plant.theta1", "plant.X"]
+
+
+def test_one_block_port_parser_for_the_diagram_and_the_traces():
+    """A vendor's dotted port splits after the block name everywhere (it used to split at
+    the last dot in the trace reader, so "plant.tip.x" was looked up as port x of block
+    "plant.tip")."""
+    from cosim.blocks import SignalBlock
+    from cosim.diagram import Diagram
+    from traces.naming import split_port
+    from traces.reader import split_field_name
+    assert split_port("plant.tipAccel.n") == ("plant", "tipAccel.n")
+    assert split_field_name("plant.tipAccel.n") == ("/plant/outputs", "tipAccel.n")
+    with pytest.raises(ValueError, match="has no dot"):
+        Diagram([SignalBlock("ref.a", {"r": {"kind": "constant", "value": 1.0}})], [])

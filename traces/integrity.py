@@ -19,6 +19,7 @@ import zlib
 import lz4.frame
 import numpy as np
 import zstandard
+from mcap.opcode import Opcode
 
 from .writer import MAGIC
 
@@ -45,7 +46,7 @@ def check_footer(path, f, size):
         raise TraceError(f"{path} is too short ({size} bytes) to be a finished MCAP file.")
     f.seek(size - len(MAGIC) - _FOOTER.size)
     opcode, length, summary_start, offset_start, crc = _FOOTER.unpack(f.read(_FOOTER.size))
-    if opcode != 0x02 or length != 20 or not summary_start <= offset_start <= size:
+    if opcode != Opcode.FOOTER or length != 20 or not summary_start <= offset_start <= size:
         raise TraceError(f"{path}: the footer is damaged (opcode {opcode:#x}, summary at "
                          f"{summary_start}); {_recover_hint(path)}.")
     if summary_start and crc:
@@ -64,7 +65,7 @@ def check_data_section(path, f, summary_start):
         return
     f.seek(summary_start - _DATA_END.size)
     opcode, length, crc = _DATA_END.unpack(f.read(_DATA_END.size))
-    if opcode != 0x0F or length != 4 or crc == 0:
+    if opcode != Opcode.DATA_END or length != 4 or crc == 0:
         return  # no DataEnd just before the summary, or no CRC written
     f.seek(0)
     end, value = summary_start - _DATA_END.size, 0
@@ -84,7 +85,7 @@ def chunk_records(path, f, index):
     if len(head) < _CHUNK_HEAD.size:
         raise TraceError(f"{path}: the {where} lies past the end of the file.")
     opcode, length, start, end, size, crc, name_length = _CHUNK_HEAD.unpack(head)
-    if (opcode, start, end) != (0x06, index.message_start_time, index.message_end_time) or \
+    if (opcode, start, end) != (Opcode.CHUNK, index.message_start_time, index.message_end_time) or \
             length != index.chunk_length - 9 or size != index.uncompressed_size:
         raise TraceError(f"{path}: the {where} does not match its chunk index (opcode "
                          f"{opcode:#x}, t = {start} to {end} ns); {_recover_hint(path)}.")
@@ -124,7 +125,7 @@ def check_message_index(path, index, channel_id, records, log_time, offsets):
         head = records[offsets[:, None] + np.arange(23)]
         opcode, channel = head[:, 0], head[:, 9:11].copy().view("<u2")[:, 0]
         stamp = head[:, 15:23].copy().view("<u8")[:, 0]
-        ok = bool(np.all(opcode == 0x05) and np.all(channel == channel_id)
+        ok = bool(np.all(opcode == Opcode.MESSAGE) and np.all(channel == channel_id)
                   and np.array_equal(stamp, log_time))
     if not ok:
         raise TraceError(f"{path}: the message index of channel {channel_id} for the chunk at "

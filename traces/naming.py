@@ -65,6 +65,17 @@ PACKAGE = "cosim_msgs"
 _CAMEL_BOUNDARY = re.compile(r"(?<=[a-z0-9])(?=[A-Z])|(?<=[A-Z])(?=[A-Z][a-z])")
 
 
+def split_port(name):
+    """``(block, port)`` of a ``"block.port"`` name, the one parser for the diagram, the
+    system files and the traces: the block is what comes before the first dot (block
+    names have none), the port the rest, dots and all (``"plant.tipAccel.n"`` ->
+    ``("plant", "tipAccel.n")``, a vendor's dotted variable)."""
+    block, dot, port = name.partition(".")
+    if not dot or not block or not port:
+        raise ValueError(f"'{name}' is not of the form 'block.port'.")
+    return block, port
+
+
 def is_valid_field(name):
     """True if ``name`` is a valid ROS 2 field name (``FIELD_PATTERN``)."""
     return FIELD_PATTERN.fullmatch(name) is not None

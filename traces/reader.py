@@ -6,17 +6,18 @@ Topics and fields come back under the names the writer was given: a channel's
 ``topic`` and ``field.<ros field>`` metadata (``traces.writer``) map the ROS 2
 names back; traces written before that mapping have none and keep their names.
 """
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import struct
-
 import numpy as np
 from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.reader import make_reader
 
 from .integrity import (TraceError, check_data_section, check_footer, check_message_index,
                         chunk_records)
+from .naming import split_port
 from .writer import MAGIC
 
 
@@ -75,12 +76,7 @@ class Trace:
         return channel.time, channel[field_name]
 
     def _locate(self, name):
-        """``(topic, field)`` of a name; ports may contain dots (``plant.tipAccel.n``), so
-        the first block whose channel has the rest as a field wins."""
-        for i, char in enumerate(name):
-            topic = f"/{name[:i]}/outputs"
-            if char == "." and topic in self.channels and name[i + 1:] in self[topic].fields:
-                return topic, name[i + 1:]
+        """``(topic, field)`` of a name (``split_field_name``)."""
         return split_field_name(name)
 
     def field_names(self):
@@ -89,12 +85,16 @@ class Trace:
 
 
 def split_field_name(name):
+    """``(topic, field)`` of ``"/topic:field"``, or of ``"block.port"`` (topic
+    ``/block/outputs``; split as the diagram does, ``traces.naming.split_port``)."""
     if ":" in name:
         topic, _, field_name = name.partition(":")
         return topic, field_name
-    block, dot, port = name.rpartition(".")
-    if not dot:
-        raise KeyError(f"'{name}' is not a field name; use 'block.port' or '/topic:field'.")
+    try:
+        block, port = split_port(name)
+    except ValueError:
+        raise KeyError(f"'{name}' is not a field name; use 'block.port' or '/topic:field'.") \
+            from None
     return f"/{block}/outputs", port
 
 
@@ -274,7 +274,7 @@ def _message_index(path, f, offset, index):
     f.seek(offset)
     head = f.read(1 + 8 + 2 + 4)
     opcode, _, _, size = struct.unpack("<BQHI", head) if len(head) == 15 else (0, 0, 0, 0)
-    if opcode != 0x07 or size % 16:
+    if opcode != Opcode.MESSAGE_INDEX or size % 16:
         raise TraceError(f"{path}: the message index at byte {offset} of the chunk at byte "
                          f"{index.chunk_start_offset} is damaged; `cosim trace recover {path} "
                          f"recovered.mcap` rebuilds the indexes.")

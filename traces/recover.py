@@ -18,6 +18,7 @@ import zlib
 from pathlib import Path
 
 from mcap.exceptions import EndOfFile, McapError
+from mcap.opcode import Opcode
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
@@ -29,8 +30,7 @@ from .writer import MAGIC
 _RECORD_HEAD = struct.Struct("<BQ")
 #: A chunk's head after the record head: start, end [ns], uncompressed size and CRC.
 _CHUNK = struct.Struct("<QQQI")
-_OPCODES = set(range(0x01, 0x10))
-_DATA_END, _CHUNK_OP, _FOOTER = 0x0F, 0x06, 0x02
+_OPCODES = set(Opcode)
 #: Bytes read at a time when searching for the next intact chunk.
 _SCAN = 1 << 20
 
@@ -102,7 +102,7 @@ def _walk(f, size, rebuild):
             return f"the file ends inside a record's head at byte {position}", lost
         opcode, length = _RECORD_HEAD.unpack(head)
         end = position + _RECORD_HEAD.size + length
-        if opcode in (_DATA_END, _FOOTER):
+        if opcode in (Opcode.DATA_END, Opcode.FOOTER):
             return "end of file", lost
         if opcode not in _OPCODES or end > size:
             resume = _next_chunk(f, position + 1, size)
@@ -124,7 +124,7 @@ def _walk(f, size, rebuild):
 def _add_record(rebuild, opcode, record):
     """Add one top-level record; what is wrong with it, or None."""
     try:
-        if opcode == _CHUNK_OP:
+        if opcode == Opcode.CHUNK:
             rebuild.add(_chunk_records(record))
         else:
             rebuild.add(record)
@@ -148,7 +148,7 @@ def _chunk_records(record):
 
 
 def _describe(opcode, position, body):
-    if opcode == _CHUNK_OP and len(body) >= 16:
+    if opcode == Opcode.CHUNK and len(body) >= 16:
         start, end = struct.unpack_from("<QQ", body)
         return f"chunk at byte {position} (t = {start * 1e-9:.6g} to {end * 1e-9:.6g} s)"
     return f"record {opcode:#x} at byte {position}"
@@ -160,11 +160,11 @@ def _next_chunk(f, start, size):
     while position < size:
         f.seek(position)
         block = f.read(_SCAN)
-        at = block.find(bytes([_CHUNK_OP]))
+        at = block.find(bytes([Opcode.CHUNK]))
         while at >= 0:
             if _intact_chunk_at(f, position + at, size):
                 return position + at
-            at = block.find(bytes([_CHUNK_OP]), at + 1)
+            at = block.find(bytes([Opcode.CHUNK]), at + 1)
         position += len(block)
     return None
 
@@ -175,7 +175,7 @@ def _intact_chunk_at(f, offset, size):
     if len(head) < _RECORD_HEAD.size:
         return False
     opcode, length = _RECORD_HEAD.unpack(head)
-    if opcode != _CHUNK_OP or offset + _RECORD_HEAD.size + length > size or length < 40:
+    if opcode != Opcode.CHUNK or offset + _RECORD_HEAD.size + length > size or length < 40:
         return False
     record = head + f.read(length)
     try:

@@ -57,6 +57,7 @@ from pathlib import Path
 import lz4.frame
 import numpy as np
 import zstandard
+from mcap.opcode import Opcode
 
 from .files import OutputError, check_folder, exclusive_lock
 from .naming import field_names, message_names, topic_names
@@ -76,11 +77,6 @@ QUEUE_CHUNKS = 4
 #: stepping thread (about 2.5 us per step there), or the run waits on the queue.
 COMPRESSORS = {"lz4": lambda: lz4.frame, "zstd": lambda: zstandard.ZstdCompressor(level=1)}
 
-OP = dict(header=0x01, footer=0x02, schema=0x03, channel=0x04, message=0x05, chunk=0x06,
-          message_index=0x07, chunk_index=0x08, statistics=0x0B, metadata=0x0C,
-          metadata_index=0x0D, summary_offset=0x0E, data_end=0x0F)
-
-
 def _string(s):
     b = s.encode()
     return struct.pack("<I", len(b)) + b
@@ -94,7 +90,8 @@ def _map(pairs, key_fmt=None, value_fmt=None):
 
 
 def _record(op, body):
-    return struct.pack("<BQ", OP[op], len(body)) + body
+    """An MCAP record: ``op`` names its opcode (``mcap.opcode.Opcode``), e.g. "chunk"."""
+    return struct.pack("<BQ", Opcode[op.upper()], len(body)) + body
 
 
 class TraceWriteError(RuntimeError):
@@ -176,7 +173,7 @@ class TraceWriter:
                                   np.arange(len(self._chunk), dtype=np.uint64) * self._step_bytes)
         for i in range(len(self.channels)):
             message = self._chunk[f"m{i}"]
-            message["op"], message["channel"], message["cdr"] = OP["message"], i + 1, CDR_HEADER
+            message["op"], message["channel"], message["cdr"] = Opcode.MESSAGE, i + 1, CDR_HEADER
             message["length"] = message.dtype.itemsize - 9
         self.partial_path = partial_path(self.path)
         self._file = self._open_partial()
@@ -381,7 +378,7 @@ class TraceWriter:
 
         def group(op, records):
             if records:
-                groups.append((OP[op], f.tell(), len(records)))
+                groups.append((Opcode[op.upper()], f.tell(), len(records)))
                 f.write(records)
         group("schema", b"".join(self._schema_record(i) for i in range(len(self.channels))))
         group("channel", b"".join(self._channel_record(i) for i in range(len(self.channels))))
@@ -393,7 +390,7 @@ class TraceWriter:
         for op, start, length in groups:
             f.write(_record("summary_offset", struct.pack("<BQQ", op, start, length)))
         f.flush()
-        footer_head = struct.pack("<BQQQ", OP["footer"], 20, summary_start, offset_start)
+        footer_head = struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, offset_start)
         with open(self.partial_path, "rb") as r:
             r.seek(summary_start)
             crc = zlib.crc32(footer_head, zlib.crc32(r.read()))
