@@ -82,9 +82,12 @@ def frequency_response(matrices, f_hz, ts):
     return C @ np.linalg.solve(shifted, np.broadcast_to(B, (len(z), *B.shape))) + D
 
 
-def frequency_grid(ts, f_min=0.01, points=800):
-    """Log-spaced frequencies [Hz] from ``f_min`` to just below Nyquist 1/(2 ts)."""
-    return np.logspace(np.log10(f_min), np.log10(0.5 / ts), points)[:-1]
+def frequency_grid(ts, f_min=0.01, points=800, extra=()):
+    """Log-spaced frequencies [Hz] from ``f_min`` to just below Nyquist 1/(2 ts) (``points``
+    - 1 of them), with the frequencies ``extra`` [Hz] added, sorted."""
+    grid = np.logspace(np.log10(f_min), np.log10(0.5 / ts), points)[:-1]
+    return np.unique(np.concatenate([grid, np.asarray(extra, dtype=float)])) if len(extra) \
+        else grid
 
 
 def poles(plant, controller, coupling="gauss-seidel"):

@@ -43,17 +43,11 @@ class Controller:
             raise ValueError(f"controller: ts = {self.ts!r}; it must be a number [s].") from None
         if not (np.isfinite(self.ts) and self.ts > 0):
             raise ValueError(f"controller: ts = {self.ts} s; the sample time must be positive.")
-        for key in _MATRICES:
-            setattr(self, key, np.atleast_2d(np.asarray(getattr(self, key), dtype=float)))
-        n, m, p = self.A.shape[0], self.B.shape[1], self.C.shape[0]
-        expected = {"A": (n, n), "B": (n, m), "C": (p, n), "D": (p, m)}
-        for key, shape in expected.items():
-            mat = getattr(self, key)
-            if mat.shape != shape:
-                raise ValueError(f"controller: {key} has shape {mat.shape}, expected {shape} for "
-                                 f"{n} states, {m} inputs and {p} outputs.")
-            if not np.all(np.isfinite(mat)):
-                raise ValueError(f"controller: {key} holds NaN or Inf entries.")
+        checked = matrix_file.state_space("controller", {k: getattr(self, k) for k in _MATRICES},
+                                          matrix_file.abcd_shapes)
+        for key, value in checked.items():
+            setattr(self, key, value)
+        m, p = self.B.shape[1], self.C.shape[0]
         if len(self.inputs) != m or len(self.outputs) != p:
             raise ValueError(f"controller: {len(self.inputs)} input and {len(self.outputs)} "
                              f"output names for {m} inputs and {p} outputs.")

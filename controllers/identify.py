@@ -27,6 +27,7 @@ import numpy as np
 from traces.files import save_figure
 
 from . import experiment as exp
+from .analysis import frequency_grid, frequency_response
 from .model import PLANT_PORTS, Model
 from .n4sid import n4sid
 from .zoh import c2d, d2c
@@ -233,13 +234,6 @@ def identify_experiment(record, noise=0.0, order=None, horizon=40, weighting="N4
     return model, result
 
 
-def frequency_response(A, B, C, D, ts, freqs):
-    """G(e^{j 2 pi f ts}) for each f [Hz]: ndarray (F, p, m), by solving (zI - A) X = B."""
-    n = A.shape[0]
-    z = np.exp(2j * np.pi * np.asarray(freqs) * ts)
-    return np.stack([C @ np.linalg.solve(zk * np.eye(n) - A, B) + D for zk in z])
-
-
 def _sigma_max(G):
     return np.linalg.norm(G, ord=2, axis=(1, 2))
 
@@ -260,12 +254,6 @@ def response_errors(G_id, G_true, freqs):
     at = {f"{f:g} Hz": float(pointwise[np.argmin(np.abs(freqs - f))]) for f in REPORT_FREQUENCIES}
     return {"hinf_relative": float(err.max() / ref.max()),
             "band_relative": float(err[band].max() / ref[band].max()), "at": at}
-
-
-def frequency_grid(ts, extra=()):
-    """Log-spaced [Hz] from 1e-3 Hz to 0.999 of Nyquist, plus ``extra`` and REPORT_FREQUENCIES."""
-    grid = np.logspace(-3, np.log10(0.999 / (2 * ts)), 3000)
-    return np.unique(np.concatenate([grid, np.asarray(extra, dtype=float), REPORT_FREQUENCIES]))
 
 
 def continuous_modes(A, ts):
@@ -305,16 +293,19 @@ def validate(model, truth, plant):
     """
     modes_true = continuous_modes(truth.A, model.ts)
     modes_id = continuous_modes(model.A, model.ts)
-    freqs = frequency_grid(model.ts, np.abs(modes_true) / (2 * np.pi))
+    freqs = frequency_grid(model.ts, 1e-3, 3001,
+                           [*np.abs(modes_true) / (2 * np.pi), *REPORT_FREQUENCIES])
     zero = np.zeros((truth.C_pos.shape[0], truth.B.shape[1]))
     curves = {
         "freqs": freqs,
-        "inertance_true": frequency_response(truth.A, truth.B, truth.C_acc, truth.D_acc,
-                                             model.ts, freqs),
-        "inertance_id": frequency_response(model.A, model.B, model.C_acc, model.D_acc,
-                                           model.ts, freqs),
-        "compliance_true": frequency_response(truth.A, truth.B, truth.C_pos, zero, model.ts, freqs),
-        "compliance_id": frequency_response(model.A, model.B, model.C_pos, zero, model.ts, freqs),
+        "inertance_true": frequency_response((truth.A, truth.B, truth.C_acc, truth.D_acc),
+                                             freqs, model.ts),
+        "inertance_id": frequency_response((model.A, model.B, model.C_acc, model.D_acc),
+                                           freqs, model.ts),
+        "compliance_true": frequency_response((truth.A, truth.B, truth.C_pos, zero), freqs,
+                                              model.ts),
+        "compliance_id": frequency_response((model.A, model.B, model.C_pos, zero), freqs,
+                                            model.ts),
     }
     modes = match_modes(modes_id, modes_true)
     return {

@@ -43,6 +43,47 @@ def read(path, required, optional, build, what):
         raise ValueError(f"{path}: {e}") from None
 
 
+def state_space(what, values, shapes):
+    """State-space matrices checked in one place for every user (model and controller
+    files, the master's StateSpaceBlock), as python-control's ``_check_shape`` does.
+
+    Parameters
+    ----------
+    what : str
+        Who owns them, for the messages (e.g. "model", "controller").
+    values : dict
+        ``{name: array-like}``, each made a 2-D float64 array (scalars and vectors too).
+    shapes : callable
+        ``shapes(arrays) -> ({name: (rows, columns)}, sizes text)``: the shapes the sizes
+        read off the arrays imply, e.g. B (n, m) from A (n, n) and B's columns.
+
+    Returns
+    -------
+    dict of ndarray
+    """
+    arrays = {}
+    for key, value in values.items():
+        try:
+            arrays[key] = np.atleast_2d(np.asarray(value, dtype=float))
+        except (TypeError, ValueError):
+            raise ValueError(f"{what}: {key} is not a matrix of numbers.") from None
+    expected, sizes = shapes(arrays)
+    for key, shape in expected.items():
+        if arrays[key].shape != shape:
+            raise ValueError(f"{what}: {key} has shape {arrays[key].shape}, expected {shape} "
+                             f"for {sizes}.")
+        if not np.all(np.isfinite(arrays[key])):
+            raise ValueError(f"{what}: {key} holds NaN or Inf entries.")
+    return arrays
+
+
+def abcd_shapes(arrays):
+    """The shapes of (A, B, C, D) from A's states, B's inputs and C's outputs."""
+    n, m, p = arrays["A"].shape[0], arrays["B"].shape[1], arrays["C"].shape[0]
+    return ({"A": (n, n), "B": (n, m), "C": (p, n), "D": (p, m)},
+            f"{n} states, {m} inputs and {p} outputs")
+
+
 def vector(what, values, names, kind):
     """``values`` as a finite float array of len(names); errors name ``what`` and the sizes."""
     try:

@@ -35,6 +35,14 @@ PLANT_PORTS = {
 }
 
 
+def _shapes(arrays):
+    """The shapes of a model's matrices from A's states, B's inputs and the C's rows."""
+    n, m = arrays["A"].shape[0], arrays["B"].shape[1]
+    p, q = arrays["C_acc"].shape[0], arrays["C_pos"].shape[0]
+    return ({"A": (n, n), "B": (n, m), "C_acc": (p, n), "D_acc": (p, m), "C_pos": (q, n)},
+            f"{n} states, {m} inputs, {p} accelerations, {q} positions")
+
+
 @dataclass
 class Model:
     """A discrete plant model; shapes A (n, n), B (n, m), C_acc (p, n), D_acc (p, m), C_pos (q, n)."""
@@ -53,8 +61,10 @@ class Model:
     provenance: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        for key in _MATRICES:
-            setattr(self, key, np.atleast_2d(np.asarray(getattr(self, key), dtype=float)))
+        checked = matrix_file.state_space("model", {k: getattr(self, k) for k in _MATRICES},
+                                          _shapes)
+        for key, value in checked.items():
+            setattr(self, key, value)
         self.ts = float(self.ts)
         self._check()
         if self.acc_offset is not None:
@@ -62,16 +72,7 @@ class Model:
                                                  self.outputs, "accelerations").tolist()
 
     def _check(self):
-        n, m, p = self.A.shape[0], self.B.shape[1], self.C_acc.shape[0]
-        q = self.C_pos.shape[0]
-        expected = {"A": (n, n), "B": (n, m), "C_acc": (p, n), "D_acc": (p, m), "C_pos": (q, n)}
-        for key, shape in expected.items():
-            mat = getattr(self, key)
-            if mat.shape != shape:
-                raise ValueError(f"model: {key} has shape {mat.shape}, expected {shape} for "
-                                 f"{n} states, {m} inputs, {p} accelerations, {q} positions.")
-            if not np.all(np.isfinite(mat)):
-                raise ValueError(f"model: {key} holds NaN or Inf entries.")
+        m, p, q = self.B.shape[1], self.C_acc.shape[0], self.C_pos.shape[0]
         if not (self.ts > 0 and np.isfinite(self.ts)):
             raise ValueError(f"model: ts = {self.ts} s; the sample time must be positive.")
         for key, names, size in (("inputs", self.inputs, m), ("outputs", self.outputs, p),

@@ -18,7 +18,7 @@ import ctypes
 
 import numpy as np
 
-from controllers import rotation
+from controllers import matrix_file, rotation
 
 from .fmi import FmuError, Instance, variable
 
@@ -72,15 +72,9 @@ class StateSpaceBlock(Block):
 
     def __init__(self, name, A, B, C, D, ts, inputs=None, outputs=None, x0=None, units=None,
                  input_offset=None):
-        A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, B, C, D))
+        A, B, C, D = matrix_file.state_space(name, {"A": A, "B": B, "C": C, "D": D},
+                                             matrix_file.abcd_shapes).values()
         n, m, p = A.shape[0], B.shape[1], C.shape[0]
-        shapes = {"A": (n, n), "B": (n, m), "C": (p, n), "D": (p, m)}
-        for key, mat in zip("ABCD", (A, B, C, D)):
-            if mat.shape != shapes[key]:
-                raise ValueError(f"{name}: {key} has shape {mat.shape}, expected {shapes[key]} "
-                                 f"for {n} states, {m} inputs and {p} outputs.")
-            if not np.all(np.isfinite(mat)):
-                raise ValueError(f"{name}: {key} holds NaN or Inf entries.")
         super().__init__(name, inputs or [f"u{i + 1}" for i in range(m)],
                          outputs or [f"y{i + 1}" for i in range(p)], units)
         if len(self.inputs) != m or len(self.outputs) != p:

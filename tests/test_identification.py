@@ -11,9 +11,10 @@ import pytest
 import scipy.signal
 
 from controllers import experiment as exp
-from controllers.identify import (compliance_exact, compliance_printed, frequency_response,
-                                  identify_experiment, interval_average,
-                                  output_map_from_average, to_fast_rate, zero_dc_inertance)
+from controllers.analysis import frequency_response
+from controllers.identify import (compliance_exact, compliance_printed, identify_experiment,
+                                  interval_average, output_map_from_average, to_fast_rate,
+                                  zero_dc_inertance)
 from controllers.model import load
 from controllers.zoh import c2d
 from cosim.blocks import accelerometer_rotation
@@ -106,11 +107,11 @@ def test_printed_compliance_has_the_half_sample_error_and_exact_has_none():
     truth = true_model("TwoMass", TS)
     zero = np.zeros((2, 2))
     f = np.array([1.0])
-    G = frequency_response(truth.A, truth.B, truth.C_pos, zero, TS, f)[0]
+    G = frequency_response((truth.A, truth.B, truth.C_pos, zero), f, TS)[0]
     C_printed, _ = compliance_printed(truth.A, truth.B, truth.C_acc, truth.D_acc, TS)
     C_exact = compliance_exact(truth.A, truth.B, truth.C_acc, TS)
     for C, low, high in ((C_printed, 0.8 * 3.2e-4, 1.2 * 3.2e-4), (C_exact, 0.0, 1e-8)):
-        G_id = frequency_response(truth.A, truth.B, C, zero, TS, f)[0]
+        G_id = frequency_response((truth.A, truth.B, C, zero), f, TS)[0]
         error = np.linalg.norm(G_id - G, 2) / np.linalg.norm(G, 2)
         assert low <= error <= high, error
     # In the physical basis (x1, x2, v1, v2): C_pos,id is about [I, -(ts/2) I].
