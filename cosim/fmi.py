@@ -115,7 +115,38 @@ def load_binary(path, md, cls, identifier, platform, instance_name=None):
                        f"binaries for: {', '.join(offered) or 'no platform'}.") from None
 
 
-class Instance:
+class InstanceBase:
+    """What FMI 2 and FMI 3 instances share (FMPy's ``_FMU`` pattern): the log-backed
+    ``errors``, value references by name, and ``close``, safe to repeat.  Subclasses set
+    ``md``, ``log``, ``fmu`` (the fmpy object) and ``unzip_dir``."""
+
+    def errors(self, context):
+        return fmu_errors(self.log, context)
+
+    def vr(self, name):
+        """Return the value reference of the variable ``name``."""
+        return variable(self.md, name).valueReference
+
+    def close(self):
+        """Terminate if possible and free the instance and its library; safe to repeat."""
+        if self.fmu is None:
+            return
+        try:
+            self.fmu.terminate()
+        except FMICallException:
+            pass  # an instance in the error state (or never initialized) cannot terminate
+        self.fmu.freeInstance()
+        self.fmu = None
+        shutil.rmtree(self.unzip_dir, ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class Instance(InstanceBase):
     """One instantiated FMU (Co-Simulation or Model Exchange) with its log.
 
     Attributes
@@ -144,13 +175,6 @@ class Instance:
             self.fmu.freeLibrary()
             shutil.rmtree(self.unzip_dir, ignore_errors=True)
             raise FmuError(f"fmi2Instantiate of {path} failed.\n{self.log.text()}") from e
-
-    def errors(self, context):
-        return fmu_errors(self.log, context)
-
-    def vr(self, name):
-        """Return the value reference of the variable ``name``."""
-        return variable(self.md, name).valueReference
 
     def set(self, values):
         """Set variables by name, e.g. parameters before initialization.
@@ -184,17 +208,3 @@ class Instance:
             self.fmu.enterInitializationMode()
             self.fmu.exitInitializationMode()
 
-    def close(self):
-        """Terminate if possible and free the instance and its library."""
-        try:
-            self.fmu.terminate()
-        except FMICallException:
-            pass  # an instance in the error state cannot terminate; free it anyway
-        self.fmu.freeInstance()
-        shutil.rmtree(self.unzip_dir, ignore_errors=True)
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()

@@ -22,11 +22,10 @@ import shutil
 
 import fmpy
 import numpy as np
-from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave
 
 from .blocks import Block, FmuBlock
-from .fmi import FmuError, FmuLog, fmu_errors, load_binary, read_fmu, variable
+from .fmi import FmuError, FmuLog, InstanceBase, load_binary, read_fmu, variable
 
 _STATUS = ["fmi3OK", "fmi3Warning", "fmi3Discard", "fmi3Error", "fmi3Fatal"]
 
@@ -47,7 +46,7 @@ class Fmu3Log(FmuLog):
         self._log(env, None, status, category, message)
 
 
-class Instance3:
+class Instance3(InstanceBase):
     """One instantiated FMI 3.0 Co-Simulation FMU with its log.
 
     The interface of ``cosim.fmi.Instance`` (``md``, ``log``, ``fmu``, ``vr``,
@@ -80,13 +79,6 @@ class Instance3:
             raise FmuError(f"fmi3InstantiateCoSimulation of {path} failed.\n"
                            f"{self.log.text()}") from None
 
-    def errors(self, context):
-        return fmu_errors(self.log, context)
-
-    def vr(self, name):
-        """Return the value reference of the variable ``name``."""
-        return variable(self.md, name).valueReference
-
     def set(self, values):
         """Set scalar variables by name, e.g. parameters before initialization.
 
@@ -111,17 +103,6 @@ class Instance3:
             self.fmu.enterInitializationMode(startTime=start_time)
             self.fmu.exitInitializationMode()
 
-    def close(self):
-        """Terminate if possible and free the instance and its library; safe to repeat."""
-        if self.fmu is None:
-            return
-        try:
-            self.fmu.terminate()
-        except FMICallException:
-            pass  # an instance that failed or was never initialized cannot terminate
-        self.fmu.freeInstance()
-        self.fmu = None
-        shutil.rmtree(self.unzip_dir, ignore_errors=True)
 
 
 class Fmu3Block(FmuBlock):

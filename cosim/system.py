@@ -48,11 +48,6 @@ from .diagram import COUPLINGS, Diagram
 from .fmi import FmuError, read_fmu, variable
 from .fmu3 import Fmu3Block
 
-_KEYS = {
-    "fmu": {"type", "file", "parameters", "mapping", "inputs", "outputs"},
-    "state_space": {"type", "file"},
-    "rotation": {"type"},
-}
 _TOP_KEYS = {"step_size", "stop_time", "coupling", "connections", "blocks", "trace"}
 
 
@@ -221,7 +216,7 @@ def _type_from_file(path, name, spec):
     for suffix, kind in ((".fmu", "fmu"), (".json", "state_space")):
         if file.endswith(suffix):
             return kind
-    raise SystemFileError(f"{path}: blocks.{name} needs a type ({', '.join([*_KEYS, 'signal'])}) "
+    raise SystemFileError(f"{path}: blocks.{name} needs a type ({', '.join(BLOCK_TYPES)}) "
                       f"or a file ending in .fmu or .json.")
 
 
@@ -248,28 +243,34 @@ def _resolve_file(system, name, file):
 
 def _build_block(system, name):
     spec = system.blocks[name]
-    kind = spec["type"]
-    if kind == "signal":
-        signals = {k: v for k, v in spec.items() if k != "type"}
-        return SignalBlock(name, signals)
-    if kind not in _KEYS:
-        raise SystemFileError(f"{system.path}: blocks.{name}: unknown type {kind!r}; valid types: "
-                          f"{', '.join([*_KEYS, 'signal'])}.")
-    _no_unknown_keys(system.path, f"blocks.{name}", spec, _KEYS[kind])
-    if kind == "rotation":
-        return accelerometer_rotation(name)
-    if "file" not in spec:
-        raise SystemFileError(f"{system.path}: blocks.{name} ({kind}) needs a file.")
-    file = _resolve_file(system, name, str(spec["file"]))
-    if kind == "state_space":
-        from controllers.controller_file import load as load_controller
-        controller = load_controller(file)
-        if abs(controller.ts - system.step_size) > 1e-12 * system.step_size:
-            raise SystemFileError(f"{system.path}: blocks.{name}: {file.name} has the sample time "
-                                  f"{controller.ts} s, but step_size is {system.step_size} s; "
-                                  f"set step_size = {controller.ts} or resample the controller.")
-        return controller_block(controller, name)
-    return _fmu_block(system, name, spec, file)
+    kind = BLOCK_TYPES.get(spec["type"])
+    if kind is None:
+        raise SystemFileError(f"{system.path}: blocks.{name}: unknown type {spec['type']!r}; "
+                              f"valid types: {', '.join(BLOCK_TYPES)}.")
+    if kind.keys is not None:
+        _no_unknown_keys(system.path, f"blocks.{name}", spec, kind.keys)
+    if kind.file and "file" not in spec:
+        raise SystemFileError(f"{system.path}: blocks.{name} ({spec['type']}) needs a file.")
+    file = _resolve_file(system, name, str(spec["file"])) if kind.file else None
+    return kind.build(system, name, spec, file)
+
+
+def _signal_block(system, name, spec, file):
+    return SignalBlock(name, {k: v for k, v in spec.items() if k != "type"})
+
+
+def _rotation_block(system, name, spec, file):
+    return accelerometer_rotation(name)
+
+
+def _state_space_block(system, name, spec, file):
+    from controllers.controller_file import load as load_controller
+    controller = load_controller(file)
+    if abs(controller.ts - system.step_size) > 1e-12 * system.step_size:
+        raise SystemFileError(f"{system.path}: blocks.{name}: {file.name} has the sample time "
+                              f"{controller.ts} s, but step_size is {system.step_size} s; "
+                              f"set step_size = {controller.ts} or resample the controller.")
+    return controller_block(controller, name)
 
 
 def _fmu_block(system, name, spec, file):
@@ -295,6 +296,26 @@ def fmu_block(name, file, md=None, **options):
     """An ``FmuBlock`` (FMI 2.0) or ``Fmu3Block`` (FMI 3.0) for ``file``, by its version."""
     md = md or read_fmu(file, versions=("2.0", "3.0"))
     return (FmuBlock if md.fmiVersion == "2.0" else Fmu3Block)(name, file, **options)
+
+
+@dataclass(frozen=True)
+class BlockType:
+    """A block type of the system files: its keys (None: any, e.g. a signal block's signal
+    names), whether it needs a ``file``, and ``build(system, name, spec, file)``."""
+
+    keys: frozenset
+    build: object
+    file: bool = False
+
+
+#: Every block type a system file may name; a new type is a block class and one line here.
+BLOCK_TYPES = {
+    "fmu": BlockType(frozenset({"type", "file", "parameters", "mapping", "inputs", "outputs"}),
+                     _fmu_block, file=True),
+    "state_space": BlockType(frozenset({"type", "file"}), _state_space_block, file=True),
+    "rotation": BlockType(frozenset({"type"}), _rotation_block),
+    "signal": BlockType(None, _signal_block),
+}
 
 
 def _check_parameters(system, name, md, parameters):
