@@ -317,6 +317,8 @@ def validate(model, truth, plant):
         "modes": modes,
         "max_mode_error": max((m["relative_error"] for m in modes), default=float("inf")),
         "order_true": truth.n_states,
+        # the FMU's units where the truth says (cosim.linearize.true_model), else "u"
+        "input_units": truth.provenance.get("input_units", ["u"] * truth.B.shape[1]),
         "order_identified": model.n_states,
         "_curves": curves,
     }
@@ -346,9 +348,6 @@ def plot_singular_values(result, path):
     plt.close(fig)
 
 
-_INPUT_UNIT = {"TwoBarLinkage": "(N·m)", "TwoMass": "N"}
-
-
 def plot_bode(report, path):
     """Bode magnitude of every inertance and compliance channel, identified against true, to ``path``."""
     import matplotlib
@@ -367,8 +366,7 @@ def plot_bode(report, path):
                 ax.set_title(f"{kind} y{i + 1}/u{j + 1}", fontsize=9)
                 if j == 0:
                     unit = "(m/s²)" if kind == "inertance" else "m"
-                    ax.set_ylabel(f"|{kind}| [{unit}/{_INPUT_UNIT.get(report['plant'], 'u')}]",
-                                  fontsize=8)
+                    ax.set_ylabel(f"|{kind}| [{unit}/{report['input_units'][j]}]", fontsize=8)
                 ax.grid(True, which="both", alpha=0.3)
     axes[0, 0].legend(fontsize=8)
     for ax in axes[-1]:

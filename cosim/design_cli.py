@@ -23,6 +23,7 @@ from pathlib import Path
 from controllers import analysis, lqg, robustness
 from controllers import weights as paper
 from controllers.controller_file import load as load_controller
+from controllers.matrix_file import plain
 from controllers.model import PLANT_PORTS, load as load_model
 from controllers.timing import COUPLINGS, DEFAULT_TIMING, TIMINGS
 from traces.arguments import FINITE, NONNEGATIVE, POSITIVE
@@ -66,7 +67,7 @@ def cmd_design(args):
         curves["mixed sensitivity" if args.mixed else "LQG"] = (model, controller)
         analysis.plot_sensitivity(curves, args.plot, model.ts, title=f"G_sens on {source}")
     if args.json:
-        print(json.dumps(controller.provenance, indent=1, default=float))
+        print(json.dumps(controller.provenance, indent=1, default=plain))
         return 0
     print(f"{'mixed-sensitivity' if args.mixed else 'plain'} LQG, '{args.timing}' timing, from "
           f"{source}: {controller.n_states} states -> {args.out}")
@@ -104,7 +105,7 @@ def cmd_analyse(args):
         analysis.plot_sensitivity(curves, args.plot, plant.ts, title=f"G_sens on {source}")
     status = 0 if result["verdict"]["stable"] else 1
     if args.json:
-        print(json.dumps(result, indent=1, default=float))
+        print(json.dumps(result, indent=1, default=plain))
         return status
     print(f"{args.controller} on {source}:")
     for line in robustness.format_report(rep):

@@ -12,7 +12,7 @@ from controllers.model import PLANT_PORTS, Model
 from controllers.zoh import c2d
 
 from . import fmus
-from .fmi import FmuError, Instance
+from .fmi import FmuError, Instance, read_fmu, variable
 
 
 @dataclass
@@ -121,6 +121,16 @@ def _double_p():
     return POINTER(c_double)
 
 
+def _units(fmu, names):
+    """The units of the FMU's variables ``names``, as its model description gives them."""
+    md = read_fmu(fmu)
+    units = []
+    for name in names:
+        v = variable(md, name)
+        units.append(v.unit or (v.declaredType.unit if v.declaredType else None) or "1")
+    return units
+
+
 def true_model(plant, ts, parameters=None):
     """The plant's exact linear model at ``ts`` [s], from the FMU's linearization.
 
@@ -152,5 +162,6 @@ def true_model(plant, ts, parameters=None):
     return Model(ts, A, B, C_pos @ lin.A @ lin.A, C_pos @ lin.A @ lin.B, C_pos,
                  inputs=lin.inputs, outputs=ports["outputs"], positions=ports["positions"],
                  provenance={"source": f"linearization of {plant}.fmu", "states": lin.states,
+                             "input_units": _units(fmus.path(plant), lin.inputs),
                              "discretization": "ZOH, block-matrix exponential",
                              "parameters": parameters or {}})

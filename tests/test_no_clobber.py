@@ -130,3 +130,14 @@ def test_a_killed_runs_partial_file_is_not_overwritten_by_the_next_run(system, t
     err = capsys.readouterr().err
     assert "killed" in err and "cosim trace recover" in err
     assert partial_path(path).read_bytes() == before and not path.exists()
+
+
+def test_outputs_get_the_permissions_of_a_plain_open(trace, tmp_path):
+    """Written beside the target and renamed, an output keeps the umask's permissions
+    (0600 from mkstemp would make a shared result unreadable to others)."""
+    mask = os.umask(0o022)
+    try:
+        assert main(["trace", "export", str(trace), "--csv", str(tmp_path / "out.csv")]) == 0
+    finally:
+        os.umask(mask)
+    assert (tmp_path / "out.csv").stat().st_mode & 0o777 == 0o644

@@ -15,7 +15,7 @@
 import contextlib
 import fcntl
 import os
-import tempfile
+import secrets
 from pathlib import Path
 
 
@@ -67,12 +67,18 @@ def check_outputs(outputs, inputs):
 
 
 def temporary_path(path):
-    """A new, empty file beside ``path`` to write into before renaming it over ``path``."""
+    """A new, empty file beside ``path`` to write into before renaming it over ``path``,
+    with the permissions a plain ``open`` would give (mkstemp's 0600 would carry over to
+    the output through the rename)."""
     path = Path(path)
-    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial",
-                                dir=path.parent if str(path.parent) else ".")
-    os.close(fd)
-    return Path(name)
+    folder = path.parent if str(path.parent) else Path(".")
+    while True:
+        candidate = folder / f".{path.name}.{secrets.token_hex(4)}.partial"
+        try:
+            os.close(os.open(candidate, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))
+            return candidate
+        except FileExistsError:
+            continue
 
 
 @contextlib.contextmanager
