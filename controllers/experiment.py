@@ -51,6 +51,10 @@ class Experiment:
         The experiment's parameters, for provenance.
     rest_steps : int
         Steps of the lead-in at rest (u = 0) before the excitation starts.
+    accelerations, positions : list of str, optional
+        The keys of ``outputs`` that are the measured Cartesian accelerations and the
+        evaluation positions (a system file's [identification] table); None for a
+        bundled plant, whose ports ``PLANT_PORTS`` gives.
     """
 
     plant: str
@@ -61,15 +65,29 @@ class Experiment:
     outputs: dict
     settings: dict = field(default_factory=dict)
     rest_steps: int = 0
+    accelerations: list = None
+    positions: list = None
+
+    def acceleration_names(self):
+        """The names the model gives its accelerations (its ``outputs``)."""
+        return list(self.accelerations or PLANT_PORTS[self.plant]["outputs"])
+
+    def position_names(self):
+        """The names the model gives its positions, one per acceleration."""
+        if self.accelerations is None:
+            return list(PLANT_PORTS[self.plant]["positions"])
+        given = list(self.positions or [])
+        return given if len(given) == len(self.accelerations) else [
+            f"position of {a}" for a in self.accelerations]
 
 
 def cartesian_accelerations(experiment):
-    """y_acc (N, p) [m/s^2] in the order of ``PLANT_PORTS[plant]["outputs"]``.
+    """y_acc (N, p) [m/s^2] in the order of ``experiment.acceleration_names()``.
 
     Recorded directly when the FMU has those outputs; otherwise by (6.14) from
     acc_n, acc_t and the measured angles theta1, theta2.
     """
-    names = PLANT_PORTS[experiment.plant]["outputs"]
+    names = experiment.acceleration_names()
     out = experiment.outputs
     if all(n in out for n in names):
         return np.column_stack([out[n] for n in names])

@@ -28,7 +28,7 @@ from traces.files import save_figure
 
 from . import experiment as exp
 from .analysis import frequency_grid, frequency_response
-from .model import PLANT_PORTS, Model
+from .model import Model
 from .n4sid import n4sid
 from .zoh import c2d, d2c
 
@@ -205,7 +205,6 @@ def identify_experiment(record, noise=0.0, order=None, horizon=40, weighting="N4
     elapsed = time.perf_counter() - start
     say(f"  N4SID on {u.shape[0]} samples at {ts_id:g} s in {elapsed:.1f} s: order "
         f"{result.order} ({result.order_reason})")
-    ports = PLANT_PORTS[record.plant]
     provenance = {
         "source": "acceleration-based identification (controllers.identify)",
         "experiment": record.settings,
@@ -229,7 +228,7 @@ def identify_experiment(record, noise=0.0, order=None, horizon=40, weighting="N4
         "trace": record.settings["trace"],
     }
     model = Model(ts, A, B, C_acc, D_acc, C_pos, inputs=record.settings["inputs"],
-                  outputs=ports["outputs"], positions=ports["positions"],
+                  outputs=record.acceleration_names(), positions=record.position_names(),
                   acc_offset=exp.rest_reading(record).tolist(), provenance=provenance)
     return model, result
 
@@ -322,6 +321,31 @@ def validate(model, truth, plant):
         "order_identified": model.n_states,
         "_curves": curves,
     }
+
+
+def holdout_fit(model, record):
+    """The model's simulation fit on a validation experiment it was not identified from,
+    per acceleration channel: 100 (1 - |y - y_model| / |y - mean y|) [%].
+
+    Needs no linearization of the plant: the model is driven by the record's held inputs
+    at the hold rate (``A^hold``, ``sum A^i B``: exact for inputs held over each
+    interval), from rest, against the record's accelerations sampled at the same
+    instants with their rest reading removed (``experiment.preprocess``).
+    """
+    u, y, _ = exp.preprocess(record, decimation="sample")
+    hold, n = record.hold, model.n_states
+    A_h, B_h, power = np.eye(n), np.zeros_like(model.B), np.eye(n)
+    for _ in range(hold):
+        B_h, power = B_h + power @ model.B, power @ model.A
+    A_h = power
+    x, y_model = np.zeros(n), np.empty_like(y)
+    for k in range(len(u)):
+        y_model[k] = model.C_acc @ x + model.D_acc @ u[k]
+        x = A_h @ x + B_h @ u[k]
+    residual = np.linalg.norm(y - y_model, axis=0)
+    spread = np.linalg.norm(y - y.mean(axis=0), axis=0)
+    return {"fit_percent": (100 * (1 - residual / spread)).tolist(), "samples": int(len(u)),
+            "channels": record.acceleration_names(), "seed": record.settings.get("seed")}
 
 
 def plot_singular_values(result, path):

@@ -1,11 +1,17 @@
-"""Identification experiments run through the master: a bundled plant FMU driven by
-held white noise after a lead-in at rest, every output recorded
-(``controllers.experiment.Experiment``, which also preprocesses the record).
+"""Identification experiments run through the master: held white noise after a lead-in
+at rest, every measured output recorded (``controllers.experiment.Experiment``, which
+also preprocesses the record).
+
+- ``run_excitation``: a bundled plant FMU on its own;
+- ``run_system_excitation``: whatever a system file describes, driven and measured at
+  the ports its [identification] table names (a vendor FMU with its mapping, a
+  rotation block, anything in between).
 """
 import numpy as np
 
 from controllers.experiment import Experiment
 from controllers.model import PLANT_PORTS
+from traces.naming import split_port
 
 from . import fmus
 from .blocks import FmuBlock, FunctionBlock, SignalBlock
@@ -61,15 +67,7 @@ def run_excitation(plant, duration, amplitude, seed=0, hold=1, ts=1e-4, rest=0.1
     if plant not in PLANT_PORTS:
         raise ValueError(f"experiment: unknown plant {plant!r}; known: {', '.join(PLANT_PORTS)}.")
     hold = int(hold)
-    if hold < 1:
-        raise ValueError(f"experiment: hold must be at least 1 step, not {hold}.")
-    if not amplitude > 0:
-        raise ValueError(f"experiment: amplitude must be positive, not {amplitude}.")
-    n_held = duration / (ts * hold)
-    if abs(n_held - round(n_held)) > 1e-9 * max(1.0, n_held) or round(n_held) < 1:
-        raise ValueError(f"experiment: duration {duration} s is not a whole multiple of the hold "
-                         f"interval {ts * hold:g} s (ts {ts:g} s x hold {hold}).")
-    rest_steps = hold * max(1, int(np.ceil(rest / (ts * hold) - 1e-9)))
+    rest_steps = _check_timing(duration, amplitude, hold, ts, rest)
     md = read_fmu(fmus.path(plant))
     inputs = [v.name for v in md.modelVariables if v.causality == "input"]
     source = SignalBlock("excitation", {**excitation_signals(inputs, amplitude, seed, hold),
@@ -81,14 +79,7 @@ def run_excitation(plant, duration, amplitude, seed=0, hold=1, ts=1e-4, rest=0.1
                       [(f"excitation.{n}", f"gate.{n}") for n in inputs]
                       + [("excitation.on", "gate.on")]
                       + [(f"gate.{n}", f"plant.{n}") for n in inputs])
-    extra = {key: value for key, value in (("trace", None if trace is None else str(trace)),
-                                           ("progress", progress)) if value is not None}
-    try:
-        result = simulate(diagram, ts, rest_steps * ts + duration, **extra)
-    except SimulationStopped as e:  # an identification needs the whole experiment
-        if isinstance(e.__cause__, KeyboardInterrupt):
-            raise
-        raise ValueError(f"experiment on {plant}: {e}") from None
+    result = _simulate(diagram, ts, rest_steps * ts + duration, trace, progress, plant)
     settings = {"plant": plant, "duration_s": duration, "amplitude": amplitude, "seed": seed,
                 "hold": hold, "ts_s": ts, "rest_s": rest_steps * ts, "inputs": inputs,
                 "start_values": dict(start_values or {}),
@@ -96,6 +87,114 @@ def run_excitation(plant, duration, amplitude, seed=0, hold=1, ts=1e-4, rest=0.1
     u = np.column_stack([result[f"gate.{n}"] for n in inputs])
     return Experiment(plant, ts, hold, result.time, u,
                       {n: result[f"plant.{n}"] for n in block.outputs}, settings, rest_steps)
+
+
+#: The experiment's own blocks in a system file's diagram (names no system may use).
+EXCITATION, GATE = "identification_excitation", "identification_gate"
+#: Experiment defaults where the [identification] table gives none.
+SYSTEM_DEFAULTS = {"hold": 100, "duration": 50.0, "rest": 0.1, "seed": 1}
+
+
+def run_system_excitation(system, trace=None, progress=None, **overrides):
+    """The excitation experiment a system file's [identification] table describes, run
+    through the master on the file's own blocks and wiring (any FMU, mapped or not, and
+    any blocks between it and the measured ports).
+
+    The ``excite`` ports get held white noise of std ``amplitude`` in their own units
+    after a lead-in at rest, instead of whatever the file connects to them (the
+    replaced connections are listed in the settings); every ``accelerations`` and
+    ``positions`` port is recorded.  ``overrides`` replace settings of the table
+    (duration, hold, amplitude, seed, rest).
+
+    Returns
+    -------
+    controllers.experiment.Experiment
+        Outputs keyed by "block.port"; ``accelerations`` and ``positions`` name them.
+    """
+    table = system.identification or {}
+    if not table:
+        raise ValueError(f"{system.path} has no [identification] table; give excite, "
+                         f"accelerations and amplitude there.")
+    settings = {**SYSTEM_DEFAULTS, **{k: table[k] for k in ("hold", "duration", "rest", "seed",
+                                                           "amplitude") if k in table},
+                **{k: v for k, v in overrides.items() if v is not None}}
+    if "amplitude" not in settings:
+        raise ValueError(f"{system.path}: [identification] has no amplitude; give the std of the "
+                         f"excitation in the excited ports' units, e.g. amplitude = 0.1.")
+    hold, ts = int(settings["hold"]), system.step_size
+    rest_steps = _check_timing(settings["duration"], settings["amplitude"], hold, ts,
+                               settings["rest"])
+    blocks = system.build(only=list(system.blocks))
+    try:
+        excite = _check_ports(system, blocks, table)
+        names = [f"u{i + 1}" for i in range(len(excite))]
+        source = SignalBlock(EXCITATION, {
+            **excitation_signals(names, settings["amplitude"], settings["seed"], hold),
+            "on": {"kind": "step", "time": (rest_steps - 0.5) * ts, "amplitude": 1.0}})
+        gate = FunctionBlock(GATE, _gate, [*names, "on"], names)
+        wires = [(src, dst) for src, dst in system.connections if dst not in excite]
+        wires += [(f"{EXCITATION}.{n}", f"{GATE}.{n}") for n in names]
+        wires += [(f"{EXCITATION}.on", f"{GATE}.on")]
+        wires += [(f"{GATE}.{n}", port) for n, port in zip(names, excite)]
+        diagram = Diagram([source, gate, *blocks.values()], wires, system.coupling)
+    except BaseException:
+        for b in blocks.values():
+            b.close()
+        raise
+    result = _simulate(diagram, ts, rest_steps * ts + settings["duration"], trace, progress,
+                       system.path)
+    recorded = [*table["accelerations"], *table.get("positions", [])]
+    settings.update(system=str(system.path), ts_s=ts, rest_s=rest_steps * ts, inputs=excite,
+                    replaced={dst: src for src, dst in system.connections if dst in excite},
+                    trace=None if trace is None else str(trace))
+    u = np.column_stack([result[f"{GATE}.{n}"] for n in names])
+    return Experiment(system.path.stem, ts, hold, result.time, u,
+                      {p: result[p] for p in recorded}, settings, rest_steps,
+                      accelerations=list(table["accelerations"]),
+                      positions=list(table.get("positions", [])))
+
+
+def _check_timing(duration, amplitude, hold, ts, rest):
+    """The lead-in [steps], after checking the experiment's numbers."""
+    if hold < 1:
+        raise ValueError(f"experiment: hold must be at least 1 step, not {hold}.")
+    if not amplitude > 0 or not np.isfinite(amplitude):
+        raise ValueError(f"experiment: amplitude must be positive, not {amplitude}.")
+    n_held = duration / (ts * hold)
+    if abs(n_held - round(n_held)) > 1e-9 * max(1.0, n_held) or round(n_held) < 1:
+        raise ValueError(f"experiment: duration {duration} s is not a whole multiple of the hold "
+                         f"interval {ts * hold:g} s (ts {ts:g} s x hold {hold}).")
+    return hold * max(1, int(np.ceil(rest / (ts * hold) - 1e-9)))
+
+
+def _check_ports(system, blocks, table):
+    """The excite ports, checked: distinct inputs; the measured ports must be outputs."""
+    where = f"{system.path}: [identification]"
+    if len(set(table["excite"])) < len(table["excite"]):
+        raise ValueError(f"{where} excite = {table['excite']}: a port is listed twice.")
+    for port in table["excite"]:
+        block, name = split_port(port)
+        if name not in blocks[block].inputs:
+            raise ValueError(f"{where} excite: {port} is not an input; the inputs of {block}: "
+                             f"{', '.join(blocks[block].inputs) or 'none'}.")
+    for key in ("accelerations", "positions"):
+        for port in table.get(key, []):
+            block, name = split_port(port)
+            if name not in blocks[block].outputs:
+                raise ValueError(f"{where} {key}: {port} is not an output; the outputs of "
+                                 f"{block}: {', '.join(blocks[block].outputs) or 'none'}.")
+    return list(table["excite"])
+
+
+def _simulate(diagram, ts, stop_time, trace, progress, what):
+    extra = {key: value for key, value in (("trace", None if trace is None else str(trace)),
+                                           ("progress", progress)) if value is not None}
+    try:
+        return simulate(diagram, ts, stop_time, **extra)
+    except SimulationStopped as e:  # an identification needs the whole experiment
+        if isinstance(e.__cause__, KeyboardInterrupt):
+            raise
+        raise ValueError(f"experiment on {what}: {e}") from None
 
 
 def _gate(u, y):

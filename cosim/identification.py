@@ -7,7 +7,7 @@ import time
 
 from controllers import identify as ident
 
-from .experiment import run_excitation
+from .experiment import run_excitation, run_system_excitation
 from .linearize import true_model
 
 #: Default experiment per plant: excitation std [N.m or N]. The linkage's
@@ -71,3 +71,50 @@ def validate(model, plant, parameters=None):
     """``controllers.identify.validate`` of ``model`` against the true linearization of the
     bundled ``plant`` with FMU ``parameters``, at model.ts."""
     return ident.validate(model, true_model(plant, model.ts, parameters), plant)
+
+
+#: The validation experiment is this fraction of the identification's length, with
+#: another seed (cosim.identification.identify_system).
+HOLDOUT_FRACTION = 0.2
+
+
+def identify_system(system, trace=None, progress=None, **options):
+    """Identify what a system file's [identification] table describes, and validate it on
+    a held-back experiment with another seed (no Model Exchange needed).
+
+    ``options`` override the table's settings (experiment: duration, hold, amplitude,
+    seed, rest; identification: noise, order, horizon, weighting, decimation, compliance,
+    enforce_stability).
+
+    Returns
+    -------
+    (Model, N4sidResult, dict)
+        The model, the N4SID result and the hold-out fit (``identify.holdout_fit``).
+    """
+    say = progress or (lambda text: None)
+    table = {**(system.identification or {}), **{k: v for k, v in options.items()
+                                                 if v is not None}}
+    experiment = {k: table.get(k) for k in ("duration", "hold", "amplitude", "seed", "rest")}
+    n4sid_options = {k: table[k] for k in ("noise", "order", "horizon", "weighting",
+                                           "decimation", "compliance", "enforce_stability")
+                     if k in table}
+    start = time.perf_counter()
+    say(f"simulating the experiment of {system.path.name} ...")
+    record = run_system_excitation(system, trace=trace, **experiment)
+    elapsed = time.perf_counter() - start
+    say(f"  done in {elapsed:.1f} s; preprocessing and N4SID ...")
+    model, result = ident.identify_experiment(record, progress=progress, **n4sid_options)
+    model.provenance["runtime_s"]["simulation"] = elapsed
+    holdout = {**experiment, "seed": record.settings["seed"] + 1,
+               "duration": _holdout_duration(record)}
+    say(f"validation experiment (seed {holdout['seed']}, {holdout['duration']:g} s) ...")
+    fit = ident.holdout_fit(model, run_system_excitation(system, **holdout))
+    model.provenance["validation"] = {"holdout": fit}
+    return model, result, fit
+
+
+def _holdout_duration(record):
+    """HOLDOUT_FRACTION of the experiment, in whole hold intervals (at least 100)."""
+    interval = record.ts * record.hold
+    intervals = max(100, int(HOLDOUT_FRACTION * record.settings["duration"] / interval))
+    return intervals * interval

@@ -27,6 +27,7 @@ from traces.files import check_outputs
 
 from . import identification
 from . import system as systems
+from .run_cli import resolve_system
 
 
 def _assignment(text):
@@ -74,6 +75,11 @@ def cmd_identify(args):
                    "--bode": args.bode}, [args.plant])
     start = time.perf_counter()
     plant, start_values, ts = args.plant, {}, args.ts
+    if args.plant not in PLANT_PORTS:  # a system file, or a bundled example's name
+        args.plant = str(resolve_system(args.plant))
+        system = systems.load(args.plant)
+        if system.identification:
+            return _identify_system(args, system, start)
     if args.plant.endswith(".toml"):
         plant, start_values, step = plant_from_system_file(args.plant)
         ts = step if ts is None else ts
@@ -83,11 +89,8 @@ def cmd_identify(args):
     start_values.update(_assignment(s) for s in args.set)
     ts = 1e-4 if ts is None else ts
     model, result = identification.identify(
-        plant, duration=args.duration, hold=args.hold, amplitude=args.amplitude,
-        seed=args.seed, noise=args.noise, order=args.order, horizon=args.horizon,
-        weighting=args.weighting, compliance=args.compliance, decimation=args.decimation,
-        enforce_stability=not args.no_stability, ts=ts,
-        start_values=start_values, trace=args.trace, progress=None if args.json else _say)
+        plant, **_options(args), ts=ts, start_values=start_values, trace=args.trace,
+        progress=None if args.json else _say)
     # The truth is linearized with the same FMU parameters as the experiment.
     report = identification.validate(model, plant, parameters=start_values or None)
     model.provenance["validation"] = ident.summary(report)
@@ -104,6 +107,47 @@ def cmd_identify(args):
                           "order_reason": result.order_reason}, indent=1))
         return 0
     _print_report(plant, model, result, report, args, wall)
+    return 0
+
+
+#: The options of both routes, by name; None (not given) leaves the defaults.
+_OPTIONS = ("duration", "hold", "amplitude", "seed", "noise", "order", "horizon", "weighting",
+            "compliance", "decimation")
+
+
+def _options(args):
+    given = {k: getattr(args, k) for k in _OPTIONS if getattr(args, k) is not None}
+    return {**given, **({"enforce_stability": False} if args.no_stability else {})}
+
+
+def _identify_system(args, system, start):
+    """The [identification] route: the file's experiment, validated on a held-back one."""
+    if args.set or args.ts is not None or args.bode:
+        raise ValueError(f"identify: {system.path} has an [identification] table; set the "
+                         f"parameters in its blocks and the step in step_size, not with "
+                         f"--set or --ts; and --bode compares with a bundled plant's "
+                         f"linearization, which this route does not use (it reports a "
+                         f"hold-out fit instead).")
+    model, result, fit = identification.identify_system(
+        system, trace=args.trace, progress=None if args.json else _say, **_options(args))
+    model.save(args.out)
+    if args.plot:
+        ident.plot_singular_values(result, args.plot)
+    wall = time.perf_counter() - start
+    summary = {"model": str(args.out), "wall_s": wall, "system": str(system.path),
+               "order": result.order, "suggested_order": result.suggested_order,
+               "order_reason": result.order_reason, "holdout": fit,
+               "singular_values": result.singular_values.tolist()}
+    if args.json:
+        print(json.dumps(summary, indent=1))
+        return 0
+    print(f"{system.path.name}: order {result.order} model at ts = {model.ts:g} s -> "
+          f"{args.out}  ({wall:.1f} s)")
+    print(f"  suggested order {result.suggested_order}: {result.order_reason}")
+    print(f"  hold-out fit (seed {fit['seed']}, {fit['samples']} samples): " + ", ".join(
+        f"{c} {v:.1f} %" for c, v in zip(fit["channels"], fit["fit_percent"])))
+    if args.plot:
+        print(f"  plot: {args.plot}")
     return 0
 
 
@@ -130,25 +174,27 @@ def _print_report(plant, model, result, report, args, wall):
 def register(subparsers):
     p = subparsers.add_parser("identify", description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("plant", help=f"a bundled plant ({', '.join(PLANT_PORTS)}) or a system file "
-                                 f"(.toml) with one; the file gives the plant's parameters and "
-                                 f"the step")
+    p.add_argument("plant", help=f"a bundled plant ({', '.join(PLANT_PORTS)}), or a system file "
+                                 f"(.toml): with an [identification] table, the experiment it "
+                                 f"describes (any FMU); else the one bundled plant in it, with "
+                                 f"its parameters and step"),
     p.add_argument("-o", "--out", default="model.json", help="model file to write (JSON)")
-    p.add_argument("--hold", type=COUNT, default=100,
+    p.add_argument("--hold", type=COUNT, default=None,
                    help="steps each white-noise value is held; 1 is the paper's path (default 100)")
-    p.add_argument("--duration", type=POSITIVE, default=50.0, help="excitation length [s] (default 50)")
+    p.add_argument("--duration", type=POSITIVE, default=None,
+                   help="excitation length [s] (default 50)")
     p.add_argument("--amplitude", type=POSITIVE, default=None,
                    help="excitation std [N.m or N] (default per plant: "
                         + ", ".join(f"{k} {v:g}" for k, v in identification.DEFAULT_AMPLITUDE.items()) + ")")
-    p.add_argument("--seed", type=NONNEGATIVE_WHOLE, default=1)
-    p.add_argument("--noise", type=NONNEGATIVE, default=0.0,
+    p.add_argument("--seed", type=NONNEGATIVE_WHOLE, default=None, help="(default 1)")
+    p.add_argument("--noise", type=NONNEGATIVE, default=None,
                    help="white sensor noise on y_acc, relative to each channel's std (0.01 = 1 %%)")
     p.add_argument("--order", type=COUNT, default=None, help="model order (default: suggested)")
-    p.add_argument("--horizon", type=COUNT, default=40, help="N4SID block rows (default 40)")
-    p.add_argument("--weighting", choices=WEIGHTINGS, default="N4SID")
-    p.add_argument("--compliance", choices=ident.COMPLIANCE_METHODS, default="exact",
+    p.add_argument("--horizon", type=COUNT, default=None, help="N4SID block rows (default 40)")
+    p.add_argument("--weighting", choices=WEIGHTINGS, default=None, help="(default N4SID)")
+    p.add_argument("--compliance", choices=ident.COMPLIANCE_METHODS, default=None,
                    help="C_pos: exact C_acc A_c^-2, or the paper's Markov least squares (4.11)")
-    p.add_argument("--decimation", choices=("average", "sample"), default="average",
+    p.add_argument("--decimation", choices=("average", "sample"), default=None,
                    help="with --hold > 1: mean of y_acc over each hold interval (default), or "
                         "every hold-th sample")
     p.add_argument("--no-stability", action="store_true", help="do not enforce a stable A")

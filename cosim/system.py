@@ -30,6 +30,11 @@ A user swaps our plant for a vendor's by editing only this file.  Example::
     channels = ["plant", "controller"]    # optional: only these blocks' outputs
     compression = "zstd"                  # optional: smaller files; default "lz4", faster
 
+    [identification]                      # optional: what `cosim identify` drives and measures
+    excite = ["plant.u1", "plant.u2"]
+    accelerations = ["plant.acc1", "plant.acc2"]
+    amplitude = 1.0                       # std of the held white excitation, the ports' units
+
 The block type follows from ``file`` (``.fmu``: an FMU, ``.json``: a
 controller file run by a StateSpaceBlock) unless ``type`` says otherwise.  An
 FMU block's ports are the FMU's inputs and outputs, renamed by ``mapping``;
@@ -48,7 +53,12 @@ from .diagram import COUPLINGS, Diagram
 from .fmi import FmuError, read_fmu, variable
 from .fmu3 import Fmu3Block
 
-_TOP_KEYS = {"step_size", "stop_time", "coupling", "connections", "blocks", "trace"}
+_TOP_KEYS = {"step_size", "stop_time", "coupling", "connections", "blocks", "trace",
+             "identification"}
+#: The [identification] table: the ports the experiment drives and measures (lists of
+#: "block.port"), and the experiment's and N4SID's settings (cosim.identification).
+IDENTIFICATION_KEYS = {"excite", "accelerations", "positions", "amplitude", "hold", "duration",
+                       "rest", "seed", "noise", "order", "horizon", "weighting", "decimation"}
 
 
 class SystemFileError(ValueError):
@@ -67,6 +77,8 @@ class System:
     blocks: dict
     trace: dict
     coupling: str = "gauss-seidel"
+    #: the [identification] table, checked for its keys and port lists ({} if none)
+    identification: dict = None
 
     def input_files(self):
         """The files a run reads: this system file and its blocks' files (FMUs, controller
@@ -150,7 +162,33 @@ def load(path):
                                   f"name, e.g. \"run.mcap\".")
         trace["path"] = str(path.parent / trace["path"])
     _check_trace_options(path, trace, blocks)
-    return System(path, text, step, stop, connections, blocks, trace, coupling)
+    identification = _identification_table(path, data.get("identification", {}), blocks)
+    return System(path, text, step, stop, connections, blocks, trace, coupling, identification)
+
+
+def _identification_table(path, table, blocks):
+    """The [identification] table with its port lists checked for form and block names
+    (the ports themselves are checked against the built blocks by the experiment)."""
+    if not isinstance(table, dict):
+        raise SystemFileError(f"{path}: identification = {table!r}; it is a table, "
+                              f"[identification], with excite, accelerations and settings.")
+    _no_unknown_keys(path, "[identification]", table, IDENTIFICATION_KEYS)
+    if table and not {"excite", "accelerations"} <= set(table):
+        raise SystemFileError(f"{path}: [identification] needs excite (the input ports the "
+                              f"experiment drives) and accelerations (the measured output "
+                              f"ports), as lists of \"block.port\".")
+    for key in ("excite", "accelerations", "positions"):
+        ports = table.get(key, [])
+        if not isinstance(ports, list) or not all(isinstance(p, str) for p in ports) or (
+                key != "positions" and not ports):
+            raise SystemFileError(f"{path}: [identification] {key} = {ports!r}; give a list of "
+                                  f"\"block.port\" names.")
+        for port in ports:
+            block = port.partition(".")[0]
+            if "." not in port or block not in blocks:
+                raise SystemFileError(f"{path}: [identification] {key}: {port!r} is not "
+                                      f"\"block.port\" of a block in the file ({', '.join(blocks)}).")
+    return dict(table)
 
 
 def coupling_warnings(system):

@@ -1,0 +1,120 @@
+"""Identification driven by a system file's [identification] table (issue 12): the
+experiment runs on whatever the file describes, and the model is validated on a
+held-back experiment, with no Model Exchange linearization."""
+import json
+
+import numpy as np
+import pytest
+
+from cosim.cli import main
+from cosim.identification import identify, identify_system
+from cosim.system import SystemFileError, load
+
+SYSTEM = """
+step_size = 1e-4
+stop_time = 1.0
+connections = [
+    "plant.acc_n -> rotation.acc_n", "plant.acc_t -> rotation.acc_t",
+    "plant.theta1 -> rotation.theta1", "plant.theta2 -> rotation.theta2",
+]
+
+[blocks.plant]
+file = "TwoBarLinkage.fmu"
+
+[blocks.rotation]
+type = "rotation"
+
+[identification]
+excite = ["plant.u1", "plant.u2"]
+accelerations = ["rotation.y_acc1", "rotation.y_acc2"]
+positions = ["plant.X", "plant.Y"]
+amplitude = 0.1
+duration = 10.0
+"""
+
+
+@pytest.fixture(scope="module")
+def system(tmp_path_factory):
+    path = tmp_path_factory.mktemp("identify") / "linkage_identification.toml"
+    path.write_text(SYSTEM)
+    return path
+
+
+def test_the_system_route_equals_the_bundled_route(system):
+    """Two independent paths to the same experiment: the file's diagram with the rotation
+    block stepped in the loop, and the bundled experiment with (6.14) applied afterwards
+    to whole columns. Same seeds, so the same inputs bit for bit and the same
+    accelerations to the last bits of cos/sin (numpy's vectorized ones may differ from
+    the per-step ones by an ulp), hence the same model to rounding."""
+    from controllers.experiment import cartesian_accelerations
+    from cosim.experiment import run_excitation, run_system_excitation
+    ours = run_system_excitation(load(system), duration=1.0)
+    theirs = run_excitation("TwoBarLinkage", 1.0, 0.1, seed=1, hold=100)
+    np.testing.assert_array_equal(ours.u, theirs.u)
+    np.testing.assert_allclose(cartesian_accelerations(ours), cartesian_accelerations(theirs),
+                               rtol=0, atol=4 * np.finfo(float).eps * 10.0)  # |y_acc| < 10
+    model, _, fit = identify_system(load(system))
+    reference, _ = identify("TwoBarLinkage", duration=10.0, hold=100, amplitude=0.1, seed=1)
+    for key in ("A", "B", "C_acc", "D_acc", "C_pos"):
+        np.testing.assert_allclose(getattr(model, key), getattr(reference, key), rtol=1e-9,
+                                   atol=1e-12 * np.abs(getattr(reference, key)).max())
+    assert model.outputs == ["rotation.y_acc1", "rotation.y_acc2"]
+    assert model.positions == ["plant.X", "plant.Y"]
+    assert min(fit["fit_percent"]) > 95.0  # on another seed's experiment
+
+
+def test_the_cli_reports_the_holdout_fit(system, tmp_path, capsys):
+    out = tmp_path / "model.json"
+    assert main(["identify", str(system), "-o", str(out), "--duration", "5", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["holdout"]["channels"] == ["rotation.y_acc1", "rotation.y_acc2"]
+    saved = json.loads(out.read_text())
+    assert saved["provenance"]["validation"]["holdout"] == report["holdout"]
+    assert saved["provenance"]["experiment"]["duration"] == 5.0
+
+
+@pytest.mark.parametrize("change, message", [
+    (('excite = ["plant.u1", "plant.u2"]', 'excite = ["plant.u9"]'), "plant.u9 is not an input"),
+    (('accelerations = ["rotation.y_acc1", "rotation.y_acc2"]',
+      'accelerations = ["plant.u1"]'), "plant.u1 is not an output"),
+    (('excite = ["plant.u1", "plant.u2"]', 'excite = ["plant.u1", "plant.u1"]'),
+     "a port is listed twice"),
+    (('amplitude = 0.1', ''), "no amplitude"),
+])
+def test_bad_identification_tables_name_the_port(tmp_path, capsys, change, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(SYSTEM.replace(*change))
+    assert main(["identify", str(path), "-o", str(tmp_path / "m.json")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "bad.toml" in err and "Traceback" not in err, err
+
+
+@pytest.mark.parametrize("table, message", [
+    ('[identification]\nexcite = ["plant.u1"]\n', "needs excite"),
+    ('[identification]\nexcite = "plant.u1"\naccelerations = ["x.y"]\n', "excite = 'plant.u1'"),
+    ('[identification]\nexcite = ["nope.u1"]\naccelerations = ["plant.X"]\n',
+     "'nope.u1' is not \"block.port\" of a block"),
+    ('[identification]\nexcite = ["plant.u1"]\naccelerations = ["plant.X"]\nspeed = 1\n',
+     "unknown key(s) speed"),
+])
+def test_the_table_itself_is_checked_when_the_file_loads(tmp_path, table, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(SYSTEM.split("[identification]")[0] + table)
+    with pytest.raises(SystemFileError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        load(path)
+
+
+def test_a_runnable_file_is_identified_with_its_sources_replaced(tmp_path):
+    """The bundled open-loop example, with an [identification] table appended: the
+    experiment drives plant.u1, plant.u2 instead of the file's excitation block, and
+    says so; the data equal the file-less bundled experiment's."""
+    from cosim.experiment import run_excitation, run_system_excitation
+    from cosim.run_cli import EXAMPLES
+    path = tmp_path / "open_loop.toml"
+    path.write_text((EXAMPLES / "linkage_open_loop.toml").read_text() + "\n[identification]"
+                    + SYSTEM.split("[identification]")[1])
+    record = run_system_excitation(load(path), duration=1.0)
+    assert record.settings["replaced"] == {"plant.u1": "excitation.u1",
+                                           "plant.u2": "excitation.u2"}
+    np.testing.assert_array_equal(record.u, run_excitation("TwoBarLinkage", 1.0, 0.1, seed=1,
+                                                           hold=100).u)
