@@ -148,7 +148,7 @@ def controller_block(controller, name="controller"):
 def accelerometer_rotation(name="rotation"):
     """(6.14): (acc_n, acc_t, theta1, theta2) -> Cartesian (y_acc1, y_acc2) [m/s^2], the
     function of ``controllers.rotation``; ``cosim.native`` steps it in C."""
-    def rotate(u, y):
+    def rotate(u, y):  # its own function, so the C loop's tag stays on this block's
         rotation.rotate(u, y)
     rotate.native_kind = "rotation"
     return FunctionBlock(name, rotate, [n for n, _, _ in rotation.INPUTS],

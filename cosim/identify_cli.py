@@ -76,16 +76,17 @@ def cmd_identify(args):
     start = time.perf_counter()
     plant, start_values, ts = args.plant, {}, args.ts
     if args.plant not in PLANT_PORTS:  # a system file, or a bundled example's name
-        args.plant = str(resolve_system(args.plant))
+        try:
+            args.plant = str(resolve_system(args.plant))
+        except systems.SystemFileError as e:
+            raise ValueError(f"identify: unknown plant {args.plant!r}; known plants: "
+                             f"{', '.join(PLANT_PORTS)}; or a system file. ({e})") from None
         system = systems.load(args.plant)
         if system.identification:
             return _identify_system(args, system, start)
     if args.plant.endswith(".toml"):
         plant, start_values, step = plant_from_system_file(args.plant)
         ts = step if ts is None else ts
-    elif args.plant not in PLANT_PORTS:
-        raise ValueError(f"identify: unknown plant {args.plant!r}; known: {', '.join(PLANT_PORTS)}, "
-                         f"or a system file (.toml).")
     start_values.update(_assignment(s) for s in args.set)
     ts = 1e-4 if ts is None else ts
     model, result = identification.identify(

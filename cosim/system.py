@@ -173,7 +173,9 @@ def _identification_table(path, table, blocks):
         raise SystemFileError(f"{path}: identification = {table!r}; it is a table, "
                               f"[identification], with excite, accelerations and settings.")
     _no_unknown_keys(path, "[identification]", table, IDENTIFICATION_KEYS)
-    if table and not {"excite", "accelerations"} <= set(table):
+    if not table:
+        return {}
+    if not {"excite", "accelerations"} <= set(table):
         raise SystemFileError(f"{path}: [identification] needs excite (the input ports the "
                               f"experiment drives) and accelerations (the measured output "
                               f"ports), as lists of \"block.port\".")

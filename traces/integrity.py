@@ -81,25 +81,32 @@ def chunk_records(path, f, index):
     where = (f"chunk at byte {index.chunk_start_offset} (t = {index.message_start_time * 1e-9:.6g}"
              f" to {index.message_end_time * 1e-9:.6g} s)")
     f.seek(index.chunk_start_offset)
-    head = f.read(_CHUNK_HEAD.size)
-    if len(head) < _CHUNK_HEAD.size:
+    record = f.read(index.chunk_length)
+    if len(record) < _CHUNK_HEAD.size:
         raise TraceError(f"{path}: the {where} lies past the end of the file.")
-    opcode, length, start, end, size, crc, name_length = _CHUNK_HEAD.unpack(head)
+    opcode, length, start, end, size = _CHUNK_HEAD.unpack_from(record)[:5]
     if (opcode, start, end) != (Opcode.CHUNK, index.message_start_time, index.message_end_time) or \
             length != index.chunk_length - 9 or size != index.uncompressed_size:
         raise TraceError(f"{path}: the {where} does not match its chunk index (opcode "
                          f"{opcode:#x}, t = {start} to {end} ns); {_recover_hint(path)}.")
-    compression = f.read(name_length).decode("utf-8", "replace")
-    (stored,) = struct.unpack("<Q", f.read(8))
-    data = f.read(stored)
     try:
-        records = decompress(compression, data, size)
-    except TraceError as e:
-        raise TraceError(f"{path}: the {where}: {e}") from None
+        return np.frombuffer(unpack_chunk(record), dtype=np.uint8)
+    except (TraceError, struct.error) as e:
+        raise TraceError(f"{path}: the {where}: {e}; {_recover_hint(path)}.") from None
+
+
+def unpack_chunk(record):
+    """The records (bytes) of a whole Chunk record, decompressed and CRC-checked; a
+    TraceError says what is wrong (the reader and ``recover`` both use this)."""
+    _, _, _, _, size, crc, name_length = _CHUNK_HEAD.unpack_from(record)
+    at = _CHUNK_HEAD.size
+    compression = record[at:at + name_length].decode("utf-8", "replace")
+    (stored,) = struct.unpack_from("<Q", record, at + name_length)
+    records = decompress(compression, record[at + name_length + 8:at + name_length + 8 + stored],
+                         size)
     if len(records) != size or (crc and zlib.crc32(records) != crc):
-        raise TraceError(f"{path}: the {where} fails its CRC (its data is damaged); "
-                         f"{_recover_hint(path)}.")
-    return np.frombuffer(records, dtype=np.uint8)
+        raise TraceError("its data fails its CRC (it is damaged)")
+    return records
 
 
 def decompress(compression, data, size):

@@ -14,7 +14,6 @@ output is written beside the target and renamed into place only when complete.
 import contextlib
 import io
 import struct
-import zlib
 from pathlib import Path
 
 from mcap.exceptions import EndOfFile, McapError
@@ -24,12 +23,10 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from .files import atomic_output, refuse_inputs
-from .integrity import TraceError, decompress
+from .integrity import TraceError, unpack_chunk
 from .writer import MAGIC
 
 _RECORD_HEAD = struct.Struct("<BQ")
-#: A chunk's head after the record head: start, end [ns], uncompressed size and CRC.
-_CHUNK = struct.Struct("<QQQI")
 _OPCODES = set(Opcode)
 #: Bytes read at a time when searching for the next intact chunk.
 _SCAN = 1 << 20
@@ -125,26 +122,12 @@ def _add_record(rebuild, opcode, record):
     """Add one top-level record; what is wrong with it, or None."""
     try:
         if opcode == Opcode.CHUNK:
-            rebuild.add(_chunk_records(record))
+            rebuild.add(unpack_chunk(record))
         else:
             rebuild.add(record)
     except (TraceError, McapError, ValueError, EOFError, KeyError, struct.error) as e:
         return str(e) or type(e).__name__
     return None
-
-
-def _chunk_records(record):
-    """The checked, decompressed records of a whole chunk record."""
-    start, end, size, crc = _CHUNK.unpack_from(record, _RECORD_HEAD.size)
-    at = _RECORD_HEAD.size + _CHUNK.size
-    (name_length,) = struct.unpack_from("<I", record, at)
-    compression = record[at + 4:at + 4 + name_length].decode("utf-8", "replace")
-    at += 4 + name_length
-    (stored,) = struct.unpack_from("<Q", record, at)
-    records = decompress(compression, record[at + 8:at + 8 + stored], size)
-    if len(records) != size or (crc and zlib.crc32(records) != crc):
-        raise TraceError("its data fails its CRC")
-    return records
 
 
 def _describe(opcode, position, body):
@@ -179,7 +162,7 @@ def _intact_chunk_at(f, offset, size):
         return False
     record = head + f.read(length)
     try:
-        _chunk_records(record)
+        unpack_chunk(record)
     except (TraceError, ValueError, struct.error):
         return False
     return struct.unpack_from("<I", record, _RECORD_HEAD.size + 24)[0] != 0  # a CRC to trust
