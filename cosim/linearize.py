@@ -9,7 +9,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from controllers.model import PLANT_PORTS, Model
-from controllers.zoh import c2d
 
 from . import fmus
 from .fmi import FmuError, Instance, read_fmu, variable
@@ -158,6 +157,7 @@ def true_model(plant, ts, parameters=None):
         raise ValueError(f"true_model: the positions of {plant} respond directly to u "
                          f"(|C_pos B| = {relative:.3g}); the acceleration model needs relative "
                          f"degree two.")
+    from controllers.zoh import c2d  # here: scipy.linalg costs every command 0.35 s to import
     A, B = c2d(lin.A, lin.B, ts)
     return Model(ts, A, B, C_pos @ lin.A @ lin.A, C_pos @ lin.A @ lin.B, C_pos,
                  inputs=lin.inputs, outputs=ports["outputs"], positions=ports["positions"],

@@ -134,9 +134,9 @@ def test_the_chosen_compression_reads_back_the_same_values(tmp_path, compression
 
 
 def test_commands_import_only_what_they_use(tmp_path):
-    """`cosim --help` and `cosim run` import no matplotlib, control or scipy.signal (seconds of
+    """`cosim --help` and `cosim run` import no matplotlib, control or scipy (seconds of
     start-up); checked on a fresh interpreter's sys.modules."""
-    heavy = ("matplotlib", "control", "scipy.signal")
+    heavy = ("matplotlib", "control", "scipy")  # scipy.linalg alone takes 0.35 s
     for argv in (["--help"], ["run", "two_mass_closed_loop", "--stop-time", "0.01"]):
         code = ("import sys\nfrom cosim.cli import main\ntry:\n    main(" + repr(argv) + ")\n"
                 "except SystemExit:\n    pass\nprint([m for m in " + repr(heavy) +
