@@ -125,9 +125,15 @@ def decompress(compression, data, size):
 
 def check_message_index(path, index, channel_id, records, log_time, offsets):
     """Each (log_time, offset) of a channel's message index must land on a Message record
-    of that channel and time, wholly inside ``records``."""
+    of that channel and time, wholly inside ``records``.
+
+    Returns
+    -------
+    ndarray (N, 23) uint8
+        The records' heads (opcode, length, channel, sequence, log time), for the caller.
+    """
     inside = (offsets >= 0) & (offsets + 23 <= records.size)
-    ok = inside.all()
+    ok, head = inside.all(), np.zeros((0, 23), np.uint8)
     if ok and offsets.size:
         head = records[offsets[:, None] + np.arange(23)]
         opcode, channel = head[:, 0], head[:, 9:11].copy().view("<u2")[:, 0]
@@ -140,3 +146,4 @@ def check_message_index(path, index, channel_id, records, log_time, offsets):
                          f"{index.message_start_time * 1e-9:.6g} s on) does not match the "
                          f"chunk's records; `cosim trace recover {path} recovered.mcap` "
                          f"rebuilds the indexes from the records.")
+    return head

@@ -216,8 +216,8 @@ def _from_indexes(path, f, summary, wanted):
         starts, ends = [], []
         for channel_id, offset in index.message_index_offsets.items():
             log_time, offsets = _message_index(path, f, offset, index)
-            check_message_index(path, index, channel_id, records, log_time, offsets)
-            length = records[offsets[:, None] + np.arange(1, 9)].copy().view("<u8")[:, 0]
+            head = check_message_index(path, index, channel_id, records, log_time, offsets)
+            length = head[:, 1:9].copy().view("<u8")[:, 0]
             starts.append(offsets)
             ends.append(offsets + 9 + length.astype(np.int64))
             if channel_id in by_id:
@@ -225,9 +225,9 @@ def _from_indexes(path, f, summary, wanted):
                 n_fields = wanted[topic][1]
                 if np.any(length != _HEAD - 9 + 8 * n_fields):
                     raise _NotIndexed()  # not plain float64 messages of one size
-                raw = records[offsets[:, None] + np.arange(_HEAD + 8 * n_fields)]
+                payload = records[offsets[:, None] + np.arange(_HEAD - 4, _HEAD + 8 * n_fields)]
                 parts[topic][0].append(log_time)
-                parts[topic][1].append(_cdr_values(path, topic, raw[:, _HEAD - 4:]))
+                parts[topic][1].append(_cdr_values(path, topic, payload))
         _check_covered(records, starts, ends)
     out = {}
     for topic, (times, values) in parts.items():
