@@ -3,13 +3,14 @@
     cosim paper [--quick] [--json]   the paper reproduced end to end (Figs. 4, 8, 9 and a report)
     cosim fmu list|info|validate     the bundled plant FMUs, their variables, a validation
     cosim examples                   the bundled system files
-    cosim run SYSTEM                 co-simulate a system file, optionally traced to MCAP
+    cosim run SYSTEM                 co-simulate a system file or SSP package, optionally traced
     cosim trace info|plot|export|compare|recover   look into and compare MCAP traces
     cosim replay TRACE --block NAME=FILE           rerun one block on its recorded inputs
     cosim identify PLANT -o model.json             acceleration-based identification (Sec. IV)
     cosim design MODEL -o controller.json          LQG / mixed sensitivity (Sec. III, VII)
     cosim analyse controller.json --plant P        closed loop, sensitivities, robustness (Sec. V)
     cosim export-controller controller.json -o C.fmu   the controller as an FMI 2.0 FMU
+    cosim export-ssp SYSTEM -o SYSTEM.ssp          the whole system as an SSP 1.0 package
 """
 import argparse
 import importlib
@@ -37,6 +38,7 @@ COMMANDS = {
     "analyse": ("cosim.design_cli", "closed loop, sensitivities and robustness"),
     "export-controller": ("cosim.export_cli",
                           "compile a controller file into an FMI 2.0 Co-Simulation FMU"),
+    "export-ssp": ("cosim.export_cli", "write a system as an SSP 1.0 package for other tools"),
 }
 
 

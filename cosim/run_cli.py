@@ -1,7 +1,7 @@
 """``cosim run``, ``cosim replay`` and ``cosim examples``.
 
     cosim examples                                  the bundled system files
-    cosim run SYSTEM.toml [--stop-time T] [--coupling gauss-seidel|jacobi] [--trace out.mcap]
+    cosim run SYSTEM.toml|SYSTEM.ssp [--stop-time T] [--coupling gauss-seidel|jacobi] [--trace out.mcap]
               [--trace-every N] [--trace-channels a,b]
               [--trace-compression lz4|zstd] [--json]
     cosim replay run.mcap --block controller=controller.json [--tol 1e-9] [--json]
@@ -15,6 +15,7 @@ from traces.arguments import COUNT, NONNEGATIVE, POSITIVE
 from traces.files import check_outputs
 from traces.writer import COMPRESSORS
 
+from . import ssp
 from . import system as systems
 from .blocks import SignalBlock, controller_block
 from .diagram import COUPLINGS, Diagram
@@ -27,7 +28,8 @@ def register(sub):
     p = sub.add_parser("examples")
     p.set_defaults(func=cmd_examples)
     p = sub.add_parser("run")
-    p.add_argument("system", help="a system file (TOML) or a bundled example name")
+    p.add_argument("system", help="a system file (TOML), a bundled example name, or an SSP "
+                                  "package (.ssp)")
     p.add_argument("--stop-time", type=POSITIVE, help="[s] (default: the file's stop_time)")
     p.add_argument("--coupling", choices=list(COUPLINGS),
                    help="when a block sees this step's outputs: gauss-seidel (within the step) "
@@ -50,7 +52,7 @@ def register(sub):
     p.add_argument("trace")
     p.add_argument("--block", required=True, metavar="NAME=FILE",
                    help="the block to replay and its new file: controller.json, an .fmu, or a "
-                        "system file holding a block of that name")
+                        "system file or .ssp holding a block of that name")
     p.add_argument("--tol", type=NONNEGATIVE, default=1e-9,
                    help="relative tolerance per output (default 1e-9), as in `trace compare`")
     p.add_argument("--json", action="store_true", help="print the differences as JSON")
@@ -67,6 +69,11 @@ def resolve_system(name):
         return bundled
     raise systems.SystemFileError(f"System file not found: {name}. Bundled examples: "
                                   f"{', '.join(p.stem for p in sorted(EXAMPLES.glob('*.toml')))}.")
+
+
+def load_system(path):
+    """A system file (TOML) or an SSP package (.ssp, ``cosim.ssp``), loaded as a System."""
+    return ssp.load(path) if Path(path).suffix == ".ssp" else systems.load(path)
 
 
 def cmd_examples(args):
@@ -103,7 +110,7 @@ class Progress:
 
 def cmd_run(args):
     path = resolve_system(args.system)
-    system = systems.load(path)
+    system = load_system(path)
     if args.coupling:
         system.coupling = args.coupling
     stop = system.stop_time if args.stop_time is None else args.stop_time
@@ -223,7 +230,7 @@ def _fresh_block(name, file):
         return controller_block(load(file), name)
     if file.suffix == ".fmu":
         return systems.fmu_block(name, file)
-    if file.suffix == ".toml":
-        return systems.load(file).build(only=[name])[name]
-    raise ValueError(f"--block {name}={file}: the file must be a controller .json, an .fmu or a "
-                     f"system .toml.")
+    if file.suffix in (".toml", ".ssp"):
+        return load_system(file).build(only=[name])[name]
+    raise ValueError(f"--block {name}={file}: the file must be a controller .json, an .fmu, a "
+                     f"system .toml or an SSP package .ssp.")

@@ -87,8 +87,13 @@ class System:
         for name, spec in self.blocks.items():
             if "file" in spec:
                 with contextlib.suppress(SystemFileError):  # reported when the block is built
-                    files.append(_resolve_file(self, name, str(spec["file"])))
+                    files.append(self.block_file(name))
         return files
+
+    def block_file(self, name):
+        """The path of block ``name``'s file: relative to this file's folder, else a bundled
+        FMU; SystemFileError if there is none."""
+        return _resolve_file(self, name, str(self.blocks[name]["file"]))
 
     def build(self, only=None):
         """Instantiate the blocks (all, or the names in ``only``) and wire them with the
@@ -201,7 +206,7 @@ def coupling_warnings(system):
     for name, spec in system.blocks.items():
         if spec["type"] != "state_space" or "file" not in spec:
             continue
-        file = _resolve_file(system, name, str(spec["file"]))
+        file = system.block_file(name)
         controller = load_controller(file)
         couplings = controller.provenance.get("robustness", {}).get("couplings", {})
         verdict = couplings.get(system.coupling)

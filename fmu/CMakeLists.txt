@@ -86,18 +86,22 @@ endfunction()
 add_fmu(TwoBarLinkage)
 add_fmu(TwoMass)
 
-# `cosim export-controller` compiles a controller FMU at export time from the glue
-# and the controller template, so the package carries their sources.
+# `cosim export-controller` and `cosim export-ssp` compile FMUs at export time from
+# the glue and the templates, so the package carries their sources.
 if(SKBUILD)
   set(SOURCE_INSTALL_DIR "controllers/fmu_sources")
 else()
   set(SOURCE_INSTALL_DIR "share/linkage-cosim/fmu_sources" CACHE STRING
       "Where `cmake --install` puts the C sources of the controller export")
 endif()
-install(FILES "${GLUE}/fmi2_glue.c" "${GLUE}/md_gen.c" "${GLUE}/model.h"
+install(FILES "${GLUE}/fmi2_glue.c" "${GLUE}/md_gen.c" "${GLUE}/model.h" "${GLUE}/rotation.h"
         DESTINATION "${SOURCE_INSTALL_DIR}/glue")
-install(FILES "${CMAKE_CURRENT_SOURCE_DIR}/LqgController/model.c"
-        DESTINATION "${SOURCE_INSTALL_DIR}/LqgController")
+# the templates compiled at export time: the controller, and the signal and
+# rotation FMUs of `cosim export-ssp`
+foreach(template LqgController Signal Rotation)
+  install(FILES "${CMAKE_CURRENT_SOURCE_DIR}/${template}/model.c"
+          DESTINATION "${SOURCE_INSTALL_DIR}/${template}")
+endforeach()
 install(FILES "${CMAKE_CURRENT_SOURCE_DIR}/config.h.in" DESTINATION "${SOURCE_INSTALL_DIR}")
 
 # The C stepping loop of the co-simulation master (cosim/native.py)

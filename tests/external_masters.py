@@ -1,6 +1,7 @@
 """Two independent FMI masters the tests run our FMUs in, with plain connections only.
 
-- libcosim (DNV, C++; PyPI ``libcosimpy``): its fixed-step algorithm, Jacobi.
+- libcosim (DNV, C++; PyPI ``libcosimpy``): its fixed-step algorithm, Jacobi; also
+  from an SSP package (``run_libcosim_ssp``).
 - ecos (C++; PyPI ``ecospy``): its fixed-step algorithm, Jacobi.
 
 Both read every FMU's outputs at t_k, after its previous ``fmi2DoStep``, set
@@ -65,6 +66,36 @@ def run_libcosim(fmus, connections, h, n_steps, record, start_values=None):
         t = execution.status().current_time * 1e-9
         raise RuntimeError(f"libcosim stopped at t = {t:.6g} s: {get_last_error_message()}")
     return np.column_stack([_samples(observer, *ref(q), n_steps, h_ns) for q in record])
+
+
+def run_libcosim_ssp(package, n_steps, record):
+    """An SSP package in libcosim, its step from the package (``from_ssp_file`` reads the OSP
+    FixedStepAlgorithm annotation); returns ``record``'s values at k = 0..n_steps as in
+    ``run_libcosim``."""
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy._internal import get_last_error_message
+
+    log_output_level(CosimLogLevel.WARNING)
+    execution = CosimExecution.from_ssp_file(str(package))
+    index = {s.name.decode(): s.index for s in execution.slave_infos()}
+    refs = {name: {v.name.decode(): v.reference for v in execution.slave_variables(i)}
+            for name, i in index.items()}
+    observer = CosimObserver.create_time_series(buffer_size=n_steps + 1)
+    execution.add_observer(observer=observer)
+    ends = [q.split(".", 1) for q in record]
+    for name, variable in ends:
+        observer.start_time_series(index[name], refs[name][variable], CosimVariableType.REAL)
+    if not execution.step(1):
+        raise RuntimeError(f"libcosim stopped in its first step: {get_last_error_message()}")
+    h_ns = execution.status().current_time
+    if not execution.step(n_steps - 1):
+        t = execution.status().current_time * 1e-9
+        raise RuntimeError(f"libcosim stopped at t = {t:.6g} s: {get_last_error_message()}")
+    return np.column_stack([_samples(observer, index[n], refs[n][v], n_steps, h_ns)
+                            for n, v in ends])
 
 
 def _samples(observer, slave, reference, n_steps, h_ns):

@@ -1,7 +1,7 @@
 # The master's stepping loop in C, which cosim/native.py loads with ctypes.
 # Included from fmu/CMakeLists.txt, so `pip install .` builds it into cosim/.
 add_library(cosim_native SHARED loop.c)
-target_include_directories(cosim_native PRIVATE "${FMI2_INCLUDE_DIR}")
+target_include_directories(cosim_native PRIVATE "${FMI2_INCLUDE_DIR}" "${GLUE}")
 # numpy multiplies, then adds: a contracted multiply-add would round differently
 # and break the bit-for-bit agreement with the Python loop.
 target_compile_options(cosim_native PRIVATE -O2 -Wall -Wextra -ffp-contract=off)

@@ -16,6 +16,7 @@
 #include <string.h>
 
 #include "fmi2FunctionTypes.h"
+#include "rotation.h" /* fmu/glue: the one C definition of (6.14) */
 
 #if defined(_WIN32)
 #define EXPORT __declspec(dllexport)
@@ -70,12 +71,9 @@ static void gemv(const Op *op) {
                             op->a, op->n, op->src, 1, 0.0, op->dst, 1);
 }
 
-/* The Python block's rotate(): angle, cos and sin, then the two outputs. */
+/* The Python block's rotate(), from the one C definition of (6.14). */
 static void rotation(const Op *op) {
-    const double n = op->src[0], t = op->src[1], angle = op->src[2] + op->src[3];
-    const double c = cos(angle), s = sin(angle);
-    op->dst[0] = n * c - t * s;
-    op->dst[1] = n * s + t * c;
+    rotate_614(op->src[0], op->src[1], op->src[2], op->src[3], &op->dst[0], &op->dst[1]);
 }
 
 /* Runs one op at step k of the chunk that starts at k0; returns its FMI status

@@ -13,17 +13,14 @@
  */
 #include <math.h>
 #include "model.h"
+#include "rotation.h"
 #include "controller.h"
 
 enum { V_INPUTS = 0, V_OUTPUTS = N_IN, V_STATES = N_IN + N_U, N_VARS = V_STATES + N_X };
 
 const char MODEL_DESCRIPTION[] = CONTROLLER_DESCRIPTION;
 const double MODEL_STOP_TIME = 10.0;
-const int MODEL_N_VARS = N_VARS;
-const int MODEL_N_STATES = 0; /* no continuous states: a sampled-data system */
-/* Unused with no continuous states; declared because C has no empty arrays. */
-const int MODEL_STATES[1] = {-1};
-const int MODEL_DERIVATIVES[1] = {-1};
+NO_CONTINUOUS_STATES(N_VARS);
 
 const VarInfo MODEL_VARS[N_VARS] = {VAR_TABLE};
 
@@ -31,14 +28,9 @@ const VarInfo MODEL_VARS[N_VARS] = {VAR_TABLE};
 static void controller_inputs(const double *var, double *v) {
     for (int i = 0; i < N_V; i++)
         if (V_FROM_INPUT[i] >= 0) v[i] = var[V_INPUTS + V_FROM_INPUT[i]];
-#if ROTATION
-    {   /* (6.14); inputs 0..3 are acc_n, acc_t, theta1, theta2 */
-        const double n = var[V_INPUTS], t = var[V_INPUTS + 1];
-        const double angle = var[V_INPUTS + 2] + var[V_INPUTS + 3];
-        const double c = cos(angle), s = sin(angle);
-        v[V_Y_ACC1] = n * c - t * s;
-        v[V_Y_ACC2] = n * s + t * c;
-    }
+#if ROTATION /* inputs 0..3 are acc_n, acc_t, theta1, theta2 */
+    rotate_614(var[V_INPUTS], var[V_INPUTS + 1], var[V_INPUTS + 2], var[V_INPUTS + 3],
+               &v[V_Y_ACC1], &v[V_Y_ACC2]);
 #endif
     /* + (-offset), as the Python StateSpaceBlock does: the same bits as v - offset */
     for (int i = 0; i < N_V; i++) v[i] += V_NEGATED_OFFSET[i];

@@ -97,6 +97,15 @@ void model_sample(ModelInstance *comp);
 fmi2Status model_update(ModelInstance *comp);
 #endif
 
+/* The declarations of a model with no continuous states (sampled data), made the
+ * same way by each: its variable count and empty state lists (one unused entry,
+ * since C has no empty arrays). */
+#define NO_CONTINUOUS_STATES(n_vars)                                                       \
+    const int MODEL_N_VARS = (n_vars);                                                     \
+    const int MODEL_N_STATES = 0;                                                          \
+    const int MODEL_STATES[1] = {-1};                                                      \
+    const int MODEL_DERIVATIVES[1] = {-1}
+
 /* ---- services of the glue for models ---- */
 void log_error(ModelInstance *comp, const char *fmt, ...);
 /* Standard normal sample from the instance's generator. */

@@ -13,10 +13,7 @@ enum { V_A1, V_F1, V_A2, V_F2, V_R1, V_R2, V_K, N_VARS };
 
 const char MODEL_DESCRIPTION[] = "Two sine references from a sample counter";
 const double MODEL_STOP_TIME = 10.0;
-const int MODEL_N_VARS = N_VARS;
-const int MODEL_N_STATES = 0;
-const int MODEL_STATES[1] = {-1}; /* unused: no continuous states, and C has no empty arrays */
-const int MODEL_DERIVATIVES[1] = {-1};
+NO_CONTINUOUS_STATES(N_VARS);
 
 const VarInfo MODEL_VARS[N_VARS] = {
     [V_A1] = PARAMETER("a1", "m", 0.05, "Amplitude of r1"),

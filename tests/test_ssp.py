@@ -1,0 +1,373 @@
+"""SSP 1.0 packages: `cosim export-ssp` for other toolchains, and SSP packages as input.
+
+The truths: another master (libcosim reading the package with its own SSP
+parser, FMPy's SSP support), our master on the system file, the SSP 1.0 XML
+schema, and the SignalBlock / (6.14) the generated FMUs stand for.
+"""
+import dataclasses
+import json
+import re
+import subprocess
+import sys
+import textwrap
+import zipfile
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xmlschema
+
+from controllers import rotation
+from cosim import ssp
+from cosim import system as systems
+from cosim.blocks import SignalBlock
+from cosim.diagram import Diagram
+from cosim.simulator import simulate
+from cosim.ssp_export import export
+from cosim.ssp_fmus import rotation_fmu, signal_fmu
+from cosim.system import SystemFileError, fmu_block
+from external_masters import run_libcosim_ssp
+
+SCHEMA = Path(__file__).with_name("ssp_schema") / "SystemStructureDescription.xsd"
+EXAMPLES = Path(systems.__file__).with_name("examples")
+TIP = ["plant.X", "plant.Y"]
+H = 1e-4
+
+
+def _export(tmp_path, name, edit=None):
+    system = systems.load(EXAMPLES / name)
+    if edit:
+        edit(system)
+    package = export(system, tmp_path / f"{system.path.stem}.ssp")
+    return system, package.path
+
+
+@pytest.fixture(scope="module")
+def linkage_package(tmp_path_factory):
+    return _export(tmp_path_factory.mktemp("ssp"), "linkage_closed_loop.toml")
+
+
+def _ours(system, stop, coupling):
+    return simulate(dataclasses.replace(system, coupling=coupling).build(), system.step_size, stop)
+
+
+@pytest.mark.parametrize("name", ["linkage_closed_loop.toml", "two_mass_closed_loop.toml"])
+def test_every_bundled_closed_loop_exports_a_schema_valid_package(tmp_path, name):
+    system, package = _export(tmp_path, name)
+    with zipfile.ZipFile(package) as z:
+        names = z.namelist()
+        text = z.read(ssp.SSD_NAME).decode()
+    xmlschema.XMLSchema(str(SCHEMA)).validate(text)
+    assert ssp.SSD_NAME in names
+    assert len([n for n in names if n.startswith("resources/")]) == len(system.blocks)
+
+
+def test_libcosim_runs_the_package_as_our_master_runs_the_system_file_jacobi(linkage_package):
+    system, package = linkage_package
+    stop = 2.0
+    n = int(round(stop / H))
+    theirs = run_libcosim_ssp(package, n, TIP)
+    ours = _ours(system, stop, "jacobi")
+    for i, port in enumerate(TIP):
+        assert np.max(np.abs(theirs[:, i] - ours[port])) <= 1e-9, port
+    # and the loop tracks: the tip moves by the commanded millimetres, not by nothing
+    assert np.ptp(ours["plant.X"][n // 2:]) > 1e-3
+
+
+def test_our_master_runs_the_package_as_the_system_file(linkage_package):
+    system, package = linkage_package
+    loaded = ssp.load(package)
+    assert loaded.coupling == system.coupling and loaded.step_size == system.step_size
+    assert loaded.stop_time == system.stop_time
+    stop = 1.0
+    from_ssp = simulate(loaded.build(), loaded.step_size, stop)
+    from_toml = _ours(system, stop, system.coupling)
+    for port in TIP:
+        # the controller runs as its exported FMU (C sums) instead of the StateSpaceBlock
+        assert np.max(np.abs(from_ssp[port] - from_toml[port])) <= 1e-12, port
+
+
+def test_cosim_run_takes_a_package_on_the_command_line(linkage_package, tmp_path):
+    _, package = linkage_package
+    out = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(package), "--stop-time",
+                          "0.2", "--coupling", "jacobi", "--json"],
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    summary = json.loads(out.stdout)
+    assert summary["complete"] and summary["coupling"] == "jacobi" and summary["steps"] == 2000
+
+
+@pytest.mark.slow
+def test_fmpy_ssp_runs_the_package_as_our_master_jacobi(linkage_package):
+    """FMPy's SSP master (``fmpy.ssp.simulation``) steps every FMU, then copies outputs to
+    inputs, starting from inputs of 0: our Jacobi coupling, whose inputs also start at 0.
+    Its row i holds the values after the step from t_i, i.e. our step i + 1."""
+    from fmpy.ssp.simulation import simulate_ssp
+    system, package = linkage_package
+    stop = 1.0
+    theirs = simulate_ssp(str(package), stop_time=stop, step_size=H)
+    ours = _ours(system, stop, "jacobi")
+    n = int(round(stop / H))
+    for port in TIP:
+        assert np.max(np.abs(theirs[port][:n] - ours[port][1:n + 1])) <= 1e-9, port
+
+
+def test_a_parameter_binding_changes_libcosim_and_our_master_alike(tmp_path):
+    def heavier_tip(system):
+        system.blocks["plant"].setdefault("parameters", {})["m2"] = 2.2
+    system, package = _export(tmp_path, "linkage_closed_loop.toml", heavier_tip)
+    with zipfile.ZipFile(package) as z:
+        assert 'name="m2"' in z.read(ssp.SSD_NAME).decode()
+    stop = 1.0
+    n = int(round(stop / H))
+    theirs = run_libcosim_ssp(package, n, TIP)
+    loaded = ssp.load(package)
+    assert loaded.blocks["plant"]["parameters"] == {"m2": 2.2}
+    ours = _ours(loaded, stop, "jacobi")
+    default = _ours(systems.load(EXAMPLES / "linkage_closed_loop.toml"), stop, "jacobi")
+    for i, port in enumerate(TIP):
+        assert np.max(np.abs(theirs[:, i] - ours[port])) <= 1e-9, port
+        assert np.max(np.abs(ours[port] - default[port])) > 1e-5, port  # m2 matters
+
+
+def test_a_mapped_vendor_port_becomes_a_linear_transformation(tmp_path):
+    """Ports in other units (the tip in mm from an origin, a torque input at half scale) go
+    into the SSD as LinearTransformations, which libcosim applies as our FmuBlock applies
+    the mapping.  (An input offset is left out: libcosim propagates it into the plant during
+    initialization, our master from step 0, so the masters differ at t = 0; docs/ssp.md.)"""
+    def vendor_units(system):
+        system.blocks["plant"]["mapping"] = {
+            "X": {"variable": "X", "scale": 1000.0, "offset": -1000.0, "unit": "mm"},
+            "u1": {"variable": "u1", "scale": 2.0}}
+        system.blocks["monitor"] = {"type": "fmu", "file": "TwoMass.fmu"}
+        system.blocks["zero"] = {"type": "signal", "f": {"kind": "constant", "value": 0.0}}
+        system.connections += [("plant.X", "monitor.u1"),  # a mapped output, mm -> N
+                               ("zero.f", "monitor.u2")]
+        system.coupling = "jacobi"
+    system, package = _export(tmp_path, "linkage_closed_loop.toml", vendor_units)
+    with zipfile.ZipFile(package) as z:
+        text = z.read(ssp.SSD_NAME).decode()
+    assert text.count("LinearTransformation") == 2
+    stop = 0.5
+    n = int(round(stop / H))
+    record = ["plant.X", "plant.Y", "monitor.x1"]
+    theirs = run_libcosim_ssp(package, n, record)
+    ours = simulate(system.build(), H, stop)
+    assert np.max(np.abs(theirs[:, 0] * 1000.0 - 1000.0 - ours["plant.X"])) <= 1e-6  # mm
+    assert np.max(np.abs(theirs[:, 1] - ours["plant.Y"])) <= 1e-9
+    assert np.max(np.abs(theirs[:, 2] - ours["monitor.x1"])) <= 1e-9
+
+
+def test_generated_signal_fmu_equals_the_signal_block_bit_for_bit(tmp_path):
+    specs = {"sines": {"kind": "sines", "amplitudes": [1e-3, 0.5], "frequencies": [6.36, 1.3],
+                       "phases": [0.1, -2.0], "unit": "m"},
+             "step": {"kind": "step", "time": 0.0123, "amplitude": -2, "offset": 0.5},
+             "chirp": {"kind": "chirp", "amplitude": 0.3, "f0": 1, "f1": 40.0, "duration": 0.5},
+             "constant": {"kind": "constant", "value": 3},
+             "white": {"kind": "white", "std": 0.1, "seed": 3, "hold": 7},
+             "prbs": {"kind": "prbs", "amplitude": 2.0, "seed": 5},
+             "samples": {"kind": "samples", "values": list(np.linspace(-1, 1, 3001) ** 3)}}
+    stop = 0.3
+    signal_fmu(SignalBlock("reference", specs), tmp_path / "Signals.fmu", H, stop)
+    generated = fmu_block("generated", tmp_path / "Signals.fmu")
+    assert generated.units == {"sines": "m"}
+    theirs = simulate(Diagram([generated], []), H, stop)
+    ours = simulate(Diagram([SignalBlock("reference", specs)], []), H, stop)
+    for out in specs:
+        assert np.array_equal(theirs[f"generated.{out}"], ours[f"reference.{out}"]), out
+
+
+def test_a_tabulated_signal_refuses_to_run_past_its_table(tmp_path):
+    specs = {"noise": {"kind": "white", "std": 1.0, "seed": 1}}
+    signal_fmu(SignalBlock("s", specs), tmp_path / "Noise.fmu", H, 0.01)
+    with pytest.raises(Exception, match=r"tabulated for \(the stop time|tabulated for"):
+        simulate(Diagram([fmu_block("noise", tmp_path / "Noise.fmu")], []), H, 0.02)
+
+
+def test_generated_rotation_fmu_equals_the_python_rotation(tmp_path):
+    rotation_fmu(tmp_path / "Rotation.fmu", H, 1.0)
+    block = fmu_block("rotation", tmp_path / "Rotation.fmu")
+    assert block.inputs == [n for n, _, _ in rotation.INPUTS]
+    assert block.outputs == list(rotation.OUTPUTS) and block.feedthrough
+    rng = np.random.default_rng(7)
+    u = rng.normal(scale=[20.0, 20.0, 3.0, 3.0], size=(200, 4))
+    block.initialize(H, 1)
+    expected = np.empty((2, len(u)))
+    rotation.rotate(u.T, expected)
+    for row, want in zip(u, expected.T):
+        block.u[:] = row
+        block.output(0)
+        assert np.array_equal(block.y, want)
+    block.close()
+
+
+# ---- SSP packages from other tools, and bad packages --------------------------------------
+
+def _package(tmp_path, ssd, resources=(), ssv=None, name="hand.ssp"):
+    """An SSP package written by hand, as another tool would."""
+    path = tmp_path / name
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr(ssp.SSD_NAME, textwrap.dedent(ssd).strip())
+        for member, file in resources:
+            z.write(file, member)
+        if ssv:
+            z.writestr("resources/values.ssv", textwrap.dedent(ssv).strip())
+    return path
+
+
+_HAND_SSD = """
+    <?xml version="1.0" encoding="UTF-8"?>
+    <ssd:SystemStructureDescription name="hand" version="1.0"
+        xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"
+        xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"
+        xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+        xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations">
+      <ssd:System name="loop">
+        <ssd:Elements>
+          <ssd:Component name="mass" source="resources/TwoMass.fmu">
+            <ssd:Connectors>
+              <ssd:Connector name="u1" kind="input"><ssc:{u1_type}/></ssd:Connector>
+              <ssd:Connector name="x1" kind="output"><ssc:Real/></ssd:Connector>
+            </ssd:Connectors>
+            <ssd:ParameterBindings>
+              <ssd:ParameterBinding source="resources/values.ssv"/>
+            </ssd:ParameterBindings>
+          </ssd:Component>
+          <ssd:Component name="twin" source="resources/TwoMass.fmu">
+            <ssd:Connectors>
+              <ssd:Connector name="u1" kind="input"><ssc:Real/></ssd:Connector>
+              <ssd:Connector name="x1" kind="output"><ssc:Real/></ssd:Connector>
+            </ssd:Connectors>
+          </ssd:Component>
+        </ssd:Elements>
+        <ssd:Connections>
+          <ssd:Connection startElement="twin" startConnector="x1" endElement="mass" endConnector="u1">
+            <ssc:LinearTransformation factor="-40.0" offset="0.5"/>
+          </ssd:Connection>
+          <ssd:Connection startElement="mass" startConnector="x1" endElement="twin" endConnector="u1"/>
+        </ssd:Connections>
+      </ssd:System>
+      <ssd:DefaultExperiment startTime="0" stopTime="0.5">{annotations}</ssd:DefaultExperiment>
+    </ssd:SystemStructureDescription>
+"""
+_OSP_STEP = """
+        <ssd:Annotations>
+          <ssc:Annotation type="com.opensimulationplatform">
+            <osp:Algorithm><osp:FixedStepAlgorithm baseStepSize="1e-4"/></osp:Algorithm>
+          </ssc:Annotation>
+        </ssd:Annotations>"""
+_SSV = """
+    <?xml version="1.0" encoding="UTF-8"?>
+    <ssv:ParameterSet version="1.0" name="heavy"
+        xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues">
+      <ssv:Parameters>
+        <ssv:Parameter name="m1"><ssv:Real value="1.5"/></ssv:Parameter>
+      </ssv:Parameters>
+    </ssv:ParameterSet>
+"""
+
+
+def _hand(tmp_path, two_mass, u1_type="Real", annotations=_OSP_STEP, **kw):
+    return _package(tmp_path, _HAND_SSD.format(u1_type=u1_type, annotations=annotations),
+                    [("resources/TwoMass.fmu", two_mass)], ssv=_SSV, **kw)
+
+
+def test_a_hand_written_package_runs_in_libcosim_and_our_master_alike(tmp_path, two_mass):
+    """Another tool's package: an .ssv binding, a LinearTransformation, no coupling given
+    (Jacobi, as SSP tools run it) and the step only in the OSP annotation."""
+    package = _hand(tmp_path, two_mass)
+    xmlschema.XMLSchema(str(SCHEMA)).validate(zipfile.ZipFile(package).read(ssp.SSD_NAME).decode())
+    loaded = ssp.load(package)
+    assert (loaded.coupling, loaded.step_size, loaded.stop_time) == ("jacobi", 1e-4, 0.5)
+    assert loaded.blocks["mass"]["parameters"] == {"m1": 1.5}
+    n = 5000
+    record = ["mass.x1", "twin.x1"]
+    theirs = run_libcosim_ssp(package, n, record)
+    ours = simulate(loaded.build(), loaded.step_size, n * loaded.step_size)
+    for i, port in enumerate(record):
+        assert np.max(np.abs(ours[port])) > 1e-7  # the offset moves the pair
+        assert np.max(np.abs(theirs[:, i] - ours[port])) <= 1e-9, port
+
+
+def test_export_ssp_of_a_loaded_package_round_trips(tmp_path, two_mass):
+    loaded = ssp.load(_hand(tmp_path, two_mass))
+    again = ssp.load(export(loaded, tmp_path / "again.ssp").path)
+    assert again.blocks["mass"]["parameters"] == loaded.blocks["mass"]["parameters"]
+    a = simulate(loaded.build(), 1e-4, 0.2)
+    b = simulate(again.build(), 1e-4, 0.2)
+    assert np.max(np.abs(a["mass.x1"] - b["mass.x1"])) <= 1e-12
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda ssd: ssd.replace("</ssd:System>\n", "", 1), r"SystemStructure.ssd is not well-formed XML"),
+    (lambda ssd: ssd.replace('name="twin" source="resources/TwoMass.fmu"',
+                             'name="twin" source="resources/Gone.fmu"'),
+     r"ssd:Component 'twin': the resource 'resources/Gone.fmu' is missing; the package's "
+     r"resources: resources/TwoMass.fmu"),
+    (lambda ssd: ssd.replace('name="x1" kind="output"><ssc:Real/>',
+                             'name="x1" kind="output"><ssc:Integer/>', 1),
+     r"ssd:Component 'mass': connector 'x1' is declared ssc:Integer, but the FMU's variable is Real"),
+    (lambda ssd: re.sub(r"<ssd:Annotations>.*</ssd:Annotations>", "", ssd, flags=re.S),
+     r"it gives no step size: add <osp:FixedStepAlgorithm"),
+    (lambda ssd: ssd.replace('source="resources/TwoMass.fmu">', 'source="resources/TwoMass.fmu" '
+                             'implementation="ModelExchange">', 1),
+     r"implementation 'ModelExchange' is not supported"),
+    (lambda ssd: ssd.replace('<ssc:LinearTransformation factor="-40.0" offset="0.5"/>',
+                             '<ssc:BooleanMappingTransformation/>'),
+     r"ssc:BooleanMappingTransformation is not supported; only ssc:LinearTransformation"),
+    (lambda ssd: ssd.replace('startElement="mass"', 'startElement="nobody"'),
+     r"no component 'nobody'; components: mass, twin"),
+    (lambda ssd: ssd.replace('startElement="mass" ', ''),
+     r"a connection to the system's own connectors is not supported"),
+    (lambda ssd: ssd.replace('<ssd:Component name="twin"',
+                             '<ssd:System name="sub"/><ssd:Component name="twin"'),
+     r"a nested ssd:System \(subsystem\), 'sub', is not supported"),
+    (lambda ssd: ssd.replace('name="x1" kind="output"><ssc:Real/>',
+                             'name="x9" kind="output"><ssc:Real/>', 1),
+     r"connector 'x9' is not a variable of its FMU TwoMass"),
+])
+def test_a_bad_package_is_refused_naming_the_element(tmp_path, two_mass, change, message):
+    ssd = _HAND_SSD.format(u1_type="Real", annotations=_OSP_STEP)
+    package = _package(tmp_path, change(textwrap.dedent(ssd)), [("resources/TwoMass.fmu", two_mass)],
+                       ssv=_SSV)
+    with pytest.raises(SystemFileError, match=message) as e:
+        ssp.load(package)
+    assert str(package) in str(e.value)
+
+
+def test_a_connector_type_mismatch_between_components_is_refused(tmp_path, two_mass):
+    """A connection from a Real output to a connector declared Integer: the declaration is
+    checked against the FMU first, so it is named there."""
+    with pytest.raises(SystemFileError, match=r"connector 'u1' is declared ssc:Integer"):
+        ssp.load(_hand(tmp_path, two_mass, u1_type="Integer"))
+
+
+def test_not_a_package_is_refused(tmp_path):
+    text = tmp_path / "plain.ssp"
+    text.write_text("not a zip")
+    with pytest.raises(SystemFileError, match=r"plain.ssp: it is not a zip file"):
+        ssp.load(text)
+    empty = _package(tmp_path, "", name="empty.ssp")
+    with zipfile.ZipFile(empty, "w") as z:
+        z.writestr("other.txt", "")
+    with pytest.raises(SystemFileError, match=r"it has no SystemStructure.ssd at its root; it "
+                                              r"holds: other.txt"):
+        ssp.load(empty)
+
+
+def test_export_refuses_a_block_type_with_no_fmu_form(tmp_path):
+    system = systems.load(EXAMPLES / "linkage_closed_loop.toml")
+    system.blocks["rotation"]["type"] = "custom"
+    with pytest.raises(SystemFileError, match=r"blocks.rotation: a 'custom' block has no FMU "
+                                              r"form.*blocks that can: fmu, state_space"):
+        export(system, tmp_path / "x.ssp")
+    assert not (tmp_path / "x.ssp").exists()
+
+
+def test_export_refuses_to_overwrite_its_input(tmp_path, two_mass):
+    package = _hand(tmp_path, two_mass)
+    before = package.read_bytes()
+    with pytest.raises(ValueError, match=r"-o"):
+        export(ssp.load(package), package)
+    assert package.read_bytes() == before
