@@ -27,6 +27,7 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path, PurePosixPath
 
+from .diagram import COUPLINGS
 from .fmi import FmuError, read_fmu
 from .system import System, SystemFileError
 
@@ -271,14 +272,14 @@ def _transformation(package, where, connection, block, port):
 def _experiment(package, root):
     """(step size [s], stop time [s], coupling) from the DefaultExperiment."""
     experiment = root.find(tag("ssd", "DefaultExperiment"))
-    stop = float(experiment.get("stopTime", 1.0)) if experiment is not None else 1.0
-    step, coupling = None, "jacobi"
-    algorithm = root.find(f".//{tag('osp', 'FixedStepAlgorithm')}")
-    if algorithm is not None:
-        step = float(algorithm.get("baseStepSize"))
+    stop = _seconds(package, experiment, "stopTime", 1.0)
+    step = _seconds(package, root.find(f".//{tag('osp', 'FixedStepAlgorithm')}"), "baseStepSize")
+    coupling = "jacobi"
     ours = root.find(f".//{tag('lc', 'Master')}")
     if ours is not None:
-        step, coupling = float(ours.get("stepSize", step)), ours.get("coupling", coupling)
+        step, coupling = _seconds(package, ours, "stepSize", step), ours.get("coupling", coupling)
+        if coupling not in COUPLINGS:
+            package.fail(f"lc:Master coupling = {coupling!r}; valid: {', '.join(COUPLINGS)}")
     if step is None:
         package.fail("it gives no step size: add <osp:FixedStepAlgorithm baseStepSize=\"1e-4\"/> "
                      "(xmlns:osp=\"" + NAMESPACES["osp"] + "\") in an ssc:Annotation of type "
@@ -287,6 +288,17 @@ def _experiment(package, root):
         package.fail(f"DefaultExperiment: step size {step} s and stop time {stop} s must be "
                      f"positive")
     return step, stop, coupling
+
+
+def _seconds(package, element, attribute, default=None):
+    """A time attribute [s] of ``element`` (None: absent), checked to be a number."""
+    text = None if element is None else element.get(attribute)
+    if text is None:
+        return default
+    try:
+        return float(text)
+    except ValueError:
+        package.fail(f"{_local(element.tag)} {attribute} = {text!r}; give a number of seconds")
 
 
 def _local(qualified):

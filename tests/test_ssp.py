@@ -326,6 +326,8 @@ def test_export_ssp_of_a_loaded_package_round_trips(tmp_path, two_mass):
     (lambda ssd: ssd.replace('name="x1" kind="output"><ssc:Real/>',
                              'name="x9" kind="output"><ssc:Real/>', 1),
      r"connector 'x9' is not a variable of its FMU TwoMass"),
+    (lambda ssd: ssd.replace('stopTime="0.5"', 'stopTime="soon"'),
+     r"DefaultExperiment stopTime = 'soon'; give a number of seconds"),
 ])
 def test_a_bad_package_is_refused_naming_the_element(tmp_path, two_mass, change, message):
     ssd = _HAND_SSD.format(u1_type="Real", annotations=_OSP_STEP)
@@ -341,6 +343,17 @@ def test_a_connector_type_mismatch_between_components_is_refused(tmp_path, two_m
     checked against the FMU first, so it is named there."""
     with pytest.raises(SystemFileError, match=r"connector 'u1' is declared ssc:Integer"):
         ssp.load(_hand(tmp_path, two_mass, u1_type="Integer"))
+
+
+def test_the_command_line_names_a_bad_package_without_a_traceback(tmp_path, two_mass):
+    ssd = _HAND_SSD.format(u1_type="Real", annotations="")
+    package = _package(tmp_path, ssd, [("resources/TwoMass.fmu", two_mass)], ssv=_SSV)
+    for command in (["run", str(package)], ["export-ssp", str(package), "-o", "x.ssp"]):
+        out = subprocess.run([sys.executable, "-m", "cosim.cli", *command], capture_output=True,
+                             text=True, cwd=tmp_path)
+        assert out.returncode == 2 and "Traceback" not in out.stderr
+        assert f"{package}: it gives no step size" in out.stderr
+    assert not (tmp_path / "x.ssp").exists()
 
 
 def test_not_a_package_is_refused(tmp_path):
@@ -371,3 +384,20 @@ def test_export_refuses_to_overwrite_its_input(tmp_path, two_mass):
     with pytest.raises(ValueError, match=r"-o"):
         export(ssp.load(package), package)
     assert package.read_bytes() == before
+
+
+def test_replay_takes_a_block_from_a_package(linkage_package, tmp_path):
+    """The controller recorded in a run of the system file, replayed from the package,
+    where it is the exported FMU."""
+    system, package = linkage_package
+    trace = tmp_path / "run.mcap"
+    run = [sys.executable, "-m", "cosim.cli"]
+    out = subprocess.run([*run, "run", str(system.path), "--stop-time", "0.2", "--trace",
+                          str(trace)], capture_output=True, text=True, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    out = subprocess.run([*run, "replay", str(trace), "--block", f"controller={package}",
+                          "--json"], capture_output=True, text=True, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)
+    assert report["passed"] and {f["name"] for f in report["fields"]} == {
+        "controller.u1", "controller.u2"}
