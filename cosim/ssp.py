@@ -9,7 +9,10 @@ another tool into a ``cosim.system.System``, so ``cosim run``, ``replay`` and
 - parameter bindings, inline (``ParameterValues``) or in ``.ssv`` files of the
   package, as parameter and start values;
 - ``Connection`` elements, with an optional ``ssc:LinearTransformation``
-  (``end = factor * start + offset``), applied to the input it feeds;
+  (``end = factor * start + offset``), applied to the input it feeds; without
+  one, connectors of one dimension but other units (``ssd:Units``, else the
+  FMU's unit names read by ``cosim.units``) are converted linearly, and
+  connectors of other dimensions are refused;
 - ``DefaultExperiment``: the stop time, and the step size from the OSP
   ``FixedStepAlgorithm`` annotation or our own (``MASTER_ANNOTATION``, which also
   gives the coupling).  Without a coupling, Jacobi, as SSP tools couple.
@@ -30,6 +33,7 @@ from pathlib import Path, PurePosixPath
 from .diagram import COUPLINGS
 from .fmi import FmuError, read_fmu
 from .system import System, SystemFileError
+from .units import BASE, Unit, parse
 
 NAMESPACES = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -79,7 +83,8 @@ def load(path):
         blocks, connectors = {}, {}
         for name, component in components.items():
             blocks[name], connectors[name] = _block(package, name, component, Path(folder))
-        connections = [_connection(package, c, blocks, connectors)
+        units = _units(package, root)
+        connections = [_connection(package, c, blocks, connectors, units)
                        for c in system.iter(tag("ssd", "Connection"))]
         step, stop, coupling = _experiment(package, root)
     except BaseException:
@@ -171,9 +176,10 @@ def _block(package, name, component, folder):
 
 
 def _connectors(package, where, component, md):
-    """{name: (kind, type)} of the component's connectors, checked against its FMU."""
+    """{name: (kind, type, unit)} of the component's FMU variables, with its connectors'
+    declarations checked against them (a connector's unit overrides the variable's)."""
     variables = {v.name: v for v in md.modelVariables}
-    out = {}
+    out = {v.name: (v.causality, v.type, v.unit) for v in md.modelVariables}
     for c in component.iter(tag("ssd", "Connector")):
         name, kind = c.get("name"), c.get("kind")
         types = [_local(child.tag) for child in c if child.tag.startswith(f"{{{NAMESPACES['ssc']}}}")]
@@ -184,7 +190,8 @@ def _connectors(package, where, component, md):
         if types and types[0] != v.type:
             package.fail(f"{where}: connector '{name}' is declared ssc:{types[0]}, but the FMU's "
                          f"variable is {v.type}; the types must agree")
-        out[name] = (kind, v.type)
+        unit = c.find(tag("ssc", v.type))
+        out[name] = (kind, v.type, unit.get("unit", v.unit) if unit is not None else v.unit)
     return out
 
 
@@ -224,8 +231,27 @@ def _parameter_value(package, where, parameter):
                  f"({', '.join('ssv:' + t for t in _VALUE_TYPES)})")
 
 
-def _connection(package, connection, blocks, connectors):
-    """"start -> end" for one ssd:Connection; a linear transformation goes to the input."""
+def _units(package, root):
+    """{name: Unit} of the SSD's ssd:Units (ssc:BaseUnit exponents, factor and offset)."""
+    out = {}
+    for unit in root.iter(tag("ssc", "Unit")):
+        base = unit.find(tag("ssc", "BaseUnit"))
+        try:
+            exponents = tuple(int(base.get(b, 0)) for b in BASE) if base is not None else None
+            factor, offset = (float(base.get(k, d)) for k, d in (("factor", 1), ("offset", 0)))
+        except (ValueError, AttributeError):
+            package.fail(f"ssc:Unit '{unit.get('name')}': its ssc:BaseUnit needs integer "
+                         f"exponents and numbers for factor and offset")
+        if factor == 0.0:
+            package.fail(f"ssc:Unit '{unit.get('name')}': BaseUnit factor = 0; give the "
+                         f"unit's size in SI units")
+        out[unit.get("name")] = Unit(exponents, factor, offset)
+    return out
+
+
+def _connection(package, connection, blocks, connectors, units):
+    """"start -> end" for one ssd:Connection; a linear transformation, explicit or from
+    the connectors' units, goes to the input."""
     ends = [connection.get(k) for k in ("startElement", "startConnector", "endElement",
                                         "endConnector")]
     where = "ssd:Connection " + " -> ".join(f"{e}.{c}" for e, c in (ends[:2], ends[2:]))
@@ -237,21 +263,25 @@ def _connection(package, connection, blocks, connectors):
             package.fail(f"{where}: no component '{element}'; components: "
                          f"{', '.join(blocks)}")
         declared = connectors[element].get(connector)
-        if declared is not None and declared[0] not in (kind, "inout"):
-            package.fail(f"{where}: connector {element}.{connector} is kind '{declared[0]}', "
-                         f"so it cannot be the {'start' if kind == 'output' else 'end'}")
-    types = [connectors[e].get(c, (None, None))[1] for e, c in (ends[:2], ends[2:])]
-    if None not in types and types[0] != types[1]:
-        package.fail(f"{where}: connector types differ ({types[0]} -> {types[1]}); connect "
+        if declared is None:
+            package.fail(f"{where}: '{connector}' is not a variable of {element}'s FMU")
+        if declared[0] not in (kind, "inout"):
+            package.fail(f"{where}: {element}.{connector} is '{declared[0]}', so it cannot be "
+                         f"the {'start' if kind == 'output' else 'end'} of a connection")
+    start, end = connectors[ends[0]][ends[1]], connectors[ends[2]][ends[3]]
+    if start[1] != end[1]:
+        package.fail(f"{where}: connector types differ ({start[1]} -> {end[1]}); connect "
                      f"variables of one type")
-    _transformation(package, where, connection, blocks[ends[2]], ends[3])
+    explicit = _transformation(package, where, connection)
+    conversion = explicit or _unit_conversion(package, where, start[2], end[2], units)
+    if conversion is not None:
+        _map_input(blocks[ends[2]], ends[3], *conversion)
     blocks[ends[2]]["inputs"].append(ends[3])
     return f"{ends[0]}.{ends[1]}", f"{ends[2]}.{ends[3]}"
 
 
-def _transformation(package, where, connection, block, port):
-    """A LinearTransformation as the input port's mapping: variable = factor * port + offset,
-    that is port = (1 / factor) * variable - offset / factor."""
+def _transformation(package, where, connection):
+    """(factor, offset) of the connection's ssc:LinearTransformation, or None."""
     for child in connection:
         kind = _local(child.tag)
         if kind == "ConnectionGeometry":
@@ -265,8 +295,29 @@ def _transformation(package, where, connection, block, port):
         if factor == 0.0:
             package.fail(f"{where}: LinearTransformation factor = 0 loses the signal; give a "
                          f"nonzero factor")
-        block["mapping"][port] = {"variable": port, "scale": 1.0 / factor,
-                                  "offset": -offset / factor}
+        return factor, offset
+    return None
+
+
+def _unit_conversion(package, where, start, end, units):
+    """(factor, offset) converting the start connector's unit into the end's, or None when
+    they are the same or either is unknown; a difference of dimension is refused."""
+    if start is None or end is None or start == end:
+        return None
+    a, b = (units.get(u) or parse(u) for u in (start, end))
+    if a is None or b is None:
+        return None
+    conversion = a.converts_to(b)
+    if conversion is None:
+        package.fail(f"{where}: the units {start!r} and {end!r} are of other dimensions; add an "
+                     f"ssc:LinearTransformation if the connection is meant")
+    return None if conversion == (1.0, 0.0) else conversion
+
+
+def _map_input(block, port, factor, offset):
+    """The input's mapping for variable = factor * port + offset, that is
+    port = (1 / factor) * variable - offset / factor (FmuBlock's form)."""
+    block["mapping"][port] = {"variable": port, "scale": 1.0 / factor, "offset": -offset / factor}
 
 
 def _experiment(package, root):

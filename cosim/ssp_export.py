@@ -11,7 +11,8 @@ FMU per block:
 Any other block type is refused by name.  In the SSD:
 
 - every block is a ``Component`` with a typed connector (``ssc:Real``, ...) for
-  each input and output variable of its FMU;
+  each input and output variable of its FMU, with its unit where ``cosim.units``
+  reads it, defined in ``ssd:Units`` by its SI base-unit exponents;
 - a mapping's scale and offset become an ``ssc:LinearTransformation`` on each
   connection through the mapped port (the SSP form of ``port = scale * variable
   + offset``);
@@ -31,7 +32,7 @@ from pathlib import Path
 from traces.files import atomic_output, refuse_inputs
 from traces.naming import split_port
 
-from . import ssp
+from . import ssp, units
 from .blocks import SignalBlock
 from .fmi import read_fmu, variable
 from .ssp_fmus import rotation_fmu, signal_fmu
@@ -63,15 +64,15 @@ def export(system, output):
         resources = Path(tmp) / "resources"
         resources.mkdir()
         fmus = {name: _component_fmu(system, name, resources) for name in system.blocks}
+        notes = _warnings(system)
         ssd = _description(system, {name: read_fmu(f) for name, f in fmus.items()},
-                           {name: f.name for name, f in fmus.items()})
+                           {name: f.name for name, f in fmus.items()}, notes)
         with atomic_output(output) as partial, zipfile.ZipFile(partial, "w",
                                                                zipfile.ZIP_DEFLATED) as z:
             z.writestr(ssp.SSD_NAME, ssd)
             for f in sorted(set(fmus.values())):
                 z.write(f, f"resources/{f.name}")
-    return Package(output, {n: f"resources/{f.name}" for n, f in fmus.items()},
-                   _warnings(system))
+    return Package(output, {n: f"resources/{f.name}" for n, f in fmus.items()}, notes)
 
 
 def _warnings(system):
@@ -140,8 +141,8 @@ _BUILDERS = {"fmu": _copied_fmu, "state_space": _controller_fmu, "rotation": _ro
              "signal": _signal_fmu}
 
 
-def _description(system, models, resources):
-    """The text of SystemStructure.ssd."""
+def _description(system, models, resources, notes):
+    """The text of SystemStructure.ssd; what other tools should know goes to ``notes``."""
     for prefix, uri in ssp.NAMESPACES.items():
         ET.register_namespace(prefix, uri)
     root = ET.Element(ssp.tag("ssd", "SystemStructureDescription"),
@@ -155,10 +156,28 @@ def _description(system, models, resources):
     if system.connections:
         connections = ET.SubElement(top, ssp.tag("ssd", "Connections"))
         for src, dst in system.connections:
-            _connection(connections, system, src, dst)
+            _connection(connections, system, models, src, dst, notes)
+    _units(root, models)
     _default_experiment(root, system)
     ET.indent(root)
     return ET.tostring(root, encoding="unicode", xml_declaration=True) + "\n"
+
+
+def _units(root, models):
+    """ssd:Units: every unit a connector names, as SSP base-unit exponents and factor."""
+    names = sorted({v.unit for md in models.values() for v in md.modelVariables
+                    if v.causality in ("input", "output") and v.type == "Real"
+                    and units.parse(v.unit) is not None})
+    if not names:
+        return
+    listed = ET.SubElement(root, ssp.tag("ssd", "Units"))
+    for name in names:
+        unit = units.parse(name)
+        base = {b: str(e) for b, e in zip(units.BASE, unit.exponents) if e}
+        if unit.factor != 1.0:
+            base["factor"] = repr(unit.factor)
+        ET.SubElement(ET.SubElement(listed, ssp.tag("ssc", "Unit"), {"name": name}),
+                      ssp.tag("ssc", "BaseUnit"), base)
 
 
 def _component(elements, name, md, source, parameters):
@@ -170,7 +189,8 @@ def _component(elements, name, md, source, parameters):
         if v.causality in ("input", "output"):
             connector = ET.SubElement(connectors, ssp.tag("ssd", "Connector"),
                                       {"name": v.name, "kind": v.causality})
-            ET.SubElement(connector, ssp.tag("ssc", v.type))
+            known = v.type == "Real" and units.parse(v.unit) is not None
+            ET.SubElement(connector, ssp.tag("ssc", v.type), {"unit": v.unit} if known else {})
     if parameters:
         bindings = ET.SubElement(component, ssp.tag("ssd", "ParameterBindings"))
         values = ET.SubElement(ET.SubElement(bindings, ssp.tag("ssd", "ParameterBinding")),
@@ -184,13 +204,24 @@ def _component(elements, name, md, source, parameters):
             ET.SubElement(parameter, ssp.tag("ssv", kind), {"value": ssp.xml_value(kind, value)})
 
 
-def _connection(connections, system, src, dst):
+def _connection(connections, system, models, src, dst, notes):
     (src_block, src_var, src_scale, src_offset) = _endpoint(system, src)
     (dst_block, dst_var, dst_scale, dst_offset) = _endpoint(system, dst)
     connection = ET.SubElement(connections, ssp.tag("ssd", "Connection"),
                                {"startElement": src_block, "startConnector": src_var,
                                 "endElement": dst_block, "endConnector": dst_var})
     if (src_scale, src_offset, dst_scale, dst_offset) == (1.0, 0.0, 1.0, 0.0):
+        units_differ = [variable(models[b], v).unit for b, v in ((src_block, src_var),
+                                                                  (dst_block, dst_var))]
+        if units_differ[0] != units_differ[1] and None not in map(units.parse, units_differ):
+            # the system file copies the value as it is; an identity transformation keeps
+            # SSP tools from converting between the connectors' units
+            ET.SubElement(connection, ssp.tag("ssc", "LinearTransformation"),
+                          {"factor": "1.0", "offset": "0.0"})
+            notes.append(f"{system.path}: {src} [{units_differ[0]}] -> {dst} "
+                         f"[{units_differ[1]}]: the units differ and the system file copies "
+                         f"the value unconverted; the package says so with an identity "
+                         f"LinearTransformation. Use a mapping to convert.")
         return
     # source port = s * variable + o_s; destination variable = (port - o_d) / d.  With one
     # side mapped these are the very gain and bias the master's FmuBlock applies.

@@ -245,7 +245,9 @@ _HAND_SSD = """
           <ssd:Connection startElement="twin" startConnector="x1" endElement="mass" endConnector="u1">
             <ssc:LinearTransformation factor="-40.0" offset="0.5"/>
           </ssd:Connection>
-          <ssd:Connection startElement="mass" startConnector="x1" endElement="twin" endConnector="u1"/>
+          <ssd:Connection startElement="mass" startConnector="x1" endElement="twin" endConnector="u1">
+            <ssc:LinearTransformation factor="1.0"/>
+          </ssd:Connection>
         </ssd:Connections>
       </ssd:System>
       <ssd:DefaultExperiment startTime="0" stopTime="0.5">{annotations}</ssd:DefaultExperiment>
@@ -401,3 +403,113 @@ def test_replay_takes_a_block_from_a_package(linkage_package, tmp_path):
     report = json.loads(out.stdout)
     assert report["passed"] and {f["name"] for f in report["fields"]} == {
         "controller.u1", "controller.u2"}
+
+
+# ---- units on connections -----------------------------------------------------------------
+
+_SENSOR_SSD = """
+    <?xml version="1.0" encoding="UTF-8"?>
+    <ssd:SystemStructureDescription name="units" version="1.0"
+        xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"
+        xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"
+        xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations">
+      <ssd:System name="imu">
+        <ssd:Elements>
+          <ssd:Component name="imu" source="resources/Imu.fmu"/>
+          <ssd:Component name="rotation" source="resources/Rotation.fmu"/>
+        </ssd:Elements>
+        <ssd:Connections>
+          <ssd:Connection startElement="imu" startConnector="an" endElement="rotation" endConnector="acc_n"/>
+          <ssd:Connection startElement="imu" startConnector="at" endElement="rotation" endConnector="acc_t"/>
+          <ssd:Connection startElement="imu" startConnector="q1" endElement="rotation" endConnector="theta1"/>
+          <ssd:Connection startElement="imu" startConnector="q2" endElement="rotation" endConnector="theta2"/>
+        </ssd:Connections>
+      </ssd:System>
+      <ssd:Units>
+        <ssc:Unit name="gn"><ssc:BaseUnit m="1" s="-2" factor="9.80665"/></ssc:Unit>
+      </ssd:Units>
+      <ssd:DefaultExperiment startTime="0" stopTime="0.01">
+        <ssd:Annotations>
+          <ssc:Annotation type="com.opensimulationplatform">
+            <osp:Algorithm><osp:FixedStepAlgorithm baseStepSize="1e-4"/></osp:Algorithm>
+          </ssc:Annotation>
+        </ssd:Annotations>
+      </ssd:DefaultExperiment>
+    </ssd:SystemStructureDescription>
+"""
+
+
+def _sensor_package(tmp_path, angle_unit="deg"):
+    """A vendor IMU in g and degrees (a signal FMU) feeding the Rotation FMU (m/s2, rad)."""
+    signals = {"an": {"kind": "sines", "amplitudes": [1.5], "frequencies": [20.0], "unit": "gn"},
+               "at": {"kind": "constant", "value": -0.25, "unit": "gn"},
+               "q1": {"kind": "chirp", "amplitude": 90.0, "f0": 1.0, "f1": 30.0, "duration": 0.01,
+                      "unit": angle_unit},
+               "q2": {"kind": "constant", "value": -30.0, "unit": angle_unit}}
+    signal_fmu(SignalBlock("imu", signals), tmp_path / "Imu.fmu", H, 0.01)
+    rotation_fmu(tmp_path / "Rotation.fmu", H, 0.01)
+    ssd = textwrap.dedent(_SENSOR_SSD)
+    return _package(tmp_path, ssd, [("resources/Imu.fmu", tmp_path / "Imu.fmu"),
+                                    ("resources/Rotation.fmu", tmp_path / "Rotation.fmu")])
+
+
+def test_connectors_of_one_dimension_are_converted_between_their_units(tmp_path):
+    package = _sensor_package(tmp_path)
+    loaded = ssp.load(package)
+    result = simulate(loaded.build(), H, 0.01)
+    g, deg = 9.80665, np.pi / 180  # gn from the SSD's ssd:Units, deg read by cosim.units
+    u = np.array([result[f"imu.{p}"] for p in ("an", "at", "q1", "q2")])
+    expected = np.empty((2, u.shape[1]))
+    rotation.rotate(np.array([u[0] * g, u[1] * g, u[2] * deg, u[3] * deg]), expected)
+    for i, out in enumerate(rotation.OUTPUTS):
+        # Jacobi (the package gives no coupling): the rotation's output at t_k is of the
+        # inputs of step k - 1, and of zeros at k = 0
+        got = result[f"rotation.{out}"]
+        assert got[0] == 0.0
+        assert np.allclose(got[1:], expected[i, :-1], rtol=1e-14, atol=1e-13)
+    assert np.ptp(expected[0]) > 1.0  # the conversions are exercised, not multiplied by 1
+
+
+def test_connectors_of_other_dimensions_are_refused(tmp_path):
+    with pytest.raises(SystemFileError, match=r"imu.q1 -> rotation.theta1: the units 'm' and "
+                                              r"'rad' are of other dimensions"):
+        ssp.load(_sensor_package(tmp_path, angle_unit="m"))
+
+
+def test_export_keeps_a_system_files_unconverted_copy_and_says_so(tmp_path):
+    """A system file copies values as they are, whatever the units: the package keeps that
+    with an identity LinearTransformation, so its run equals the system file's."""
+    (tmp_path / "labelled.toml").write_text(textwrap.dedent("""
+        step_size = 1e-4
+        stop_time = 0.05
+        connections = ["imu.an -> rotation.acc_n", "imu.at -> rotation.acc_t",
+                       "imu.q1 -> rotation.theta1", "imu.q2 -> rotation.theta2"]
+        [blocks.rotation]
+        type = "rotation"
+        [blocks.imu]
+        type = "signal"
+        an = { kind = "sines", amplitudes = [3.0], frequencies = [20.0], unit = "m/s2" }
+        at = { kind = "constant", value = 1.0, unit = "m/s2" }
+        q1 = { kind = "sines", amplitudes = [0.5], frequencies = [7.0], unit = "deg" }
+        q2 = { kind = "constant", value = 0.2 }
+        """))
+    system = systems.load(tmp_path / "labelled.toml")
+    package = export(system, tmp_path / "labelled.ssp")
+    said = [w for w in package.warnings if "the units differ" in w]
+    assert len(said) == 1 and "imu.q1 [deg] -> rotation.theta1 [rad]" in said[0]
+    a = simulate(ssp.load(package.path).build(), H, system.stop_time)
+    b = simulate(system.build(), H, system.stop_time)
+    for out in rotation.OUTPUTS:
+        assert np.array_equal(a[f"rotation.{out}"], b[f"rotation.{out}"])
+
+
+@pytest.mark.parametrize("name, exponents, factor", [
+    ("m/s2", {"m": 1, "s": -2}, 1.0), ("N.m/(rad.s)", {"kg": 1, "m": 2, "s": -3, "rad": -1}, 1.0),
+    ("mm", {"m": 1}, 1e-3), ("deg", {"rad": 1}, np.pi / 180), ("kN.m", {"kg": 1, "m": 2, "s": -2}, 1e3),
+    ("gn", {"m": 1, "s": -2}, 9.80665), ("1", {}, 1.0)])
+def test_unit_names_read_as_si_exponents_and_factors(name, exponents, factor):
+    from cosim import units
+    unit = units.parse(name)
+    assert unit.exponents == tuple(exponents.get(b, 0) for b in units.BASE)
+    assert unit.factor == pytest.approx(factor, rel=1e-15)
+    assert units.parse("furlong/fortnight") is None
