@@ -1,0 +1,118 @@
+"""A vendor's plant as it comes (issue 12): identify -> design -> export-controller ->
+closed loop with the command line and system files alone.
+
+The plant is tests/vendor_fmu (another FMI implementation than ours, Co-Simulation
+only, a fixed internal step, joint friction, other masses and lengths, degrees, an
+IMU in gn with the 1 g pickup and a bias, the tip in mm, its own variable names).
+The truth is its exact linearization, derived in Python from its equations
+(tests/vendor_arm.py): the same design computed on it must track as the design
+on the identified model does.
+"""
+import json
+import re
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import vendor_arm
+from controllers.analysis import frequency_response
+from controllers.model import load as load_model
+from traces.reader import read
+
+SOURCES = Path(__file__).with_name("vendor_fmu")
+COMMANDS_HZ = (6.36, 3.18)  # X and Y, as in vendor_closed_loop.toml
+
+
+def cosim(*args, cwd):
+    out = subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)], cwd=cwd,
+                         capture_output=True, text=True)
+    assert out.returncode == 0, f"cosim {' '.join(map(str, args))}:\n{out.stderr}"
+    return out.stdout
+
+
+@pytest.fixture(scope="module")
+def chain(tmp_path_factory):
+    """The whole chain from the CLI, and the same design on the exact model."""
+    folder = tmp_path_factory.mktemp("vendor")
+    vendor_arm.build(folder)
+    for name in ("vendor_identification.toml", "vendor_closed_loop.toml"):
+        shutil.copy(SOURCES / name, folder / name)
+    report = json.loads(cosim("identify", "vendor_identification.toml", "-o", "model.json",
+                              "--json", cwd=folder))
+    cosim("design", "model.json", "-o", "identified.json", cwd=folder)
+    cosim("export-controller", "identified.json", "-o", "VendorLqg.fmu", cwd=folder)
+    vendor_arm.exact_model(1e-4).save(folder / "exact_model.json")
+    cosim("design", "exact_model.json", "-o", "exact.json", cwd=folder)
+    loop = (folder / "vendor_closed_loop.toml").read_text()
+    runs = {}
+    for controller in ("identified.json", "VendorLqg.fmu", "exact.json"):
+        system = folder / f"loop_{controller}.toml"
+        system.write_text(loop.replace('file = "controller.json"', f'file = "{controller}"'))
+        cosim("run", system.name, "--trace", f"{controller}.mcap", cwd=folder)
+        runs[controller] = read(folder / f"{controller}.mcap")
+    return folder, report, runs
+
+
+def tracking(trace):
+    """RMS(e)/RMS(r) per tip axis over the last second; e = (X - X(0)) - r [m]."""
+    errors = []
+    for position, reference in (("plant.X", "reference.r1"), ("plant.Y", "reference.r2")):
+        tip, r = trace.series(position)[1], trace.series(reference)[1]
+        last = slice(-10000, None)
+        errors.append(np.sqrt(np.mean((tip - tip[0] - r)[last] ** 2) / np.mean(r[last] ** 2)))
+    return np.array(errors)
+
+
+def test_the_identified_design_tracks_within_two_points_of_the_exact_design(chain):
+    _, _, runs = chain
+    identified, exact = tracking(runs["identified.json"]), tracking(runs["exact.json"])
+    assert np.all(exact < 0.15)  # the design itself works on this plant
+    assert np.all(np.abs(identified - exact) <= 0.02), (identified, exact)
+
+
+def test_the_exported_controller_fmu_runs_as_its_controller_file(chain):
+    _, _, runs = chain
+    for port in ("plant.X", "plant.Y", "controller.u1", "controller.u2"):
+        a, b = runs["VendorLqg.fmu"].series(port)[1], runs["identified.json"].series(port)[1]
+        assert np.max(np.abs(a - b)) <= 1e-9 * max(1.0, np.max(np.abs(b))), port
+
+
+def test_the_identified_compliance_is_within_two_percent_at_the_commands(chain):
+    folder, _, _ = chain
+    model, exact = load_model(folder / "model.json"), vendor_arm.exact_model(1e-4)
+    zero = np.zeros((2, 2))
+    for f in COMMANDS_HZ:
+        ours = frequency_response((model.A, model.B, model.C_pos, zero), [f], model.ts)[0]
+        truth = frequency_response((exact.A, exact.B, exact.C_pos, zero), [f], exact.ts)[0]
+        assert np.linalg.norm(ours - truth, 2) <= 0.02 * np.linalg.norm(truth, 2), f
+
+
+def test_the_rest_reading_is_the_1_g_pickup_and_the_rotated_bias(chain):
+    folder, report, _ = chain
+    measured = load_model(folder / "model.json").acc_offset
+    assert np.allclose(measured, vendor_arm.exact_model(1e-4).acc_offset, rtol=1e-9, atol=1e-9)
+    holdout = report["holdout"]  # the model's simulation fit on an experiment with seed 2
+    assert holdout["channels"] == ["rotation.y_acc1", "rotation.y_acc2"]
+    assert min(holdout["fit_percent"]) > 99.0, holdout
+
+
+def test_an_fmu_without_co_simulation_is_refused_by_name(tmp_path):
+    fmu = vendor_arm.build(tmp_path)
+    text = re.sub(r"<CoSimulation [^>]*/>", '<ModelExchange modelIdentifier="VendorArm"/>',
+                  (SOURCES / "modelDescription.xml").read_text())
+    me_only = tmp_path / "VendorArmME.fmu"
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(me_only, "w") as dst:
+        for item in src.namelist():
+            dst.writestr(item, text if item == "modelDescription.xml" else src.read(item))
+    system = tmp_path / "me.toml"
+    system.write_text((SOURCES / "vendor_identification.toml").read_text().replace(
+        'file = "VendorArm.fmu"', 'file = "VendorArmME.fmu"'))
+    out = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(system)],
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert "blocks.plant" in out.stderr and "offers no Co-Simulation interface" in out.stderr
