@@ -54,6 +54,11 @@ class Block:
     def output(self, k):
         """Compute ``self.y`` at step k."""
 
+    def initial_output(self):
+        """Compute ``self.y`` at t = 0 from the inputs in ``self.u``, before step 0
+        (``Diagram.propagate_initial_values``)."""
+        self.output(0)
+
     def advance(self, k):
         """Advance the state over step k."""
 
@@ -488,6 +493,11 @@ class FmuBlock(Block):
         if self._y_conv is not None:
             np.multiply(self._y_fmu, self._y_conv[0], out=self.y)
             self.y += self._y_conv[1]
+
+    def initial_output(self):
+        if not self.inputs_early:  # output(k) reads the FMU as its last inputs left it
+            self._set_inputs(0)
+        self.output(0)
 
     def _set_inputs(self, k):
         if self._u_conv is not None:

@@ -14,7 +14,9 @@ sees the outputs of the blocks feeding it:
   previous input through its feedthrough.  There are no algebraic loops.
 
 ``schedule`` is the one definition of a step that both executors (the
-simulator's Python loop and ``cosim.native``) run:
+simulator's Python loop and ``cosim.native``) run.  Before step 0, under Jacobi
+coupling, ``propagate_initial_values`` sets the inputs of "step -1" as libcosim's
+initialization does; then, every step:
 
 1. for each block of ``early``, in order: copy its inputs, if listed, then
    ``output(k)``;
@@ -88,6 +90,24 @@ class Diagram:
         return Schedule(early=[(b, copies[b] if b.inputs_early else []) for b in self.order],
                         late=[(b, copies[b]) for b in self.order
                               if not b.inputs_early and copies[b]])
+
+    def propagate_initial_values(self):
+        """Under Jacobi coupling, the inputs step 0's outputs are evaluated on: the outputs
+        at t = 0 copied through the connections, once per block, so that they settle
+        through any chain of feedthrough blocks (libcosim initializes the same way).
+
+        Without it, those inputs would be zeros: a controller behind a separate rotation
+        block would see its accelerometer's 1 g rest reading as a one-step kick.
+        Gauss-Seidel coupling needs none: a feedthrough block reads its inputs within
+        the step, and a strictly proper block's output does not depend on them.
+        """
+        if self.coupling != "jacobi":
+            return
+        for _ in self.order:
+            for b in self.order:
+                b.initial_output()
+            for (dst, i), (src, j) in self.sources.items():
+                dst.u[i] = src.y[j]
 
     def _port(self, endpoint, kind):
         name, port = split_port(endpoint)

@@ -184,6 +184,8 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
                 k1 = min(k + chunk, n_steps + 1)
                 for b in blocks:
                     b.prepare(k, k1)
+                if k == 0:
+                    diagram.propagate_initial_values()
                 stepper(k, k1)
                 done = k = hand_on(k, k1)
                 if progress:

@@ -132,14 +132,14 @@ def test_a_parameter_binding_changes_libcosim_and_our_master_alike(tmp_path):
 
 
 def test_a_mapped_vendor_port_becomes_a_linear_transformation(tmp_path):
-    """Ports in other units (the tip in mm from an origin, a torque input at half scale) go
-    into the SSD as LinearTransformations, which libcosim applies as our FmuBlock applies
-    the mapping.  (An input offset is left out: libcosim propagates it into the plant during
-    initialization, our master from step 0, so the masters differ at t = 0; docs/ssp.md.)"""
+    """Ports in other units (the tip in mm from an origin, a torque input at half scale
+    and offset) go into the SSD as LinearTransformations, which libcosim applies as our
+    FmuBlock applies the mapping; both propagate the input offset into the plant before
+    the first step."""
     def vendor_units(system):
         system.blocks["plant"]["mapping"] = {
             "X": {"variable": "X", "scale": 1000.0, "offset": -1000.0, "unit": "mm"},
-            "u1": {"variable": "u1", "scale": 2.0}}
+            "u1": {"variable": "u1", "scale": 2.0, "offset": 0.01}}
         system.blocks["monitor"] = {"type": "fmu", "file": "TwoMass.fmu"}
         system.blocks["zero"] = {"type": "signal", "f": {"kind": "constant", "value": 0.0}}
         system.connections += [("plant.X", "monitor.u1"),  # a mapped output, mm -> N
@@ -463,9 +463,9 @@ def test_connectors_of_one_dimension_are_converted_between_their_units(tmp_path)
     rotation.rotate(np.array([u[0] * g, u[1] * g, u[2] * deg, u[3] * deg]), expected)
     for i, out in enumerate(rotation.OUTPUTS):
         # Jacobi (the package gives no coupling): the rotation's output at t_k is of the
-        # inputs of step k - 1, and of zeros at k = 0
+        # inputs of step k - 1; at k = 0, of the initial values propagated to it
         got = result[f"rotation.{out}"]
-        assert got[0] == 0.0
+        assert np.allclose(got[0], expected[i, 0], rtol=1e-14, atol=1e-13)
         assert np.allclose(got[1:], expected[i, :-1], rtol=1e-14, atol=1e-13)
     assert np.ptp(expected[0]) > 1.0  # the conversions are exercised, not multiplied by 1
 

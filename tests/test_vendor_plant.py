@@ -116,3 +116,23 @@ def test_an_fmu_without_co_simulation_is_refused_by_name(tmp_path):
                          capture_output=True, text=True, cwd=tmp_path)
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert "blocks.plant" in out.stderr and "offers no Co-Simulation interface" in out.stderr
+
+
+def test_the_vendor_loop_as_an_ssp_package_runs_in_libcosim_as_in_our_master(chain):
+    """The vendor's plant, the exported controller and the mapping (as linear
+    transformations) in one package, run by libcosim's own SSP reader."""
+    import dataclasses
+
+    from cosim import system as systems
+    from cosim.simulator import simulate
+    from cosim.ssp_export import export
+    from external_masters import run_libcosim_ssp
+    folder, _, _ = chain
+    system = dataclasses.replace(systems.load(folder / "loop_VendorLqg.fmu.toml"),
+                                 coupling="jacobi")
+    package = export(system, folder / "vendor_loop.ssp").path
+    n = 10000
+    theirs = run_libcosim_ssp(package, n, ["plant.tip.x", "plant.tip.y"])
+    ours = simulate(system.build(), system.step_size, n * system.step_size)
+    for i, port in enumerate(("plant.X", "plant.Y")):
+        assert np.max(np.abs(theirs[:, i] * 1e-3 - ours[port])) <= 1e-9, port  # mm -> m
