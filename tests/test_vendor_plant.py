@@ -136,3 +136,31 @@ def test_the_vendor_loop_as_an_ssp_package_runs_in_libcosim_as_in_our_master(cha
     ours = simulate(system.build(), system.step_size, n * system.step_size)
     for i, port in enumerate(("plant.X", "plant.Y")):
         assert np.max(np.abs(theirs[:, i] * 1e-3 - ours[port])) <= 1e-9, port  # mm -> m
+
+
+def test_dotted_and_bracketed_vendor_names_round_trip_through_the_trace(tmp_path):
+    """Unmapped vendor ports ("joint[1].torque", "imu.ax") through the diagram, a traced
+    run, our reader and the official ROS 2 decoder."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    vendor_arm.build(tmp_path)
+    (tmp_path / "raw.toml").write_text(
+        'step_size = 1e-4\nstop_time = 0.05\n'
+        'connections = ["torque.t1 -> plant.joint[1].torque", "torque.t2 -> plant.joint[2].torque"]\n'
+        '[blocks.plant]\nfile = "VendorArm.fmu"\n[blocks.torque]\ntype = "signal"\n'
+        't1 = { kind = "step", time = 0.01, amplitude = 1.0 }\n'
+        't2 = { kind = "constant", value = 0.0 }\n')
+    cosim("run", "raw.toml", "--trace", "raw.mcap", cwd=tmp_path)
+    trace = read(tmp_path / "raw.mcap")
+    names = ["joint[1].angle", "joint[2].angle", "imu.ax", "imu.ay", "tip.x", "tip.y"]
+    assert [f for f in trace.field_names() if f.startswith("plant.")] == [f"plant.{n}" for n in names]
+    angle = trace.series("plant.joint[1].angle")[1]
+    assert angle[0] == pytest.approx(-35.0) and angle[-1] != angle[0]  # the step moved it
+    with open(tmp_path / "raw.mcap", "rb") as f:
+        decoded = [m for _, c, _, m in make_reader(f, decoder_factories=[DecoderFactory()])
+                   .iter_decoded_messages() if c.topic == "/plant/outputs"]
+    assert len(decoded) == len(angle)
+    fields = decoded[0].__slots__ if hasattr(decoded[0], "__slots__") else vars(decoded[0])
+    assert len(fields) == len(names)  # one ROS field per vendor name, none lost to a clash
+    ros = [getattr(m, list(fields)[0]) for m in decoded]
+    np.testing.assert_array_equal(ros, angle)
