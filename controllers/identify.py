@@ -151,7 +151,7 @@ def output_map_from_average(A, B, C_avg, D_avg, hold):
 
 def identify_experiment(record, noise=0.0, order=None, horizon=40, weighting="N4SID",
                         compliance="exact", enforce_stability=True, decimation="average",
-                        progress=None):
+                        progress=None, ts=None):
     """Identify the inertance and compliance from an experiment's record.
 
     Parameters
@@ -171,11 +171,15 @@ def identify_experiment(record, noise=0.0, order=None, horizon=40, weighting="N4
         (sqrt(hold) times less white noise; C and D are then mapped back
         exactly by ``output_map_from_average``), or on every hold-th sample.
     progress : callable(str), optional
+    ts : float, optional
+        The model's sample time [s]; default the record's.  Another one (a recording
+        at 1 kHz, a controller at 10 kHz) maps (A, B) exactly through the ZOH
+        inverse (``to_fast_rate``).
 
     Returns
     -------
     (Model, N4sidResult)
-        The model at the record's ts, with its provenance.
+        The model at ``ts``, with its provenance.
     """
     if compliance not in COMPLIANCE_METHODS:
         raise ValueError(f"identify: unknown compliance method {compliance!r}; choose one of "
@@ -183,7 +187,8 @@ def identify_experiment(record, noise=0.0, order=None, horizon=40, weighting="N4
     if decimation not in ("sample", "average"):
         raise ValueError(f"identify: decimation must be 'sample' or 'average', not {decimation!r}.")
     say = progress or (lambda text: None)
-    start, hold, ts = time.perf_counter(), record.hold, record.ts
+    start, hold, model_ts = time.perf_counter(), record.hold, ts or record.ts
+    ts = record.ts
     u, y, ts_id = exp.preprocess(record, noise=noise, decimation=decimation)
     last = [0.0]
 
@@ -197,6 +202,8 @@ def identify_experiment(record, noise=0.0, order=None, horizon=40, weighting="N4
     C_acc, D_acc = result.C, result.D
     if decimation == "average" and hold > 1:
         C_acc, D_acc = output_map_from_average(A, B, C_acc, D_acc, hold)
+    if model_ts != ts:
+        A, B, ts = *to_fast_rate(A, B, ts, model_ts), model_ts
     D_acc_fit, D_acc = D_acc, zero_dc_inertance(A, B, C_acc)
     if compliance == "printed":
         C_pos, _ = compliance_printed(A, B, C_acc, D_acc, ts)
@@ -323,9 +330,13 @@ def validate(model, truth, plant):
     }
 
 
-def holdout_fit(model, record):
+def holdout_fit(model, record, scored_from=0):
     """The model's simulation fit on a validation experiment it was not identified from,
     per acceleration channel: 100 (1 - |y - y_model| / |y - mean y|) [%].
+
+    ``scored_from`` (samples at the hold rate) scores only the later samples: the model
+    runs from rest through the whole record, so a recording's held-back tail starts from
+    the state the earlier inputs left.
 
     Needs no linearization of the plant: the model is driven by the record's held inputs
     at the hold rate (``A^hold``, ``sum A^i B``: exact for inputs held over each
@@ -342,9 +353,10 @@ def holdout_fit(model, record):
     for k in range(len(u)):
         y_model[k] = model.C_acc @ x + model.D_acc @ u[k]
         x = A_h @ x + B_h @ u[k]
+    y, y_model = y[scored_from:], y_model[scored_from:]
     residual = np.linalg.norm(y - y_model, axis=0)
     spread = np.linalg.norm(y - y.mean(axis=0), axis=0)
-    return {"fit_percent": (100 * (1 - residual / spread)).tolist(), "samples": int(len(u)),
+    return {"fit_percent": (100 * (1 - residual / spread)).tolist(), "samples": int(len(y)),
             "channels": record.acceleration_names(), "seed": record.settings.get("seed")}
 
 

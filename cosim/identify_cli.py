@@ -5,6 +5,8 @@
                    [--compliance exact|printed] [--decimation average|sample]
                    [--no-stability] [--set NAME=VALUE]
                    [--trace exp.mcap] [--plot sv.png] [--bode bode.png] [--json]
+    cosim identify --from-trace rec.mcap --excite FIELD... --accelerations FIELD...
+                   [--rotate-by FIELD FIELD] [--positions FIELD...] [--hold N] [--ts S]
 
 PLANT is a bundled plant (TwoBarLinkage, TwoMass), or a system file with
 one; the file gives the plant's parameters and the step.  --hold 1 is the paper's
@@ -71,6 +73,14 @@ def plant_from_system_file(path):
 
 
 def cmd_identify(args):
+    if args.from_trace:
+        from .identify_recording import run
+        if args.plant:
+            raise ValueError(f"identify: give a plant ({args.plant}) or --from-trace, not both.")
+        check_outputs({"-o": args.out}, [args.from_trace])
+        return run(args, None if args.json else _say)
+    if not args.plant:
+        raise ValueError("identify: give a plant, a system file, or --from-trace REC.mcap.")
     check_outputs({"-o": args.out, "--trace": args.trace, "--plot": args.plot,
                    "--bode": args.bode}, [args.plant])
     start = time.perf_counter()
@@ -175,7 +185,7 @@ def _print_report(plant, model, result, report, args, wall):
 def register(subparsers):
     p = subparsers.add_parser("identify", description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("plant", help=f"a bundled plant ({', '.join(PLANT_PORTS)}), or a system file "
+    p.add_argument("plant", nargs="?", help=f"a bundled plant ({', '.join(PLANT_PORTS)}), or a system file "
                                  f"(.toml): with an [identification] table, the experiment it "
                                  f"describes (any FMU); else the one bundled plant in it, with "
                                  f"its parameters and step"),
@@ -201,11 +211,21 @@ def register(subparsers):
     p.add_argument("--no-stability", action="store_true", help="do not enforce a stable A")
     p.add_argument("--ts", type=POSITIVE, default=None,
                    help="master step and model sample time [s] (default: the system file's "
-                        "step_size, else 1e-4)")
+                        "step_size, else 1e-4); with --from-trace, the model's sample time "
+                        "(default: the recording's)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="FMU parameter for the experiment, e.g. acc_gravity=true (repeatable)")
     p.add_argument("--trace", default=None, help="record the experiment to this MCAP file")
     p.add_argument("--plot", default=None, help="singular-value plot (PNG)")
     p.add_argument("--bode", default=None, help="Bode magnitude plot, identified vs true (PNG)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
+    r = p.add_argument_group("from a recording (any MCAP: ROS 2 / CDR, JSON), fields as TOPIC:PATH")
+    r.add_argument("--from-trace", metavar="REC.mcap", help="identify from this recording")
+    r.add_argument("--excite", nargs="+", metavar="FIELD", help="the inputs, e.g. "
+                   "/joint_states:effort[0] /joint_states:effort[1]")
+    r.add_argument("--accelerations", nargs="+", metavar="FIELD",
+                   help="the measured accelerations [m/s2], e.g. /imu:linear_acceleration.x")
+    r.add_argument("--rotate-by", nargs=2, metavar="FIELD", help="the angles theta1, theta2 "
+                   "[rad]: the accelerations are (acc_n, acc_t), rotated by (6.14)")
+    r.add_argument("--positions", nargs="+", metavar="FIELD", help="evaluation positions [m]")
     p.set_defaults(func=cmd_identify)

@@ -1,0 +1,155 @@
+"""Identification from a recording (issue 12): `cosim identify --from-trace` on a ROS 2-style
+MCAP written with the official `mcap` and `mcap-ros2-support` writers (not ours), with
+sensor_msgs/msg/JointState at 10 kHz and sensor_msgs/msg/Imu at 1 kHz.
+
+The truth: the same experiment identified from the master's own record.  The recording
+holds the same samples (the IMU every 10th step, which is where the hold-rate samples
+fall), so the two models must agree to rounding.
+"""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from mcap_ros2.writer import Writer
+
+from controllers import identify as ident
+from controllers.analysis import frequency_response
+from controllers.model import load as load_model
+from cosim.experiment import run_excitation
+from cosim.identify_recording import HOLDOUT_FRACTION, _head
+
+_TIME = "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
+_HEADER = "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
+_SEP = "=" * 80 + "\n"
+JOINT_STATE = ("std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\n"
+               "float64[] effort\n" + _SEP + _HEADER + _SEP + _TIME)
+IMU = ("std_msgs/Header header\ngeometry_msgs/Quaternion orientation\n"
+       "float64[9] orientation_covariance\ngeometry_msgs/Vector3 angular_velocity\n"
+       "float64[9] angular_velocity_covariance\ngeometry_msgs/Vector3 linear_acceleration\n"
+       "float64[9] linear_acceleration_covariance\n" + _SEP + _HEADER + _SEP + _TIME + _SEP
+       + "MSG: geometry_msgs/Quaternion\nfloat64 x\nfloat64 y\nfloat64 z\nfloat64 w\n" + _SEP
+       + "MSG: geometry_msgs/Vector3\nfloat64 x\nfloat64 y\nfloat64 z\n")
+FIELDS = ["--excite", "/joint_states:effort[0]", "/joint_states:effort[1]",
+          "--accelerations", "/imu:linear_acceleration.x", "/imu:linear_acceleration.y",
+          "--rotate-by", "/joint_states:position[0]", "/joint_states:position[1]"]
+IMU_EVERY = 10  # the IMU at 1 kHz, the joints at 10 kHz
+
+
+def _header(k, ts, t0_ns=1_700_000_000_000_000_000):
+    ns = t0_ns + int(round(k * ts * 1e9))
+    return {"stamp": {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}, "frame_id": "arm"}
+
+
+def write_recording(path, record, jitter_at=None):
+    """The experiment as a rig would record it: joint angles and torques (JointState) at
+    every step, the tip IMU's (acc_n, acc_t) (Imu) at every IMU_EVERY-th."""
+    out = record.outputs
+    with open(path, "wb") as f:
+        writer = Writer(f)
+        joints = writer.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE)
+        imu = writer.register_msgdef("sensor_msgs/msg/Imu", IMU)
+        zeros9 = [0.0] * 9
+        for k in range(len(record.time)):
+            stamp = _header(k + (0.2 if k == jitter_at else 0), record.ts)
+            t_ns = stamp["stamp"]["sec"] * 1_000_000_000 + stamp["stamp"]["nanosec"]
+            writer.write_message("/joint_states", joints, {
+                "header": stamp, "name": ["shoulder", "elbow"],
+                "position": [out["theta1"][k], out["theta2"][k]], "velocity": [],
+                "effort": list(record.u[k])}, log_time=t_ns, publish_time=t_ns)
+            if k % IMU_EVERY == 0:
+                writer.write_message("/imu", imu, {
+                    "header": stamp, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                    "orientation_covariance": zeros9,
+                    "angular_velocity": {"x": 0.0, "y": 0.0, "z": 0.0},
+                    "angular_velocity_covariance": zeros9,
+                    "linear_acceleration": {"x": out["acc_n"][k], "y": out["acc_t"][k], "z": 0.0},
+                    "linear_acceleration_covariance": zeros9}, log_time=t_ns, publish_time=t_ns)
+        writer.finish()
+
+
+@pytest.fixture(scope="module")
+def experiment():
+    return run_excitation("TwoBarLinkage", 20.0, 0.1, seed=1, hold=100)
+
+
+@pytest.fixture(scope="module")
+def recording(experiment, tmp_path_factory):
+    path = tmp_path_factory.mktemp("rig") / "rig.mcap"
+    write_recording(path, experiment)
+    return path
+
+
+def cosim(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True)
+
+
+def _responses(model, freqs):
+    zero = np.zeros((model.C_pos.shape[0], model.B.shape[1]))
+    return (frequency_response((model.A, model.B, model.C_acc, model.D_acc), freqs, model.ts),
+            frequency_response((model.A, model.B, model.C_pos, zero), freqs, model.ts))
+
+
+@pytest.mark.slow
+def test_the_model_from_a_ros2_recording_is_the_model_from_the_run(experiment, recording, tmp_path):
+    out = cosim("identify", "--from-trace", recording, *FIELDS, "--decimation", "sample",
+                "--ts", "1e-4", "-o", "rig_model.json", "--json", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    summary = json.loads(out.stdout)
+    assert (summary["hold"], summary["sample_time_s"]) == (10, pytest.approx(1e-3))
+    assert summary["rest_samples"] == experiment.rest_steps // IMU_EVERY
+    assert min(summary["holdout"]["fit_percent"]) > 99.0
+    ours = load_model(tmp_path / "rig_model.json")
+    truth, _ = ident.identify_experiment(_head(experiment, 1 - HOLDOUT_FRACTION),
+                                         decimation="sample")
+    assert ours.ts == truth.ts == 1e-4
+    np.testing.assert_allclose(ours.acc_offset, truth.acc_offset, rtol=1e-12, atol=1e-12)
+    freqs = np.geomspace(0.1, 100.0, 25)
+    for a, b in zip(_responses(ours, freqs), _responses(truth, freqs)):
+        assert np.max(np.abs(a - b)) <= 1e-6 * np.max(np.abs(b))
+
+
+@pytest.mark.parametrize("fields, message", [
+    (["--excite", "/joint_states:torque[0]", "/joint_states:effort[1]"],
+     r"field /joint_states:torque\[0\]: torque\.0 is not in the messages of /joint_states; "
+     r"their fields: .*effort"),
+    (["--excite", "/joints:effort[0]", "/joint_states:effort[1]"],
+     r"no topic /joints; its topics: /imu, /joint_states"),
+    (["--excite", "/joint_states:effort[7]", "/joint_states:effort[1]"],
+     r"effort\.7 is not in the messages"),
+    (["--excite", "/joint_states:header", "/joint_states:effort[1]"],
+     r"is .*, not a number; reach into it"),
+    (["--excite", "joint_states.effort[0]"], r"give TOPIC:PATH"),
+])
+def test_a_bad_field_is_named_with_what_is_valid(recording, tmp_path, fields, message):
+    rest = ["--accelerations", "/imu:linear_acceleration.x", "/imu:linear_acceleration.y"]
+    out = cosim("identify", "--from-trace", recording, *fields, *rest, "-o", "m.json", cwd=tmp_path)
+    assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr
+    assert str(recording) in out.stderr or "TOPIC:PATH" in out.stderr
+    assert __import__("re").search(message, out.stderr), out.stderr
+    assert not (tmp_path / "m.json").exists()
+
+
+def test_jittered_stamps_are_refused_naming_the_topic_and_the_offset(experiment, tmp_path):
+    short = _head(experiment, 0.1)
+    path = tmp_path / "jitter.mcap"
+    write_recording(path, short, jitter_at=1234)
+    out = cosim("identify", "--from-trace", path, *FIELDS, "-o", "m.json", cwd=tmp_path)
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert f"{path}: /joint_states:effort[0]: not uniformly sampled: jitter" in out.stderr, out.stderr
+    assert "between t = 0.123" in out.stderr
+
+
+def test_too_few_samples_and_no_rest_are_refused(experiment, tmp_path):
+    short = _head(experiment, 0.05)
+    path = tmp_path / "short.mcap"
+    write_recording(path, short)
+    out = cosim("identify", "--from-trace", path, *FIELDS, "-o", "m.json", cwd=tmp_path)
+    assert out.returncode == 2 and "identification needs at least 200" in out.stderr
+    moving = __import__("dataclasses").replace(short, u=short.u + 0.01)
+    path = tmp_path / "moving.mcap"
+    write_recording(path, moving)
+    out = cosim("identify", "--from-trace", path, *FIELDS, "-o", "m.json", cwd=tmp_path)
+    assert out.returncode == 2 and "does not start at rest" in out.stderr
