@@ -406,17 +406,25 @@ class FmuBlock(Block):
             self.instance.close()  # a refused block leaves no instance or unzipped copy behind
             raise
         self.units = {p: self._unit(md, p) for p in self.inputs + self.outputs if self._unit(md, p)}
+        #: {FMI type: (port indices, value references)} of the ports that are not Real,
+        #: read and written through their own getters as float64 port values; with any,
+        #: the block steps in the Python executor
+        self.typed_inputs, self.typed_outputs = (self._typed(md, ports)
+                                                 for ports in (self.inputs, self.outputs))
         self.feedthrough = declares_feedthrough(md, [self.variable_name(p) for p in self.outputs])
-        self._u_vr = self._references(self.inputs)
-        self._y_vr = self._references(self.outputs)
         # Mapped ports go through a second buffer of FMU values; unmapped blocks
         # pass the port buffers themselves, so the common case costs nothing.
         self._u_conv = self._conversion(self.inputs, inverse=True)
         self._y_conv = self._conversion(self.outputs, inverse=False)
         self._u_fmu = self.u if self._u_conv is None else np.zeros(len(self.inputs))
         self._y_fmu = self.y if self._y_conv is None else np.zeros(len(self.outputs))
-        self._u_ptr = self._u_fmu.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
-        self._y_ptr = self._y_fmu.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        # fmi2Get/SetReal take the Real ports only: with typed ones, through a buffer of them
+        self._u_real, self._u_buffer = self._real_ports(self.inputs, self.typed_inputs, self._u_fmu)
+        self._y_real, self._y_buffer = self._real_ports(self.outputs, self.typed_outputs, self._y_fmu)
+        self._u_vr = self._references([self.inputs[i] for i in self._u_real])
+        self._y_vr = self._references([self.outputs[i] for i in self._y_real])
+        self._u_ptr = self._u_buffer.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        self._y_ptr = self._y_buffer.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
         dll = self.instance.fmu.dll
         self._set, self._get, self._step = dll.fmi2SetReal, dll.fmi2GetReal, dll.fmi2DoStep
         # The same functions without argtypes, called on ctypes arguments made once in
@@ -424,6 +432,24 @@ class FmuBlock(Block):
         self._set_raw, self._get_raw, self._step_raw = (
             _BARE_FMI2(ctypes.cast(f, ctypes.c_void_p).value) for f in (self._set, self._get, self._step))
         self._h = 0.0
+
+    def _typed(self, md, ports):
+        groups = {}
+        for i, port in enumerate(ports):
+            kind = _variable(md, self.variable_name(port), self.name).type
+            if kind != "Real":
+                indices, vrs = groups.setdefault(_PORT_TYPES[kind], ([], []))
+                indices.append(i)
+                vrs.append(self.instance.vr(self.variable_name(port)))
+        return {kind: (np.array(i), vrs) for kind, (i, vrs) in groups.items()}
+
+    @staticmethod
+    def _real_ports(ports, typed, values):
+        """(indices of the Real ports, the buffer fmi2Get/SetReal use): ``values`` itself
+        when every port is Real."""
+        other = {int(i) for indices, _ in typed.values() for i in indices}
+        real = [i for i in range(len(ports)) if i not in other]
+        return real, values if not other else np.zeros(len(real))
 
     def variable_name(self, port):
         """The FMU variable behind ``port``."""
@@ -464,16 +490,17 @@ class FmuBlock(Block):
                 raise FmuError(f"{self.name}: '{name}' has causality '{var.causality}', so it "
                                f"cannot be an {causality} port. {causality.capitalize()}s of "
                                f"{md.modelName}: {', '.join(valid)}.")
-            if var.type != "Real":
-                raise FmuError(f"{self.name}: port '{port}' is {var.type}; ports must be Real.")
+            if var.type not in _PORT_TYPES:
+                raise FmuError(f"{self.name}: port '{port}' is {var.type}; ports are Real, "
+                               f"Integer, Enumeration or Boolean (a String is a start value).")
 
     def initialize(self, h, n_steps):
         self._h = h
         self.instance.initialize(self.start_values)
         self._c = self.instance.fmu.component
         component = ctypes.c_void_p(self._c)
-        self._set_args = (component, self._u_vr, ctypes.c_size_t(len(self.inputs)), self._u_ptr)
-        self._get_args = (component, self._y_vr, ctypes.c_size_t(len(self.outputs)), self._y_ptr)
+        self._set_args = (component, self._u_vr, ctypes.c_size_t(len(self._u_vr)), self._u_ptr)
+        self._get_args = (component, self._y_vr, ctypes.c_size_t(len(self._y_vr)), self._y_ptr)
         self._t = ctypes.c_double(0.0)  # the step's start time, updated in place
         self._step_args = (component, self._t, ctypes.c_double(h), ctypes.c_int(1))
 
@@ -490,6 +517,10 @@ class FmuBlock(Block):
         status = self._get_raw(*self._get_args)
         if status > 1:
             self._fail("fmi2GetReal", k, status)
+        if self.typed_outputs:
+            self._y_fmu[self._y_real] = self._y_buffer
+            for kind, (indices, vrs) in self.typed_outputs.items():
+                self._y_fmu[indices] = self._typed_call(kind, k, vrs)
         if self._y_conv is not None:
             np.multiply(self._y_fmu, self._y_conv[0], out=self.y)
             self.y += self._y_conv[1]
@@ -503,9 +534,26 @@ class FmuBlock(Block):
         if self._u_conv is not None:
             np.multiply(self.u, self._u_conv[0], out=self._u_fmu)
             self._u_fmu += self._u_conv[1]
+        if self.typed_inputs:
+            self._u_buffer[:] = self._u_fmu[self._u_real]
+            for kind, (indices, vrs) in self.typed_inputs.items():
+                values = self._u_fmu[indices]
+                self._typed_call(kind, k, vrs, [int(round(v)) for v in values]
+                                 if kind == "Integer" else [bool(v) for v in values])
         status = self._set_raw(*self._set_args)
         if status > 1:
             self._fail("fmi2SetReal", k, status)
+
+    def _typed_call(self, kind, k, vrs, values=None):
+        """fmpy's get/set of Integer or Boolean values (as float64 when read); a status above
+        fmi2Warning stops the run as the Real calls do."""
+        direction = "get" if values is None else "set"
+        try:
+            if values is None:
+                return np.array(getattr(self.instance.fmu, f"get{kind}")(vrs), dtype=float)
+            getattr(self.instance.fmu, f"set{kind}")(vrs, values)
+        except Exception as e:  # fmpy raises FMICallException, carrying the status
+            self._fail(f"fmi2{direction.capitalize()}{kind}", k, getattr(e, "status", e))
 
     def advance(self, k):
         if not self.inputs_early:  # its inputs arrive after all outputs of step k are read
@@ -518,6 +566,11 @@ class FmuBlock(Block):
     def close(self):
         self.instance.close()
 
+
+#: FMI 2.0 port types besides Real, by the name of their getter and setter (an
+#: Enumeration goes through the Integer functions).
+_PORT_TYPES = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer",
+               "Boolean": "Boolean"}
 
 #: A C function returning fmi2Status (int), arguments passed as the ctypes objects given.
 _BARE_FMI2 = ctypes.CFUNCTYPE(ctypes.c_int)

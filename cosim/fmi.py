@@ -182,12 +182,14 @@ class Instance(InstanceBase):
         Parameters
         ----------
         values : dict
-            ``{name: value}``; Real, Integer and Boolean variables are accepted.
+            ``{name: value}``; Real, Integer, Enumeration, Boolean and String variables
+            are accepted.
         """
         for name, value in values.items():
             v = variable(self.md, name)
             setter = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
-                      "Boolean": self.fmu.setBoolean}.get(v.type)
+                      "Enumeration": self.fmu.setInteger, "Boolean": self.fmu.setBoolean,
+                      "String": self.fmu.setString}.get(v.type)
             if setter is None:
                 raise FmuError(f"Variable '{name}' has type {v.type}, which cannot be set here.")
             with self.errors(f"setting '{name}' = {value!r}"):

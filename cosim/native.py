@@ -232,7 +232,7 @@ class _Program:
 def _compiler(block):
     """(output, advance) functions adding ``block``'s ops to a _Program."""
     kind = type(block)
-    if kind is FmuBlock:
+    if kind is FmuBlock and not (block.typed_inputs or block.typed_outputs):
         return _fmu_output, _fmu_advance
     if kind is SignalBlock:
         return _signal_output, _nothing

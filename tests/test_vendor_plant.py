@@ -152,7 +152,8 @@ def test_dotted_and_bracketed_vendor_names_round_trip_through_the_trace(tmp_path
         't2 = { kind = "constant", value = 0.0 }\n')
     cosim("run", "raw.toml", "--trace", "raw.mcap", cwd=tmp_path)
     trace = read(tmp_path / "raw.mcap")
-    names = ["joint[1].angle", "joint[2].angle", "imu.ax", "imu.ay", "tip.x", "tip.y"]
+    names = ["joint[1].angle", "joint[2].angle", "imu.ax", "imu.ay", "tip.x", "tip.y",
+             "status.steps", "status.ok"]
     assert [f for f in trace.field_names() if f.startswith("plant.")] == [f"plant.{n}" for n in names]
     angle = trace.series("plant.joint[1].angle")[1]
     assert angle[0] == pytest.approx(-35.0) and angle[-1] != angle[0]  # the step moved it
@@ -164,3 +165,28 @@ def test_dotted_and_bracketed_vendor_names_round_trip_through_the_trace(tmp_path
     assert len(fields) == len(names)  # one ROS field per vendor name, none lost to a clash
     ros = [getattr(m, list(fields)[0]) for m in decoded]
     np.testing.assert_array_equal(ros, angle)
+
+
+def test_integer_boolean_and_string_variables_load_set_and_record(tmp_path):
+    """The arm's Integer output (internal steps), Boolean output (no divergence), Integer
+    parameter (the IMU's range) and String parameter (its serial) load with no port
+    list, take start values from the system file, and are recorded as float64."""
+    vendor_arm.build(tmp_path)
+    text = ('step_size = 1e-4\nstop_time = 0.02\n'
+            'connections = ["torque.t1 -> plant.joint[1].torque", '
+            '"torque.t2 -> plant.joint[2].torque"]\n'
+            '[blocks.plant]\nfile = "VendorArm.fmu"\n'
+            'parameters = { "imu.range" = RANGE, serial = "ARM-4711" }\n'
+            '[blocks.torque]\ntype = "signal"\n'
+            't1 = { kind = "constant", value = 0.0 }\nt2 = { kind = "constant", value = 0.0 }\n')
+    (tmp_path / "typed.toml").write_text(text.replace("RANGE", "4"))
+    summary = json.loads(cosim("run", "typed.toml", "--trace", "typed.mcap", "--json", cwd=tmp_path))
+    assert summary["loop"] == "Python"  # typed ports step in the Python executor
+    trace = read(tmp_path / "typed.mcap")
+    steps, ok = trace.series("plant.status.steps")[1], trace.series("plant.status.ok")[1]
+    np.testing.assert_array_equal(steps, 4 * np.arange(len(steps)))  # 4 RK4 steps of 25 us each
+    assert np.all(ok == 1.0)
+    (tmp_path / "bad.toml").write_text(text.replace("RANGE", "0"))
+    out = subprocess.run([sys.executable, "-m", "cosim.cli", "run", "bad.toml"], cwd=tmp_path,
+                         capture_output=True, text=True)
+    assert out.returncode == 2 and "Integer 1 cannot be set to 0" in out.stderr, out.stderr

@@ -12,7 +12,10 @@
  *
  * Outputs: the joint angles [deg] (q2 relative to link 1), the tip position [mm], and
  * a tip IMU [gn] that senses specific force (so 1 g at rest) plus a bias, on axes
- * along link 2 (imu.ax) and across it pointing *inwards* (imu.ay = -across).
+ * along link 2 (imu.ax) and across it pointing *inwards* (imu.ay = -across),
+ * saturating at +-imu.range gn (an Integer parameter).  Also an Integer output (the
+ * internal steps taken), a Boolean output (no divergence) and a String parameter
+ * (a serial number), as vendors' FMUs have them.
  * Integration: classical RK4 at a fixed internal step DT; a communication step must
  * be a whole multiple of it.  The servo's integrators start balancing gravity, so
  * the arm starts at rest at the reference.
@@ -42,9 +45,17 @@ static const double START[N_REALS] = {
 
 typedef enum { INSTANTIATED, INITIALIZING, STEPPING, TERMINATED, FAILED } Phase;
 
+/* Integer, Boolean and String variables, as vendors have them: value references per type. */
+enum { STEPS, RANGE, N_INTEGERS };   /* status.steps (output), imu.range [gn] (parameter) */
+enum { OK, N_BOOLEANS };             /* status.ok (output) */
+enum { SERIAL, N_STRINGS };          /* serial (parameter) */
+
 typedef struct {
     double r[N_REALS];
     double x[N_STATES];
+    int integers[N_INTEGERS];
+    int ok;
+    char serial[64];
     double time;
     Phase phase;
     fmi2CallbackFunctions cb;
@@ -57,7 +68,11 @@ static void say(Arm *a, fmi2Status status, const char *fmt, ...) {
     va_start(ap, fmt);
     vsnprintf(text, sizeof text, fmt, ap);
     va_end(ap);
-    if (a->cb.logger) a->cb.logger(a->cb.componentEnvironment, a->name, status, "logError", "%s", text);
+    /* the message itself, no arguments: a master's logger may not expand them (fmpy's
+     * ctypes callback cannot), and no '%' is left in it to expand */
+    for (char *p = text; *p; p++)
+        if (*p == '%') *p = ' ';
+    if (a->cb.logger) a->cb.logger(a->cb.componentEnvironment, a->name, status, "logError", text);
 }
 
 /* ---- the physics ---------------------------------------------------------------- */
@@ -107,8 +122,9 @@ static void outputs(Arm *a) {
     const double fx = ax, fy = ay + p[GRAV]; /* specific force: the 1 g pickup */
     p[ANGLE1] = x[0] * 180.0 / PI;
     p[ANGLE2] = x[1] * 180.0 / PI;
-    p[IMU_AX] = (fx * c12 + fy * s12) / G0 + p[BIAS_X];
-    p[IMU_AY] = -(-fx * s12 + fy * c12) / G0 + p[BIAS_Y];
+    const double range = (double)a->integers[RANGE]; /* the IMU saturates at +-range gn */
+    p[IMU_AX] = fmax(-range, fmin(range, (fx * c12 + fy * s12) / G0 + p[BIAS_X]));
+    p[IMU_AY] = fmax(-range, fmin(range, -(-fx * s12 + fy * c12) / G0 + p[BIAS_Y]));
     p[TIP_X] = 1000.0 * (p[L1] * c1 + p[L2] * c12);
     p[TIP_Y] = 1000.0 * (p[L1] * s1 + p[L2] * s12);
 }
@@ -161,6 +177,9 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     Arm *a = calloc(1, sizeof(Arm));
     if (!a) return NULL;
     memcpy(a->r, START, sizeof START);
+    a->integers[RANGE] = 16;
+    a->ok = 1;
+    snprintf(a->serial, sizeof a->serial, "ARM-0001");
     a->cb = *cb;
     snprintf(a->name, sizeof a->name, "%s", name ? name : "arm");
     a->phase = INSTANTIATED;
@@ -201,6 +220,9 @@ fmi2Status fmi2Terminate(fmi2Component c) { ((Arm *)c)->phase = TERMINATED; retu
 fmi2Status fmi2Reset(fmi2Component c) {
     Arm *a = c;
     memcpy(a->r, START, sizeof START);
+    a->integers[STEPS] = 0;
+    a->integers[RANGE] = 16;
+    a->ok = 1;
     a->phase = INSTANTIATED;
     return fmi2OK;
 }
@@ -248,9 +270,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_pr
     for (long i = 0; i < steps; i++) {
         if (!rk4(a)) {
             say(a, fmi2Error, "VendorArm: the state diverged at t = %g s", t);
+            a->ok = 0;
             a->phase = FAILED;
             return fmi2Error;
         }
+        a->integers[STEPS] = (a->integers[STEPS] + 1) & 0x7fffffff;
     }
     a->time = t + h;
     return fmi2OK;
@@ -258,12 +282,50 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_pr
 
 /* What this FMU does not offer: refused, as its model description says. */
 #define REFUSE(...) { (void)c; return fmi2Error; }
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) { (void)vr; (void)v; if (n == 0) return fmi2OK; REFUSE() }
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) { (void)vr; (void)v; if (n == 0) return fmi2OK; REFUSE() }
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]) { (void)vr; (void)v; if (n == 0) return fmi2OK; REFUSE() }
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) { (void)vr; (void)v; if (n == 0) return fmi2OK; REFUSE() }
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) { (void)vr; (void)v; if (n == 0) return fmi2OK; REFUSE() }
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]) { (void)vr; (void)v; if (n == 0) return fmi2OK; REFUSE() }
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) {
+    Arm *a = c;
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] >= N_INTEGERS) return fmi2Error;
+        v[i] = a->integers[vr[i]];
+    }
+    return fmi2OK;
+}
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) {
+    Arm *a = c;
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] != RANGE || a->phase == STEPPING || v[i] < 1) {
+            say(a, fmi2Error, "VendorArm: Integer %u cannot be set to %d now", (unsigned)vr[i], (int)v[i]);
+            return fmi2Error;
+        }
+        a->integers[RANGE] = v[i];
+    }
+    return fmi2OK;
+}
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) {
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] != OK) return fmi2Error;
+        v[i] = ((Arm *)c)->ok;
+    }
+    return fmi2OK;
+}
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) {
+    (void)vr; (void)v; if (n == 0) return fmi2OK; REFUSE()
+}
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]) {
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] != SERIAL) return fmi2Error;
+        v[i] = ((Arm *)c)->serial;
+    }
+    return fmi2OK;
+}
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]) {
+    Arm *a = c;
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] != SERIAL || a->phase == STEPPING || !v[i]) return fmi2Error;
+        snprintf(a->serial, sizeof a->serial, "%s", v[i]);
+    }
+    return fmi2OK;
+}
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)s; REFUSE() }
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { (void)s; REFUSE() }
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)s; REFUSE() }

@@ -45,6 +45,10 @@
     <ScalarVariable name="imu.bias_x" valueReference="22" causality="parameter" variability="fixed"><Real unit="gn" start="0.02"/></ScalarVariable>
     <ScalarVariable name="imu.bias_y" valueReference="23" causality="parameter" variability="fixed"><Real unit="gn" start="-0.01"/></ScalarVariable>
     <ScalarVariable name="g" valueReference="24" causality="parameter" variability="fixed"><Real unit="m/s2" start="9.81"/></ScalarVariable>
+    <ScalarVariable name="status.steps" valueReference="0" causality="output" variability="discrete" description="Internal RK4 steps taken"><Integer/></ScalarVariable>
+    <ScalarVariable name="imu.range" valueReference="1" causality="parameter" variability="fixed" description="IMU full scale"><Integer start="16"/></ScalarVariable>
+    <ScalarVariable name="status.ok" valueReference="0" causality="output" variability="discrete" description="False once the state diverged"><Boolean/></ScalarVariable>
+    <ScalarVariable name="serial" valueReference="0" causality="parameter" variability="fixed" description="Serial number"><String start="ARM-0001"/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -54,9 +58,11 @@
       <Unknown index="6" dependencies="1 2"/>
       <Unknown index="7" dependencies=""/>
       <Unknown index="8" dependencies=""/>
+      <Unknown index="26" dependencies=""/>
+      <Unknown index="28" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
-      <Unknown index="3"/><Unknown index="4"/><Unknown index="5"/><Unknown index="6"/><Unknown index="7"/><Unknown index="8"/>
+      <Unknown index="3"/><Unknown index="4"/><Unknown index="5"/><Unknown index="6"/><Unknown index="7"/><Unknown index="8"/><Unknown index="26"/><Unknown index="28"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>
