@@ -153,3 +153,19 @@ def test_too_few_samples_and_no_rest_are_refused(experiment, tmp_path):
     write_recording(path, moving)
     out = cosim("identify", "--from-trace", path, *FIELDS, "-o", "m.json", cwd=tmp_path)
     assert out.returncode == 2 and "does not start at rest" in out.stderr
+
+
+def test_traces_read_decodes_another_tools_recording(experiment, tmp_path):
+    """`traces.read` (so `cosim trace info|plot|export|compare`) takes the ROS 2 bag too:
+    one field per numeric leaf of the nested messages, by its path."""
+    from traces.reader import read
+    short = _head(experiment, 0.1)
+    path = tmp_path / "short.mcap"
+    write_recording(path, short)
+    trace = read(path)
+    np.testing.assert_array_equal(trace.series("/joint_states:effort[1]")[1], short.u[:, 1])
+    np.testing.assert_array_equal(trace.series("/imu:linear_acceleration.y")[1],
+                                  short.outputs["acc_t"][::IMU_EVERY])
+    assert "/imu:orientation_covariance[8]" in trace.field_names()
+    out = cosim("trace", "info", path, cwd=tmp_path)
+    assert out.returncode == 0 and "linear_acceleration.x" in out.stdout, out.stderr

@@ -1,7 +1,10 @@
 """Reading MCAP traces into numpy arrays.
 
-Any MCAP file whose channels carry CDR messages with a ``ros2msg`` schema of
-``float64`` fields can be read, which covers every trace the master writes.
+Channels of flat ``float64`` ros2msg / CDR messages (every trace the master writes)
+are read fast, straight from the chunks.  Other channels, as other tools write
+them (nested ROS 2 messages such as ``sensor_msgs/msg/Imu``, other field types,
+JSON), are decoded by the official decoders into one field per numeric leaf
+(``traces.recording.decoded_channels``), named by its path.
 Topics and fields come back under the names the writer was given: a channel's
 ``topic`` and ``field.<ros field>`` metadata (``traces.writer``) map the ROS 2
 names back; traces written before that mapping have none and keep their names.
@@ -18,6 +21,7 @@ from mcap.reader import make_reader
 from .integrity import (TraceError, check_data_section, check_footer, check_message_index,
                         chunk_records)
 from .naming import split_port
+from .recording import decoded_channels
 from .writer import MAGIC
 
 
@@ -168,23 +172,42 @@ def read(path, channels=None):
                              f"recovered.mcap` to index it.")
         known = {c.metadata.get("topic", c.topic): c for c in summary.channels.values()}
         wanted = list(known) if channels is None else list(channels)
+        names, decoded = {}, []
         for topic in wanted:
             if topic not in known:
                 raise TraceError(f"{path} has no channel '{topic}'; channels: "
                                  f"{', '.join(known)}.")
-            if known[topic].message_encoding != "cdr":
-                raise TraceError(f"{path}: channel {topic} is encoded as "
-                                 f"{known[topic].message_encoding!r}; only 'cdr' can be read.")
-        names = {t: float64_fields(summary.schemas.get(known[t].schema_id)) for t in wanted}
+            names[topic] = _flat_fields(summary.schemas.get(known[topic].schema_id),
+                                        known[topic].message_encoding)
+            if names[topic] is None:  # another tool's messages: the official decoders
+                if known[topic].message_encoding not in ("cdr", "json"):
+                    raise TraceError(f"{path}: channel {topic} is encoded as "
+                                     f"{known[topic].message_encoding!r}; 'cdr' and 'json' "
+                                     f"can be read.")
+                decoded.append(topic)
+        flat = [t for t in wanted if t not in decoded]
         try:
             arrays = _from_indexes(path, f, summary, {t: (known[t].id, len(names[t]))
-                                                      for t in wanted})
+                                                      for t in flat})
         except _NotIndexed:
-            arrays = _one_by_one(path, reader, {known[t].topic: t for t in wanted}, names)
+            arrays = _one_by_one(path, reader, {known[t].topic: t for t in flat}, names)
         metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
         check_data_section(path, f, summary_start)  # last: a damaged chunk is named above
-    return Trace(path, {t: _channel(t, known[t].metadata, names[t], *arrays[t]) for t in wanted},
-                 metadata)
+    channels = {t: _channel(t, known[t].metadata, names[t], *arrays[t]) for t in flat}
+    for topic, (time_ns, fields) in decoded_channels(path, decoded).items():
+        channels[topic] = Channel(topic, time_ns, fields)
+    return Trace(path, {t: channels[t] for t in wanted}, metadata)
+
+
+def _flat_fields(schema, encoding):
+    """The fields of a channel of flat float64 CDR messages (every trace the master
+    writes), or None for any other channel."""
+    if encoding != "cdr":
+        return None
+    try:
+        return float64_fields(schema)
+    except TraceError:
+        return None
 
 
 def _channel(topic, metadata, ros_fields, time_ns, values):

@@ -8,6 +8,8 @@ requested field, the time stamps [s] and the values.
 
 A field is ``TOPIC:PATH``, the path reaching into nested messages and arrays as
 Foxglove writes it: ``/imu:linear_acceleration.x``, ``/joint_states:effort[0]``.
+``decoded_channels`` flattens whole channels so, for ``traces.read`` (and so
+``cosim trace info|plot|export|compare``) on recordings that are not our traces.
 A message's time is its ``header.stamp`` when it has one (the sensor's clock),
 else the MCAP log time.
 """
@@ -18,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .reader import TraceError
+from .integrity import TraceError
 
 _PATH = re.compile(r"^[A-Za-z_]\w*(\[\d+\])*(\.[A-Za-z_]\w*(\[\d+\])*)*$")
 _STEP = re.compile(r"([A-Za-z_]\w*)|\[(\d+)\]")
@@ -105,6 +107,51 @@ def read_fields(path, fields):
     start = min(min(t) for t in times.values())
     stamps = {t: (np.asarray(v, dtype=np.int64) - start) * 1e-9 for t, v in times.items()}
     return {p.text: (stamps[p.topic], np.asarray(values[p.text], float)) for p in parsed}
+
+
+def decoded_channels(path, topics):
+    """{topic: (log time [ns] (N,), {field path: values (N,)})} of channels the flat
+    float64 reader cannot take (nested ROS 2 messages, other field types, JSON), through
+    the official decoders.  The fields are every numeric leaf of the first message,
+    named as ``TOPIC:PATH`` takes them (``linear_acceleration.x``, ``effort[0]``); a
+    later message without one gives NaN there."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    times, rows, leaves = {t: [] for t in topics}, {t: [] for t in topics}, {}
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory(), _JsonDecoders()])
+        try:
+            for _, channel, message, decoded in reader.iter_decoded_messages(topics=list(topics)):
+                topic = channel.topic
+                if topic not in leaves:
+                    leaves[topic] = [FieldPath(f"{topic}:{p}", topic, steps)
+                                     for p, steps in _leaves(decoded)]
+                times[topic].append(message.log_time)
+                rows[topic].append([_leaf(field.value(decoded)) for field in leaves[topic]])
+        except McapError as e:
+            raise TraceError(f"{path}: {e}") from None
+    return {t: (np.asarray(times[t], dtype=np.int64),
+                dict(zip((f.text.partition(":")[2] for f in leaves.get(t, [])),
+                         np.asarray(rows[t], float).reshape(len(rows[t]), -1).T)))
+            for t in topics}
+
+
+def _leaves(value, prefix="", steps=()):
+    """(path text, steps) of every numeric leaf of a decoded message."""
+    if isinstance(value, bool) or isinstance(value, (int, float)):
+        yield prefix, steps
+    elif isinstance(value, (list, tuple)):
+        for i, item in enumerate(value):
+            yield from _leaves(item, f"{prefix}[{i}]", steps + (i,))
+    elif not isinstance(value, (str, bytes)):
+        for name in _fields(value):
+            yield from _leaves(_step(value, name), f"{prefix}.{name}" if prefix else name,
+                               steps + (name,))
+
+
+def _leaf(value):
+    return float(value) if isinstance(value, (bool, int, float)) else np.nan
 
 
 def _stamp(decoded, log_time_ns):
