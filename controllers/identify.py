@@ -341,7 +341,9 @@ def holdout_fit(model, record, scored_from=0):
     Needs no linearization of the plant: the model is driven by the record's held inputs
     at the hold rate (``A^hold``, ``sum A^i B``: exact for inputs held over each
     interval), from rest, against the record's accelerations sampled at the same
-    instants with their rest reading removed (``experiment.preprocess``).
+    instants with their rest reading removed (``experiment.preprocess``).  When the
+    record holds positions, the compliance (C_pos) is scored against them too
+    (``position_fit_percent``).
     """
     u, y, _ = exp.preprocess(record, decimation="sample")
     hold, n = record.hold, model.n_states
@@ -349,15 +351,38 @@ def holdout_fit(model, record, scored_from=0):
     for _ in range(hold):
         B_h, power = B_h + power @ model.B, power @ model.A
     A_h = power
-    x, y_model = np.zeros(n), np.empty_like(y)
+    x, y_model, p_model = np.zeros(n), np.empty_like(y), np.empty((len(u), model.C_pos.shape[0]))
     for k in range(len(u)):
         y_model[k] = model.C_acc @ x + model.D_acc @ u[k]
+        p_model[k] = model.C_pos @ x
         x = A_h @ x + B_h @ u[k]
-    y, y_model = y[scored_from:], y_model[scored_from:]
+    fit = {"fit_percent": _fit(y[scored_from:], y_model[scored_from:]),
+           "samples": int(len(y) - scored_from), "channels": record.acceleration_names(),
+           "seed": record.settings.get("seed")}
+    measured = _measured_positions(record, len(u))
+    if measured is not None:
+        # the compliance is derived from the accelerations alone; the recorded positions,
+        # never used to identify, check it
+        fit["position_fit_percent"] = _fit(measured[scored_from:], p_model[scored_from:])
+        fit["positions"] = record.position_names()
+    return fit
+
+
+def _fit(y, y_model):
+    """100 (1 - |y - y_model| / |y - mean y|) per column [%]."""
     residual = np.linalg.norm(y - y_model, axis=0)
-    spread = np.linalg.norm(y - y.mean(axis=0), axis=0)
-    return {"fit_percent": (100 * (1 - residual / spread)).tolist(), "samples": int(len(y)),
-            "channels": record.acceleration_names(), "seed": record.settings.get("seed")}
+    return (100 * (1 - residual / np.linalg.norm(y - y.mean(axis=0), axis=0))).tolist()
+
+
+def _measured_positions(record, samples):
+    """The recorded positions at the hold-rate instants, minus their rest value, or None
+    when the record has none."""
+    names = record.position_names()
+    if not names or not all(n in record.outputs for n in names):
+        return None
+    p = np.column_stack([record.outputs[n] for n in names])
+    rest = record.rest_steps
+    return (p[rest::record.hold] - p[:rest].mean(axis=0))[:samples]
 
 
 def plot_singular_values(result, path):

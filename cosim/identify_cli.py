@@ -157,6 +157,9 @@ def _identify_system(args, system, start):
     print(f"  suggested order {result.suggested_order}: {result.order_reason}")
     print(f"  hold-out fit (seed {fit['seed']}, {fit['samples']} samples): " + ", ".join(
         f"{c} {v:.1f} %" for c, v in zip(fit["channels"], fit["fit_percent"])))
+    if "positions" in fit:
+        print("  compliance against the measured positions: " + ", ".join(
+            f"{c} {v:.1f} %" for c, v in zip(fit["positions"], fit["position_fit_percent"])))
     if args.plot:
         print(f"  plot: {args.plot}")
     return 0

@@ -99,6 +99,10 @@ def test_the_rest_reading_is_the_1_g_pickup_and_the_rotated_bias(chain):
     holdout = report["holdout"]  # the model's simulation fit on an experiment with seed 2
     assert holdout["channels"] == ["rotation.y_acc1", "rotation.y_acc2"]
     assert min(holdout["fit_percent"]) > 99.0, holdout
+    # the compliance, derived from accelerations alone, against the recorded tip (97.8 %
+    # and 99.2 % measured on a 20 s experiment: the arm's nonlinearity, not noise)
+    assert holdout["positions"] == ["plant.X", "plant.Y"]
+    assert min(holdout["position_fit_percent"]) > 95.0, holdout
 
 
 def test_an_fmu_without_co_simulation_is_refused_by_name(tmp_path):
