@@ -27,7 +27,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import rotation
-from .model import PLANT_PORTS
 
 
 @dataclass
@@ -51,10 +50,11 @@ class Experiment:
         The experiment's parameters, for provenance.
     rest_steps : int
         Steps of the lead-in at rest (u = 0) before the excitation starts.
-    accelerations, positions : list of str, optional
-        The keys of ``outputs`` that are the measured Cartesian accelerations and the
-        evaluation positions (a system file's [identification] table); None for a
-        bundled plant, whose ports ``PLANT_PORTS`` gives.
+    accelerations : list of str
+        The names of the measured Cartesian accelerations: keys of ``outputs``, or, for
+        a record of the linkage's raw accelerometer, the names (6.14) gives them.
+    positions : list of str, optional
+        The keys of ``outputs`` that are the evaluation positions, one per acceleration.
     """
 
     plant: str
@@ -68,14 +68,17 @@ class Experiment:
     accelerations: list = None
     positions: list = None
 
+    def __post_init__(self):
+        if not self.accelerations:
+            raise ValueError(f"experiment on {self.plant}: no accelerations named; give the "
+                             f"measured Cartesian accelerations.")
+
     def acceleration_names(self):
         """The names the model gives its accelerations (its ``outputs``)."""
-        return list(self.accelerations or PLANT_PORTS[self.plant]["outputs"])
+        return list(self.accelerations)
 
     def position_names(self):
         """The names the model gives its positions, one per acceleration."""
-        if self.accelerations is None:
-            return list(PLANT_PORTS[self.plant]["positions"])
         given = list(self.positions or [])
         return given if len(given) == len(self.accelerations) else [
             f"position of {a}" for a in self.accelerations]

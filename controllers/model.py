@@ -27,14 +27,6 @@ from . import matrix_file
 
 _MATRICES = ("A", "B", "C_acc", "D_acc", "C_pos")
 
-#: Per bundled plant: the position outputs, and the names of the Cartesian
-#: accelerations the controller takes (for the linkage, (6.14) of acc_n, acc_t).
-PLANT_PORTS = {
-    "TwoBarLinkage": {"positions": ["X", "Y"], "outputs": ["y_acc1", "y_acc2"]},
-    "TwoMass": {"positions": ["x1", "x2"], "outputs": ["acc1", "acc2"]},
-}
-
-
 def _shapes(arrays):
     """The shapes of a model's matrices from A's states, B's inputs and the C's rows."""
     n, m = arrays["A"].shape[0], arrays["B"].shape[1]

@@ -3,7 +3,7 @@
     cosim design MODEL -o controller.json [--timing delayed|paper] [--mixed | --mixed-robust] [--wcs-gain G]
                  [--ws-zero Z] [--position-unit m|mm] [--R rho] [--eps e] [--d2 s]
                  [--plot fig8.png] [--json]
-    cosim analyse controller.json --plant TwoBarLinkage|model.json [--before other.json]
+    cosim analyse controller.json --plant PLANT|model.json [--before other.json]
                  [--plot fig8.png] [--commands A1,F1,A2,F2] [--json]
 
 MODEL is a model file (JSON) or a bundled plant name, which means its true
@@ -24,16 +24,17 @@ from controllers import analysis, lqg, robustness
 from controllers import weights as paper
 from controllers.controller_file import load as load_controller
 from controllers.matrix_file import plain
-from controllers.model import PLANT_PORTS, load as load_model
+from controllers.model import load as load_model
 from controllers.timing import COUPLINGS, DEFAULT_TIMING, TIMINGS
 from traces.arguments import FINITE, NONNEGATIVE, POSITIVE
 from traces.files import check_outputs
 
 from .linearize import true_model
+from .study import plants
 
 
 def _model(spec, ts):
-    if spec in PLANT_PORTS and not Path(spec).exists():
+    if spec in plants() and not Path(spec).exists():
         return true_model(spec, ts), f"true model of {spec} at ts = {ts} s"
     return load_model(spec), str(spec)
 

@@ -10,10 +10,9 @@ also preprocesses the record).
 import numpy as np
 
 from controllers.experiment import Experiment
-from controllers.model import PLANT_PORTS
 from traces.naming import split_port
 
-from . import fmus
+from . import study as studies
 from .blocks import FmuBlock, FunctionBlock, SignalBlock
 from .diagram import Diagram
 from .fmi import read_fmu
@@ -41,7 +40,8 @@ def run_excitation(plant, duration, amplitude, seed=0, hold=1, ts=1e-4, rest=0.1
     Parameters
     ----------
     plant : str
-        A bundled plant, a key of ``controllers.model.PLANT_PORTS``.
+        A bundled plant (``cosim.study.for_plant``): its FMU, on its own, and the
+        names of its accelerations and positions.
     duration : float
         Length of the excitation [s]; a whole multiple of ``ts * hold``.
     amplitude : float
@@ -64,17 +64,16 @@ def run_excitation(plant, duration, amplitude, seed=0, hold=1, ts=1e-4, rest=0.1
     -------
     Experiment
     """
-    if plant not in PLANT_PORTS:
-        raise ValueError(f"experiment: unknown plant {plant!r}; known: {', '.join(PLANT_PORTS)}.")
+    study = studies.for_plant(plant)
     hold = int(hold)
     rest_steps = _check_timing(duration, amplitude, hold, ts, rest)
-    md = read_fmu(fmus.path(plant))
+    md = read_fmu(study.plant_fmu())
     inputs = [v.name for v in md.modelVariables if v.causality == "input"]
     source = SignalBlock("excitation", {**excitation_signals(inputs, amplitude, seed, hold),
                                         "on": {"kind": "step", "time": (rest_steps - 0.5) * ts,
                                                "amplitude": 1.0}})
     gate = FunctionBlock("gate", _gate, [*inputs, "on"], inputs)
-    block = FmuBlock("plant", fmus.path(plant), start_values=start_values)
+    block = FmuBlock("plant", study.plant_fmu(), start_values=start_values)
     diagram = Diagram([source, gate, block],
                       [(f"excitation.{n}", f"gate.{n}") for n in inputs]
                       + [("excitation.on", "gate.on")]
@@ -86,7 +85,9 @@ def run_excitation(plant, duration, amplitude, seed=0, hold=1, ts=1e-4, rest=0.1
                 "trace": None if trace is None else str(trace)}
     u = np.column_stack([result[f"gate.{n}"] for n in inputs])
     return Experiment(plant, ts, hold, result.time, u,
-                      {n: result[f"plant.{n}"] for n in block.outputs}, settings, rest_steps)
+                      {n: result[f"plant.{n}"] for n in block.outputs}, settings, rest_steps,
+                      accelerations=studies.port_names(study.accelerations),
+                      positions=studies.port_names(study.positions))
 
 
 #: The experiment's own blocks in a system file's diagram (names no system may use).

@@ -7,12 +7,9 @@ import time
 
 from controllers import identify as ident
 
+from . import study as studies
 from .experiment import run_excitation, run_system_excitation
 from .linearize import true_model
-
-#: Default experiment per plant: excitation std [N.m or N]. The linkage's
-#: nonlinear distortion grows with the amplitude (see docs/identification.md).
-DEFAULT_AMPLITUDE = {"TwoBarLinkage": 0.1, "TwoMass": 1.0}
 
 
 def identify(plant, duration=50.0, hold=100, amplitude=None, seed=1, ts=1e-4,
@@ -22,13 +19,13 @@ def identify(plant, duration=50.0, hold=100, amplitude=None, seed=1, ts=1e-4,
     Parameters
     ----------
     plant : str
-        A bundled plant, a key of ``PLANT_PORTS``.
+        A bundled plant (``cosim.study.for_plant``).
     duration : float
         Length of the excitation [s].
     hold : int
         Steps each white-noise value is held; 1 is the paper's path, > 1 the multi-rate path.
     amplitude : float, optional
-        Excitation std [N.m or N]; default ``DEFAULT_AMPLITUDE[plant]``.
+        Excitation std, in the plant inputs' units; default: its study's amplitude.
     seed : int
     ts : float
         The master step and the model's sample time [s].
@@ -47,24 +44,29 @@ def identify(plant, duration=50.0, hold=100, amplitude=None, seed=1, ts=1e-4,
     """
     say = progress or (lambda text: None)
     if amplitude is None:
-        amplitude = DEFAULT_AMPLITUDE.get(plant)
+        amplitude = studies.for_plant(plant).amplitude
     start = time.perf_counter()
     say(f"simulating {duration:g} s of {plant} at ts = {ts:g} s, white excitation std "
         f"{amplitude:g}, hold {hold} ...")
+    record = run_excitation(plant, duration, amplitude, seed=seed, hold=hold, ts=ts,
+                            start_values=start_values, trace=trace,
+                            progress=_simulation_progress(say, ts) if progress else None)
+    elapsed = time.perf_counter() - start
+    say(f"  done in {elapsed:.1f} s; preprocessing and N4SID ...")
+    model, result = ident.identify_experiment(record, progress=progress, **options)
+    model.provenance["runtime_s"]["simulation"] = elapsed
+    return model, result
+
+
+def _simulation_progress(say, ts):
+    """A simulator progress callback that says each quarter of the run simulated."""
     shown = [0.0]
 
     def sim_progress(k, n_steps):
         if k / n_steps - shown[0] >= 0.25:
             shown[0] = k / n_steps
             say(f"  simulated {k * ts:.1f} s of {n_steps * ts:.1f} s")
-    record = run_excitation(plant, duration, amplitude, seed=seed, hold=hold, ts=ts,
-                                start_values=start_values, trace=trace,
-                                progress=sim_progress if progress else None)
-    elapsed = time.perf_counter() - start
-    say(f"  done in {elapsed:.1f} s; preprocessing and N4SID ...")
-    model, result = ident.identify_experiment(record, progress=progress, **options)
-    model.provenance["runtime_s"]["simulation"] = elapsed
-    return model, result
+    return sim_progress
 
 
 def validate(model, plant, parameters=None):
@@ -92,25 +94,45 @@ def identify_system(system, trace=None, progress=None, **options):
         The model, the N4SID result and the hold-out fit (``identify.holdout_fit``).
     """
     say = progress or (lambda text: None)
-    table = {**(system.identification or {}), **{k: v for k, v in options.items()
-                                                 if v is not None}}
-    experiment = {k: table.get(k) for k in ("duration", "hold", "amplitude", "seed", "rest")}
-    n4sid_options = {k: table[k] for k in ("noise", "order", "horizon", "weighting",
-                                           "decimation", "compliance", "enforce_stability")
-                     if k in table}
-    start = time.perf_counter()
-    say(f"simulating the experiment of {system.path.name} ...")
-    record = run_system_excitation(system, trace=trace, **experiment)
-    elapsed = time.perf_counter() - start
-    say(f"  done in {elapsed:.1f} s; preprocessing and N4SID ...")
-    model, result = ident.identify_experiment(record, progress=progress, **n4sid_options)
-    model.provenance["runtime_s"]["simulation"] = elapsed
+    model, result, record = identify_experiment_of(system, trace, progress, **options)
+    experiment = {k: record.settings.get(k) for k in _EXPERIMENT}
     holdout = {**experiment, "seed": record.settings["seed"] + 1,
                "duration": _holdout_duration(record)}
     say(f"validation experiment (seed {holdout['seed']}, {holdout['duration']:g} s) ...")
     fit = ident.holdout_fit(model, run_system_excitation(system, **holdout))
     model.provenance["validation"] = {"holdout": fit}
     return model, result, fit
+
+
+#: The experiment's settings of an [identification] table; the rest are N4SID's.
+_EXPERIMENT = ("duration", "hold", "amplitude", "seed", "rest")
+_N4SID = ("noise", "order", "horizon", "weighting", "decimation", "compliance",
+          "enforce_stability")
+
+
+def identify_experiment_of(system, trace=None, progress=None, **options):
+    """The experiment a system file's [identification] table describes, and N4SID on it.
+
+    ``options`` override the table's settings (see ``identify_system``).
+
+    Returns
+    -------
+    (Model, N4sidResult, controllers.experiment.Experiment)
+    """
+    say = progress or (lambda text: None)
+    table = {**(system.identification or {}), **{k: v for k, v in options.items()
+                                                 if v is not None}}
+    start = time.perf_counter()
+    say(f"simulating the experiment of {system.path.name} ...")
+    progress_of_run = _simulation_progress(say, system.step_size) if progress else None
+    record = run_system_excitation(system, trace=trace, progress=progress_of_run,
+                                   **{k: table.get(k) for k in _EXPERIMENT})
+    elapsed = time.perf_counter() - start
+    say(f"  done in {elapsed:.1f} s; preprocessing and N4SID ...")
+    model, result = ident.identify_experiment(record, progress=progress,
+                                              **{k: table[k] for k in _N4SID if k in table})
+    model.provenance["runtime_s"]["simulation"] = elapsed
+    return model, result, record
 
 
 def _holdout_duration(record):

@@ -6,8 +6,8 @@
                    [--no-stability] [--set NAME=VALUE]
                    [--trace exp.mcap] [--plot sv.png] [--bode bode.png] [--json]
 
-PLANT is a bundled plant (TwoBarLinkage, TwoMass), or a system file with
-one; the file gives the plant's parameters and the step.  --hold 1 is the paper's
+PLANT is a bundled plant (the plant of a study file in cosim/examples), or a
+system file with one; the file gives the plant's parameters and the step.  --hold 1 is the paper's
 path (plain white noise at ts); --hold N > 1 holds each value N steps and
 identifies at ts N (on interval means of y_acc, or on every N-th sample), then
 maps the model exactly to ts.  The report compares the
@@ -20,12 +20,12 @@ import time
 from pathlib import Path
 
 from controllers import identify as ident
-from controllers.model import PLANT_PORTS
 from controllers.n4sid import WEIGHTINGS
 from traces.arguments import COUNT, NONNEGATIVE, NONNEGATIVE_WHOLE, POSITIVE
 from traces.files import check_outputs
 
 from . import identification
+from . import study as studies
 from . import system as systems
 from .run_cli import resolve_system
 
@@ -55,13 +55,14 @@ def plant_from_system_file(path):
     plant, its parameters and the step are taken from the file.
     """
     system = systems.load(path)
+    known = studies.plants()
     plants = [(name, spec) for name, spec in system.blocks.items()
-              if spec["type"] == "fmu" and Path(spec["file"]).stem in PLANT_PORTS
+              if spec["type"] == "fmu" and Path(spec["file"]).stem in known
               and Path(spec["file"]).name == spec["file"]
               and not (system.path.parent / spec["file"]).exists()]
     if len(plants) != 1:
         raise ValueError(f"identify: {path} must have exactly one block with a bundled plant FMU "
-                         f"({', '.join(f'{p}.fmu' for p in PLANT_PORTS)}); it has "
+                         f"({', '.join(f'{p}.fmu' for p in known)}); it has "
                          f"{len(plants)}.")
     name, spec = plants[0]
     if spec.get("mapping") or spec.get("inputs") or spec.get("outputs"):
@@ -75,12 +76,13 @@ def cmd_identify(args):
                    "--bode": args.bode}, [args.plant])
     start = time.perf_counter()
     plant, start_values, ts = args.plant, {}, args.ts
-    if args.plant not in PLANT_PORTS:  # a system file, or a bundled example's name
+    known = studies.plants()
+    if args.plant not in known:  # a system file, or a bundled example's name
         try:
             args.plant = str(resolve_system(args.plant))
         except systems.SystemFileError as e:
             raise ValueError(f"identify: unknown plant {args.plant!r}; known plants: "
-                             f"{', '.join(PLANT_PORTS)}; or a system file. ({e})") from None
+                             f"{', '.join(known)}; or a system file. ({e})") from None
         system = systems.load(args.plant)
         if system.identification:
             return _identify_system(args, system, start)
@@ -175,7 +177,7 @@ def _print_report(plant, model, result, report, args, wall):
 def register(subparsers):
     p = subparsers.add_parser("identify", description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("plant", help=f"a bundled plant ({', '.join(PLANT_PORTS)}), or a system file "
+    p.add_argument("plant", help=f"a bundled plant ({', '.join(studies.plants())}), or a system file "
                                  f"(.toml): with an [identification] table, the experiment it "
                                  f"describes (any FMU); else the one bundled plant in it, with "
                                  f"its parameters and step"),
@@ -185,8 +187,8 @@ def register(subparsers):
     p.add_argument("--duration", type=POSITIVE, default=None,
                    help="excitation length [s] (default 50)")
     p.add_argument("--amplitude", type=POSITIVE, default=None,
-                   help="excitation std [N.m or N] (default per plant: "
-                        + ", ".join(f"{k} {v:g}" for k, v in identification.DEFAULT_AMPLITUDE.items()) + ")")
+                   help="excitation std, in the plant inputs' units (default: the amplitude "
+                        "of the plant's study file, or of the system file's [identification])")
     p.add_argument("--seed", type=NONNEGATIVE_WHOLE, default=None, help="(default 1)")
     p.add_argument("--noise", type=NONNEGATIVE, default=None,
                    help="white sensor noise on y_acc, relative to each channel's std (0.01 = 1 %%)")

@@ -5,13 +5,13 @@ paper's Sec. V needs it, and taking it from the FMU keeps the physics in one
 place, the C model.
 """
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from controllers.model import PLANT_PORTS, Model
-
-from . import fmus
+from controllers.model import Model
 from .fmi import FmuError, Instance, read_fmu, variable
+from .study import Study, for_plant, port_names
 
 
 @dataclass
@@ -141,27 +141,34 @@ def true_model(plant, ts, parameters=None):
 
     Parameters
     ----------
-    plant : str
-        A bundled plant name, a key of ``controllers.model.PLANT_PORTS``.
+    plant : str or cosim.study.Study
+        A study, or the name of a bundled plant (its study, ``cosim.study.for_plant``):
+        its plant FMU, parameters, positions and the names of its accelerations.
+    ts : float
+        Sample time [s].
+    parameters : dict, optional
+        FMU parameters over the study's.
     """
-    if plant not in PLANT_PORTS:
-        raise ValueError(f"true_model: unknown plant {plant!r}; known: {', '.join(PLANT_PORTS)}.")
-    ports = PLANT_PORTS[plant]
-    lin = linearize(fmus.path(plant), outputs=ports["positions"], parameters=parameters)
+    study = plant if isinstance(plant, Study) else for_plant(plant)
+    name, fmu = study.plant, study.plant_fmu()
+    parameters = {**study.plant_parameters(), **(parameters or {})}
+    variables, scales = zip(*study.plant_variables(study.positions))
+    lin = linearize(fmu, outputs=list(variables), parameters=parameters)
     if np.max(np.abs(lin.dx0)) > 1e-9:
-        raise ValueError(f"true_model: {plant} is not at an equilibrium at its initial state "
+        raise ValueError(f"true_model: {name} is not at an equilibrium at its initial state "
                          f"(|dx/dt| = {np.max(np.abs(lin.dx0)):.3g}); linearize at rest.")
-    C_pos = lin.C
+    C_pos = np.asarray(scales)[:, None] * lin.C
     relative = np.max(np.abs(C_pos @ lin.B)) / max(1.0, np.max(np.abs(C_pos @ lin.A @ lin.B)))
     if relative > 1e-8:
-        raise ValueError(f"true_model: the positions of {plant} respond directly to u "
+        raise ValueError(f"true_model: the positions of {name} respond directly to u "
                          f"(|C_pos B| = {relative:.3g}); the acceleration model needs relative "
                          f"degree two.")
     from controllers.zoh import c2d  # here: scipy.linalg costs every command 0.35 s to import
     A, B = c2d(lin.A, lin.B, ts)
     return Model(ts, A, B, C_pos @ lin.A @ lin.A, C_pos @ lin.A @ lin.B, C_pos,
-                 inputs=lin.inputs, outputs=ports["outputs"], positions=ports["positions"],
-                 provenance={"source": f"linearization of {plant}.fmu", "states": lin.states,
-                             "input_units": _units(fmus.path(plant), lin.inputs),
+                 inputs=lin.inputs, outputs=port_names(study.accelerations),
+                 positions=port_names(study.positions),
+                 provenance={"source": f"linearization of {Path(fmu).name}", "states": lin.states,
+                             "input_units": _units(fmu, lin.inputs),
                              "discretization": "ZOH, block-matrix exponential",
-                             "parameters": parameters or {}})
+                             "parameters": parameters})

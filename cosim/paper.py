@@ -1,6 +1,7 @@
 """``cosim paper``: the paper reproduced end to end in co-simulation, from FMU plants only.
 
-For each plant (TwoMass.fmu, Sec. II-V; TwoBarLinkage.fmu, Sec. VI-VIII):
+For each study file (``cosim.study``; the bundled ones, cosim/examples/studies/*.toml,
+are the two-mass system's, Sec. II-V, and the linkage's, Sec. VI-VIII):
 
 1. the excitation experiment through the master, recorded to MCAP, and the
    acceleration-based identification with its compliance (Sec. IV,
@@ -25,16 +26,8 @@ import numpy as np
 from controllers.matrix_file import plain
 from traces.arguments import NONNEGATIVE_WHOLE
 
-from . import fmus
+from . import study as studies
 from .linearize import linearize
-
-PAPER_J0 = [[0.933, 0.433], [1.116, 0.25]]  # (6.8) at Θ_eq = (-π/6, -π/6), 3 digits
-
-#: The commands of the paper: amplitudes [m] and frequencies [Hz] per channel.
-COMMANDS = {
-    "TwoMass": {"amplitudes": [1e-3, 1e-3], "frequencies": [1.0, 2.0]},          # Sec. V, Fig. 4
-    "TwoBarLinkage": {"amplitudes": [1e-3, 2e-3], "frequencies": [6.36, 3.18]},  # Sec. VIII, Fig. 9
-}
 
 
 @dataclass
@@ -49,8 +42,6 @@ class Preset:
 PRESETS = {"full": Preset(identification_s=50.0, tracking_s=10.0),
            "quick": Preset(identification_s=20.0, tracking_s=4.0)}
 
-#: The bounds the paper's claims translate to (issue "cosim paper"): RMS error / RMS command.
-BOUNDS = {"two_mass_tracking": 0.05, "linkage_plain_tracking": 0.10}
 #: The accelerometer gain errors a delayed-timing design must survive under both couplings
 #: (issue "controllers that survive deployment")
 DELAYED_GAIN_TOLERANCE = (-0.50, 0.10)
@@ -66,6 +57,9 @@ def register(sub):
     p.add_argument("-o", "--output", default="paper_output",
                    help="folder for the report, figures, traces and files (default paper_output)")
     p.add_argument("--json", action="store_true", help="print the results table as JSON on stdout")
+    p.add_argument("--study", action="append", default=None, metavar="FILE",
+                   help="a study file (cosim.study) to run instead of the bundled ones "
+                        "(repeatable)")
     p.set_defaults(func=run)
 
 
@@ -79,38 +73,45 @@ class Log:
         print(f"[{time.perf_counter() - self.start:6.1f} s] {text}", file=sys.stderr, flush=True)
 
 
-def plant_facts():
-    """J0 (6.8) and the linkage's equilibrium, from the FMU's linearization."""
-    linkage = linearize(fmus.path("TwoBarLinkage"))
-    idx = lambda names, of: [of.index(n) for n in names]
-    J0 = linkage.C[np.ix_(idx(["X", "Y"], linkage.outputs), idx(["theta1", "theta2"], linkage.states))]
-    return {"theta_eq_rad": [float(v) for v in linkage.x0[:2]],
-            "J0": J0.round(6).tolist(), "J0_paper": PAPER_J0,
-            "J0_matches_paper_to_3_digits": bool(np.all(np.round(J0, 3) == PAPER_J0))}
+def jacobian_facts(study):
+    """The positions' Jacobian J0 (6.8) at the equilibrium, over the study's [jacobian]
+    states, from the FMU's linearization, against the paper's print (3 digits)."""
+    variables = [v for v, _ in study.plant_variables(study.positions)]
+    lin = linearize(study.plant_fmu(), parameters=study.plant_parameters())
+    states = [lin.states.index(n) for n in study.jacobian["states"]]
+    J0 = lin.C[np.ix_([lin.outputs.index(v) for v in variables], states)]
+    paper = study.jacobian["paper"]
+    return {"theta_eq_rad": [float(lin.x0[i]) for i in states],
+            "J0": J0.round(6).tolist(), "J0_paper": paper,
+            "J0_matches_paper_to_3_digits": bool(np.all(np.round(J0, 3) == paper))}
 
 
 def run(args):
     from . import paper_report
-    from .paper_steps import closed_loop_study, identification_study
+    from .paper_steps import check, closed_loop_study, identification_study
     preset = PRESETS["quick" if args.quick else "full"]
+    chosen = [studies.load(p) for p in args.study] if args.study else studies.bundled()
+    for study in chosen:
+        check(study)
+    keys = [s.key for s in chosen]
+    if len(set(keys)) < len(keys):
+        raise ValueError(f"paper: two studies have the same key ({', '.join(keys)}); each "
+                         f"study's key names its files.")
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     say = Log()
     say(f"cosim paper ({'quick' if args.quick else 'full'} preset, seed {args.seed}) -> {out}/")
     results = {"preset": "quick" if args.quick else "full", "seed": args.seed,
-               "preset_settings": preset.__dict__, "linkage_facts": plant_facts(), "runtime_s": {}}
-    for plant, key, designs in (("TwoMass", "two_mass", ["lqg", "lqg_delayed"]),
-                                ("TwoBarLinkage", "linkage",
-                                 ["lqg", "lqg_delayed", "mixed_paper_weights",
-                                  "mixed_working_weights", "mixed_working_delayed",
-                                  "mixed_robust_delayed"])):
+               "preset_settings": preset.__dict__, "studies": keys,
+               **{f"{s.key}_facts": jacobian_facts(s) for s in chosen if s.jacobian},
+               "runtime_s": {}}
+    for study in chosen:
         started = time.perf_counter()
-        study = identification_study(plant, key, preset, args.seed, out, say)
-        results[key] = closed_loop_study(plant, key, study, designs, COMMANDS[plant], preset,
-                                         out, say)
-        results["runtime_s"][key] = time.perf_counter() - started
+        identified = identification_study(study, preset, args.seed, out, say)
+        results[study.key] = closed_loop_study(study, identified, preset, out, say)
+        results["runtime_s"][study.key] = time.perf_counter() - started
     results["runtime_s"]["total"] = time.perf_counter() - say.start
-    results["checks"] = checks(results)
+    results["checks"] = checks(results, chosen)
     paper_report.write(results, out)
     (out / "results.json").write_text(json.dumps(results, indent=1, default=plain))
     say(f"report: {out / 'report.md'}")
@@ -121,61 +122,94 @@ def run(args):
     return 0 if all(c["passed"] for c in results["checks"]) else 1
 
 
-def checks(results):
-    """The paper's claims as pass/fail lines, each with the numbers behind it."""
-    tm = results["two_mass"]["designs"]["lqg"]["tracking"]["from_trace"]
-    lk = results["linkage"]["designs"]
-    plain_lqg = lk["lqg"]["tracking"]["from_trace"]
-    out = [{"claim": "two-mass LQG tracks both commands within 5 %",
-            "values": tm, "passed": max(tm) <= BOUNDS["two_mass_tracking"]},
-           {"claim": "linkage plain LQG tracks X and Y within 10 %",
-            "values": plain_lqg, "passed": max(plain_lqg) <= BOUNDS["linkage_plain_tracking"]}]
-    working = lk["mixed_working_weights"]
-    if "tracking" in working:
-        mixed = working["tracking"]["from_trace"]
-        out.append({"claim": "mixed sensitivity (working weights) beats plain LQG in X and Y",
-                    "values": {"mixed": mixed, "plain": plain_lqg},
-                    "passed": all(m < p for m, p in zip(mixed, plain_lqg))})
-    robust = lk["mixed_robust_delayed"]
-    if "tracking" in robust and "tracking" in lk["lqg_delayed"]:
-        mixed, plain_delayed = robust["tracking"]["from_trace"], lk["lqg_delayed"]["tracking"]["from_trace"]
-        ranges = [robust["robustness_on_true_plant"]["couplings"][c].get(
-            "acc_gain_error_range", {}).get("strict", [0.0, 0.0]) for c in ("gauss-seidel", "jacobi")]
+def checks(results, studies):
+    """The paper's claims as pass/fail lines, each with the numbers behind it: for each
+    study, those its designs make (the tracking claim with the study's bound)."""
+    out = []
+    for claims in (_tracking_claims, _mixed_claims, _delayed_claims):
+        for study in studies:
+            out += claims(study, results[study.key]["designs"])
+    for study in studies:
+        for name, d in results[study.key]["designs"].items():
+            if "tracking" in d:
+                out.append(_linear_agreement(study.key, name, d["tracking"]))
+    return out
+
+
+def _from_trace(design):
+    """The co-simulated tracking errors of a design, or None if it did not run."""
+    return design.get("tracking", {}).get("from_trace")
+
+
+def _channels(study):
+    return " and ".join(studies.port_names(study.positions))
+
+
+def _gain_ranges(design):
+    """The strict accelerometer gain error ranges under both couplings ([0, 0] if unknown)."""
+    couplings = design.get("robustness_on_true_plant", {}).get("couplings", {})
+    return [couplings.get(c, {}).get("acc_gain_error_range", {}).get("strict", [0.0, 0.0])
+            for c in ("gauss-seidel", "jacobi")]
+
+
+def _tracking_claims(study, designs):
+    if "lqg" not in designs:
+        return []
+    values = _from_trace(designs["lqg"])
+    return [{"claim": f"{study.key} plain LQG tracks {_channels(study)} within "
+                      f"{study.tracking_bound:.0%}",
+             "values": values, "passed": values is not None
+             and max(values) <= study.tracking_bound}]
+
+
+def _mixed_claims(study, designs):
+    """Mixed sensitivity against plain LQG: with the working weights (paper timing), and
+    with the robust settings (delayed timing), which must also survive gain errors."""
+    out = []
+    plain, working = (_from_trace(designs.get(n, {})) for n in ("lqg", "mixed_working_weights"))
+    if plain is not None and working is not None:
+        out.append({"claim": f"{study.key} mixed sensitivity (working weights) beats plain LQG "
+                             f"in {_channels(study)}",
+                    "values": {"mixed": working, "plain": plain},
+                    "passed": all(m < p for m, p in zip(working, plain))})
+    robust = designs.get("mixed_robust_delayed", {})
+    mixed, plain_delayed = _from_trace(robust), _from_trace(designs.get("lqg_delayed", {}))
+    if mixed is not None and plain_delayed is not None:
+        ranges = _gain_ranges(robust)
         low, high = MIXED_GAIN_TOLERANCE
-        out.append({"claim": f"mixed sensitivity (robust, delayed) beats delayed plain LQG in X and "
-                             f"Y and survives {low:+.0%} .. {high:+.0%} gain errors under both "
-                             f"couplings",
+        out.append({"claim": f"{study.key} mixed sensitivity (robust, delayed) beats delayed "
+                             f"plain LQG in {_channels(study)} and survives {low:+.0%} .. "
+                             f"{high:+.0%} gain errors under both couplings",
                     "values": {"mixed": mixed, "plain": plain_delayed, "gauss-seidel": ranges[0],
                                "jacobi": ranges[1]},
                     "passed": all(m < p for m, p in zip(mixed, plain_delayed))
                     and all(r[0] <= low and r[1] >= high for r in ranges)})
-    for key, bound in (("two_mass", BOUNDS["two_mass_tracking"]),
-                       ("linkage", BOUNDS["linkage_plain_tracking"])):
-        designs = results[key]["designs"]
-        delayed = designs["lqg_delayed"]
-        if "tracking" in delayed:
-            values = delayed["tracking"]["from_trace"]
-            out.append({"claim": f"{key} delayed-timing LQG tracks within {bound:.0%} under Jacobi "
-                                 f"coupling", "values": values, "passed": max(values) <= bound})
-        ranges = [designs["lqg_delayed"].get("robustness_on_true_plant", {}).get("couplings", {})
-                  .get(c, {}).get("acc_gain_error_range", {}).get("strict", [0.0, 0.0])
-                  for c in ("gauss-seidel", "jacobi")]
+    return out
+
+
+def _delayed_claims(study, designs):
+    """The delayed-timing design tracks under Jacobi coupling and survives gain errors; the
+    paper-timing one is unstable under Jacobi coupling."""
+    out, key, bound = [], study.key, study.tracking_bound
+    if "lqg_delayed" in designs:
+        values = _from_trace(designs["lqg_delayed"])
+        if values is not None:
+            out.append({"claim": f"{key} delayed-timing LQG tracks within {bound:.0%} under "
+                                 f"Jacobi coupling", "values": values,
+                        "passed": max(values) <= bound})
+        ranges = _gain_ranges(designs["lqg_delayed"])
         low, high = DELAYED_GAIN_TOLERANCE
         out.append({"claim": f"{key} delayed-timing LQG survives accelerometer gain errors of "
                              f"{low:+.0%} .. {high:+.0%} under both couplings",
                     "values": {"gauss-seidel": ranges[0], "jacobi": ranges[1]},
                     "passed": all(r[0] <= low and r[1] >= high for r in ranges)})
-        if "refused" not in designs["lqg"]:
-            out.append({"claim": f"{key} paper-timing LQG is unstable under Jacobi coupling (as "
-                                 f"libcosim and ecos run it), as the analysis says",
-                        "values": {"ρ(A_cl) under Jacobi": designs["lqg"][
-                            "robustness_on_true_plant"]["couplings"]["jacobi"][
-                            "closed_loop_spectral_radius"]},
-                        "passed": not designs["lqg"]["runs_under_jacobi"]})
-    for key in ("two_mass", "linkage"):
-        for name, d in results[key]["designs"].items():
-            if "tracking" in d:
-                out.append(_linear_agreement(key, name, d["tracking"]))
+    if "lqg" in designs and "refused" not in designs["lqg"]:
+        out.append({"claim": f"{key} paper-timing LQG is unstable under Jacobi coupling (as "
+                             f"libcosim and ecos run it), as the analysis says",
+                    "values": {"ρ(A_cl) under Jacobi": designs["lqg"][
+                        "robustness_on_true_plant"]["couplings"]["jacobi"][
+                        "closed_loop_spectral_radius"]},
+                    "passed": not designs["lqg"]["runs_under_jacobi"]})
     return out
 
 

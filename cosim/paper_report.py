@@ -3,56 +3,14 @@
 Figures follow the paper's: commands dashed, responses solid, labelled axes
 with units, a legend on each.
 """
-from pathlib import Path
-
 import numpy as np
 
 from traces.files import save_figure
 
-#: What feeds the controller's y_acc inputs, per plant: TwoMass senses Cartesian
-#: accelerations directly; the linkage's (acc_n, acc_t) go through (6.14).
-_ACCELERATIONS = {
-    "TwoMass": (["plant.acc1 -> controller.y_acc1", "plant.acc2 -> controller.y_acc2"], False),
-    "TwoBarLinkage": ([f"plant.{p} -> rotation.{p}" for p in ("acc_n", "acc_t", "theta1", "theta2")]
-                      + ["rotation.y_acc1 -> controller.y_acc1",
-                         "rotation.y_acc2 -> controller.y_acc2"], True),
-}
-
+from .study import port_names
 
 #: The linkage designs whose tip paths Fig. 9 shows: the paper's, and the delayed ones
 FIG9_DESIGNS = ("lqg", "mixed_working_weights", "lqg_delayed", "mixed_robust_delayed")
-
-
-def needs_rotation(plant):
-    """Whether the plant's accelerometers need (6.14) before the controller."""
-    return _ACCELERATIONS[plant][1]
-
-
-def write_system_file(plant, path, controller_file, commands, stop_time, coupling="gauss-seidel",
-                      rotation_built_in=False):
-    """A closed-loop system file: plant FMU, [rotation,] controller (file or FMU), sinusoidal
-    commands.  ``rotation_built_in``: the controller is an FMU exported with --rotation, fed
-    the plant's raw accelerometer and angles."""
-    wires, rotation = _ACCELERATIONS[plant]
-    if rotation_built_in:
-        wires = [f"plant.{p} -> controller.{p}" for p in ("acc_n", "acc_t", "theta1", "theta2")]
-        rotation = False
-    wires = wires + ["reference.r1 -> controller.r1", "reference.r2 -> controller.r2",
-                     "controller.u1 -> plant.u1", "controller.u2 -> plant.u2"]
-    refs = "\n".join(
-        f'r{i + 1} = {{ kind = "sines", amplitudes = [{a!r}], frequencies = [{f!r}], unit = "m" }}'
-        for i, (a, f) in enumerate(zip(commands["amplitudes"], commands["frequencies"])))
-    lines = [f"# {plant} closed loop with {controller_file}, written by `cosim paper`",
-             "step_size = 1e-4", f"stop_time = {float(stop_time)!r}", f'coupling = "{coupling}"',
-             "connections = ["]
-    lines += [f'    "{w}",' for w in wires] + ["]", "", "[blocks.plant]", f'file = "{plant}.fmu"',
-                                                 "", "[blocks.controller]",
-                                                 f'file = "{controller_file}"', ""]
-    if rotation:
-        lines += ["[blocks.rotation]", 'type = "rotation"', ""]
-    lines += ["[blocks.reference]", 'type = "signal"', refs, ""]
-    Path(path).write_text("\n".join(lines))
-    return Path(path)
 
 
 def _pyplot():
@@ -62,38 +20,61 @@ def _pyplot():
     return plt
 
 
-def figures(plant, key, study, results, runs, commands, out):
-    """The paper's figures for one plant; returns {name: file name}."""
-    files = {"singular_values": f"{key}_singular_values.png",
-             "identification": f"{key}_identification.png"}
-    if plant == "TwoMass" and "lqg" in runs:
-        files["fig4"] = _fig4(runs["lqg"], out / "fig4_two_mass_tracking.png")
-    if plant == "TwoBarLinkage":
-        files["fig8"] = _fig8(study["truth"], results, commands, out / "fig8_sensitivity.png", key, out)
-        shown = {name: runs[name] for name in FIG9_DESIGNS if name in runs}
-        if shown:
-            files["fig9"] = _fig9(shown, results, out / "fig9_xy_paths.png")
+def figures(study, truth, results, runs, out):
+    """The study's figures (its ``figures``, and the identification's); {name: file name}.
+
+    ``truth`` is the true model, ``results`` the study's results so far, ``runs`` the
+    co-simulated signals per design.
+    """
+    files = {"singular_values": f"{study.key}_singular_values.png",
+             "identification": f"{study.key}_identification.png"}
+    for name in study.figures:
+        file = FIGURES[name](study, truth, results, runs, out)
+        if file:
+            files[name] = file
     return files
 
 
-def _fig4(run, path):
+def _fig4_of(study, truth, results, runs, out):
+    """Fig. 4: the plain LQG design's positions against their commands, if it ran."""
+    if "lqg" in runs:
+        return _fig4(runs["lqg"], port_names(study.positions), study.plant,
+                     out / f"fig4_{study.key}_tracking.png")
+    return None
+
+
+def _fig8_of(study, truth, results, runs, out):
+    """Fig. 8: the sensitivities of plain LQG and the mixed designs."""
+    return _fig8(truth, results, study, out / "fig8_sensitivity.png", out)
+
+
+def _fig9_of(study, truth, results, runs, out):
+    """Fig. 9: the paths of the FIG9_DESIGNS that ran, in the plane of the two positions."""
+    shown = {name: runs[name] for name in FIG9_DESIGNS if name in runs}
+    return _fig9(shown, results, port_names(study.positions),
+                 out / "fig9_xy_paths.png") if shown else None
+
+
+def _fig4(run, positions, plant, path):
     plt = _pyplot()
     fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 5.5))
     for i, ax in enumerate(axes):
         ax.plot(run["time"], 1e3 * run["command"][:, i], "k--", lw=1.2, label=f"command r{i + 1}")
-        ax.plot(run["time"], 1e3 * run["position"][:, i], "C0-", lw=1.0, label=f"position x{i + 1}")
-        ax.set_ylabel(f"x{i + 1} [mm]")
+        ax.plot(run["time"], 1e3 * run["position"][:, i], "C0-", lw=1.0,
+                label=f"position {positions[i]}")
+        ax.set_ylabel(f"{positions[i]} [mm]")
         ax.grid(alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
     axes[-1].set_xlabel("time [s]")
-    fig.suptitle("Fig. 4: two-mass position tracking with LQG from accelerometers (co-simulation)")
+    fig.suptitle(f"Fig. 4: {plant}.fmu position tracking with LQG from accelerometers "
+                 f"(co-simulation)")
     fig.tight_layout()
     save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path.name
 
 
-def _fig8(truth, results, commands, path, key, out):
+def _fig8(truth, results, study, path, out):
     """|S11| and |S22| on the true linearization: plain LQG dashed, mixed designs solid."""
     from controllers import analysis
     from controllers.controller_file import load
@@ -107,26 +88,27 @@ def _fig8(truth, results, commands, path, key, out):
         d = results["designs"].get(name, {})
         if "refused" in d or name not in results["designs"]:
             continue
-        controller = load(out / f"{key}_{name}_controller.json")
+        controller = load(out / f"{study.key}_{name}_controller.json")
         G = analysis.frequency_response(analysis.closed_loop(truth, controller), f, truth.ts)
         for i, ax in enumerate(axes):
             ax.semilogx(f, 20 * np.log10(np.abs(G[:, i, i])), style, lw=1.1, label=label)
+    frequencies, positions = study.commands["frequencies"], port_names(study.positions)
     for i, ax in enumerate(axes):
-        ax.axvline(commands["frequencies"][i], color="0.5", ls=":", lw=1,
-                   label=f"command {commands['frequencies'][i]:g} Hz")
-        ax.set_title(f"$|S_{{{i + 1}{i + 1}}}|$: $r_{i + 1}$ to $e_{i + 1}$ ({'XY'[i]})")
+        ax.axvline(frequencies[i], color="0.5", ls=":", lw=1,
+                   label=f"command {frequencies[i]:g} Hz")
+        ax.set_title(f"$|S_{{{i + 1}{i + 1}}}|$: $r_{i + 1}$ to $e_{i + 1}$ ({positions[i]})")
         ax.set_xlabel("frequency [Hz]")
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("magnitude [dB] (m/m)")
     axes[1].legend(loc="lower right", fontsize=8)
-    fig.suptitle("Fig. 8: sensitivities on the true linearization of TwoBarLinkage.fmu")
+    fig.suptitle(f"Fig. 8: sensitivities on the true linearization of {study.plant}.fmu")
     fig.tight_layout()
     save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path.name
 
 
-def _fig9(runs, results, path):
+def _fig9(runs, results, positions, path):
     plt = _pyplot()
     columns = min(len(runs), 2)
     rows = -(-len(runs) // columns)
@@ -139,10 +121,10 @@ def _fig9(runs, results, path):
         ax.plot(c[:, 0], c[:, 1], "k--", lw=1.2, label="command")
         ax.plot(p[:, 0], p[:, 1], "C0-", lw=1.0, label="tip path")
         err = results["designs"][name]["tracking"]["from_trace"]
-        ax.set_title(f"{results['designs'][name]['label']}\nerror X {err[0]:.1%}, Y {err[1]:.1%}",
-                     fontsize=9)
-        ax.set_xlabel("X - X_eq [mm]")
-        ax.set_ylabel("Y - Y_eq [mm]")
+        ax.set_title(f"{results['designs'][name]['label']}\nerror {positions[0]} {err[0]:.1%}, "
+                     f"{positions[1]} {err[1]:.1%}", fontsize=9)
+        ax.set_xlabel(f"{positions[0]} - {positions[0]}_eq [mm]")
+        ax.set_ylabel(f"{positions[1]} - {positions[1]}_eq [mm]")
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
@@ -160,7 +142,8 @@ def _pct(values):
 def table_rows(results):
     """One row per design: (plant, design, identification, sensitivities, tracking, robustness)."""
     rows = []
-    for key, plant in (("two_mass", "TwoMass"), ("linkage", "TwoBarLinkage")):
+    for key in results["studies"]:
+        plant = results[key]["plant"]
         ident = results[key]["identification"]
         id_text = (f"order {ident['order_identified']}/{ident['order_true']}; inertance "
                    f"{ident['inertance']['hinf_relative']:.1e}, compliance "
@@ -209,7 +192,6 @@ def summary_text(results):
 
 def write(results, out):
     """report.md in ``out``: the figures, the table, the checks and the differences from the paper."""
-    lk = results["linkage"]["designs"]
     lines = ["# linkage-cosim: the paper reproduced in co-simulation", "",
              f"Preset `{results['preset']}`, seed {results['seed']}, total runtime "
              f"{results['runtime_s']['total']:.0f} s. Every number below comes from the FMUs and "
@@ -227,10 +209,13 @@ def write(results, out):
     lines += [f"- **{'pass' if c['passed'] else 'FAIL'}**: {c['claim']} ({_values(c['values'])})"
               for c in results["checks"]]
     lines += ["", "## Figures", ""]
-    for key in ("two_mass", "linkage"):
+    for key in results["studies"]:
         for name, file in results[key]["figures"].items():
             lines += [f"![{key} {name}]({file})", ""]
-    lines += ["## Where this differs from the paper", ""] + _differences(lk)
+    lines += ["## Where this differs from the paper", ""]
+    for key in results["studies"]:
+        lines += _mixed_differences(results[key]["designs"])
+    lines += _DIFFERENCES
     lines += ["", "## Runtimes [s]", ""]
     lines += [f"- {k}: {v:.1f}" for k, v in results["runtime_s"].items()]
     (out / "report.md").write_text("\n".join(lines) + "\n")
@@ -244,9 +229,10 @@ def _values(values):
     return f"{values:.3g}"
 
 
-def _differences(lk):
-    paper, working = lk.get("mixed_paper_weights", {}), lk.get("mixed_working_weights", {})
-    plain = lk.get("lqg", {})
+def _mixed_differences(designs):
+    """What the mixed designs with the paper's and the working weights show, if made."""
+    paper, working = designs.get("mixed_paper_weights", {}), designs.get("mixed_working_weights", {})
+    plain = designs.get("lqg", {})
     out = []
     if "refused" in paper:
         out.append(f"- Mixed sensitivity with the printed W_cs = 0.2 (z-0.999)/(z-0.99), positions "
@@ -262,11 +248,20 @@ def _differences(lk):
                    f"Fig. 8 improvement. The printed W_s = W_r also has its zero at exactly "
                    f"z = 1, which leaves a closed-loop pole within 1e-8 of the unit circle, "
                    f"inside or outside by rounding; the working W_s moves it to 1 - 1e-6.")
-    out += ["- (7.6) as printed drops the D_cs·C_acc and D_cs·D_acc terms that (7.3) implies; "
-            "the design uses them (docs/lqg.md).",
-            "- The paper identifies with plain white noise at ts = 1e-4 s; here the excitation is "
-            "held for 50 steps and N4SID runs at the hold rate, then the model is mapped exactly "
-            "to 1e-4 s (docs/identification.md explains why the paper's path breaks down).",
-            "- The compliance uses the exact C_acc A_c⁻² by default; the printed Markov-parameter "
-            "fit (4.11) carries a half-sample error (docs/identification.md)."]
     return out
+
+
+#: What differs from the paper whatever the plant.
+_DIFFERENCES = [
+    "- (7.6) as printed drops the D_cs·C_acc and D_cs·D_acc terms that (7.3) implies; "
+    "the design uses them (docs/lqg.md).",
+    "- The paper identifies with plain white noise at ts = 1e-4 s; here the excitation is "
+    "held over several steps (each study's hold) and N4SID runs at the hold rate, then the "
+    "model is mapped exactly to 1e-4 s (docs/identification.md explains why the paper's "
+    "path breaks down).",
+    "- The compliance uses the exact C_acc A_c⁻² by default; the printed Markov-parameter "
+    "fit (4.11) carries a half-sample error (docs/identification.md)."]
+
+
+#: The paper's figures a study may draw (its ``figures``), each from the study's results.
+FIGURES = {"fig4": _fig4_of, "fig8": _fig8_of, "fig9": _fig9_of}

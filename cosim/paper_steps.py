@@ -11,20 +11,14 @@ import numpy as np
 from controllers.timing import NOMINAL_COUPLING
 
 from . import paper_report
+from . import study as studies
 from .simulator import SimulationStopped, simulate
-from .system import load as load_system
+from .system import SystemFileError, load as load_system
 
-HOLD = 100  # steps each excitation value is held: the multi-rate path (docs/identification.md)
-#: Tolerances of co-simulation against the linear closed loop on the true model
-#: driven by the same commands from rest, as max_i |E_cosim,i - E_linear,i|, with
-#: E_i = RMS(e_i) / RMS(r_i) over the last second (a difference of error ratios).
-#: TwoMass is linear: the FMU (RK4) matches the exact ZOH model to about 1e-9
-#: per sample (tests/test_two_mass.py), and the LQG closed loop has a mode at
-#: |z| = 1 - 1e-9 that integrates such differences over a run (measured: 1e-7).
-#: The linkage is nonlinear; its departure from the linear loop grows with the
-#: square of the command amplitude (tests/test_analysis.py) and is 0.1 to 0.8
-#: points of the error ratio at the paper's millimetre commands (measured).
-LINEAR_AGREEMENT = {"TwoMass": 1e-5, "TwoBarLinkage": 1e-2}
+#: The co-simulation is checked against the linear closed loop on the true model driven
+#: by the same commands from rest, as max_i |E_cosim,i - E_linear,i| <= the study's
+#: ``linear_agreement``, with E_i = RMS(e_i) / RMS(r_i) over the last second (a
+#: difference of error ratios; the study files say why each plant's is what it is).
 #: Where a design's gap exceeds that (the robust mixed design's slow modes respond to
 #: the DC accelerations the linkage's nonlinearity makes of the sines), the loop runs
 #: again at this fraction of the commands: the linear theory must then hold, and the
@@ -49,16 +43,28 @@ DESIGNS = {
 }
 
 
-def identification_study(plant, key, preset, seed, out, say):
-    """Experiment, N4SID, compliance and validation; the model file and figures go to ``out``."""
+def check(study):
+    """Refuse a study whose designs or figures ``cosim paper`` does not know, before any run."""
+    for key, known in (("designs", DESIGNS), ("figures", paper_report.FIGURES)):
+        unknown = [name for name in getattr(study, key) if name not in known]
+        if unknown:
+            raise SystemFileError(f"{study.path}: {key}: unknown {', '.join(map(repr, unknown))}; "
+                                  f"valid: {', '.join(known)}.")
+
+
+def identification_study(study, preset, seed, out, say):
+    """The study's experiment, N4SID, compliance and validation against the FMU's
+    linearization; the model file and figures go to ``out``."""
     from controllers import identify as ident
-    from .identification import identify
+    from .identification import identify_experiment_of
     from .linearize import true_model
     started = time.perf_counter()
-    model, result = identify(plant, duration=preset.identification_s, hold=HOLD, seed=seed,
-                             trace=out / f"{key}_experiment.mcap", progress=say)
+    plant, key = study.plant, study.key
+    model, result, _ = identify_experiment_of(
+        study.experiment, trace=out / f"{key}_experiment.mcap", progress=say,
+        duration=preset.identification_s, seed=seed)
     model.save(out / f"{key}_model.json")
-    truth = true_model(plant, model.ts)
+    truth = true_model(study, model.ts)
     report = ident.validate(model, truth, plant)
     ident.plot_singular_values(result, out / f"{key}_singular_values.png")
     ident.plot_bode(report, out / f"{key}_identification.png")
@@ -69,27 +75,29 @@ def identification_study(plant, key, preset, seed, out, say):
             "runtime_s": time.perf_counter() - started}
 
 
-def closed_loop_study(plant, key, study, designs, commands, preset, out, say):
-    """Design each controller, analyse it on the true plant, co-simulate it, and plot."""
-    results = {"identification": study["validation"], "designs": {},
-               "runtime_s": {"identification": study["runtime_s"]}}
+def closed_loop_study(study, identified, preset, out, say):
+    """Make each of the study's designs from the ``identified`` model
+    (``identification_study``), analyse it on the true plant, co-simulate it, and plot."""
+    plant, key, commands = study.plant, study.key, study.commands
+    results = {"plant": plant, "identification": identified["validation"], "designs": {},
+               "runtime_s": {"identification": identified["runtime_s"]}}
     runs = {}
-    for name in designs:
+    for name in study.designs:
         started = time.perf_counter()
-        entry, controller = _design(study["model"], name, out / f"{key}_{name}_controller.json",
-                                    f"{key}_model.json")
+        entry, controller = _design(identified["model"], name,
+                                    out / f"{key}_{name}_controller.json", f"{key}_model.json")
         results["designs"][name] = entry
         if controller is None:
             say(f"{plant} {name}: design refused: {entry['refused']}")
             continue
         coupling = NOMINAL_COUPLING[controller.timing]
-        entry.update(_analysis(study["truth"], controller, commands, coupling))
+        entry.update(_analysis(identified["truth"], controller, commands, coupling))
         if not entry["stable_on_true_plant"]:
             say(f"{plant} {name}: unstable on the true plant; no co-simulation")
             continue
         try:
             entry["tracking"], runs[name], entry["files"] = _co_simulate(
-                plant, key, name, study["truth"], controller, coupling, commands, preset, out, say)
+                study, name, identified["truth"], controller, coupling, preset, out, say)
         except SimulationStopped as e:
             entry["co_simulation_failed"] = str(e)
             say(f"{plant} {name}: the co-simulation failed: {e}")
@@ -98,35 +106,39 @@ def closed_loop_study(plant, key, study, designs, commands, preset, out, say):
         say(f"{plant} {name}: tracking error (last 1 s, RMS e / RMS r) "
             f"{', '.join(f'{v:.2%}' for v in entry['tracking']['from_trace'])}; linear loop "
             f"from rest {', '.join(f'{v:.2%}' for v in entry['tracking']['linear_simulation'])}")
-    results["figures"] = paper_report.figures(plant, key, study, results, runs, commands, out)
+    results["figures"] = paper_report.figures(study, identified["truth"], results, runs, out)
     return results
 
 
-def _co_simulate(plant, key, name, truth, controller, coupling, commands, preset, out, say):
+def _co_simulate(study, name, truth, controller, coupling, preset, out, say):
     """Run the closed loop through a system file and its trace; (tracking, run, files).
 
-    Under Jacobi coupling the linkage's controller runs as users deploy it in a Jacobi
-    master: exported as an FMU with (6.14) built in (`cosim export-controller --rotation`).
-    A separate rotation block would add a step of its own: in a Jacobi step every block,
-    the rotation too, sees the outputs of the step before.
+    Under Jacobi coupling a closed loop with a rotation block (the linkage's) runs as
+    users deploy it in a Jacobi master: its controller exported as an FMU with (6.14)
+    built in (`cosim export-controller --rotation`).  A separate rotation block would add
+    a step of its own: in a Jacobi step every block, the rotation too, sees the outputs of
+    the step before.
     """
     from controllers.export import export
+    plant, key, commands = study.plant, study.key, study.commands
     controller_file = f"{key}_{name}_controller.json"
-    built_in = coupling == "jacobi" and paper_report.needs_rotation(plant)
+    built_in = coupling == "jacobi" and bool(studies.rotation_blocks(study.closed_loop))
     if built_in:
         controller_file = export(controller, out / f"{key}_{name}_controller.fmu",
                                  rotation=True).path.name
     def run(stem, run_commands):
         trace = out / f"{stem}.mcap"
-        system = paper_report.write_system_file(plant, out / f"{stem}.toml", controller_file,
-                                                run_commands, preset.tracking_s, coupling,
-                                                built_in)
+        edited = studies.closed_loop_system(study, out / controller_file, preset.tracking_s,
+                                            coupling, run_commands, built_in)
+        system = studies.save(edited, out / f"{stem}.toml", f"{plant} closed loop with "
+                              f"{controller_file}, written by `cosim paper`")
         say(f"{plant} {name}: co-simulating {preset.tracking_s:g} s, {coupling} coupling"
             f"{', controller FMU with (6.14) built in' if built_in else ''} -> {trace.name}")
         sim = load_system(system)
         simulate(sim.build(), sim.step_size, preset.tracking_s, trace=trace, keep=None,
                  metadata={"system_file": sim.text, "system_path": str(system)})
-        return (*_tracking(plant, truth, controller, trace, run_commands, coupling), system, trace)
+        return (*_tracking(study, truth, controller, trace, run_commands, coupling), system,
+                trace)
     tracking, trace_run, system, trace = run(f"{key}_{name}", commands)
     if tracking["cosim_vs_linear"] > tracking["tolerance"]:
         # Is the gap the plant's nonlinearity?  Then it shrinks with the commands.
@@ -170,16 +182,14 @@ def _analysis(truth, controller, commands, coupling):
             "robustness_on_true_plant": report}
 
 
-def _tracking(plant, truth, controller, trace_path, commands, coupling):
+def _tracking(study, truth, controller, trace_path, commands, coupling):
     """Tracking errors from the trace, against the linear closed loop driven by the same commands."""
     from controllers import analysis
-    from controllers.model import PLANT_PORTS
     from traces.reader import read
     trace = read(trace_path)
-    positions = PLANT_PORTS[plant]["positions"]
-    time_s, _ = trace.series(f"plant.{positions[0]}")
-    p = np.column_stack([trace.series(f"plant.{n}")[1] for n in positions])
-    r = np.column_stack([trace.series(f"reference.r{i + 1}")[1] for i in range(len(positions))])
+    time_s, _ = trace.series(study.positions[0])
+    p = np.column_stack([trace.series(port)[1] for port in study.positions])
+    r = np.column_stack([trace.series(port)[1] for port in study.references])
     e = (p - p[0]) - r  # the plant starts at rest: p[0] is the equilibrium
     e_linear = analysis.simulate(truth, controller, r, coupling=coupling)
     last = time_s >= time_s[-1] - 1.0 + 1e-9
@@ -192,5 +202,5 @@ def _tracking(plant, truth, controller, trace_path, commands, coupling):
              "cosim_vs_linear": float(np.max(np.abs(rms(e) - rms(e_linear)) / rms(r))),
              # the largest gap between the two error signals, relative to the command
              "deviation_over_command": float(np.max(np.abs(e - e_linear)) / np.max(np.abs(r))),
-             "tolerance": LINEAR_AGREEMENT[plant]},
+             "tolerance": study.linear_agreement},
             {"time": time_s, "position": p - p[0], "command": r, "error": e})

@@ -87,8 +87,13 @@ class System:
         for name, spec in self.blocks.items():
             if "file" in spec:
                 with contextlib.suppress(SystemFileError):  # reported when the block is built
-                    files.append(_resolve_file(self, name, str(spec["file"])))
+                    files.append(self.file_of(name))
         return files
+
+    def file_of(self, name):
+        """The file of block ``name``: its path (relative to this file's folder), or a
+        bundled FMU; SystemFileError if neither exists."""
+        return _resolve_file(self, name, str(self.blocks[name]["file"]))
 
     def build(self, only=None):
         """Instantiate the blocks (all, or the names in ``only``) and wire them with the
@@ -117,14 +122,8 @@ class System:
 def load(path):
     """Parse and check a system file (TOML); FMUs are opened only by ``System.build``."""
     path = Path(path)
-    if not path.is_file():
-        raise SystemFileError(f"System file not found: {path}")
-    text = path.read_text()
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise SystemFileError(f"{path}: not valid TOML ({e}).") from None
-    _no_unknown_keys(path, "the top level", data, _TOP_KEYS)
+    text, data = read_toml(path, "System file")
+    no_unknown_keys(path, "the top level", data, _TOP_KEYS)
     if "step_size" not in data:
         raise SystemFileError(f"{path}: no step_size; give the master's step in s, e.g. "
                           f"step_size = 1e-4.")
@@ -155,40 +154,52 @@ def load(path):
         raise SystemFileError(f"{path}: trace = {trace!r}; the trace options are a table, "
                               f"[trace], with path, every, channels, compression.")
     trace = dict(trace)
-    _no_unknown_keys(path, "[trace]", trace, {"path", "every", "channels", "compression"})
+    no_unknown_keys(path, "[trace]", trace, {"path", "every", "channels", "compression"})
     if "path" in trace:  # like every path in the file, relative to its folder
         if not isinstance(trace["path"], str) or not trace["path"]:
             raise SystemFileError(f"{path}: [trace] path = {trace['path']!r}; give a file "
                                   f"name, e.g. \"run.mcap\".")
         trace["path"] = str(path.parent / trace["path"])
     _check_trace_options(path, trace, blocks)
-    identification = _identification_table(path, data.get("identification", {}), blocks)
+    identification = identification_table(path, data.get("identification", {}), blocks)
     return System(path, text, step, stop, connections, blocks, trace, coupling, identification)
 
 
-def _identification_table(path, table, blocks):
-    """The [identification] table with its port lists checked for form and block names
-    (the ports themselves are checked against the built blocks by the experiment)."""
+def read_toml(path, what):
+    """(text, table) of the TOML file ``path``, a ``what`` ("System file", "Study file")."""
+    if not path.is_file():
+        raise SystemFileError(f"{what} not found: {path}")
+    text = path.read_text()
+    try:
+        return text, tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SystemFileError(f"{path}: not valid TOML ({e}).") from None
+
+
+def identification_table(path, table, blocks, where="[identification]"):
+    """The [identification] table (or a study file's ``where`` = [experiment]) with its
+    port lists checked for form and block names (the ports themselves are checked against
+    the built blocks by the experiment)."""
     if not isinstance(table, dict):
-        raise SystemFileError(f"{path}: identification = {table!r}; it is a table, "
-                              f"[identification], with excite, accelerations and settings.")
-    _no_unknown_keys(path, "[identification]", table, IDENTIFICATION_KEYS)
+        raise SystemFileError(f"{path}: {where[1:-1]} = {table!r}; it is a table, "
+                              f"{where}, with excite, accelerations and settings.")
+    no_unknown_keys(path, where, table, IDENTIFICATION_KEYS)
     if not table:
         return {}
     if not {"excite", "accelerations"} <= set(table):
-        raise SystemFileError(f"{path}: [identification] needs excite (the input ports the "
+        raise SystemFileError(f"{path}: {where} needs excite (the input ports the "
                               f"experiment drives) and accelerations (the measured output "
                               f"ports), as lists of \"block.port\".")
     for key in ("excite", "accelerations", "positions"):
         ports = table.get(key, [])
         if not isinstance(ports, list) or not all(isinstance(p, str) for p in ports) or (
                 key != "positions" and not ports):
-            raise SystemFileError(f"{path}: [identification] {key} = {ports!r}; give a list of "
+            raise SystemFileError(f"{path}: {where} {key} = {ports!r}; give a list of "
                                   f"\"block.port\" names.")
         for port in ports:
             block = port.partition(".")[0]
             if "." not in port or block not in blocks:
-                raise SystemFileError(f"{path}: [identification] {key}: {port!r} is not "
+                raise SystemFileError(f"{path}: {where} {key}: {port!r} is not "
                                       f"\"block.port\" of a block in the file ({', '.join(blocks)}).")
     return dict(table)
 
@@ -244,7 +255,7 @@ def _positive(path, key, value):
     return float(value)
 
 
-def _no_unknown_keys(path, where, table, valid):
+def no_unknown_keys(path, where, table, valid):
     unknown = sorted(set(table) - set(valid))
     if unknown:
         raise SystemFileError(f"{path}: unknown key(s) {', '.join(unknown)} in {where}; valid keys: "
@@ -288,7 +299,7 @@ def _build_block(system, name):
         raise SystemFileError(f"{system.path}: blocks.{name}: unknown type {spec['type']!r}; "
                               f"valid types: {', '.join(BLOCK_TYPES)}.")
     if kind.keys is not None:
-        _no_unknown_keys(system.path, f"blocks.{name}", spec, kind.keys)
+        no_unknown_keys(system.path, f"blocks.{name}", spec, kind.keys)
     if kind.file and "file" not in spec:
         raise SystemFileError(f"{system.path}: blocks.{name} ({spec['type']}) needs a file.")
     file = _resolve_file(system, name, str(spec["file"])) if kind.file else None
@@ -377,7 +388,7 @@ def _mapping_entry(system, name, port, entry):
     if not isinstance(entry, dict) or "variable" not in entry:
         raise SystemFileError(f"{system.path}: blocks.{name}.mapping.{port} must be a variable "
                               f"name or a table with variable, and optionally scale, offset and unit.")
-    _no_unknown_keys(system.path, f"blocks.{name}.mapping.{port}", entry,
+    no_unknown_keys(system.path, f"blocks.{name}.mapping.{port}", entry,
                      {"variable", "scale", "offset", "unit"})
     base = (entry["variable"], float(entry.get("scale", 1.0)), float(entry.get("offset", 0.0)))
     return base + ((entry["unit"],) if "unit" in entry else ())
