@@ -26,6 +26,9 @@ import numpy as np
 
 from .model import Model
 
+#: [s] The paper's sample time (Sec. VIII): its weights' and controllers', and the
+#: master's step where no system or study file gives one.
+TS_PAPER = 1e-4
 TIMINGS = ("delayed", "paper")
 COUPLINGS = ("gauss-seidel", "jacobi")
 DEFAULT_TIMING = "delayed"

@@ -16,6 +16,8 @@ import importlib
 import sys
 from pathlib import Path
 
+from controllers.timing import TS_PAPER
+
 from . import fmus
 from .fmi import FmuError, Instance, read_fmu
 from .simulator import SimulationStopped, interrupted_status
@@ -27,7 +29,7 @@ from .simulator import SimulationStopped, interrupted_status
 #: others' imports (control, scipy.signal and matplotlib take seconds).
 COMMANDS = {
     "paper": ("cosim.paper", "reproduce the paper end to end (Figs. 4, 8, 9 and a report)"),
-    "examples": ("cosim.run_cli", "list the bundled system files"),
+    "examples": ("cosim.run_cli", "list the bundled system and study files"),
     "run": ("cosim.run_cli", "co-simulate a system file"),
     "replay": ("cosim.run_cli", "feed a block's recorded inputs to a fresh instance"),
     "trace": ("traces.cli", "info, plot, export, compare and recover MCAP traces"),
@@ -84,7 +86,7 @@ def cmd_validate(args):
                                  ("ModelExchange", md.modelExchange)) if kind is not None]
     # a sampled-data FMU (an exported controller) takes only multiples of its sample time
     h = float(md.defaultExperiment.stepSize) if md.defaultExperiment and \
-        md.defaultExperiment.stepSize else 1e-4
+        md.defaultExperiment.stepSize else TS_PAPER
     for interface in offered:
         try:
             with Instance(path, interface) as inst:

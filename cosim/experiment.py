@@ -30,7 +30,7 @@ def excitation_signals(inputs, amplitude, seed, hold):
             for name, s in zip(inputs, seeds)}
 
 
-def run_excitation(plant, duration, amplitude, seed=0, hold=1, ts=1e-4, rest=0.1,
+def run_excitation(plant, duration, amplitude, seed=0, hold=1, ts=None, rest=0.1,
                    start_values=None, trace=None, progress=None):
     """Drive ``plant`` with held white noise through the master and record it.
 
@@ -49,8 +49,8 @@ def run_excitation(plant, duration, amplitude, seed=0, hold=1, ts=1e-4, rest=0.1
     seed : int
     hold : int
         Steps each value is held (1: plain white noise at ts, as in the paper).
-    ts : float
-        Master step [s].
+    ts : float, optional
+        Master step [s]; default: the step_size of the plant's study's experiment.
     rest : float
         Lead-in at rest [s], rounded up to whole hold intervals.
     start_values : dict, optional
@@ -65,6 +65,7 @@ def run_excitation(plant, duration, amplitude, seed=0, hold=1, ts=1e-4, rest=0.1
     Experiment
     """
     study = studies.for_plant(plant)
+    ts = study.experiment.step_size if ts is None else ts
     hold = int(hold)
     rest_steps = _check_timing(duration, amplitude, hold, ts, rest)
     md = read_fmu(study.plant_fmu())

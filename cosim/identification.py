@@ -8,11 +8,11 @@ import time
 from controllers import identify as ident
 
 from . import study as studies
-from .experiment import run_excitation, run_system_excitation
+from .experiment import SYSTEM_DEFAULTS, run_excitation, run_system_excitation
 from .linearize import true_model
 
 
-def identify(plant, duration=50.0, hold=100, amplitude=None, seed=1, ts=1e-4,
+def identify(plant, duration=None, hold=None, amplitude=None, seed=1, ts=None,
              start_values=None, trace=None, progress=None, **options):
     """Run the excitation experiment on ``plant`` and identify its inertance and compliance.
 
@@ -20,15 +20,17 @@ def identify(plant, duration=50.0, hold=100, amplitude=None, seed=1, ts=1e-4,
     ----------
     plant : str
         A bundled plant (``cosim.study.for_plant``).
-    duration : float
+    duration : float, optional
         Length of the excitation [s].
-    hold : int
+    hold : int, optional
         Steps each white-noise value is held; 1 is the paper's path, > 1 the multi-rate path.
     amplitude : float, optional
-        Excitation std, in the plant inputs' units; default: its study's amplitude.
+        Excitation std, in the plant inputs' units.
     seed : int
-    ts : float
-        The master step and the model's sample time [s].
+    ts : float, optional
+        The master step and the model's sample time [s].  ``duration``, ``hold``,
+        ``amplitude`` and ``ts`` default to the plant's study file (its experiment's
+        settings and step_size; ``cosim.experiment.SYSTEM_DEFAULTS`` where it gives none).
     start_values : dict, optional
         FMU parameters for the experiment.
     trace : str or Path, optional
@@ -43,8 +45,11 @@ def identify(plant, duration=50.0, hold=100, amplitude=None, seed=1, ts=1e-4,
     (Model, N4sidResult)
     """
     say = progress or (lambda text: None)
-    if amplitude is None:
-        amplitude = studies.for_plant(plant).amplitude
+    experiment = studies.for_plant(plant).experiment
+    table = {**SYSTEM_DEFAULTS, **experiment.identification}
+    duration, hold, amplitude = (table[k] if v is None else v for k, v in (
+        ("duration", duration), ("hold", hold), ("amplitude", amplitude)))
+    ts = experiment.step_size if ts is None else ts
     start = time.perf_counter()
     say(f"simulating {duration:g} s of {plant} at ts = {ts:g} s, white excitation std "
         f"{amplitude:g}, hold {hold} ...")

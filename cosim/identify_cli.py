@@ -90,7 +90,6 @@ def cmd_identify(args):
         plant, start_values, step = plant_from_system_file(args.plant)
         ts = step if ts is None else ts
     start_values.update(_assignment(s) for s in args.set)
-    ts = 1e-4 if ts is None else ts
     model, result = identification.identify(
         plant, **_options(args), ts=ts, start_values=start_values, trace=args.trace,
         progress=None if args.json else _say)
@@ -203,7 +202,7 @@ def register(subparsers):
     p.add_argument("--no-stability", action="store_true", help="do not enforce a stable A")
     p.add_argument("--ts", type=POSITIVE, default=None,
                    help="master step and model sample time [s] (default: the system file's "
-                        "step_size, else 1e-4)")
+                        "step_size, else the plant's study file's)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="FMU parameter for the experiment, e.g. acc_gravity=true (repeatable)")
     p.add_argument("--trace", default=None, help="record the experiment to this MCAP file")

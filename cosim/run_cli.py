@@ -19,8 +19,8 @@ from . import system as systems
 from .blocks import SignalBlock, controller_block
 from .diagram import COUPLINGS, Diagram
 from .simulator import SimulationStopped, interrupted_status, simulate
+from .study import EXAMPLES, STUDIES
 
-EXAMPLES = Path(__file__).resolve().parent / "examples"
 
 
 def register(sub):
@@ -70,10 +70,11 @@ def resolve_system(name):
 
 
 def cmd_examples(args):
-    print(f"System files in {EXAMPLES}:")
-    for path in sorted(EXAMPLES.glob("*.toml")):
-        first = path.read_text().splitlines()[0].lstrip("# ")
-        print(f"  {path.stem:24s} {first}")
+    for what, folder in (("System files", EXAMPLES), ("Study files (cosim paper)", STUDIES)):
+        print(f"{what} in {folder}:")
+        for path in sorted(folder.glob("*.toml")):
+            first = path.read_text().splitlines()[0].lstrip("# ")
+            print(f"  {path.stem:24s} {first}")
     return 0
 
 

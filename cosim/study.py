@@ -51,8 +51,9 @@ from traces.naming import split_port
 from . import system as systems
 from .system import SystemFileError
 
-#: The bundled study files, one per plant (next to the system files they name).
-STUDIES = Path(__file__).resolve().parent / "examples" / "studies"
+#: The bundled system files, and the study files, one per plant, that name them.
+EXAMPLES = Path(__file__).resolve().parent / "examples"
+STUDIES = EXAMPLES / "studies"
 _TOP_KEYS = {"key", "order", "designs", "figures", "experiment", "closed_loop", "jacobian"}
 _EXPERIMENT_KEYS = {"system"} | systems.IDENTIFICATION_KEYS
 _CLOSED_LOOP_KEYS = {"system", "amplitudes", "frequencies", "tracking_bound",
@@ -152,7 +153,8 @@ def load(path):
     bounds = [_number(path, "[closed_loop]", loop, k) for k in ("tracking_bound",
                                                                 "linear_agreement")]
     study = Study(path, key, order, designs, figures, experiment, closed_loop, commands, *bounds,
-                  _jacobian(path, data.get("jacobian", {})), controller, references)
+                  _jacobian(path, data.get("jacobian", {}), len(positions)), controller,
+                  references)
     if study.plant_block not in closed_loop.blocks:
         raise SystemFileError(f"{path}: [closed_loop] {closed_loop.path.name} has no block "
                               f"{study.plant_block!r}, whose outputs the positions are.")
@@ -212,11 +214,21 @@ def closed_loop_system(study, controller_file, stop_time, coupling, commands=Non
                                         **({"unit": unit} if unit else {})}
     if rotation_built_in:
         for rotation in rotation_blocks(system):
-            del system.blocks[rotation]
-            system.connections = [
-                (src, f"{study.controller}.{split_port(dst)[1]}" if split_port(dst)[0] == rotation
-                 else dst) for src, dst in system.connections if split_port(src)[0] != rotation]
+            _bypass(system, rotation, study.controller)
     return system
+
+
+def _bypass(system, rotation, controller):
+    """Take the block ``rotation`` out: what fed its inputs feeds the same-named inputs of
+    ``controller`` (a controller FMU with (6.14) built in)."""
+    del system.blocks[rotation]
+    connections = []
+    for src, dst in system.connections:
+        if split_port(src)[0] == rotation:
+            continue  # its outputs go with it
+        block, port = split_port(dst)
+        connections.append((src, f"{controller}.{port}" if block == rotation else dst))
+    system.connections = connections
 
 
 def save(system, path, comment):
@@ -353,12 +365,20 @@ def _numbers(path, where, table, key, size):
     return [float(v) for v in values]
 
 
-def _jacobian(path, table):
+def _jacobian(path, table, rows):
+    """The [jacobian] table: states, and the printed matrix, ``rows`` x len(states)."""
     if not isinstance(table, dict):
         raise SystemFileError(f"{path}: jacobian = {table!r}; it is a table, [jacobian].")
     systems.no_unknown_keys(path, "[jacobian]", table, _JACOBIAN_KEYS)
-    if table and not ({"states", "paper"} <= set(table)
-                      and _names(path, "[jacobian] states", table["states"])):
-        raise SystemFileError(f"{path}: [jacobian] needs states (FMU state names) and paper "
-                              f"(the printed matrix, one row per position).")
+    if not table:
+        return {}
+    states = _names(path, "[jacobian] states", table.get("states"))
+    paper = table.get("paper")
+    if not states or not isinstance(paper, list) or len(paper) != rows or not all(
+            isinstance(row, list) and len(row) == len(states) and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in row)
+            for row in paper):
+        raise SystemFileError(f"{path}: [jacobian] needs states (FMU state names) and paper, "
+                              f"the printed matrix: {rows} rows (one per position) of "
+                              f"{len(states) or 'len(states)'} numbers.")
     return dict(table)

@@ -160,6 +160,8 @@ def test_no_library_code_names_a_bundled_plant():
     (("system = \"rig_open_loop.toml\"", "system = \"nope.toml\""), "System file not found"),
     (("[closed_loop]\nsystem = \"rig_closed_loop.toml\"", "[closed_loop]"),
      "[closed_loop] needs system"),
+    (("linear_agreement = 1e-5", "linear_agreement = 1e-5\n[jacobian]\nstates = [\"x1\"]\n"
+                                 "paper = [[1.0]]"), "the printed matrix: 2 rows"),
 ])
 def test_bad_study_files_name_the_file_and_the_field(tmp_path, change, message):
     path = write_study(tmp_path, STUDY.replace(*change))
