@@ -29,7 +29,8 @@ bundled studies are ``cosim/examples/studies/*.toml``, one per plant.  Example::
     paper = [[0.933, 0.433], [1.116, 0.25]]
 
 The [experiment] keys complete (and override) the experiment system file's own
-[identification] table, in the loaded ``System``.  The closed-loop system has one
+[identification] table, in the loaded ``System`` (the bundled studies name
+``*_identification.toml`` files, whose tables hold everything).  The closed-loop system has one
 controller block (a controller file); the signal ports wired to its inputs
 r1, r2, ... take the commands.  ``cosim paper`` edits these loaded systems
 (``closed_loop_system``) and writes them next to their traces (``save``); the
