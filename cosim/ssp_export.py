@@ -97,7 +97,7 @@ def _component_fmu(system, name, resources):
 
 
 def _copied_fmu(system, name, spec, resources):
-    source = system.block_file(name)
+    source = system.file_of(name)
     target = resources / source.name
     if target.exists() and not _same_file(target, source):
         target = resources / f"{name}_{source.name}"  # two FMUs of one name: keep both
@@ -112,7 +112,7 @@ def _same_file(a, b):
 def _controller_fmu(system, name, spec, resources):
     from controllers.export import export as export_controller
     target = resources / f"{_identifier(name)}.fmu"
-    export_controller(system.block_file(name), target)
+    export_controller(system.file_of(name), target)
     return target
 
 
