@@ -113,14 +113,15 @@ def test_the_model_from_a_ros2_recording_is_the_model_from_the_run(experiment, r
 
 @pytest.mark.parametrize("fields, message", [
     (["--excite", "/joint_states:torque[0]", "/joint_states:effort[1]"],
-     r"field /joint_states:torque\[0\]: torque\.0 is not in the messages of /joint_states; "
-     r"their fields: .*effort"),
+     r"field /joint_states:torque\[0\]: torque\[0\] is not in the messages of /joint_states; "
+     r"their fields: .*effort\[0\]"),
     (["--excite", "/joints:effort[0]", "/joint_states:effort[1]"],
      r"no topic /joints; its topics: /imu, /joint_states"),
     (["--excite", "/joint_states:effort[7]", "/joint_states:effort[1]"],
-     r"effort\.7 is not in the messages"),
+     r"effort\[7\] is not in the messages"),
     (["--excite", "/joint_states:header", "/joint_states:effort[1]"],
-     r"is .*, not a number; reach into it"),
+     r"field /joint_states:header is a message, not a number; reach into it, e\.g\. "
+     r"/joint_states:header\.stamp\.sec"),
     (["--excite", "joint_states.effort[0]"], r"give TOPIC:PATH"),
 ])
 def test_a_bad_field_is_named_with_what_is_valid(recording, tmp_path, fields, message):
@@ -169,3 +170,21 @@ def test_traces_read_decodes_another_tools_recording(experiment, tmp_path):
     assert "/imu:orientation_covariance[8]" in trace.field_names()
     out = cosim("trace", "info", path, cwd=tmp_path)
     assert out.returncode == 0 and "linear_acceleration.x" in out.stdout, out.stderr
+
+
+def test_whole_columns_equal_the_official_decoder_message_by_message(experiment, tmp_path):
+    """traces.cdr_columns reads a channel's leaves for all messages at once; the official
+    decoder, message by message, is the truth for every value."""
+    from traces.recording import columns, decoded_channels
+    short = _head(experiment, 0.05)
+    path = tmp_path / "short.mcap"
+    write_recording(path, short)
+    from unittest import mock
+    with mock.patch("traces.recording.decoded_channels", side_effect=AssertionError("slow")):
+        fast = columns(path, ["/imu", "/joint_states"])  # both through their layouts
+    slow = decoded_channels(path, ["/imu", "/joint_states"])
+    for topic in ("/imu", "/joint_states"):
+        np.testing.assert_array_equal(fast[topic][0], slow[topic][0])
+        assert fast[topic][1].keys() == slow[topic][1].keys()
+        for leaf, values in slow[topic][1].items():
+            np.testing.assert_array_equal(np.asarray(fast[topic][1][leaf], float), values, leaf)

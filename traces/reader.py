@@ -15,13 +15,12 @@ from pathlib import Path
 
 import numpy as np
 from mcap.exceptions import McapError
-from mcap.opcode import Opcode
 from mcap.reader import make_reader
 
-from .integrity import (TraceError, check_data_section, check_footer, check_message_index,
-                        chunk_records)
+from .chunks import NotIndexed, payload_columns
+from .integrity import TraceError, check_data_section, check_footer
 from .naming import split_port
-from .recording import decoded_channels
+from .recording import columns
 from .writer import MAGIC
 
 
@@ -189,12 +188,12 @@ def read(path, channels=None):
         try:
             arrays = _from_indexes(path, f, summary, {t: (known[t].id, len(names[t]))
                                                       for t in flat})
-        except _NotIndexed:
+        except NotIndexed:
             arrays = _one_by_one(path, reader, {known[t].topic: t for t in flat}, names)
         metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
         check_data_section(path, f, summary_start)  # last: a damaged chunk is named above
     channels = {t: _channel(t, known[t].metadata, names[t], *arrays[t]) for t in flat}
-    for topic, (time_ns, fields) in decoded_channels(path, decoded).items():
+    for topic, (time_ns, fields) in columns(path, decoded).items():
         channels[topic] = Channel(topic, time_ns, fields)
     return Trace(path, {t: channels[t] for t in wanted}, metadata)
 
@@ -218,64 +217,23 @@ def _channel(topic, metadata, ros_fields, time_ns, values):
                    units)
 
 
-class _NotIndexed(Exception):
-    """The chunks hold more than fixed-size messages, each in a message index; read them
-    message by message."""
-
-
-#: Bytes of a Message record before its CDR payload's values: opcode, length,
-#: channel, sequence, log and publish time, then the 4-byte CDR header.
-_HEAD = 1 + 8 + 2 + 4 + 8 + 8 + 4
-
-
-def _from_indexes(path, f, summary, wanted):
-    """{topic: (time_ns (N,), values (N, fields))} gathered with numpy through the
-    message indexes, checked against the chunks' records, which they must cover exactly
-    with messages of one size per channel."""
-    parts = {t: ([], []) for t in wanted}
-    by_id = {channel_id: topic for topic, (channel_id, _) in wanted.items()}
-    for index in sorted(summary.chunk_indexes, key=lambda c: c.message_start_time):
-        records = chunk_records(path, f, index)
-        starts, ends = [], []
-        for channel_id, offset in index.message_index_offsets.items():
-            log_time, offsets = _message_index(path, f, offset, index)
-            head = check_message_index(path, index, channel_id, records, log_time, offsets)
-            length = head[:, 1:9].copy().view("<u8")[:, 0]
-            starts.append(offsets)
-            ends.append(offsets + 9 + length.astype(np.int64))
-            if channel_id in by_id:
-                topic = by_id[channel_id]
-                n_fields = wanted[topic][1]
-                if np.any(length != _HEAD - 9 + 8 * n_fields):
-                    raise _NotIndexed()  # not plain float64 messages of one size
-                payload = records[offsets[:, None] + np.arange(_HEAD - 4, _HEAD + 8 * n_fields)]
-                parts[topic][0].append(log_time)
-                parts[topic][1].append(_cdr_values(path, topic, payload))
-        _check_covered(records, starts, ends)
-    out = {}
-    for topic, (times, values) in parts.items():
-        time_ns = np.concatenate(times) if times else np.zeros(0, np.uint64)
-        values = np.vstack(values) if values else np.zeros((0, wanted[topic][1]))
-        order = np.argsort(time_ns, kind="stable")
-        out[topic] = (time_ns[order].astype(np.int64), values[order])
-    return out
-
-
-def _check_covered(records, starts, ends):
-    """The indexed messages must tile the chunk; otherwise it holds other records (or
-    messages no index lists), which only a record-by-record read sees."""
-    start = np.concatenate(starts) if starts else np.zeros(0, np.int64)
-    end = np.concatenate(ends) if ends else np.zeros(0, np.int64)
-    order = np.argsort(start)
-    start, end = start[order], end[order]
-    if not (start.size and start[0] == 0 and end[-1] == records.size
-            and np.array_equal(start[1:], end[:-1])):
-        raise _NotIndexed()
-
-
 #: CDR encapsulation ids (the payload's first two bytes, big endian) this reader decodes:
 #: plain CDR, big and little endian (OMG DDS-XTypes 7.6.3.1.2).
 _CDR_BYTE_ORDER = {0x0000: ">f8", 0x0001: "<f8"}
+
+
+def _from_indexes(path, f, summary, wanted):
+    """{topic: (time_ns (N,), values (N, fields))} of channels of plain float64 messages,
+    gathered with numpy through the message indexes (``traces.chunks``)."""
+    payloads = payload_columns(path, f, summary, [channel_id for channel_id, _ in wanted.values()])
+    out = {}
+    for topic, (channel_id, n_fields) in wanted.items():
+        time_ns, raw = payloads[channel_id]
+        if raw.shape[1] != 4 + 8 * n_fields and len(time_ns):
+            raise NotIndexed()  # not plain float64 messages of one size
+        out[topic] = (time_ns, _cdr_values(path, topic, raw) if len(time_ns)
+                      else np.zeros((0, n_fields)))
+    return out
 
 
 def _cdr_values(path, topic, payloads):
@@ -291,18 +249,6 @@ def _cdr_values(path, topic, payloads):
         rows = kinds == kind
         values[rows] = payloads[rows, 4:].copy().view(_CDR_BYTE_ORDER[int(kind)])
     return values
-
-
-def _message_index(path, f, offset, index):
-    f.seek(offset)
-    head = f.read(1 + 8 + 2 + 4)
-    opcode, _, _, size = struct.unpack("<BQHI", head) if len(head) == 15 else (0, 0, 0, 0)
-    if opcode != Opcode.MESSAGE_INDEX or size % 16:
-        raise TraceError(f"{path}: the message index at byte {offset} of the chunk at byte "
-                         f"{index.chunk_start_offset} is damaged; `cosim trace recover {path} "
-                         f"recovered.mcap` rebuilds the indexes.")
-    pairs = np.frombuffer(f.read(size), dtype="<u8").reshape(-1, 2)
-    return pairs[:, 0], pairs[:, 1].astype(np.int64)
 
 
 def _one_by_one(path, reader, wanted, names):

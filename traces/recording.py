@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .cdr_columns import Layout, LayoutError
+from .chunks import NotIndexed, payload_columns
 from .integrity import TraceError
 
 _PATH = re.compile(r"^[A-Za-z_]\w*(\[\d+\])*(\.[A-Za-z_]\w*(\[\d+\])*)*$")
@@ -69,6 +71,58 @@ class _JsonDecoders:
         return (lambda data: json.loads(data)) if message_encoding == "json" else None
 
 
+def columns(path, topics):
+    """{topic: (log time (N,) int64 [ns], {leaf path: values (N,)})} of whole channels.
+
+    A channel whose messages share one CDR layout is read with numpy through the
+    message indexes (``traces.cdr_columns``), and its first and last messages are
+    checked against the official decoder; any other goes through the official decoder
+    message by message (``decoded_channels``).
+    """
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    out, slow = {}, list(topics)
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+        if summary is not None and summary.chunk_indexes:
+            by_topic = {c.topic: c for c in summary.channels.values()}
+            wanted = [t for t in topics if t in by_topic
+                      and by_topic[t].message_encoding == "cdr"]
+            try:
+                payloads = payload_columns(path, f, summary, [by_topic[t].id for t in wanted])
+            except NotIndexed:
+                payloads = {}
+            factory = DecoderFactory()
+            for topic in wanted:
+                channel = by_topic[topic]
+                if channel.id not in payloads or not len(payloads[channel.id][0]):
+                    continue
+                schema = summary.schemas[channel.schema_id]
+                decode = factory.decoder_for("cdr", schema)
+                try:
+                    out[topic] = _layout_columns(schema, payloads[channel.id], decode)
+                    slow.remove(topic)
+                except LayoutError:
+                    pass
+    out.update(decoded_channels(path, slow) if slow else {})
+    return out
+
+
+def _layout_columns(schema, columns_of, decode):
+    """One channel's leaves through its layout, checked against the official decoder."""
+    time_ns, payloads = columns_of
+    package = schema.name.split("/")[0]
+    layout = Layout.of(schema.data.decode(), package, payloads[0])
+    leaves = layout.columns(payloads)
+    for row in (0, len(payloads) - 1):
+        decoded = decode(bytes(payloads[row]))
+        for path, values in leaves.items():
+            official = FieldPath.parse(f"t:{path}").value(decoded)
+            if official is _MISSING or float(official) != float(values[row]):
+                raise LayoutError(f"{path} differs from the official decoder")
+    return time_ns, leaves
+
+
 def read_fields(path, fields):
     """{field text: (time [s] (N,), values (N,))} of each ``TOPIC:PATH`` in ``fields``, the
     times from the recording's first stamp among these topics.
@@ -78,35 +132,47 @@ def read_fields(path, fields):
     TraceError
         Naming the file and the field: a topic that is not in the file (with the
         topics that are), a path that does not exist in its messages (with the
-        message's fields), a value that is not a number.
+        message's fields), a path to a message rather than a number.
     """
     from mcap.reader import make_reader
-    from mcap_ros2.decoder import DecoderFactory
     path = Path(path)
     parsed = [FieldPath.parse(f) for f in fields]
     topics = sorted({p.topic for p in parsed})
-    times = {t: [] for t in topics}
-    values = {p.text: [] for p in parsed}
     with open(path, "rb") as f:
-        reader = make_reader(f, decoder_factories=[DecoderFactory(), _JsonDecoders()])
-        present = {c.topic for c in reader.get_summary().channels.values()} \
-            if reader.get_summary() else None
-        missing = [t for t in topics if present is not None and t not in present]
-        if missing:
-            raise TraceError(f"{path}: no topic {', '.join(missing)}; its topics: "
-                             f"{', '.join(sorted(present))}.")
-        by_topic = {t: [p for p in parsed if p.topic == t] for t in topics}
-        for _, channel, message, decoded in reader.iter_decoded_messages(topics=topics):
-            times[channel.topic].append(_stamp(decoded, message.log_time))
-            for p in by_topic[channel.topic]:
-                values[p.text].append(_number(path, p, decoded))
-    empty = [t for t in topics if not times[t]]
+        summary = make_reader(f).get_summary()
+    present = sorted({c.topic for c in summary.channels.values()}) if summary else None
+    missing = [t for t in topics if present is not None and t not in present]
+    if missing:
+        raise TraceError(f"{path}: no topic {', '.join(missing)}; its topics: "
+                         f"{', '.join(present)}.")
+    channels = columns(path, topics)
+    empty = [t for t in topics if not len(channels[t][0])]
     if empty:
         raise TraceError(f"{path}: topic {', '.join(empty)} holds no messages.")
+    stamps = {t: _stamps(*channels[t]) for t in topics}
     # from the first stamp, in integer ns: epoch seconds as doubles keep only ~0.2 us
-    start = min(min(t) for t in times.values())
-    stamps = {t: (np.asarray(v, dtype=np.int64) - start) * 1e-9 for t, v in times.items()}
-    return {p.text: (stamps[p.topic], np.asarray(values[p.text], float)) for p in parsed}
+    start = min(int(s[0]) for s in stamps.values())
+    out = {}
+    for p in parsed:
+        leaves = channels[p.topic][1]
+        key = p.text.partition(":")[2]
+        if key not in leaves:
+            inside = [k for k in leaves if k.startswith((key + ".", key + "["))]
+            if inside:
+                raise TraceError(f"{path}: field {p.text} is a message, not a number; reach "
+                                 f"into it, e.g. {p.topic}:{inside[0]}.")
+            raise TraceError(f"{path}: field {p.text}: {key} is not in the messages of "
+                             f"{p.topic}; their fields: {', '.join(leaves)}.")
+        out[p.text] = ((stamps[p.topic] - start) * 1e-9, np.asarray(leaves[key], float))
+    return out
+
+
+def _stamps(log_time_ns, leaves):
+    """The messages' times [ns]: header.stamp (sec, nanosec) when they have one."""
+    if "header.stamp.sec" in leaves and "header.stamp.nanosec" in leaves:
+        return (leaves["header.stamp.sec"].astype(np.int64) * 1_000_000_000
+                + leaves["header.stamp.nanosec"].astype(np.int64))
+    return log_time_ns
 
 
 def decoded_channels(path, topics):
@@ -152,27 +218,6 @@ def _leaves(value, prefix="", steps=()):
 
 def _leaf(value):
     return float(value) if isinstance(value, (bool, int, float)) else np.nan
-
-
-def _stamp(decoded, log_time_ns):
-    """The message's time [ns]: header.stamp (sec, nanosec) when it has one."""
-    stamp = _step(_step(decoded, "header"), "stamp")
-    if stamp is _MISSING:
-        return log_time_ns
-    sec, nanosec = _step(stamp, "sec"), _step(stamp, "nanosec")
-    return log_time_ns if _MISSING in (sec, nanosec) else int(sec) * 1_000_000_000 + int(nanosec)
-
-
-def _number(path, field, decoded):
-    value = field.value(decoded)
-    if value is _MISSING:
-        raise TraceError(f"{path}: field {field.text}: {'.'.join(map(str, field.steps))} is not "
-                         f"in the messages of {field.topic}; their fields: "
-                         f"{', '.join(_fields(decoded))}.")
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise TraceError(f"{path}: field {field.text} is {type(value).__name__}, not a number; "
-                         f"reach into it, e.g. {field.text}.x or {field.text}[0].")
-    return float(value)
 
 
 def _fields(decoded):

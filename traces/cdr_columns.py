@@ -1,0 +1,145 @@
+"""Whole columns of ROS 2 CDR messages at once, for channels whose messages share one layout.
+
+A rig's bag holds millions of small messages (``sensor_msgs/msg/JointState`` at 10
+kHz).  Decoding them one by one in Python costs ~100 us each; but when every message
+of a channel has the same size and the same counts and string lengths (the same
+joint names, the same frame id), every numeric field sits at the same byte offset,
+and numpy can read it for all messages at once.
+
+``Layout.of(schema_text, payload)`` walks one payload along its ros2msg schema
+(plain CDR, either byte order, alignment relative to the 4-byte encapsulation
+header): the offset and type of every numeric leaf, named by its path
+(``position[0]``, ``header.stamp.sec``), and the bytes that fix the layout (sequence
+counts, string lengths).  ``columns`` checks that every payload has those bytes and
+reads the leaves.  The caller compares a few messages with the official decoder.
+"""
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+_PRIMITIVES = {"bool": "u1", "byte": "u1", "char": "u1", "octet": "u1", "int8": "i1",
+               "uint8": "u1", "int16": "i2", "uint16": "u2", "int32": "i4", "uint32": "u4",
+               "int64": "i8", "uint64": "u8", "float32": "f4", "float64": "f8"}
+#: Encapsulation kinds of plain CDR: 0x0000 big endian, 0x0001 little endian.
+_BYTE_ORDER = {0: ">", 1: "<"}
+_FIELD = re.compile(r"^([\w/]+)(\[(<=)?(\d*)\])?$")
+
+
+class LayoutError(ValueError):
+    """The messages do not share a layout this module reads (then decode one by one)."""
+
+
+def _definitions(text):
+    """{type name: [(type, array, name)]} of a ros2msg schema with its MSG: sections; the
+    first section under the key ""."""
+    types, current = {}, ""
+    types[current] = []
+    for line in text.splitlines():
+        line = line.split("#")[0].strip()
+        if not line or line.startswith("==="):
+            continue
+        if line.startswith("MSG:"):
+            current = _canonical(line[4:].strip())
+            types[current] = []
+            continue
+        parts = line.split()
+        if len(parts) < 2 or "=" in parts[1] or (len(parts) > 2 and parts[2].startswith("=")):
+            continue  # a constant, not a field
+        match = _FIELD.match(parts[0])
+        if not match:
+            raise LayoutError(f"field {line!r}: a type this module does not read")
+        kind, array, bounded, size = match.groups()
+        types[current].append((kind, None if array is None else
+                               ("sequence" if bounded or not size else int(size)), parts[1]))
+    return types
+
+
+def _canonical(name):
+    return name.replace("/msg/", "/")
+
+
+@dataclass
+class Layout:
+    """Byte offsets (from the payload's start) of a channel's numeric leaves."""
+
+    order: str
+    leaves: dict      # path -> (offset, numpy type)
+    fixed: list       # (offset, bytes) that every payload must repeat
+
+    @classmethod
+    def of(cls, schema_text, package, payload):
+        kind = int.from_bytes(payload[:2], "big")
+        if kind not in _BYTE_ORDER:
+            raise LayoutError(f"CDR encapsulation {kind:#06x}")
+        layout = cls(_BYTE_ORDER[kind], {}, [(0, bytes(payload[:2]))])
+        types = _definitions(schema_text)
+        _Walker(layout, types, package, bytes(payload)).message("", "", 4)
+        return layout
+
+    def columns(self, payloads):
+        """{path: values (N,)} of (N, L) uint8 payloads of this layout."""
+        for offset, expected in self.fixed:
+            got = payloads[:, offset:offset + len(expected)]
+            if not np.all(got == np.frombuffer(expected, np.uint8)):
+                raise LayoutError(f"the messages differ in their layout at byte {offset}")
+        out = {}
+        for path, (offset, kind) in self.leaves.items():
+            size = np.dtype(kind).itemsize
+            raw = np.ascontiguousarray(payloads[:, offset:offset + size])
+            out[path] = raw.view(self.order + kind)[:, 0]
+        return out
+
+
+class _Walker:
+    """Walks one payload along the schema, filling a Layout."""
+
+    def __init__(self, layout, types, package, payload):
+        self.layout, self.types, self.package, self.payload = layout, types, package, payload
+
+    def _align(self, pos, size):
+        rel = pos - 4  # CDR aligns relative to the end of the encapsulation header
+        return pos + (-rel) % size
+
+    def _count(self, pos):
+        pos = self._align(pos, 4)
+        if pos + 4 > len(self.payload):
+            raise LayoutError("the payload ends inside a count")
+        raw = self.payload[pos:pos + 4]
+        self.layout.fixed.append((pos, raw))
+        return int.from_bytes(raw, "big" if self.layout.order == ">" else "little"), pos + 4
+
+    def _resolve(self, kind, within):
+        for name in (_canonical(kind), f"{within.split('/')[0]}/{kind}" if within else "",
+                     f"{self.package}/{kind}"):
+            if name and name in self.types:
+                return name
+        raise LayoutError(f"type {kind} is not defined in the schema")
+
+    def message(self, kind, prefix, pos):
+        for field_kind, array, name in self.types[kind]:
+            path = f"{prefix}.{name}" if prefix else name
+            if array is None:
+                pos = self.value(field_kind, kind, path, pos)
+                continue
+            count = array
+            if array == "sequence":
+                count, pos = self._count(pos)
+            for i in range(count):
+                pos = self.value(field_kind, kind, f"{path}[{i}]", pos)
+        return pos
+
+    def value(self, kind, within, path, pos):
+        if kind in _PRIMITIVES:
+            size = np.dtype(_PRIMITIVES[kind]).itemsize
+            pos = self._align(pos, size)
+            if pos + size > len(self.payload):
+                raise LayoutError("the payload ends inside a field")
+            self.layout.leaves[path] = (pos, _PRIMITIVES[kind])
+            return pos + size
+        if kind == "string":
+            length, pos = self._count(pos)
+            return pos + length
+        if kind == "wstring":
+            raise LayoutError("wstring fields")
+        return self.message(self._resolve(kind, within), path, pos)
