@@ -83,12 +83,11 @@ class Layout:
             got = payloads[:, offset:offset + len(expected)]
             if not np.all(got == np.frombuffer(expected, np.uint8)):
                 raise LayoutError(f"the messages differ in their layout at byte {offset}")
-        out = {}
-        for path, (offset, kind) in self.leaves.items():
-            size = np.dtype(kind).itemsize
-            raw = np.ascontiguousarray(payloads[:, offset:offset + size])
-            out[path] = raw.view(self.order + kind)[:, 0]
-        return out
+        payloads = np.ascontiguousarray(payloads)
+        rows, width = payloads.shape
+        # each leaf is a strided view into the payloads: no copy per field
+        return {path: np.ndarray((rows,), self.order + kind, payloads, offset, (width,))
+                for path, (offset, kind) in self.leaves.items()}
 
 
 class _Walker:

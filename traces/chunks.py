@@ -39,8 +39,10 @@ def payload_columns(path, f, summary, channel_ids):
                 if np.any(size != size[0]):
                     raise NotIndexed()
                 parts[channel_id][0].append(log_time)
-                parts[channel_id][1].append(
-                    records[offsets[:, None] + PAYLOAD_START + np.arange(size[0])])
+                # a row per message, copied from a windowed view of the chunk: no index
+                # matrix of N x L offsets
+                windows = np.lib.stride_tricks.sliding_window_view(records, int(size[0]))
+                parts[channel_id][1].append(windows[offsets + PAYLOAD_START])
         _check_covered(records, starts, ends)
     out = {}
     for channel_id, (times, payloads) in parts.items():
@@ -73,9 +75,11 @@ def _check_covered(records, starts, ends):
     end = np.concatenate(ends) if ends else np.zeros(0, np.int64)
     order = np.argsort(start)
     start, end = start[order], end[order]
-    gaps = zip(np.concatenate([[0], end]), np.concatenate([start, [records.size]]))
-    for position, stop in gaps:
-        if not _other_records(records, int(position), int(stop)):
+    gap_start, gap_end = np.concatenate([[0], end]), np.concatenate([start, [records.size]])
+    if np.any(gap_end < gap_start):  # overlapping messages
+        raise NotIndexed()
+    for i in np.flatnonzero(gap_end > gap_start):  # messages are mostly back to back
+        if not _other_records(records, int(gap_start[i]), int(gap_end[i])):
             raise NotIndexed()
 
 
