@@ -188,3 +188,56 @@ def test_whole_columns_equal_the_official_decoder_message_by_message(experiment,
         assert fast[topic][1].keys() == slow[topic][1].keys()
         for leaf, values in slow[topic][1].items():
             np.testing.assert_array_equal(np.asarray(fast[topic][1][leaf], float), values, leaf)
+
+
+def _protobuf_classes():
+    """Message classes a rig's protobuf logger might define (built at run time, no protoc)."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+    proto = descriptor_pb2.FileDescriptorProto(name="rig.proto", package="rig", syntax="proto3")
+    double, repeated = descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, \
+        descriptor_pb2.FieldDescriptorProto.LABEL_REPEATED
+    vector = proto.message_type.add(name="Vector3")
+    for number, axis in enumerate("xyz", 1):
+        vector.field.add(name=axis, number=number, type=double)
+    imu = proto.message_type.add(name="ImuSample")
+    imu.field.add(name="linear_acceleration", number=1, type_name=".rig.Vector3",
+                  type=descriptor_pb2.FieldDescriptorProto.TYPE_MESSAGE)
+    joints = proto.message_type.add(name="JointSample")
+    joints.field.add(name="position", number=1, type=double, label=repeated)
+    joints.field.add(name="effort", number=2, type=double, label=repeated)
+    pool = descriptor_pool.DescriptorPool()
+    pool.Add(proto)
+    return (message_factory.GetMessageClass(pool.FindMessageTypeByName("rig.ImuSample")),
+            message_factory.GetMessageClass(pool.FindMessageTypeByName("rig.JointSample")))
+
+
+def test_a_protobuf_recording_identifies_as_its_ros2_twin(experiment, tmp_path):
+    """The same samples logged as protobuf (mcap-protobuf-support's writer, times from
+    the log time) and as ROS 2: the same model."""
+    from mcap_protobuf.writer import Writer as ProtobufWriter
+    short = _head(experiment, 0.3)
+    ros2 = tmp_path / "ros2.mcap"
+    write_recording(ros2, short)
+    Imu, Joints = _protobuf_classes()
+    protobuf = tmp_path / "protobuf.mcap"
+    with open(protobuf, "wb") as f:
+        writer = ProtobufWriter(f)
+        for k in range(len(short.time)):
+            t_ns = 1_700_000_000_000_000_000 + int(round(k * short.ts * 1e9))
+            writer.write_message("/joint_states", Joints(
+                position=[short.outputs["theta1"][k], short.outputs["theta2"][k]],
+                effort=list(short.u[k])), log_time=t_ns, publish_time=t_ns)
+            if k % IMU_EVERY == 0:
+                writer.write_message("/imu", Imu(linear_acceleration={
+                    "x": short.outputs["acc_n"][k], "y": short.outputs["acc_t"][k]}),
+                    log_time=t_ns, publish_time=t_ns)
+        writer.finish()
+    models = {}
+    for name, path in (("ros2", ros2), ("protobuf", protobuf)):
+        out = cosim("identify", "--from-trace", path, *FIELDS, "--decimation", "sample",
+                    "-o", f"{name}.json", cwd=tmp_path)
+        assert out.returncode == 0, out.stderr
+        models[name] = load_model(tmp_path / f"{name}.json")
+    freqs = np.geomspace(0.1, 100.0, 25)
+    for a, b in zip(_responses(models["protobuf"], freqs), _responses(models["ros2"], freqs)):
+        assert np.max(np.abs(a - b)) <= 1e-9 * np.max(np.abs(b))

@@ -3,7 +3,7 @@
 Channels of flat ``float64`` ros2msg / CDR messages (every trace the master writes)
 are read fast, straight from the chunks.  Other channels, as other tools write
 them (nested ROS 2 messages such as ``sensor_msgs/msg/Imu``, other field types,
-JSON), are decoded by the official decoders into one field per numeric leaf
+protobuf, JSON), are decoded by the official decoders into one field per numeric leaf
 (``traces.recording.decoded_channels``), named by its path.
 Topics and fields come back under the names the writer was given: a channel's
 ``topic`` and ``field.<ros field>`` metadata (``traces.writer``) map the ROS 2
@@ -179,10 +179,10 @@ def read(path, channels=None):
             names[topic] = _flat_fields(summary.schemas.get(known[topic].schema_id),
                                         known[topic].message_encoding)
             if names[topic] is None:  # another tool's messages: the official decoders
-                if known[topic].message_encoding not in ("cdr", "json"):
+                if known[topic].message_encoding not in ("cdr", "protobuf", "json"):
                     raise TraceError(f"{path}: channel {topic} is encoded as "
-                                     f"{known[topic].message_encoding!r}; 'cdr' and 'json' "
-                                     f"can be read.")
+                                     f"{known[topic].message_encoding!r}; 'cdr', 'protobuf' "
+                                     f"and 'json' can be read.")
                 decoded.append(topic)
         flat = [t for t in wanted if t not in decoded]
         try:

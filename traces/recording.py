@@ -3,7 +3,8 @@
 A rig's recording is not our trace: typically a ROS 2 bag in MCAP with
 ``sensor_msgs/msg/Imu`` and ``sensor_msgs/msg/JointState``.  ``read_fields``
 decodes its channels with the official decoders (ros2msg/CDR through
-``mcap-ros2-support``; JSON channels with the standard library) and returns, per
+``mcap-ros2-support``, protobuf through ``mcap-protobuf-support``; JSON channels
+with the standard library) and returns, per
 requested field, the time stamps [s] and the values.
 
 A field is ``TOPIC:PATH``, the path reaching into nested messages and arrays as
@@ -58,10 +59,16 @@ _MISSING = object()
 
 def _step(value, step):
     if isinstance(step, int):
-        return value[step] if isinstance(value, (list, tuple)) and step < len(value) else _MISSING
+        return value[step] if _is_sequence(value) and step < len(value) else _MISSING
     if isinstance(value, dict):
         return value.get(step, _MISSING)
     return getattr(value, step, _MISSING)
+
+
+def _is_sequence(value):
+    """A list, tuple or a protobuf repeated field (indexable, sized, not text)."""
+    return (not isinstance(value, (str, bytes, dict)) and hasattr(value, "__len__")
+            and hasattr(value, "__getitem__") and not hasattr(value, "DESCRIPTOR"))
 
 
 class _JsonDecoders:
@@ -69,6 +76,13 @@ class _JsonDecoders:
 
     def decoder_for(self, message_encoding, schema):
         return (lambda data: json.loads(data)) if message_encoding == "json" else None
+
+
+def _decoders():
+    """The official decoders: ROS 2 (ros2msg / CDR) and protobuf, and JSON."""
+    from mcap_protobuf.decoder import DecoderFactory as Protobuf
+    from mcap_ros2.decoder import DecoderFactory as Ros2
+    return [Ros2(), Protobuf(), _JsonDecoders()]
 
 
 def columns(path, topics):
@@ -177,16 +191,16 @@ def _stamps(log_time_ns, leaves):
 
 def decoded_channels(path, topics):
     """{topic: (log time [ns] (N,), {field path: values (N,)})} of channels the flat
-    float64 reader cannot take (nested ROS 2 messages, other field types, JSON), through
+    float64 reader cannot take (nested ROS 2 messages, other field types, protobuf,
+    JSON), through
     the official decoders.  The fields are every numeric leaf of the first message,
     named as ``TOPIC:PATH`` takes them (``linear_acceleration.x``, ``effort[0]``); a
     later message without one gives NaN there."""
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
-    from mcap_ros2.decoder import DecoderFactory
     times, rows, leaves = {t: [] for t in topics}, {t: [] for t in topics}, {}
     with open(path, "rb") as f:
-        reader = make_reader(f, decoder_factories=[DecoderFactory(), _JsonDecoders()])
+        reader = make_reader(f, decoder_factories=_decoders())
         try:
             for _, channel, message, decoded in reader.iter_decoded_messages(topics=list(topics)):
                 topic = channel.topic
@@ -207,7 +221,7 @@ def _leaves(value, prefix="", steps=()):
     """(path text, steps) of every numeric leaf of a decoded message."""
     if isinstance(value, bool) or isinstance(value, (int, float)):
         yield prefix, steps
-    elif isinstance(value, (list, tuple)):
+    elif _is_sequence(value):
         for i, item in enumerate(value):
             yield from _leaves(item, f"{prefix}[{i}]", steps + (i,))
     elif not isinstance(value, (str, bytes)):
@@ -223,4 +237,6 @@ def _leaf(value):
 def _fields(decoded):
     if isinstance(decoded, dict):
         return list(decoded)
+    if hasattr(decoded, "DESCRIPTOR"):  # a protobuf message
+        return [f.name for f in decoded.DESCRIPTOR.fields]
     return list(getattr(decoded, "__slots__", None) or vars(decoded))
