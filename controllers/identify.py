@@ -365,7 +365,58 @@ def holdout_fit(model, record, scored_from=0):
         # never used to identify, check it
         fit["position_fit_percent"] = _fit(measured[scored_from:], p_model[scored_from:])
         fit["positions"] = record.position_names()
+    fit.update(etf_error((A_h, B_h, model.C_acc, model.D_acc), u[scored_from:],
+                         y[scored_from:], model.ts * hold))
     return fit
+
+
+#: The empirical transfer function: Welch segments [samples at the hold rate], and the
+#: multiple coherence a frequency needs to count (below it, noise or leakage dominate).
+ETF_SEGMENT = 128
+ETF_COHERENCE = 0.9
+
+
+def empirical_transfer_function(u, y, ts, segment=ETF_SEGMENT):
+    """Welch estimate G(f) = S_yu S_uu^-1 from inputs u (N, m) and outputs y (N, p) at ts [s].
+
+    Returns
+    -------
+    (f (F,) [Hz], G (F, p, m), coherence (F, p))
+        Hann windows, half overlap, no detrending; the multiple coherence of each output.
+    """
+    from scipy.signal import csd
+    segment = min(segment, len(u))
+    signals = np.hstack([u, y])
+    m = u.shape[1]
+    pairs = {(i, j): csd(signals[:, i], signals[:, j], fs=1 / ts, nperseg=segment,
+                         detrend=False)  # the data are about rest already
+             for i in range(signals.shape[1]) for j in range(signals.shape[1])
+             if i < m or i == j}
+    f = pairs[(0, 0)][0]
+    S = lambda rows, cols: np.stack([np.stack([pairs[(i, j)][1] for j in cols], -1)
+                                     for i in rows], -2)
+    S_uu, S_uy = S(range(m), range(m)), S(range(m), range(m, signals.shape[1]))
+    G = np.swapaxes(np.linalg.solve(S_uu, S_uy), -1, -2)        # (F, p, m)
+    explained = np.real(np.einsum("fki,fij,fkj->fk", np.conj(G), S_uu, G))
+    power = np.real(np.stack([pairs[(k, k)][1] for k in range(m, signals.shape[1])], -1))
+    return f, G, explained / np.maximum(power, np.finfo(float).tiny)
+
+
+def etf_error(matrices, u, y, ts):
+    """The H-inf error of a model (A, B, C, D at ts [s]) against the empirical transfer
+    function of (u, y), relative: max_f sigma(G - G_etf) / max_f sigma(G_etf) over the
+    frequencies where every output's coherence is at least ETF_COHERENCE (the ETF is
+    well defined there); None when no frequency qualifies."""
+    f, G_etf, coherence = empirical_transfer_function(u, y, ts)
+    # below two bins the Hann window's main lobe reaches DC: not an estimate of G there
+    lowest = 2.0 / (min(ETF_SEGMENT, len(u)) * ts)
+    keep = (f >= lowest) & np.all(coherence >= ETF_COHERENCE, axis=1)
+    if not keep.any():
+        return {"etf_hinf_relative": None, "etf_band_hz": None}
+    G = frequency_response(matrices, f[keep], ts)
+    error = np.linalg.norm(G - G_etf[keep], 2, axis=(1, 2)).max()
+    return {"etf_hinf_relative": float(error / np.linalg.norm(G_etf[keep], 2, axis=(1, 2)).max()),
+            "etf_band_hz": [float(f[keep].min()), float(f[keep].max())]}
 
 
 def _fit(y, y_model):

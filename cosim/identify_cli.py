@@ -161,6 +161,10 @@ def _identify_system(args, system, start):
     if "positions" in fit:
         print("  compliance against the measured positions: " + ", ".join(
             f"{c} {v:.1f} %" for c, v in zip(fit["positions"], fit["position_fit_percent"])))
+    if fit.get("etf_hinf_relative") is not None:
+        low, high = fit["etf_band_hz"]
+        print(f"  H-inf error against the empirical transfer function, {low:.3g}-{high:.3g} Hz: "
+              f"{fit['etf_hinf_relative']:.2%}")
     if args.plot:
         print(f"  plot: {args.plot}")
     return 0

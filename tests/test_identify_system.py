@@ -118,3 +118,24 @@ def test_a_runnable_file_is_identified_with_its_sources_replaced(tmp_path):
                                            "plant.u2": "excitation.u2"}
     np.testing.assert_array_equal(record.u, run_excitation("TwoBarLinkage", 1.0, 0.1, seed=1,
                                                            hold=100).u)
+
+
+def test_the_empirical_transfer_function_error_tells_a_right_model_from_a_wrong_one():
+    """etf_error against the data of a known system: one with a 20 % larger gain scores
+    about 0.2, and the system's own model scores only the ETF's estimation error (Welch
+    leakage of its slow mode, 0.024 measured), a small fraction of that."""
+    from controllers.identify import etf_error
+    rng = np.random.default_rng(3)
+    Q = np.linalg.qr(rng.standard_normal((3, 3)))[0]
+    A = Q @ np.diag([0.9, 0.5, -0.3]) @ Q.T  # stable, with a slow mode
+    B, C, D = rng.standard_normal((3, 2)), rng.standard_normal((2, 3)), rng.standard_normal((2, 2))
+    u = rng.standard_normal((20000, 2))
+    x, y = np.zeros(3), np.empty((len(u), 2))
+    for k in range(len(u)):
+        y[k] = C @ x + D @ u[k]
+        x = A @ x + B @ u[k]
+    right = etf_error((A, B, C, D), u, y, 0.01)
+    wrong = etf_error((A, 1.2 * B, C, 1.2 * D), u, y, 0.01)
+    assert right["etf_band_hz"][1] == pytest.approx(50.0)  # up to Nyquist
+    assert wrong["etf_hinf_relative"] == pytest.approx(0.2, abs=0.03)
+    assert right["etf_hinf_relative"] < 0.25 * wrong["etf_hinf_relative"]
