@@ -374,6 +374,9 @@ def holdout_fit(model, record, scored_from=0):
 #: multiple coherence a frequency needs to count (below it, noise or leakage dominate).
 ETF_SEGMENT = 128
 ETF_COHERENCE = 0.9
+#: Fewest segments' worth of data for an ETF (with half overlap, about twice as many
+#: averages); a shorter hold-out reports none.
+ETF_SEGMENTS = 3
 
 
 def empirical_transfer_function(u, y, ts, segment=ETF_SEGMENT):
@@ -385,7 +388,6 @@ def empirical_transfer_function(u, y, ts, segment=ETF_SEGMENT):
         Hann windows, half overlap, no detrending; the multiple coherence of each output.
     """
     from scipy.signal import csd
-    segment = min(segment, len(u))
     signals = np.hstack([u, y])
     m = u.shape[1]
     pairs = {(i, j): csd(signals[:, i], signals[:, j], fs=1 / ts, nperseg=segment,
@@ -406,13 +408,16 @@ def etf_error(matrices, u, y, ts):
     """The H-inf error of a model (A, B, C, D at ts [s]) against the empirical transfer
     function of (u, y), relative: max_f sigma(G - G_etf) / max_f sigma(G_etf) over the
     frequencies where every output's coherence is at least ETF_COHERENCE (the ETF is
-    well defined there); None when no frequency qualifies."""
+    well defined there); None when no frequency qualifies or the data are shorter than
+    ETF_SEGMENTS segments."""
+    none = {"etf_hinf_relative": None, "etf_band_hz": None}
+    if len(u) < ETF_SEGMENTS * ETF_SEGMENT:  # too few averages: S_uu is (near) singular
+        return none
     f, G_etf, coherence = empirical_transfer_function(u, y, ts)
     # below two bins the Hann window's main lobe reaches DC: not an estimate of G there
-    lowest = 2.0 / (min(ETF_SEGMENT, len(u)) * ts)
-    keep = (f >= lowest) & np.all(coherence >= ETF_COHERENCE, axis=1)
+    keep = (f >= 2.0 / (ETF_SEGMENT * ts)) & np.all(coherence >= ETF_COHERENCE, axis=1)
     if not keep.any():
-        return {"etf_hinf_relative": None, "etf_band_hz": None}
+        return none
     G = frequency_response(matrices, f[keep], ts)
     error = np.linalg.norm(G - G_etf[keep], 2, axis=(1, 2)).max()
     return {"etf_hinf_relative": float(error / np.linalg.norm(G_etf[keep], 2, axis=(1, 2)).max()),
