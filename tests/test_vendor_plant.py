@@ -190,6 +190,12 @@ def test_integer_boolean_and_string_variables_load_set_and_record(tmp_path):
     steps, ok = trace.series("plant.status.steps")[1], trace.series("plant.status.ok")[1]
     np.testing.assert_array_equal(steps, 4 * np.arange(len(steps)))  # 4 RK4 steps of 25 us each
     assert np.all(ok == 1.0)
+    # a Boolean output feeds another FMU's Real input, as 1.0
+    wired = text.replace("RANGE", "4").replace(
+        'connections = [', 'connections = ["plant.status.ok -> mass.u1", "torque.t2 -> mass.u2", ')
+    (tmp_path / "wired.toml").write_text(wired + '[blocks.mass]\nfile = "TwoMass.fmu"\n')
+    summary = json.loads(cosim("run", "wired.toml", "--json", cwd=tmp_path))
+    assert summary["complete"] and summary["final"]["mass.x1"] < 0.0  # pushed by u1 = 1 N
     (tmp_path / "bad.toml").write_text(text.replace("RANGE", "0"))
     out = subprocess.run([sys.executable, "-m", "cosim.cli", "run", "bad.toml"], cwd=tmp_path,
                          capture_output=True, text=True)
