@@ -10,6 +10,7 @@
     cosim design MODEL -o controller.json          LQG / mixed sensitivity (Sec. III, VII)
     cosim analyse controller.json --plant P        closed loop, sensitivities, robustness (Sec. V)
     cosim export-controller controller.json -o C.fmu   the controller as an FMI 2.0 FMU
+    cosim campaign CAMPAIGN.toml -o OUTDIR         Monte Carlo / grid studies on Dask, resumable
 """
 import argparse
 import importlib
@@ -37,6 +38,7 @@ COMMANDS = {
     "analyse": ("cosim.design_cli", "closed loop, sensitivities and robustness"),
     "export-controller": ("cosim.export_cli",
                           "compile a controller file into an FMI 2.0 Co-Simulation FMU"),
+    "campaign": ("cosim.campaign_cli", "Monte Carlo and grid campaigns of co-simulations, on Dask"),
 }
 
 

@@ -32,10 +32,28 @@ from traces.files import check_outputs
 from .linearize import true_model
 
 
-def _model(spec, ts):
+def model_for(spec, ts):
+    """(model, description): a model file, or a bundled plant's true model at ``ts`` [s]."""
     if spec in PLANT_PORTS and not Path(spec).exists():
         return true_model(spec, ts), f"true model of {spec} at ts = {ts} s"
     return load_model(spec), str(spec)
+
+
+def design_controller(model, source, timing=DEFAULT_TIMING, mixed=False, mixed_robust=False,
+                      R=paper.R_GAIN, D2=paper.D2_GAIN, eps=paper.EPS,
+                      wcs_gain=paper.W_CS_GAIN_WORKING, ws_zero=paper.W_S_ZERO_WORKING,
+                      position_unit="m"):
+    """The controller ``cosim design`` makes with these options (its flags, same names):
+    plain LQG, mixed sensitivity with the W_cs gain and W_s zero given, or, with
+    ``mixed_robust``, the settings of ``weights.ROBUST_MIXED`` (which replace R, D2, eps
+    and the weights)."""
+    settings = dict(timing=timing, R=R, D2=D2, eps=eps, position_unit=position_unit,
+                    model_file=source)
+    if mixed_robust:
+        settings.update(paper.robust_mixed(model.ts))
+    else:
+        settings.update(W_cs=paper.w_cs(wcs_gain, ts=model.ts), W_s=paper.w_s(model.ts, ws_zero))
+    return lqg.design(model, mixed=mixed or mixed_robust, **settings)
 
 
 def _commands(text):
@@ -47,16 +65,12 @@ def _commands(text):
 
 def cmd_design(args):
     check_outputs({"-o": args.out, "--plot": args.plot}, [args.model])
-    model, source = _model(args.model, args.ts)
-    settings = dict(timing=args.timing, R=args.R, D2=args.d2, eps=args.eps,
-                    position_unit=args.position_unit, model_file=source)
-    if args.mixed_robust:
-        args.mixed = True
-        settings.update(paper.robust_mixed(model.ts))
-    else:
-        settings.update(W_cs=paper.w_cs(args.wcs_gain, ts=model.ts),
-                        W_s=paper.w_s(model.ts, args.ws_zero))
-    controller = lqg.design(model, mixed=args.mixed, **settings)
+    model, source = model_for(args.model, args.ts)
+    args.mixed = args.mixed or args.mixed_robust
+    controller = design_controller(model, source, timing=args.timing, mixed=args.mixed,
+                                   mixed_robust=args.mixed_robust, R=args.R, D2=args.d2,
+                                   eps=args.eps, wcs_gain=args.wcs_gain, ws_zero=args.ws_zero,
+                                   position_unit=args.position_unit)
     controller.save(args.out)
     rep = controller.provenance["robustness"]
     if args.plot:
@@ -87,7 +101,7 @@ def cmd_design(args):
 def cmd_analyse(args):
     check_outputs({"--plot": args.plot}, [args.controller, args.plant, args.before])
     controller = load_controller(args.controller)
-    plant, source = _model(args.plant, controller.ts)
+    plant, source = model_for(args.plant, controller.ts)
     rep = robustness.report(plant, controller)
     result = {"plant": source, "verdict": _verdict(rep), "robustness": rep}
     if args.commands:

@@ -1,0 +1,154 @@
+"""``cosim campaign``: run a campaign file's samples on Dask, resumably, and report.
+
+    cosim campaign CAMPAIGN.toml -o OUTDIR [--scheduler tcp://host:port] [--workers N]
+                   [--timeout S] [--json]
+
+Without ``--scheduler`` a ``dask.distributed.LocalCluster`` runs one single-threaded
+worker process per core (or ``--workers``); with it, the samples go to that cluster
+and nothing is started (its workers need linkage-cosim and the campaign's files at
+the same paths).  Results go to OUTDIR as each sample finishes
+(``cosim.campaign_results``); a rerun with the same OUTDIR runs only the samples
+missing there.  Progress (done, failed, rate [samples/s], ETA [s]) is on stderr;
+OUTDIR/report.md and its figures are written at the end (``cosim.campaign_report``).
+"""
+import contextlib
+import json
+import logging
+import os
+import sys
+import time
+
+from traces.arguments import COUNT, POSITIVE
+
+from . import campaign as campaigns
+from .simulator import _sigterm_as_interrupt  # SIGTERM -> Terminated: the cluster is shut down
+
+
+def register(sub):
+    p = sub.add_parser("campaign")
+    p.add_argument("campaign", help="a campaign file (TOML; see docs/campaigns.md)")
+    p.add_argument("-o", "--out", required=True,
+                   help="results folder (created; an existing one of the same campaign resumes)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="a running Dask scheduler, e.g. tcp://host:8786 (default: a local "
+                        "cluster)")
+    p.add_argument("--workers", type=COUNT,
+                   help="worker processes of the local cluster (default: one per core)")
+    p.add_argument("--timeout", type=POSITIVE, default=10.0,
+                   help="[s] to wait for --scheduler to answer (default 10)")
+    p.add_argument("--json", action="store_true", help="print a summary as JSON on stdout")
+    p.set_defaults(func=cmd_campaign)
+
+
+def cmd_campaign(args):
+    from .campaign_report import write_report
+    from .campaign_results import ResultsFolder
+    start = time.perf_counter()
+    campaign = campaigns.load(args.campaign)
+    folder = ResultsFolder(args.out, campaign)
+    try:
+        samples = campaign.samples()
+        done = folder.done()
+        todo = [i for i in range(campaign.n_samples) if i not in done]
+        where = "none needed"
+        if todo:
+            with _sigterm_as_interrupt(), _client(args) as (client, where):
+                print(f"cosim campaign: {len(done)} of {campaign.n_samples} samples already in "
+                      f"{args.out}; running {len(todo)} on {where}", file=sys.stderr)
+                run(client, campaign, samples, todo, folder.write, Progress(len(todo)))
+        table = folder.table()
+        report = folder.outdir / "report.md"
+        if todo or not report.is_file():  # a rerun with nothing to run keeps the report
+            write_report(folder.outdir, campaign, table)
+    finally:
+        folder.close()
+    summary = _summary(campaign, args.out, table, len(done), len(todo), where, report,
+                       time.perf_counter() - start)
+    if args.json:
+        print(json.dumps(summary, indent=1))
+    else:
+        print(f"{campaign.path.name}: {summary['samples']} samples ({summary['ran']} run now), "
+              f"{summary['finished']} finished, {summary['stable']} stable -> {args.out} "
+              f"(report: {report})")
+    return 0
+
+
+@contextlib.contextmanager
+def _client(args):
+    """(client, description) of the cluster the samples run on; a local one is shut down
+    on leaving."""
+    from distributed import Client, LocalCluster
+    if args.scheduler:
+        try:
+            client = Client(args.scheduler, timeout=args.timeout)
+        except (OSError, ValueError, TypeError) as e:
+            raise campaigns.CampaignFileError(
+                f"--scheduler {args.scheduler}: no Dask scheduler answered within "
+                f"{args.timeout:g} s ({e}). Start one (`dask scheduler`, then `dask worker "
+                f"ADDRESS`), give its tcp://host:port, or leave --scheduler out for a local "
+                f"cluster.") from None
+        with client:
+            yield client, f"the cluster at {args.scheduler}"
+        return
+    n = args.workers or len(os.sched_getaffinity(0))
+    # one single-threaded process per core: samples are CPU-bound and hold the GIL in parts
+    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+        yield client, f"a local cluster of {n} worker process{'es' * (n > 1)}"
+
+
+def run(client, campaign, samples, todo, write, progress=None):
+    """Submit the samples ``todo`` to ``client`` and ``write`` each row as it arrives.
+
+    A task that raises (a bug, a worker killed three times) is written as a failed row
+    with the error, so one sample never fails the campaign.
+    """
+    from distributed import as_completed
+    futures = {client.submit(campaigns.run_sample, campaign, i, samples[i], pure=False): i
+               for i in todo}
+    for future in as_completed(futures):
+        i = futures.pop(future)
+        try:
+            row = future.result()
+        except Exception as e:  # noqa: BLE001 - any task error is that sample's row
+            row = {"sample": i, **samples[i], "finished": False, "stable": False,
+                   "stopped_at_s": 0.0, "message": f"task failed: {type(e).__name__}: {e}"}
+        write(row)
+        if progress:
+            progress(row)
+    if progress:
+        progress.finish()
+
+
+class Progress:
+    """Samples done, failed, rate [samples/s] and ETA [s] on one stderr line."""
+
+    def __init__(self, total, stream=sys.stderr):
+        self.total, self.stream = total, stream
+        self.done = self.failed = 0
+        self.start = self.last = time.perf_counter()
+
+    def __call__(self, row):
+        self.done += 1
+        self.failed += not row["finished"]
+        now = time.perf_counter()
+        if now - self.last < 0.5 and self.done < self.total:
+            return
+        self.last = now
+        rate = self.done / (now - self.start)
+        eta = (self.total - self.done) / rate
+        self.stream.write(f"\r  {self.done}/{self.total} done, {self.failed} failed, "
+                          f"{rate:.3g} samples/s, ETA {eta:.0f} s ")
+        self.stream.flush()
+
+    def finish(self):
+        self.stream.write("\n")
+
+
+def _summary(campaign, out, table, already, ran, where, report, wall):
+    finished = table.column("finished").to_pylist()
+    stable = table.column("stable").to_pylist()
+    return {"campaign": str(campaign.path), "digest": campaign.digest, "outdir": str(out),
+            "samples": campaign.n_samples, "rows": table.num_rows, "already_done": already,
+            "ran": ran, "cluster": where, "finished": sum(finished), "stable": sum(stable),
+            "report": str(report), "wall_s": wall}
