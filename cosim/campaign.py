@@ -63,6 +63,8 @@ from .diagram import COUPLINGS
 from .fmi import FmuError
 from .simulator import SimulationStopped, simulate
 
+#: the bundled campaigns (cosim campaign NAME finds them by name)
+CAMPAIGNS = Path(__file__).resolve().parent / "examples" / "campaigns"
 _TOP_KEYS = {"system", "stop_time", "samples", "kind", "seed", "vary", "design", "metrics"}
 KINDS = ("monte-carlo", "grid")
 DISTRIBUTIONS = {"uniform": "[low, high]", "normal": "[mean, std]", "choice": "[v1, v2, ...]"}
@@ -138,11 +140,22 @@ class Campaign:
         return out
 
 
+def resolve(name):
+    """A path, or the name of a bundled campaign (with or without .toml)."""
+    path = Path(name)
+    if path.is_file():
+        return path
+    bundled = CAMPAIGNS / (path.name if path.suffix == ".toml" else f"{path.name}.toml")
+    if bundled.is_file() and len(path.parts) == 1:
+        return bundled
+    raise CampaignFileError(f"Campaign file not found: {name}. Bundled campaigns: "
+                            f"{', '.join(p.stem for p in sorted(CAMPAIGNS.glob('*.toml')))}.")
+
+
 def load(path):
-    """Parse and check a campaign file; the system is built once to check every path."""
-    path = Path(path)
-    if not path.is_file():
-        raise CampaignFileError(f"Campaign file not found: {path}")
+    """Parse and check a campaign file (a path or a bundled name); the system is built once
+    per [vary] path to check it."""
+    path = resolve(path)
     text = path.read_text()
     try:
         data = tomllib.loads(text)
@@ -395,6 +408,24 @@ def design_options(campaign, values):
                                   if k.startswith("design.")}}
 
 
+def run_samples(campaign, items):
+    """``run_sample`` for each (sample, values) of ``items``: one Dask task's rows.  An
+    unexpected error in one sample is that sample's failed row, not the batch's."""
+    rows = []
+    for sample, values in items:
+        try:
+            rows.append(run_sample(campaign, sample, values))
+        except Exception as e:  # noqa: BLE001 - a bug in one sample must not lose the others
+            rows.append(failed_row(sample, values, f"error: {type(e).__name__}: {e}"))
+    return rows
+
+
+def failed_row(sample, values, message):
+    """The row of a sample that produced nothing but ``message``."""
+    return {"sample": sample, **values, "finished": False, "stable": False,
+            "stopped_at_s": 0.0, "message": message}
+
+
 def run_sample(campaign, sample, values):
     """Run sample ``sample`` with its drawn ``values``; never raises for a failed run.
 
@@ -406,8 +437,7 @@ def run_sample(campaign, sample, values):
         that was refused is a row with ``finished`` False and the ``message``.
     """
     start = time.perf_counter()
-    row = {"sample": sample, **values, "finished": False, "stable": False, "stopped_at_s": 0.0,
-           "message": None, "gain_tolerance_low": None, "gain_tolerance_high": None}
+    row = failed_row(sample, values, None)
     try:
         system = systems.load(campaign.system_path)
         apply(system, values)

@@ -92,30 +92,44 @@ def _client(args):
         return
     n = args.workers or len(os.sched_getaffinity(0))
     # one single-threaded process per core: samples are CPU-bound and hold the GIL in parts
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                      host="127.0.0.1",
                       silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
         yield client, f"a local cluster of {n} worker process{'es' * (n > 1)}"
 
 
-def run(client, campaign, samples, todo, write, progress=None):
+#: The most samples one Dask task runs: a task costs the scheduler and client some
+#: milliseconds (5 to 8 on the 2-core development machine), as much as 10 % of a 2 s
+#: linkage sample; a killed campaign loses at most this many samples per worker.
+MAX_BATCH = 8
+
+
+def run(client, campaign, samples, todo, write, progress=None, batch=None):
     """Submit the samples ``todo`` to ``client`` and ``write`` each row as it arrives.
 
-    A task that raises (a bug, a worker killed three times) is written as a failed row
-    with the error, so one sample never fails the campaign.
+    The samples go in tasks of ``batch`` (default: as many as gives every worker at
+    least 4 tasks, at most MAX_BATCH).  A task that raises (a worker killed three
+    times) is written as a failed row per sample with the error, so one sample never
+    fails the campaign.
     """
     from distributed import as_completed
-    futures = {client.submit(campaigns.run_sample, campaign, i, samples[i], pure=False): i
-               for i in todo}
+    workers = max(1, len(client.scheduler_info()["workers"]))
+    batch = batch or max(1, min(MAX_BATCH, len(todo) // (4 * workers)))
+    shared = client.scatter(campaign, broadcast=True)  # sent once, not with every task
+    futures = {client.submit(campaigns.run_samples, shared,
+                             [(i, samples[i]) for i in todo[k:k + batch]], pure=False):
+               todo[k:k + batch] for k in range(0, len(todo), batch)}
     for future in as_completed(futures):
-        i = futures.pop(future)
+        chunk = futures.pop(future)
         try:
-            row = future.result()
-        except Exception as e:  # noqa: BLE001 - any task error is that sample's row
-            row = {"sample": i, **samples[i], "finished": False, "stable": False,
-                   "stopped_at_s": 0.0, "message": f"task failed: {type(e).__name__}: {e}"}
-        write(row)
-        if progress:
-            progress(row)
+            rows = future.result()
+        except Exception as e:  # noqa: BLE001 - any task error is its samples' rows
+            rows = [campaigns.failed_row(i, samples[i], f"task failed: {type(e).__name__}: {e}")
+                    for i in chunk]
+        for row in rows:
+            write(row)
+            if progress:
+                progress(row)
     if progress:
         progress.finish()
 
@@ -123,8 +137,8 @@ def run(client, campaign, samples, todo, write, progress=None):
 class Progress:
     """Samples done, failed, rate [samples/s] and ETA [s] on one stderr line."""
 
-    def __init__(self, total, stream=sys.stderr):
-        self.total, self.stream = total, stream
+    def __init__(self, total, stream=None):
+        self.total, self.stream = total, stream or sys.stderr
         self.done = self.failed = 0
         self.start = self.last = time.perf_counter()
 

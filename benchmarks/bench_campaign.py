@@ -1,0 +1,119 @@
+"""cosim campaign on Dask against a bare loop of the same runs, in one process.
+
+32 samples of the linkage closed loop (linkage_closed_loop.toml, 2 s at h = 1e-4 s, the
+C loop, no trace; m2 and the accelerometer scale error drawn): first a bare loop
+calling ``cosim.campaign.run_sample`` one after the other, then a LocalCluster with 1
+and with 2 single-threaded worker processes running the same samples through
+``cosim.campaign_cli.run``, each row written to a Parquet file as the CLI does.
+
+Printed: the one-time costs (cluster start; a first sample per worker, which imports
+the package), then per campaign the wall time from the first submission to the last
+row on disk [s], the per-sample overhead against the bare loop [ms and %], and the
+speed-up of 2 workers over 1 and over the bare loop.  Targets: speed-up >= 1.7 on
+2 cores, overhead <= 5 %.
+
+    python benchmarks/bench_campaign.py [--samples 32] [--stop-time 2.0] [--repeat 3]
+"""
+import argparse
+import contextlib
+import logging
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+from cosim import campaign as campaigns
+from cosim.campaign_cli import run
+from cosim.campaign_results import ResultsFolder
+from cosim.run_cli import EXAMPLES
+
+
+def write_campaign(folder, samples, stop):
+    shutil.copy(EXAMPLES / "linkage_closed_loop.toml", folder)
+    shutil.copy(EXAMPLES / "linkage_controller.json", folder)
+    path = folder / "bench.toml"
+    path.write_text(f'system = "linkage_closed_loop.toml"\nstop_time = {stop}\n'
+                    f'samples = {samples}\nseed = 1\n[vary]\n'
+                    '"blocks.plant.parameters.m2" = { uniform = [1.9, 2.1] }\n'
+                    '"blocks.plant.parameters.acc_n_scale_error" = { uniform = [-0.05, 0.05] }\n'
+                    '[metrics]\ntracking = { positions = ["plant.X", "plant.Y"], references = '
+                    '["reference.r1", "reference.r2"], last = 1.0 }\n')
+    return path
+
+
+def bare_loop(campaign, samples):
+    """(wall [s], CPU [s]) of the samples one after the other in this process."""
+    start, cpu = time.perf_counter(), time.process_time()
+    rows = [campaigns.run_sample(campaign, i, v) for i, v in enumerate(samples)]
+    assert all(r["finished"] for r in rows)
+    return time.perf_counter() - start, time.process_time() - cpu
+
+
+def on_cluster(client, campaign, samples, folder):
+    """(wall [s], CPU [s]) of the campaign: the workers' CPU time and this process's (the
+    client writing the rows, and the LocalCluster's scheduler, which runs here)."""
+    out = Path(tempfile.mkdtemp(dir=folder))
+    results = ResultsFolder(out / "out", campaign)
+    workers = client.run(time.process_time)
+    start, cpu = time.perf_counter(), time.process_time()
+    run(client, campaign, samples, list(range(len(samples))), results.write)
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
+    cpu += sum(t - workers[w] for w, t in client.run(time.process_time).items())
+    assert len(results.done()) == len(samples)
+    results.close()
+    return wall, cpu
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", type=int, default=32)
+    parser.add_argument("--stop-time", type=float, default=2.0)
+    parser.add_argument("--repeat", type=int, default=5, help="best of this many")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
+        folder = Path(tmp)
+        campaign = campaigns.load(write_campaign(folder, args.samples, args.stop_time))
+        samples = campaign.samples()
+        campaigns.run_sample(campaign, 0, samples[0])  # imports, first FMU load
+        clients = {n: start_cluster(stack, n, campaign, samples[0]) for n in (1, 2)}
+        # interleaved, so that a busy spell of this shared machine hits every variant
+        walls = {"bare": [], 1: [], 2: []}
+        for _ in range(args.repeat):
+            walls["bare"].append(bare_loop(campaign, samples))
+            for n, client in clients.items():
+                walls[n].append(on_cluster(client, campaign, samples, folder))
+        best = {k: min(w for w, _ in v) for k, v in walls.items()}
+        cpu = {k: min(c for _, c in v) for k, v in walls.items()}
+        bare, n_s = best["bare"], args.samples
+        print(f"{n_s} samples of {args.stop_time:g} s, best of {args.repeat} (interleaved)")
+        print(f"bare loop: {bare:.3f} s, {1e3 * bare / n_s:.1f} ms/sample "
+              f"(CPU {1e3 * cpu['bare'] / n_s:.1f} ms/sample)")
+        for n in (1, 2):
+            extra, extra_cpu = best[n] - bare / n, cpu[n] - cpu["bare"]
+            print(f"LocalCluster, {n} worker{'s' * (n > 1)}: campaign {best[n]:.3f} s; overhead "
+                  f"per sample, wall {1e3 * extra * n / n_s:+.2f} ms ({100 * extra * n / bare:+.1f} "
+                  f"%{'' if n == 1 else ', against a perfect split'}), CPU "
+                  f"{1e3 * extra_cpu / n_s:+.2f} ms ({100 * extra_cpu / cpu['bare']:+.1f} %)")
+        print(f"speed-up, 2 workers: {best[1] / best[2]:.2f}x over 1 worker, "
+              f"{bare / best[2]:.2f}x over the bare loop")
+
+
+def start_cluster(stack, n, campaign, sample):
+    """A client of a new LocalCluster of ``n`` workers, each of which has run one sample
+    (imports, first FMU load); prints the one-time costs."""
+    from distributed import Client, LocalCluster
+    start = time.perf_counter()
+    cluster = stack.enter_context(LocalCluster(
+        n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+        host="127.0.0.1", silence_logs=logging.ERROR))
+    client = stack.enter_context(Client(cluster))
+    up = time.perf_counter() - start
+    start = time.perf_counter()
+    client.run(campaigns.run_sample, campaign, 0, sample)  # on every worker
+    print(f"LocalCluster of {n}: start {up:.2f} s, first sample per worker "
+          f"{time.perf_counter() - start:.2f} s (one-time)")
+    return client
+
+
+if __name__ == "__main__":
+    main()
