@@ -91,10 +91,11 @@ def _client(args):
             yield client, f"the cluster at {args.scheduler}"
         return
     n = args.workers or len(os.sched_getaffinity(0))
-    # one single-threaded process per core: samples are CPU-bound and hold the GIL in parts
+    # one single-threaded process per core: samples are CPU-bound, and an FMU need not be
+    # thread-safe
     with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                       host="127.0.0.1",
-                      silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+                      silence_logs=logging.CRITICAL) as cluster, Client(cluster) as client:
         yield client, f"a local cluster of {n} worker process{'es' * (n > 1)}"
 
 
@@ -115,8 +116,7 @@ def run(client, campaign, samples, todo, write, progress=None, batch=None):
     from distributed import as_completed
     workers = max(1, len(client.scheduler_info()["workers"]))
     batch = batch or max(1, min(MAX_BATCH, len(todo) // (4 * workers)))
-    shared = client.scatter(campaign, broadcast=True)  # sent once, not with every task
-    futures = {client.submit(campaigns.run_samples, shared,
+    futures = {client.submit(campaigns.run_samples, campaign,
                              [(i, samples[i]) for i in todo[k:k + batch]], pure=False):
                todo[k:k + batch] for k in range(0, len(todo), batch)}
     for future in as_completed(futures):

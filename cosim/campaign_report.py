@@ -50,6 +50,12 @@ def _head(campaign, rows):
              f"{campaign.stable_below:g}): {len(stable)} ({_share(len(stable), len(rows))}).", "",
              "Varied:", ""]
     lines += [f"- `{path}`: {d.kind} {list(d.args)}" for path, d in campaign.vary.items()]
+    group = _grouping(campaign)
+    if group:
+        lines += ["", f"Stable samples by `{group}`: " + ", ".join(
+            f"{label}: {sum(r['stable'] for r in subset)} of {len(subset)} "
+            f"({_share(sum(r['stable'] for r in subset), len(subset))})"
+            for label, subset in _groups(rows, group)) + "."]
     reasons = Counter(_first_line(r["message"]) for r in rows if not r["finished"])
     if reasons:
         lines += ["", "Why samples did not finish (first line of the message, count):", ""]
@@ -60,6 +66,7 @@ def _head(campaign, rows):
 def _tracking_section(outdir, campaign, rows):
     import matplotlib.pyplot as plt
     positions = campaign.tracking["positions"]
+    group = _grouping(campaign)
     lines = ["## Tracking", "",
              f"RMS(e)/RMS(r) over the last {campaign.tracking['last']:g} s, e = (p - p(0)) - r, "
              f"samples that finished:", "",
@@ -71,9 +78,13 @@ def _tracking_section(outdir, campaign, rows):
             q = np.percentile(v, [50, 5, 95])
             lines.append(f"| {p} | {len(v)} | {q[0]:.3g} % | {q[1]:.3g} % | {q[2]:.3g} % | "
                          f"{v.max():.3g} % |")
-            ax.hist(v, bins=_bins(v))
-            if v.min() > 0 and v.max() / v.min() > 30:
-                ax.set_xscale("log")
+            bins = _bins(v)
+            for label, subset in _groups(rows, group):
+                values = [100 * r[f"tracking.{p}"] for r in subset if r["finished"]]
+                ax.hist(values, bins=bins, alpha=0.6 if group else 1.0, label=label)
+            ax.set_xscale(_scale(v))
+            if group:
+                ax.legend(title=group.split(".")[-1], fontsize="small")
         ax.set(xlabel=f"tracking error {p} [%]", ylabel="samples")
     fig.tight_layout()
     save_figure(fig, outdir / "tracking.png")
@@ -81,10 +92,15 @@ def _tracking_section(outdir, campaign, rows):
     return lines + ["", "![tracking](tracking.png)", ""]
 
 
+def _scale(v):
+    """A log axis for positive values spread over more than a factor of 30."""
+    return "log" if v.min() > 0 and v.max() / v.min() > 30 else "linear"
+
+
 def _bins(v):
-    if v.min() > 0 and v.max() / v.min() > 30:
+    if _scale(v) == "log":
         return np.logspace(np.log10(v.min()), np.log10(v.max()), 30)
-    return 30
+    return np.linspace(v.min(), v.max(), 31) if v.max() > v.min() else 1
 
 
 def _stability_section(outdir, campaign, rows):
@@ -131,7 +147,7 @@ def _stable_share(rows, path, distribution):
     values = [r[path] for r in rows]
     numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
     if not numeric or (distribution.values is not None and len(distribution.values) <= BINS):
-        keys = sorted(set(values), key=str)
+        keys = sorted(set(values), key=(lambda v: v) if numeric else str)
         return (keys, [np.mean([r["stable"] for r in rows if r[path] == k]) for k in keys],
                 [sum(r[path] == k for r in rows) for k in keys])
     edges = np.linspace(min(values), max(values), BINS + 1)
@@ -164,7 +180,7 @@ def _frontier_section(outdir, campaign, rows):
     ax.scatter([t for t, _, _ in points], [g for _, g, _ in points], s=12, label="stable samples")
     ax.plot([t for t, _, _ in front], [g for _, g, _ in front], "r.-", label="Pareto frontier")
     ax.set(xlabel="tracking error, worst channel [%]", ylabel="predicted gain tolerance [%]",
-           xscale="log")
+           xscale=_scale(np.array([t for t, _, _ in points])))
     ax.legend(fontsize="small")
     fig.tight_layout()
     save_figure(fig, outdir / "frontier.png")
