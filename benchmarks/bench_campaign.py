@@ -16,14 +16,13 @@ speed-up of 2 workers over 1 and over the bare loop.  Targets: speed-up >= 1.7 o
 """
 import argparse
 import contextlib
-import logging
 import shutil
 import tempfile
 import time
 from pathlib import Path
 
 from cosim import campaign as campaigns
-from cosim.campaign_cli import run
+from cosim.campaign_cli import local_cluster, run
 from cosim.campaign_results import ResultsFolder
 from cosim.run_cli import EXAMPLES
 
@@ -101,12 +100,9 @@ def main():
 def start_cluster(stack, n, campaign, sample):
     """A client of a new LocalCluster of ``n`` workers, each of which has run one sample
     (imports, first FMU load); prints the one-time costs."""
-    from distributed import Client, LocalCluster
+    from distributed import Client
     start = time.perf_counter()
-    cluster = stack.enter_context(LocalCluster(
-        n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-        host="127.0.0.1", silence_logs=logging.ERROR))
-    client = stack.enter_context(Client(cluster))
+    client = stack.enter_context(Client(stack.enter_context(local_cluster(n))))
     up = time.perf_counter() - start
     start = time.perf_counter()
     client.run(campaigns.run_sample, campaign, 0, sample)  # on every worker

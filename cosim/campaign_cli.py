@@ -77,7 +77,7 @@ def cmd_campaign(args):
 def _client(args):
     """(client, description) of the cluster the samples run on; a local one is shut down
     on leaving."""
-    from distributed import Client, LocalCluster
+    from distributed import Client
     if args.scheduler:
         try:
             client = Client(args.scheduler, timeout=args.timeout)
@@ -91,12 +91,28 @@ def _client(args):
             yield client, f"the cluster at {args.scheduler}"
         return
     n = args.workers or len(os.sched_getaffinity(0))
-    # one single-threaded process per core: samples are CPU-bound, and an FMU need not be
-    # thread-safe
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                      host="127.0.0.1",
-                      silence_logs=logging.CRITICAL) as cluster, Client(cluster) as client:
+    with local_cluster(n) as cluster, Client(cluster) as client:
         yield client, f"a local cluster of {n} worker process{'es' * (n > 1)}"
+
+
+#: Dask settings of the local cluster: no statistical profiler in the workers (it samples
+#: the running sample's stack every 10 ms), and the system and memory monitors polled
+#: less often; idle, a worker then takes 26 ms of CPU per second instead of 44.
+QUIET_WORKERS = {"distributed.worker.profile.enabled": False,
+                 "distributed.admin.system-monitor.interval": "2s",
+                 "distributed.worker.memory.monitor-interval": "1s"}
+
+
+@contextlib.contextmanager
+def local_cluster(n):
+    """A LocalCluster on 127.0.0.1 of ``n`` single-threaded worker processes: samples are
+    CPU-bound, and an FMU need not be thread-safe."""
+    import dask
+    from distributed import LocalCluster
+    with dask.config.set(QUIET_WORKERS), LocalCluster(
+            n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+            dashboard_address=":0", silence_logs=logging.CRITICAL) as cluster:
+        yield cluster
 
 
 #: The most samples one Dask task runs: a task costs the scheduler and client some

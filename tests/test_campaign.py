@@ -172,6 +172,31 @@ def test_a_killed_campaign_rerun_completes_the_set(scheduler, tmp_path):
 
 
 @pytest.mark.slow
+def test_sigterm_ends_a_local_campaign_with_143_and_its_workers(tmp_path):
+    """SIGTERM (what `kill` sends) to a campaign on its LocalCluster: exit status 143, every
+    process the campaign started is gone, and the rows written so far read back."""
+    import psutil
+    path, out = _campaign(tmp_path, VARY, samples=200, stop=1.0), tmp_path / "out"
+    process = subprocess.Popen([sys.executable, "-m", "cosim.cli", "campaign", str(path), "-o",
+                                str(out), "--workers", "2"],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        for _ in range(6000):
+            if list((out / "samples").glob("sample-*.parquet")) or process.poll() is not None:
+                break
+            time.sleep(0.01)
+        children = psutil.Process(process.pid).children(recursive=True)
+        process.send_signal(signal.SIGTERM)
+        assert process.wait(timeout=60) == 143
+    finally:
+        _stop(process)
+    assert children and not psutil.wait_procs(children, timeout=15)[1]  # none alive
+    assert "cosim: interrupted" in process.stderr.read()
+    rows = _rows(out)
+    assert 0 < len(rows) < 200 and all(r["finished"] for r in rows)
+
+
+@pytest.mark.slow
 def test_a_diverging_sample_is_a_failed_row_on_a_local_cluster(tmp_path, capsys):
     """Without --scheduler: a LocalCluster.  +100 % accelerometer scale error makes the loop
     diverge; its row carries the FMU's message, as a direct `cosim run` prints it."""
