@@ -387,9 +387,12 @@ def apply(system, values):
         if not key.startswith("blocks."):
             continue
         name, *keys = key.removeprefix("blocks.").split(".")
-        if name not in system.blocks or not keys:
+        if name not in system.blocks:
             raise systems.SystemFileError(f"blocks.{name}: no such block in {system.path} "
                                           f"(blocks: {', '.join(system.blocks)})")
+        if not keys:
+            raise systems.SystemFileError(f"{key} is a block; give a key of its table, e.g. "
+                                          f"{key}.parameters.<name> for an FMU parameter")
         table = system.blocks[name]
         for k in keys[:-1]:
             table = table.setdefault(k, {})

@@ -277,6 +277,12 @@ def test_a_grid_is_every_combination(tmp_path):
      r'\[vary\] "blocks.plant.parameters.m2" = .*; give one of \{ uniform'),
     ('"blocks.plant.parameters.m2" = 2.0', r'give one of \{ uniform = \[low, high\] \}'),
     ('"design.R" = { choice = [1e-6] }', r'\[vary\] "design.R" but no \[design\] table'),
+    ('"blocks.plant" = { uniform = [1, 2] }', r'\[vary\] "blocks.plant": blocks.plant is a block; '
+                                              r'give a key of its table'),
+    ('"design.Rr" = { choice = [1e-6] }\n[design]\nmodel = "TwoBarLinkage"',
+     r"\[design\] key 'Rr' is unknown; valid keys: D2, R, block"),
+    ('"design.R" = { choice = [1e-6] }\n[design]\nmodel = "nope.json"',
+     r"\[design\] model = 'nope.json': .*nope.json"),
 ])
 def test_bad_vary_entries_name_the_field(tmp_path, capsys, vary, message):
     import re
@@ -330,3 +336,17 @@ def test_the_bundled_campaigns_load():
     assert fragility.design["model"] == "TwoBarLinkage" and fragility.n_samples >= 100
     sweep = campaign.load("campaign_design_sweep")
     assert sweep.kind == "grid" and sweep.n_samples == 27
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["campaign", "--help"],
+                                  ["run", "two_mass_closed_loop", "--stop-time", "0.01"]])
+def test_only_the_campaign_loads_dask_and_pyarrow(tmp_path, argv):
+    """`cosim --help`, `cosim campaign --help` and `cosim run` import neither Dask nor
+    pyarrow (a second of start-up); checked on a fresh interpreter's sys.modules."""
+    heavy = ("dask", "distributed", "pyarrow", "matplotlib")
+    code = ("import sys\nfrom cosim.cli import main\ntry:\n    main(" + repr(argv) + ")\n"
+            "except SystemExit:\n    pass\nprint([m for m in " + repr(heavy) +
+            " if m in sys.modules])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=tmp_path, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "[]", (argv, out.stdout)
