@@ -429,8 +429,11 @@ def failed_row(sample, values, message):
             "stopped_at_s": 0.0, "message": message}
 
 
-def run_sample(campaign, sample, values):
+def run_sample(campaign, sample, values, trace=None):
     """Run sample ``sample`` with its drawn ``values``; never raises for a failed run.
+
+    ``trace``: an MCAP file to record every step of the run to (``cosim campaign
+    --sample``); campaigns run without.
 
     Returns
     -------
@@ -446,23 +449,27 @@ def run_sample(campaign, sample, values):
         apply(system, values)
         options = design_options(campaign, values)
         controller = _designed(**options) if options else None
-        row.update(_run(campaign, system, options, controller))
+        row.update(_run(campaign, system, options, controller, trace))
     except (systems.SystemFileError, ValueError, FmuError) as e:  # refused before running
         row["message"] = f"refused: {e}"
     row.update(runtime_s=time.perf_counter() - start, **_where())
     return row
 
 
-def _run(campaign, system, options, controller):
+def _run(campaign, system, options, controller, trace):
     """Build (the designed controller in its block), simulate, and measure."""
     out = {}
     if controller is not None:
         out.update(_tolerance(controller, system.coupling))
     diagram = _build(system, options, controller)
     try:
-        result = simulate(diagram, system.step_size, campaign.stop_time, keep="all")
+        result = simulate(diagram, system.step_size, campaign.stop_time, keep="all", trace=trace,
+                          metadata={"campaign_file": campaign.text,
+                                    "campaign_path": str(campaign.path)})
         out.update(finished=True)
     except SimulationStopped as e:
+        if isinstance(e.__cause__, KeyboardInterrupt):  # Ctrl-C or SIGTERM: not a result
+            raise
         result = e.result
         out.update(message=str(e.__cause__ or e))
     out["stopped_at_s"] = float(result.time[-1]) if len(result.time) else 0.0

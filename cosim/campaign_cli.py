@@ -2,6 +2,7 @@
 
     cosim campaign CAMPAIGN.toml -o OUTDIR [--scheduler tcp://host:port] [--workers N]
                    [--timeout S] [--json]
+    cosim campaign CAMPAIGN.toml --sample ID [--trace run.mcap]   one sample, here, traced
 
 Without ``--scheduler`` a ``dask.distributed.LocalCluster`` runs one single-threaded
 worker process per core (or ``--workers``); with it, the samples go to that cluster
@@ -18,7 +19,8 @@ import os
 import sys
 import time
 
-from traces.arguments import COUNT, POSITIVE
+from traces.arguments import COUNT, NONNEGATIVE_WHOLE, POSITIVE
+from traces.files import check_outputs
 
 from . import campaign as campaigns
 from .simulator import _sigterm_as_interrupt  # SIGTERM -> Terminated: the cluster is shut down
@@ -27,8 +29,12 @@ from .simulator import _sigterm_as_interrupt  # SIGTERM -> Terminated: the clust
 def register(sub):
     p = sub.add_parser("campaign")
     p.add_argument("campaign", help="a campaign file (TOML; see docs/campaigns.md)")
-    p.add_argument("-o", "--out", required=True,
+    p.add_argument("-o", "--out",
                    help="results folder (created; an existing one of the same campaign resumes)")
+    p.add_argument("--sample", type=NONNEGATIVE_WHOLE, metavar="ID",
+                   help="instead of the campaign: run sample ID here, print its row as JSON "
+                        "(exit 1 if it did not finish)")
+    p.add_argument("--trace", help="with --sample: an MCAP file to record its run to")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="a running Dask scheduler, e.g. tcp://host:8786 (default: a local "
                         "cluster)")
@@ -45,6 +51,11 @@ def cmd_campaign(args):
     from .campaign_results import ResultsFolder
     start = time.perf_counter()
     campaign = campaigns.load(args.campaign)
+    if args.sample is not None or args.trace:
+        return cmd_sample(args, campaign)
+    if not args.out:
+        raise campaigns.CampaignFileError("cosim campaign: give -o OUTDIR, the results folder "
+                                          "(or --sample ID to run one sample).")
     folder = ResultsFolder(args.out, campaign)
     try:
         samples = campaign.samples()
@@ -71,6 +82,21 @@ def cmd_campaign(args):
               f"{summary['finished']} finished, {summary['stable']} stable -> {args.out} "
               f"(report: {report})")
     return 0
+
+
+def cmd_sample(args, campaign):
+    """One sample of the campaign, in this process, optionally traced: to look into a row."""
+    if args.sample is None or args.out:
+        raise campaigns.CampaignFileError("cosim campaign --sample ID [--trace FILE]: one "
+                                          "sample, without -o (its row is printed).")
+    if args.sample >= campaign.n_samples:
+        raise campaigns.CampaignFileError(f"--sample {args.sample}: {campaign.path} has samples "
+                                          f"0 to {campaign.n_samples - 1}.")
+    check_outputs({"--trace": args.trace}, [campaign.path, campaign.system_path])
+    row = campaigns.run_sample(campaign, args.sample, campaign.samples()[args.sample],
+                               args.trace)
+    print(json.dumps(row, indent=1))
+    return 0 if row["finished"] else 1
 
 
 @contextlib.contextmanager

@@ -215,6 +215,15 @@ def test_a_diverging_sample_is_a_failed_row_on_a_local_cluster(tmp_path, capsys)
     assert "diverged" in failed["message"]
     report = (out / "report.md").read_text()
     assert "1 x [Error] fmi2DoStep" in report and (out / "stability.png").is_file()
+    # the failed sample again, here, with a trace: the same row, and the run on record
+    trace = tmp_path / "sample1.mcap"
+    assert main(["campaign", str(path), "--sample", "1", "--trace", str(trace)]) == 1
+    again = json.loads(capsys.readouterr().out)
+    assert again["message"] == failed["message"]
+    assert again["stopped_at_s"] == failed["stopped_at_s"]
+    recorded = read_trace(trace)
+    assert recorded.series("plant.X")[0][-1] == pytest.approx(failed["stopped_at_s"])
+    assert "'acc_n_scale_error': 1.0" in recorded.metadata["cosim"]["fmu.plant.start_values"]
 
 
 @pytest.mark.slow
@@ -350,3 +359,15 @@ def test_only_the_campaign_loads_dask_and_pyarrow(tmp_path, argv):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=tmp_path, check=True)
     assert out.stdout.strip().splitlines()[-1] == "[]", (argv, out.stdout)
+
+
+def test_sample_and_outdir_options_are_checked(tmp_path, capsys):
+    path = _campaign(tmp_path, VARY, samples=2)
+    assert main(["campaign", str(path)]) == 2
+    assert "give -o OUTDIR" in capsys.readouterr().err
+    assert main(["campaign", str(path), "--sample", "2"]) == 2
+    assert f"--sample 2: {path} has samples 0 to 1" in capsys.readouterr().err
+    assert main(["campaign", str(path), "--sample", "0", "-o", str(tmp_path / "o")]) == 2
+    assert "without -o" in capsys.readouterr().err
+    assert main(["campaign", str(path), "--sample", "0", "--trace", str(path)]) == 2
+    assert "destroy the input" in capsys.readouterr().err
