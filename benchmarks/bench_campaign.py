@@ -9,13 +9,15 @@ and with 2 single-threaded worker processes running the same samples through
 Printed: the one-time costs (cluster start; a first sample per worker, which imports
 the package), then per campaign the wall time from the first submission to the last
 row on disk [s], the per-sample overhead against the bare loop [ms and %], and the
-speed-up of 2 workers over 1 and over the bare loop.  Targets: speed-up >= 1.7 on
-2 cores, overhead <= 5 %.
+speed-up of 2 workers over 1 and over the bare loop, next to the speed-up of two
+plain processes splitting the same samples (what this shared machine gives at the
+time).  Targets: speed-up >= 1.7 on 2 cores, overhead <= 5 %.
 
-    python benchmarks/bench_campaign.py [--samples 32] [--stop-time 2.0] [--repeat 3]
+    python benchmarks/bench_campaign.py [--samples 32] [--stop-time 2.0] [--repeat 5]
 """
 import argparse
 import contextlib
+import multiprocessing
 import shutil
 import tempfile
 import time
@@ -48,6 +50,25 @@ def bare_loop(campaign, samples):
     return time.perf_counter() - start, time.process_time() - cpu
 
 
+def _half(args):
+    """In a plain worker process: the samples ``indices`` of the campaign at ``path``;
+    their wall time [s] (after a first sample, as on the Dask workers)."""
+    path, indices = args
+    campaign = campaigns.load(path)
+    samples = campaign.samples()
+    campaigns.run_sample(campaign, 0, samples[0])
+    start = time.perf_counter()
+    for i in indices:
+        campaigns.run_sample(campaign, i, samples[i])
+    return time.perf_counter() - start
+
+
+def two_processes(pool, path, n):
+    """Wall time [s] of the samples split between two plain processes running at once:
+    the parallelism this machine gives at the moment, without Dask."""
+    return max(pool.map(_half, [(path, range(0, n, 2)), (path, range(1, n, 2))]))
+
+
 def on_cluster(client, campaign, samples, folder):
     """(wall [s], CPU [s]) of the campaign: the workers' CPU time and this process's (the
     client writing the rows, and the LocalCluster's scheduler, which runs here)."""
@@ -71,18 +92,21 @@ def main():
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
         folder = Path(tmp)
-        campaign = campaigns.load(write_campaign(folder, args.samples, args.stop_time))
+        path = write_campaign(folder, args.samples, args.stop_time)
+        campaign = campaigns.load(path)
         samples = campaign.samples()
         campaigns.run_sample(campaign, 0, samples[0])  # imports, first FMU load
         clients = {n: start_cluster(stack, n, campaign, samples[0]) for n in (1, 2)}
+        pool = stack.enter_context(multiprocessing.get_context("spawn").Pool(2))
         # interleaved, so that a busy spell of this shared machine hits every variant
-        walls = {"bare": [], 1: [], 2: []}
+        walls = {"bare": [], 1: [], 2: [], "two processes": []}
         for _ in range(args.repeat):
             walls["bare"].append(bare_loop(campaign, samples))
             for n, client in clients.items():
                 walls[n].append(on_cluster(client, campaign, samples, folder))
+            walls["two processes"].append((two_processes(pool, path, args.samples), None))
         best = {k: min(w for w, _ in v) for k, v in walls.items()}
-        cpu = {k: min(c for _, c in v) for k, v in walls.items()}
+        cpu = {k: min(c for _, c in v) for k, v in walls.items() if k != "two processes"}
         bare, n_s = best["bare"], args.samples
         print(f"{n_s} samples of {args.stop_time:g} s, best of {args.repeat} (interleaved)")
         print(f"bare loop: {bare:.3f} s, {1e3 * bare / n_s:.1f} ms/sample "
@@ -94,7 +118,8 @@ def main():
                   f"%{'' if n == 1 else ', against a perfect split'}), CPU "
                   f"{1e3 * extra_cpu / n_s:+.2f} ms ({100 * extra_cpu / cpu['bare']:+.1f} %)")
         print(f"speed-up, 2 workers: {best[1] / best[2]:.2f}x over 1 worker, "
-              f"{bare / best[2]:.2f}x over the bare loop")
+              f"{bare / best[2]:.2f}x over the bare loop; two plain processes splitting the "
+              f"same samples (the machine's parallelism now): {bare / best['two processes']:.2f}x")
 
 
 def start_cluster(stack, n, campaign, sample):
