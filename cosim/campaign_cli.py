@@ -47,7 +47,6 @@ def register(sub):
 
 
 def cmd_campaign(args):
-    from .campaign_report import write_report
     from .campaign_results import ResultsFolder
     start = time.perf_counter()
     campaign = campaigns.load(args.campaign)
@@ -58,30 +57,37 @@ def cmd_campaign(args):
                                           "(or --sample ID to run one sample).")
     folder = ResultsFolder(args.out, campaign)
     try:
-        samples = campaign.samples()
-        done = folder.done()
-        todo = [i for i in range(campaign.n_samples) if i not in done]
-        where = "none needed"
-        if todo:
-            with _sigterm_as_interrupt(), _client(args) as (client, where):
-                print(f"cosim campaign: {len(done)} of {campaign.n_samples} samples already in "
-                      f"{args.out}; running {len(todo)} on {where}", file=sys.stderr)
-                run(client, campaign, samples, todo, folder.write, Progress(len(todo)))
+        already, ran, where = _run_missing(args, campaign, folder)
         table = folder.table()
         report = folder.outdir / "report.md"
-        if todo or not report.is_file():  # a rerun with nothing to run keeps the report
+        if ran or not report.is_file():  # a rerun with nothing to run keeps the report
+            from .campaign_report import write_report
             write_report(folder.outdir, campaign, table)
     finally:
         folder.close()
-    summary = _summary(campaign, args.out, table, len(done), len(todo), where, report,
+    summary = _summary(campaign, args.out, table, already, ran, where, report,
                        time.perf_counter() - start)
     if args.json:
         print(json.dumps(summary, indent=1))
     else:
-        print(f"{campaign.path.name}: {summary['samples']} samples ({summary['ran']} run now), "
+        print(f"{campaign.path.name}: {summary['samples']} samples ({ran} run now), "
               f"{summary['finished']} finished, {summary['stable']} stable -> {args.out} "
               f"(report: {report})")
     return 0
+
+
+def _run_missing(args, campaign, folder):
+    """Run the samples without a row in ``folder``: (how many were there, how many ran,
+    the cluster they ran on)."""
+    done = folder.done()
+    todo = [i for i in range(campaign.n_samples) if i not in done]
+    if not todo:
+        return len(done), 0, "none needed"
+    with _sigterm_as_interrupt(), _client(args) as (client, where):
+        print(f"cosim campaign: {len(done)} of {campaign.n_samples} samples already in "
+              f"{args.out}; running {len(todo)} on {where}", file=sys.stderr)
+        run(client, campaign, campaign.samples(), todo, folder.write, Progress(len(todo)))
+    return len(done), len(todo), where
 
 
 def cmd_sample(args, campaign):
