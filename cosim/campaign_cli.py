@@ -127,10 +127,13 @@ def _client(args):
         yield client, f"a local cluster of {n} worker process{'es' * (n > 1)}"
 
 
-#: Dask settings of the local cluster: no statistical profiler in the workers (it samples
-#: the running sample's stack every 10 ms), and the system and memory monitors polled
-#: less often; idle, a worker then takes 26 ms of CPU per second instead of 44.
-QUIET_WORKERS = {"distributed.worker.profile.enabled": False,
+#: Dask settings of the local cluster, which shares the cores with the samples: no
+#: statistical profiler in the workers (it samples the running sample's stack every
+#: 10 ms), the event-loop health tick every 1 s instead of 20 ms, the system and memory
+#: monitors polled less often.  Idle CPU per second, measured on the 2-core development
+#: machine: a worker 44 -> 5 ms, the scheduler and client process 42 -> 8 ms.
+QUIET_CLUSTER = {"distributed.worker.profile.enabled": False,
+                 "distributed.admin.tick.interval": "1s",
                  "distributed.admin.system-monitor.interval": "2s",
                  "distributed.worker.memory.monitor-interval": "1s"}
 
@@ -141,7 +144,7 @@ def local_cluster(n):
     CPU-bound, and an FMU need not be thread-safe."""
     import dask
     from distributed import LocalCluster
-    with dask.config.set(QUIET_WORKERS), LocalCluster(
+    with dask.config.set(QUIET_CLUSTER), LocalCluster(
             n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
             dashboard_address=":0", silence_logs=logging.CRITICAL) as cluster:
         yield cluster
