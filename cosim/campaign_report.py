@@ -120,6 +120,9 @@ def _stability_section(outdir, campaign, rows):
             lines.append(f"- `{path}`{f' ({group} = {label})' if group else ''}: " + ", ".join(
                 f"{_fmt(xi)}: {pi:.0%} of {ni}" for xi, pi, ni in zip(x, p, n)))
         ax.set(xlabel=path.split(".")[-1], ylabel="P(stable)", ylim=(-0.05, 1.05))
+        numbers = [v for v in (r[path] for r in rows) if isinstance(v, float)]
+        if numbers and len(numbers) == len(rows):  # e.g. R over decades: a log axis
+            ax.set_xscale(_scale(np.array(numbers)))
         if group:
             ax.legend(title=group.split(".")[-1], fontsize="small")
     fig.tight_layout()
