@@ -1,7 +1,7 @@
 """``cosim campaign``: run a campaign file's samples on Dask, resumably, and report.
 
     cosim campaign CAMPAIGN.toml -o OUTDIR [--scheduler tcp://host:port] [--workers N]
-                   [--timeout S] [--json]
+                   [--batch N] [--timeout S] [--json]
     cosim campaign CAMPAIGN.toml --sample ID [--trace run.mcap]   one sample, here, traced
 
 Without ``--scheduler`` a ``dask.distributed.LocalCluster`` runs one single-threaded
@@ -40,6 +40,10 @@ def register(sub):
                         "cluster)")
     p.add_argument("--workers", type=COUNT,
                    help="worker processes of the local cluster (default: one per core)")
+    p.add_argument("--batch", type=COUNT, default=1, metavar="N",
+                   help="samples per Dask task (default 1); more amortize the few ms a task "
+                        "costs the scheduler over very short samples, but a killed campaign "
+                        "then loses up to N samples per worker")
     p.add_argument("--timeout", type=POSITIVE, default=10.0,
                    help="[s] to wait for --scheduler to answer (default 10)")
     p.add_argument("--json", action="store_true", help="print a summary as JSON on stdout")
@@ -86,7 +90,8 @@ def _run_missing(args, campaign, folder):
     with _sigterm_as_interrupt(), _client(args) as (client, where):
         print(f"cosim campaign: {len(done)} of {campaign.n_samples} samples already in "
               f"{args.out}; running {len(todo)} on {where}", file=sys.stderr)
-        run(client, campaign, campaign.samples(), todo, folder.write, Progress(len(todo)))
+        run(client, campaign, campaign.samples(), todo, folder.write, Progress(len(todo)),
+            args.batch)
     return len(done), len(todo), where
 
 
@@ -150,23 +155,14 @@ def local_cluster(n):
         yield cluster
 
 
-#: The most samples one Dask task runs: a task costs the scheduler and client some
-#: milliseconds (5 to 8 on the 2-core development machine), as much as 10 % of a 2 s
-#: linkage sample; a killed campaign loses at most this many samples per worker.
-MAX_BATCH = 8
-
-
-def run(client, campaign, samples, todo, write, progress=None, batch=None):
+def run(client, campaign, samples, todo, write, progress=None, batch=1):
     """Submit the samples ``todo`` to ``client`` and ``write`` each row as it arrives.
 
-    The samples go in tasks of ``batch`` (default: as many as gives every worker at
-    least 4 tasks, at most MAX_BATCH).  A task that raises (a worker killed three
-    times) is written as a failed row per sample with the error, so one sample never
-    fails the campaign.
+    The samples go in tasks of ``batch`` (``--batch``).  A task that raises (a worker
+    killed three times) is written as a failed row per sample with the error, so one
+    sample never fails the campaign.
     """
     from distributed import as_completed
-    workers = max(1, len(client.scheduler_info()["workers"]))
-    batch = batch or max(1, min(MAX_BATCH, len(todo) // (4 * workers)))
     futures = {client.submit(campaigns.run_samples, campaign,
                              [(i, samples[i]) for i in todo[k:k + batch]], pure=False):
                todo[k:k + batch] for k in range(0, len(todo), batch)}

@@ -121,7 +121,8 @@ def test_a_campaign_on_a_real_cluster_matches_direct_runs_and_resumes(scheduler,
                                                                      capsys):
     address, workers = scheduler
     path, out = _campaign(tmp_path, VARY), tmp_path / "out"
-    assert main(["campaign", str(path), "-o", str(out), "--scheduler", address, "--json"]) == 0
+    assert main(["campaign", str(path), "-o", str(out), "--scheduler", address, "--json",
+                 "--batch", "4"]) == 0  # tasks of 4 and 2 samples
     summary = json.loads(capsys.readouterr().out)
     assert summary["ran"] == 6 and summary["rows"] == 6
     rows = _rows(out)
