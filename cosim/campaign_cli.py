@@ -29,22 +29,22 @@ from .simulator import _sigterm_as_interrupt  # SIGTERM -> Terminated: the clust
 def register(sub):
     p = sub.add_parser("campaign")
     p.add_argument("campaign", help="a campaign file (TOML; see docs/campaigns.md)")
-    p.add_argument("-o", "--out",
+    p.add_argument("-o", "--out", metavar="OUTDIR",
                    help="results folder (created; an existing one of the same campaign resumes)")
     p.add_argument("--sample", type=NONNEGATIVE_WHOLE, metavar="ID",
                    help="instead of the campaign: run sample ID here, print its row as JSON "
                         "(exit 1 if it did not finish)")
-    p.add_argument("--trace", help="with --sample: an MCAP file to record its run to")
+    p.add_argument("--trace", metavar="FILE", help="with --sample: an MCAP file to record its run to")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="a running Dask scheduler, e.g. tcp://host:8786 (default: a local "
                         "cluster)")
-    p.add_argument("--workers", type=COUNT,
+    p.add_argument("--workers", type=COUNT, metavar="N",
                    help="worker processes of the local cluster (default: one per core)")
     p.add_argument("--batch", type=COUNT, default=1, metavar="N",
                    help="samples per Dask task (default 1); more amortize the few ms a task "
                         "costs the scheduler over very short samples, but a killed campaign "
                         "then loses up to N samples per worker")
-    p.add_argument("--timeout", type=POSITIVE, default=10.0,
+    p.add_argument("--timeout", type=POSITIVE, default=10.0, metavar="S",
                    help="[s] to wait for --scheduler to answer (default 10)")
     p.add_argument("--json", action="store_true", help="print a summary as JSON on stdout")
     p.set_defaults(func=cmd_campaign)
