@@ -155,7 +155,7 @@ def resolve(name):
 def load(path):
     """Parse and check a campaign file (a path or a bundled name); the system is built once
     per [vary] path to check it."""
-    path = resolve(path)
+    path = resolve(path).resolve()  # absolute: workers elsewhere (another cwd) find the files
     text = path.read_text()
     try:
         data = tomllib.loads(text)
