@@ -19,6 +19,8 @@ import os
 import sys
 import time
 
+import numpy as np
+
 from traces.arguments import COUNT, NONNEGATIVE_WHOLE, POSITIVE
 from traces.files import check_outputs
 
@@ -40,10 +42,10 @@ def register(sub):
                         "cluster)")
     p.add_argument("--workers", type=COUNT, metavar="N",
                    help="worker processes of the local cluster (default: one per core)")
-    p.add_argument("--batch", type=COUNT, default=1, metavar="N",
-                   help="samples per Dask task (default 1); more amortize the few ms a task "
-                        "costs the scheduler over very short samples, but a killed campaign "
-                        "then loses up to N samples per worker")
+    p.add_argument("--batch", type=COUNT, metavar="N",
+                   help="samples per Dask task (default: 1 for samples of 0.25 s and more, "
+                        "else as many as take 0.25 s); a killed campaign loses the running "
+                        "tasks")
     p.add_argument("--timeout", type=POSITIVE, default=10.0, metavar="S",
                    help="[s] to wait for --scheduler to answer (default 10)")
     p.add_argument("--json", action="store_true", help="print a summary as JSON on stdout")
@@ -155,18 +157,39 @@ def local_cluster(n):
         yield cluster
 
 
-def run(client, campaign, samples, todo, write, progress=None, batch=1):
-    """Submit the samples ``todo`` to ``client`` and ``write`` each row as it arrives.
+#: [s] the shortest task worth sending: a Dask task costs the scheduler, client and
+#: worker about 5 ms of CPU on the 2-core development machine (8 % of a 2 s linkage
+#: sample), so samples shorter than this travel together.
+TASK_S = 0.25
+MAX_BATCH = 16
+IN_FLIGHT = 2  # tasks per worker: one running, one waiting, none piling up in the scheduler
 
-    The samples go in tasks of ``batch`` (``--batch``).  A task that raises (a worker
-    killed three times) is written as a failed row per sample with the error, so one
-    sample never fails the campaign.
+
+def run(client, campaign, samples, todo, write, progress=None, batch=None):
+    """Run the samples ``todo`` on ``client`` and ``write`` each row as it arrives.
+
+    At most IN_FLIGHT tasks per worker are out at once.  A task holds ``batch``
+    samples, or by default as many as last about TASK_S seconds by the median runtime
+    so far (one sample per task at first, at most MAX_BATCH): a killed campaign
+    loses the running samples and at most about TASK_S of finished work per worker.
+    A task that raises (a worker killed three times) is a failed row per sample with
+    the error, so one sample never fails the campaign.
     """
     from distributed import as_completed
-    futures = {client.submit(campaigns.run_samples, campaign,
-                             [(i, samples[i]) for i in todo[k:k + batch]], pure=False):
-               todo[k:k + batch] for k in range(0, len(todo), batch)}
-    for future in as_completed(futures):
+    pending, runtimes, futures = list(todo), [], {}
+    done = as_completed()
+
+    def top_up():
+        workers = max(1, len(client.scheduler_info()["workers"]))
+        while pending and len(futures) < IN_FLIGHT * workers:
+            size = batch or _batch_size(runtimes)
+            chunk, pending[:size] = pending[:size], []
+            future = client.submit(campaigns.run_samples, campaign,
+                                   [(i, samples[i]) for i in chunk], pure=False)
+            futures[future] = chunk
+            done.add(future)
+    top_up()
+    for future in done:
         chunk = futures.pop(future)
         try:
             rows = future.result()
@@ -175,10 +198,20 @@ def run(client, campaign, samples, todo, write, progress=None, batch=1):
                     for i in chunk]
         for row in rows:
             write(row)
+            runtimes.append(row.get("runtime_s") or 0.0)
             if progress:
                 progress(row)
+        top_up()
     if progress:
         progress.finish()
+
+
+def _batch_size(runtimes):
+    """Samples per task: enough to last TASK_S by the median runtime [s] so far."""
+    if not runtimes:
+        return 1
+    median = max(float(np.median(runtimes)), 1e-6)
+    return int(min(MAX_BATCH, max(1, np.ceil(TASK_S / median))))
 
 
 class Progress:
