@@ -177,11 +177,10 @@ def run(client, campaign, samples, todo, write, progress=None, batch=None):
     """
     from distributed import as_completed
     pending, runtimes, futures = list(todo), [], {}
-    done = as_completed()
+    done, workers = as_completed(), _WorkerCount(client)
 
     def top_up():
-        workers = max(1, len(client.scheduler_info()["workers"]))
-        while pending and len(futures) < IN_FLIGHT * workers:
+        while pending and len(futures) < IN_FLIGHT * workers():
             size = batch or _batch_size(runtimes)
             chunk, pending[:size] = pending[:size], []
             future = client.submit(campaigns.run_samples, campaign,
@@ -204,6 +203,20 @@ def run(client, campaign, samples, todo, write, progress=None, batch=None):
         top_up()
     if progress:
         progress.finish()
+
+
+class _WorkerCount:
+    """The cluster's number of workers, asked of the scheduler at most every 5 s (each
+    question is a round trip costing milliseconds)."""
+
+    def __init__(self, client):
+        self.client, self.count, self.asked = client, 1, -np.inf
+
+    def __call__(self):
+        if time.perf_counter() - self.asked > 5.0:
+            self.count = max(1, len(self.client.scheduler_info()["workers"]))
+            self.asked = time.perf_counter()
+        return self.count
 
 
 def _batch_size(runtimes):
