@@ -166,7 +166,8 @@ IN_FLIGHT = 2  # tasks per worker: one running, one waiting, none piling up in t
 
 
 def run(client, campaign, samples, todo, write, progress=None, batch=None):
-    """Run the samples ``todo`` on ``client`` and ``write`` each row as it arrives.
+    """Run the samples ``todo`` on ``client`` and ``write`` the rows of each task (a list)
+    as they arrive.
 
     At most IN_FLIGHT tasks per worker are out at once.  A task holds ``batch``
     samples, or by default as many as last about TASK_S seconds by the median runtime
@@ -195,8 +196,8 @@ def run(client, campaign, samples, todo, write, progress=None, batch=None):
         except Exception as e:  # noqa: BLE001 - any task error is its samples' rows
             rows = [campaigns.failed_row(i, samples[i], f"task failed: {type(e).__name__}: {e}")
                     for i in chunk]
+        write(rows)
         for row in rows:
-            write(row)
             runtimes.append(row.get("runtime_s") or 0.0)
             if progress:
                 progress(row)

@@ -149,22 +149,22 @@ def test_a_killed_campaign_rerun_completes_the_set(scheduler, tmp_path):
     """SIGKILL of the campaign command halfway (no clean-up at all), then the same
     command again: every sample once, the rows written before the kill kept as they were."""
     address, _ = scheduler
-    n = 40
+    n = 60
     path, out = _campaign(tmp_path, VARY, samples=n, stop=1.0), tmp_path / "out"
     command = [sys.executable, "-m", "cosim.cli", "campaign", str(path), "-o", str(out),
                "--scheduler", address]
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         for _ in range(6000):
-            if len(list((out / "samples").glob("sample-*.parquet"))) >= 5 or \
+            if len(list((out / "samples").glob("part-*.parquet"))) >= 3 or \
                     process.poll() is not None:
                 break
             time.sleep(0.01)
         process.send_signal(signal.SIGKILL)
     finally:
         process.wait()
-    before = {p.name: p.read_bytes() for p in (out / "samples").glob("sample-*.parquet")}
-    assert 5 <= len(before) < n, "the campaign was not stopped halfway"
+    before = {p.name: p.read_bytes() for p in (out / "samples").glob("part-*.parquet")}
+    assert 3 <= len(_rows(out)) < n, "the campaign was not stopped halfway"
     assert main(["campaign", str(path), "-o", str(out), "--scheduler", address]) == 0
     rows = _rows(out)
     assert sorted(r["sample"] for r in rows) == list(range(n))
@@ -183,7 +183,7 @@ def test_sigterm_ends_a_local_campaign_with_143_and_its_workers(tmp_path):
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         for _ in range(6000):
-            if list((out / "samples").glob("sample-*.parquet")) or process.poll() is not None:
+            if list((out / "samples").glob("part-*.parquet")) or process.poll() is not None:
                 break
             time.sleep(0.01)
         children = psutil.Process(process.pid).children(recursive=True)
