@@ -11,6 +11,7 @@
     cosim analyse controller.json --plant P        closed loop, sensitivities, robustness (Sec. V)
     cosim export-controller controller.json -o C.fmu   the controller as an FMI 2.0 FMU
     cosim export-ssp SYSTEM -o SYSTEM.ssp          the whole system as an SSP 1.0 package
+    cosim campaign CAMPAIGN.toml -o OUTDIR         Monte Carlo / grid studies on Dask, resumable
 """
 import argparse
 import importlib
@@ -41,6 +42,7 @@ COMMANDS = {
     "export-controller": ("cosim.export_cli",
                           "compile a controller file into an FMI 2.0 Co-Simulation FMU"),
     "export-ssp": ("cosim.export_cli", "write a system as an SSP 1.0 package for other tools"),
+    "campaign": ("cosim.campaign_cli", "Monte Carlo and grid campaigns of co-simulations, on Dask"),
 }
 
 
