@@ -52,7 +52,6 @@ import json
 import socket
 import sys
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -76,7 +75,7 @@ _TRACKING_KEYS = {"positions", "references", "last"}
 _VARY_ROOTS = ("blocks.", "coupling", "design.")
 
 
-class CampaignFileError(ValueError):
+class CampaignFileError(systems.SystemFileError):
     """A campaign file that cannot run; the message names the file, the field and the fix."""
 
 
@@ -156,15 +155,11 @@ def load(path):
     """Parse and check a campaign file (a path or a bundled name); the system is built once
     per [vary] path to check it."""
     path = resolve(path).resolve()  # absolute: workers elsewhere (another cwd) find the files
-    text = path.read_text()
     try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise CampaignFileError(f"{path}: not valid TOML ({e}).") from None
-    unknown = sorted(set(data) - _TOP_KEYS)
-    if unknown:
-        raise CampaignFileError(f"{path}: unknown key(s) {', '.join(unknown)}; valid keys: "
-                                f"{', '.join(sorted(_TOP_KEYS))}.")
+        text, data = systems.read_toml(path, "Campaign file")
+        systems.no_unknown_keys(path, "the top level", data, _TOP_KEYS)
+    except systems.SystemFileError as e:
+        raise CampaignFileError(str(e)) from None
     system_path = _system_path(path, data)
     system = systems.load(system_path)
     kind = data.get("kind", "monte-carlo")

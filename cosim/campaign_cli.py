@@ -25,7 +25,7 @@ from traces.arguments import COUNT, NONNEGATIVE_WHOLE, POSITIVE
 from traces.files import check_outputs
 
 from . import campaign as campaigns
-from .simulator import _sigterm_as_interrupt  # SIGTERM -> Terminated: the cluster is shut down
+from .simulator import sigterm_as_interrupt  # SIGTERM -> Terminated: the cluster is shut down
 
 
 def register(sub):
@@ -89,7 +89,7 @@ def _run_missing(args, campaign, folder):
     todo = [i for i in range(campaign.n_samples) if i not in done]
     if not todo:
         return len(done), 0, "none needed"
-    with _sigterm_as_interrupt(), _client(args) as (client, where):
+    with sigterm_as_interrupt(), _client(args) as (client, where):
         print(f"cosim campaign: {len(done)} of {campaign.n_samples} samples already in "
               f"{args.out}; running {len(todo)} on {where}", file=sys.stderr)
         run(client, campaign, campaign.samples(), todo, folder.write, Progress(len(todo)),

@@ -176,7 +176,7 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
         kept.add(k0, rows)
         return k1
     try:
-        with _sigterm_as_interrupt():
+        with sigterm_as_interrupt():
             for b in blocks:
                 b.initialize(h, n_steps)
             stepper = (use_native and native.build(diagram, values, n_steps, h)) or stepper
@@ -368,7 +368,7 @@ def interrupted_status(error):
 
 
 @contextlib.contextmanager
-def _sigterm_as_interrupt():
+def sigterm_as_interrupt():
     """Turn SIGTERM into Terminated, so a terminated run finishes its trace."""
     if threading.current_thread() is not threading.main_thread():
         yield
