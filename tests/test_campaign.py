@@ -153,7 +153,9 @@ def test_a_killed_campaign_rerun_completes_the_set(scheduler, tmp_path):
     path, out = _campaign(tmp_path, VARY, samples=n, stop=1.0), tmp_path / "out"
     command = [sys.executable, "-m", "cosim.cli", "campaign", str(path), "-o", str(out),
                "--scheduler", address]
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # cwd: not the project folder, whose source tree would shadow the installed package
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               cwd=tmp_path)
     try:
         for _ in range(6000):
             if len(list((out / "samples").glob("part-*.parquet"))) >= 3 or \
@@ -180,7 +182,8 @@ def test_sigterm_ends_a_local_campaign_with_143_and_its_workers(tmp_path):
     path, out = _campaign(tmp_path, VARY, samples=200, stop=1.0), tmp_path / "out"
     process = subprocess.Popen([sys.executable, "-m", "cosim.cli", "campaign", str(path), "-o",
                                 str(out), "--workers", "2"],
-                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                               cwd=tmp_path)
     try:
         for _ in range(6000):
             if list((out / "samples").glob("part-*.parquet")) or process.poll() is not None:
