@@ -171,7 +171,8 @@ def run(client, campaign, samples, todo, write, progress=None, batch=None):
 
     At most IN_FLIGHT tasks per worker are out at once.  A task holds ``batch``
     samples, or by default as many as last about TASK_S seconds by the median runtime
-    so far (one sample per task at first, at most MAX_BATCH): a killed campaign
+    so far (one sample per task at first, at most MAX_BATCH, and no more than an even
+    share of what is left, so the last tasks end together): a killed campaign
     loses the running samples and at most about TASK_S of finished work per worker.
     A task that raises (a worker killed three times) is a failed row per sample with
     the error, so one sample never fails the campaign.
@@ -182,7 +183,9 @@ def run(client, campaign, samples, todo, write, progress=None, batch=None):
 
     def top_up():
         while pending and len(futures) < IN_FLIGHT * workers():
-            size = batch or _batch_size(runtimes)
+            # near the end, smaller tasks, so that no worker idles while another runs a batch
+            size = batch or min(_batch_size(runtimes),
+                                -(-len(pending) // (IN_FLIGHT * workers())))
             chunk, pending[:size] = pending[:size], []
             future = client.submit(campaigns.run_samples, campaign,
                                    [(i, samples[i]) for i in chunk], pure=False)
