@@ -3,11 +3,14 @@ the time split into reading, decoding and N4SID, in one run.
 
 The recording is the linkage's excitation experiment written as a ROS 2 bag by the
 official writers (sensor_msgs/msg/JointState and sensor_msgs/msg/Imu, both at 10 kHz:
-2e6 messages).  Reading is the chunks' decompression and the message-index gather
-(``traces.chunks.payload_columns``); decoding is the columns through each channel's
-CDR layout, checked against the official decoder (``traces.cdr_columns``); for
-comparison, the official decoder message by message (``iter_decoded_messages``) on
-a tenth of the messages.  The N4SID is ``identify_experiment`` on the aligned record.
+2e6 messages, zstd chunks).  Reading and decoding are ``traces.recording.read_fields``
+of the command's fields, as the command calls it; within it, reading is
+``traces.chunks.payload_columns`` with the same byte selection (the chunks'
+decompression and CRC on a thread pool, the message-index checks and the gather of
+the fields' bytes), and decoding is the rest (the columns through each channel's CDR
+layout, checked against the official decoder).  For comparison: the official decoder
+message by message (``iter_decoded_messages``) on a tenth of the messages.  The
+N4SID is ``identify_experiment`` on the aligned record, with the command's defaults.
 Target: reading and decoding together take less time than the N4SID.
 
     python benchmarks/bench_from_trace.py [--duration 100]
@@ -27,8 +30,8 @@ import test_identify_recording as rig  # noqa: E402
 from controllers import identify as ident  # noqa: E402
 from controllers.recording import experiment_from_samples  # noqa: E402
 from cosim.experiment import run_excitation  # noqa: E402
-from traces.chunks import payload_columns  # noqa: E402
-from traces.recording import _layout_columns, read_fields  # noqa: E402
+from traces.chunks import WORKERS, payload_columns  # noqa: E402
+from traces.recording import _narrowed, read_fields  # noqa: E402
 
 
 def main():
@@ -43,49 +46,54 @@ def main():
         rig.write_recording(path, record)
         written = time.perf_counter() - start
         size = path.stat().st_size
-        start = time.perf_counter()
-        with open(path, "rb") as f:
-            summary = make_reader(f).get_summary()
-            ids = {c.topic: c.id for c in summary.channels.values()}
-            payloads = payload_columns(path, f, summary, list(ids.values()))
-        reading = time.perf_counter() - start
-        messages = sum(len(t) for t, _ in payloads.values())
-        start = time.perf_counter()
-        factory = DecoderFactory()
-        for topic, channel_id in ids.items():
-            schema = summary.schemas[summary.channels[channel_id].schema_id]
-            _layout_columns(schema, payloads[channel_id], factory.decoder_for("cdr", schema))
-        decoding = time.perf_counter() - start
-        start = time.perf_counter()
-        with open(path, "rb") as f:
-            for i, _ in enumerate(make_reader(f, decoder_factories=[factory])
-                                  .iter_decoded_messages()):
-                if i >= messages // 10:
-                    break
-        one_by_one = 10 * (time.perf_counter() - start)
         fields = [f for f in rig.FIELDS if not f.startswith("--")]
         start = time.perf_counter()
         series = read_fields(path, fields)
         read_fields_s = time.perf_counter() - start
+        reading, messages = _reading(path, fields)
+        start = time.perf_counter()
+        with open(path, "rb") as f:
+            for i, _ in enumerate(make_reader(f, decoder_factories=[DecoderFactory()])
+                                  .iter_decoded_messages()):
+                if i >= messages // 10:
+                    break
+        one_by_one = 10 * (time.perf_counter() - start)
     groups = [fields[0:2], fields[2:4], [], fields[4:6]]
     start = time.perf_counter()
     experiment = experiment_from_samples(*({f: series[f] for f in g} for g in groups))
     aligning = time.perf_counter() - start
     start = time.perf_counter()
-    ident.identify_experiment(experiment, decimation="sample")
+    ident.identify_experiment(experiment)
     n4sid = time.perf_counter() - start
     print(f"recording: {args.duration:g} s at 10 kHz, {messages} messages, {size / 1e6:.0f} MB, "
           f"written in {written:.1f} s")
-    print(f"  reading (chunks, indexes)  {reading:8.2f} s")
-    print(f"  decoding (CDR columns)     {decoding:8.2f} s   (the official decoder one by one: "
-          f"{one_by_one:.0f} s, extrapolated from a tenth)")
+    print(f"  reading (chunks, indexes)  {reading:8.2f} s   ({WORKERS} decompression threads)")
+    print(f"  decoding (CDR columns)     {read_fields_s - reading:8.2f} s   (the official decoder "
+          f"one by one: {one_by_one:.0f} s, extrapolated from a tenth)")
     print(f"  read_fields, all of it     {read_fields_s:8.2f} s")
     print(f"  aligning                   {aligning:8.2f} s")
     print(f"  N4SID and model            {n4sid:8.2f} s")
-    ratio = (reading + decoding) / n4sid
+    ratio = read_fields_s / n4sid
     print(f"(reading + decoding) / N4SID = {ratio:.2f}  (target < 1: "
           f"{'met' if ratio < 1 else 'NOT met'})")
 
+
+def _reading(path, fields):
+    """[s] of payload_columns gathering the bytes of ``fields`` as read_fields does, and
+    the number of messages on their topics."""
+    topics = {f.partition(":")[0] for f in fields}
+    keep = {t: {f.partition(":")[2] for f in fields if f.startswith(t + ":")} for t in topics}
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+        channels = {c.id: c for c in summary.channels.values() if c.topic in topics}
+
+        def select(channel_id, payload):
+            channel = channels[channel_id]
+            return _narrowed(summary.schemas[channel.schema_id], payload, keep[channel.topic])[0]
+        start = time.perf_counter()
+        payloads = payload_columns(path, f, summary, list(channels), select)
+        seconds = time.perf_counter() - start
+    return seconds, sum(len(p.time_ns) for p in payloads.values())
 
 if __name__ == "__main__":
     main()

@@ -190,6 +190,42 @@ def test_whole_columns_equal_the_official_decoder_message_by_message(experiment,
             np.testing.assert_array_equal(np.asarray(fast[topic][1][leaf], float), values, leaf)
 
 
+def test_kept_leaves_equal_the_official_decoder(experiment, tmp_path):
+    """read_fields gathers only the bytes of the fields it is asked for (and the stamps
+    and the bytes that fix the layout); the official decoder is the truth."""
+    from traces.recording import columns, decoded_channels
+    path = tmp_path / "short.mcap"
+    write_recording(path, _head(experiment, 0.05))
+    keep = {"/imu": {"linear_acceleration.y"}, "/joint_states": {"effort[1]", "position[0]"}}
+    from unittest import mock
+    with mock.patch("traces.recording.decoded_channels", side_effect=AssertionError("slow")):
+        fast = columns(path, list(keep), keep=keep)
+    slow = decoded_channels(path, list(keep))
+    for topic, leaves in keep.items():
+        assert set(fast[topic][1]) == leaves | {"header.stamp.sec", "header.stamp.nanosec"}
+        for leaf in fast[topic][1]:
+            np.testing.assert_array_equal(np.asarray(fast[topic][1][leaf], float),
+                                          slow[topic][1][leaf], leaf)
+
+
+def test_a_layout_change_at_the_same_size_is_read_by_the_official_decoder(tmp_path):
+    """Joint names "ab", "c" and then "a", "bc": every message has the same size, but
+    position[0] moves by a byte; the fixed bytes (string lengths) catch it."""
+    path = tmp_path / "renamed.mcap"
+    with open(path, "wb") as f:
+        writer = Writer(f)
+        joints = writer.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE)
+        for k in range(40):
+            writer.write_message("/joint_states", joints, {
+                "header": _header(k, 1e-3), "name": ["ab", "c"] if k < 20 else ["a", "bc"],
+                "position": [float(k), -float(k)], "velocity": [], "effort": []},
+                log_time=k * 1_000_000, publish_time=k * 1_000_000)
+        writer.finish()
+    from traces.recording import read_fields
+    _, position = read_fields(path, ["/joint_states:position[0]"])["/joint_states:position[0]"]
+    np.testing.assert_array_equal(position, np.arange(40.0))
+
+
 def _protobuf_classes():
     """Message classes a rig's protobuf logger might define (built at run time, no protoc)."""
     from google.protobuf import descriptor_pb2, descriptor_pool, message_factory

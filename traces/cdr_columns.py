@@ -77,6 +77,17 @@ class Layout:
         _Walker(layout, types, package, bytes(payload)).message("", "", 4)
         return layout
 
+    def narrowed(self, paths):
+        """(byte positions (K,), the Layout of payloads cut to them): the leaves ``paths``
+        and every fixed byte, so that ``columns`` still checks the whole layout."""
+        spans = [(offset, len(expected)) for offset, expected in self.fixed]
+        spans += [(self.leaves[p][0], np.dtype(self.leaves[p][1]).itemsize) for p in paths]
+        positions = np.unique(np.concatenate([np.arange(o, o + size) for o, size in spans]))
+        at = {int(p): i for i, p in enumerate(positions)}  # kept in payload order
+        return positions, Layout(self.order, {p: (at[self.leaves[p][0]], self.leaves[p][1])
+                                              for p in paths},
+                                 [(at[offset], expected) for offset, expected in self.fixed])
+
     def columns(self, payloads):
         """{path: values (N,)} of (N, L) uint8 payloads of this layout."""
         for offset, expected in self.fixed:

@@ -4,16 +4,23 @@ chunks' records: the fast path of ``traces.reader`` and ``traces.recording``.
 Each channel's messages must have one size; the indexed messages must tile every
 chunk.  Otherwise ``NotIndexed`` says to read record by record instead.
 """
+import os
 import struct
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
+from typing import NamedTuple
 
 import numpy as np
 from mcap.opcode import Opcode
 
-from .integrity import TraceError, check_message_index, chunk_records
+from .integrity import TraceError, check_message_index, chunk_records, read_chunk
 
 #: Bytes of a Message record before its payload: opcode, length, channel, sequence,
 #: log and publish time.
 PAYLOAD_START = 1 + 8 + 2 + 4 + 8 + 8
+#: Threads that decompress and CRC-check chunks while the caller gathers the previous
+#: one; zstd, lz4 and zlib.crc32 release the GIL.
+WORKERS = min(4, os.cpu_count() or 1)
 
 
 class NotIndexed(Exception):
@@ -21,12 +28,27 @@ class NotIndexed(Exception):
     index; read them message by message."""
 
 
-def payload_columns(path, f, summary, channel_ids):
-    """{channel id: (log time (N,) int64 [ns], payloads (N, L) uint8)}, in time order,
-    for channels whose messages all have L bytes."""
-    parts = {channel_id: ([], []) for channel_id in channel_ids}
-    for index in sorted(summary.chunk_indexes, key=lambda c: c.message_start_time):
-        records = chunk_records(path, f, index)
+class ChannelPayloads(NamedTuple):
+    """One channel's messages, in time order."""
+
+    time_ns: np.ndarray  # (N,) int64, log times [ns]
+    rows: np.ndarray     # (N, L) uint8: the whole payloads, or the bytes ``select`` kept
+    first: bytes         # the whole payload of the first message in time (b"" if none)
+    last: bytes          # and of the last
+
+
+def payload_columns(path, f, summary, channel_ids, select=None):
+    """{channel id: ChannelPayloads} for channels whose messages all have one size.
+
+    Parameters
+    ----------
+    select : callable, optional
+        ``select(channel_id, payload) -> positions (K,) int``: keep only these bytes of
+        each payload (the fields a caller reads), not the whole payload.  Called once
+        per channel, with one of its payloads.
+    """
+    gathered = {channel_id: _Gathered() for channel_id in channel_ids}
+    for index, records in _decompressed(path, f, summary):
         starts, ends = [], []
         for channel_id, offset in index.message_index_offsets.items():
             log_time, offsets = _message_index(path, f, offset, index)
@@ -34,25 +56,70 @@ def payload_columns(path, f, summary, channel_ids):
             length = head[:, 1:9].copy().view("<u8")[:, 0].astype(np.int64)
             starts.append(offsets)
             ends.append(offsets + 9 + length)
-            if channel_id in parts and offsets.size:
-                size = length - (PAYLOAD_START - 9)
-                if np.any(size != size[0]):
-                    raise NotIndexed()
-                parts[channel_id][0].append(log_time)
-                # a row per message, copied from a windowed view of the chunk: no index
-                # matrix of N x L offsets
-                windows = np.lib.stride_tricks.sliding_window_view(records, int(size[0]))
-                parts[channel_id][1].append(windows[offsets + PAYLOAD_START])
+            if channel_id in gathered and offsets.size:
+                gathered[channel_id].add(channel_id, records, log_time, offsets + PAYLOAD_START,
+                                         length - (PAYLOAD_START - 9), select)
         _check_covered(records, starts, ends)
-    out = {}
-    for channel_id, (times, payloads) in parts.items():
-        if len({p.shape[1] for p in payloads}) > 1:
+    return {channel_id: g.result() for channel_id, g in gathered.items()}
+
+
+class _Gathered:
+    """One channel's rows, chunk by chunk."""
+
+    def __init__(self):
+        self.times, self.rows, self.size, self.keep = [], [], None, None
+        self.first = self.last = (None, b"")
+
+    def add(self, channel_id, records, log_time, starts, sizes, select):
+        size = int(sizes[0])
+        if np.any(sizes != size) or self.size not in (None, size):
             raise NotIndexed()
-        time_ns = np.concatenate(times) if times else np.zeros(0, np.uint64)
-        payloads = np.vstack(payloads) if payloads else np.zeros((0, 0), np.uint8)
-        order = np.argsort(time_ns, kind="stable")
-        out[channel_id] = (time_ns[order].astype(np.int64), payloads[order])
-    return out
+        if self.size is None:
+            self.size = size
+            whole = records[starts[0]:starts[0] + size].tobytes()
+            self.keep = None if select is None else np.asarray(select(channel_id, whole))
+        windows = np.lib.stride_tricks.sliding_window_view(records, size)
+        self.rows.append(windows[starts] if self.keep is None else self._kept(records, starts))
+        self.times.append(log_time)
+        i, j = int(np.argmin(log_time)), len(log_time) - 1 - int(np.argmax(log_time[::-1]))
+        if self.first[0] is None or log_time[i] < self.first[0]:
+            self.first = (log_time[i], windows[starts[i]].tobytes())
+        if self.last[0] is None or log_time[j] >= self.last[0]:
+            self.last = (log_time[j], windows[starts[j]].tobytes())
+
+    def _kept(self, records, starts):
+        """(N, K) uint8: the kept bytes of each payload.  Whole rows up to the last kept
+        byte are copied from a windowed view of the chunk, then the columns picked: two
+        gathers, with no index per byte."""
+        windows = np.lib.stride_tricks.sliding_window_view(records, int(self.keep[-1]) + 1)
+        return windows[starts][:, self.keep]
+
+    def result(self):
+        if not self.times:
+            return ChannelPayloads(np.zeros(0, np.int64), np.zeros((0, 0), np.uint8), b"", b"")
+        time_ns, rows = np.concatenate(self.times).astype(np.int64), np.vstack(self.rows)
+        if np.any(np.diff(time_ns) < 0):  # the indexes need not list messages in time order
+            order = np.argsort(time_ns, kind="stable")
+            time_ns, rows = time_ns[order], rows[order]
+        return ChannelPayloads(time_ns, rows, self.first[1], self.last[1])
+
+
+def _decompressed(path, f, summary):
+    """(chunk index, records (uint8 array)) of every chunk, in time order.  A few chunks
+    ahead are decompressed and CRC-checked on ``WORKERS`` threads; the file is read on
+    the caller's thread, in order."""
+    indexes = sorted(summary.chunk_indexes, key=lambda c: c.message_start_time)
+    with ThreadPoolExecutor(WORKERS) as pool:
+        ahead = deque()
+        for index in indexes:
+            ahead.append((index, pool.submit(chunk_records, path, index,
+                                             read_chunk(path, f, index))))
+            if len(ahead) > 2 * WORKERS:
+                index, job = ahead.popleft()
+                yield index, job.result()
+        while ahead:
+            index, job = ahead.popleft()
+            yield index, job.result()
 
 
 def _message_index(path, f, offset, index):

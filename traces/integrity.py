@@ -76,23 +76,32 @@ def check_data_section(path, f, summary_start):
                          f"chunk CRC may still hold, so {_recover_hint(path)}.")
 
 
-def chunk_records(path, f, index):
-    """The decompressed records (uint8 array) of the chunk ``index`` points at, checked."""
-    where = (f"chunk at byte {index.chunk_start_offset} (t = {index.message_start_time * 1e-9:.6g}"
-             f" to {index.message_end_time * 1e-9:.6g} s)")
+def read_chunk(path, f, index):
+    """The whole Chunk record (bytes) ``index`` points at, its head checked against the index."""
     f.seek(index.chunk_start_offset)
     record = f.read(index.chunk_length)
     if len(record) < _CHUNK_HEAD.size:
-        raise TraceError(f"{path}: the {where} lies past the end of the file.")
+        raise TraceError(f"{path}: the {_where(index)} lies past the end of the file.")
     opcode, length, start, end, size = _CHUNK_HEAD.unpack_from(record)[:5]
     if (opcode, start, end) != (Opcode.CHUNK, index.message_start_time, index.message_end_time) or \
             length != index.chunk_length - 9 or size != index.uncompressed_size:
-        raise TraceError(f"{path}: the {where} does not match its chunk index (opcode "
+        raise TraceError(f"{path}: the {_where(index)} does not match its chunk index (opcode "
                          f"{opcode:#x}, t = {start} to {end} ns); {_recover_hint(path)}.")
+    return record
+
+
+def chunk_records(path, index, record):
+    """The decompressed records (uint8 array) of the Chunk ``record`` from ``read_chunk``,
+    CRC-checked.  Thread-safe: the decompression and the CRC release the GIL."""
     try:
         return np.frombuffer(unpack_chunk(record), dtype=np.uint8)
     except (TraceError, struct.error) as e:
-        raise TraceError(f"{path}: the {where}: {e}; {_recover_hint(path)}.") from None
+        raise TraceError(f"{path}: the {_where(index)}: {e}; {_recover_hint(path)}.") from None
+
+
+def _where(index):
+    return (f"chunk at byte {index.chunk_start_offset} (t = {index.message_start_time * 1e-9:.6g}"
+            f" to {index.message_end_time * 1e-9:.6g} s)")
 
 
 def unpack_chunk(record):
@@ -135,7 +144,8 @@ def check_message_index(path, index, channel_id, records, log_time, offsets):
     inside = (offsets >= 0) & (offsets + 23 <= records.size)
     ok, head = inside.all(), np.zeros((0, 23), np.uint8)
     if ok and offsets.size:
-        head = records[offsets[:, None] + np.arange(23)]
+        # rows copied from a windowed view: no (N, 23) matrix of byte offsets
+        head = np.lib.stride_tricks.sliding_window_view(records, 23)[offsets]
         opcode, channel = head[:, 0], head[:, 9:11].copy().view("<u2")[:, 0]
         stamp = head[:, 15:23].copy().view("<u8")[:, 0]
         ok = bool(np.all(opcode == Opcode.MESSAGE) and np.all(channel == channel_id)

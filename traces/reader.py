@@ -228,7 +228,7 @@ def _from_indexes(path, f, summary, wanted):
     payloads = payload_columns(path, f, summary, [channel_id for channel_id, _ in wanted.values()])
     out = {}
     for topic, (channel_id, n_fields) in wanted.items():
-        time_ns, raw = payloads[channel_id]
+        time_ns, raw = payloads[channel_id][:2]
         if raw.shape[1] != 4 + 8 * n_fields and len(time_ns):
             raise NotIndexed()  # not plain float64 messages of one size
         out[topic] = (time_ns, _cdr_values(path, topic, raw) if len(time_ns)

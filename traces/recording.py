@@ -85,13 +85,19 @@ def _decoders():
     return [Ros2(), Protobuf(), _JsonDecoders()]
 
 
-def columns(path, topics):
+#: The leaves that time a message (``_stamps``), read whenever a channel has them.
+_STAMP = ("header.stamp.sec", "header.stamp.nanosec")
+
+
+def columns(path, topics, keep=None):
     """{topic: (log time (N,) int64 [ns], {leaf path: values (N,)})} of whole channels.
 
     A channel whose messages share one CDR layout is read with numpy through the
     message indexes (``traces.cdr_columns``), and its first and last messages are
     checked against the official decoder; any other goes through the official decoder
-    message by message (``decoded_channels``).
+    message by message (``decoded_channels``).  ``keep`` ({topic: leaf paths}, optional)
+    reads only those leaves of a channel and its header stamp: the fast path then
+    gathers only their bytes.  A path that is not in the messages is left out.
     """
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
@@ -100,41 +106,61 @@ def columns(path, topics):
         summary = make_reader(f).get_summary()
         if summary is not None and summary.chunk_indexes:
             by_topic = {c.topic: c for c in summary.channels.values()}
-            wanted = [t for t in topics if t in by_topic
-                      and by_topic[t].message_encoding == "cdr"]
+            wanted = {by_topic[t].id: t for t in topics
+                      if t in by_topic and by_topic[t].message_encoding == "cdr"}
+            layouts = {}
+
+            def select(channel_id, payload):
+                layouts[channel_id] = _narrowed(summary.schemas[by_topic[wanted[channel_id]]
+                                                                .schema_id], payload,
+                                                (keep or {}).get(wanted[channel_id]))
+                return layouts[channel_id][0]
             try:
-                payloads = payload_columns(path, f, summary, [by_topic[t].id for t in wanted])
+                payloads = payload_columns(path, f, summary, list(wanted), select)
             except NotIndexed:
                 payloads = {}
             factory = DecoderFactory()
-            for topic in wanted:
-                channel = by_topic[topic]
-                if channel.id not in payloads or not len(payloads[channel.id][0]):
+            for channel_id, topic in wanted.items():
+                got = payloads.get(channel_id)
+                if got is None or not len(got.time_ns) or layouts[channel_id][1] is None:
                     continue
-                schema = summary.schemas[channel.schema_id]
-                decode = factory.decoder_for("cdr", schema)
+                schema = summary.schemas[by_topic[topic].schema_id]
                 try:
-                    out[topic] = _layout_columns(schema, payloads[channel.id], decode)
+                    out[topic] = _layout_columns(layouts[channel_id][1], got,
+                                                 factory.decoder_for("cdr", schema))
                     slow.remove(topic)
                 except LayoutError:
                     pass
     out.update(decoded_channels(path, slow) if slow else {})
+    if keep:
+        out = {t: (time_ns, {p: v for p, v in leaves.items() if p in keep.get(t, leaves)
+                             or p in _STAMP}) for t, (time_ns, leaves) in out.items()}
     return out
 
 
-def _layout_columns(schema, columns_of, decode):
-    """One channel's leaves through its layout, checked against the official decoder."""
-    time_ns, payloads = columns_of
-    package = schema.name.split("/")[0]
-    layout = Layout.of(schema.data.decode(), package, payloads[0])
-    leaves = layout.columns(payloads)
-    for row in (0, len(payloads) - 1):
-        decoded = decode(bytes(payloads[row]))
+def _narrowed(schema, payload, paths):
+    """(byte positions to gather, Layout of those bytes) of a channel's payloads, for its
+    leaves ``paths`` (all when None) and stamp; (all positions, None) if the messages
+    have no layout ``traces.cdr_columns`` reads."""
+    try:
+        layout = Layout.of(schema.data.decode(), schema.name.split("/")[0], payload)
+    except LayoutError:
+        return np.arange(len(payload)), None
+    kept = [p for p in layout.leaves if paths is None or p in paths or p in _STAMP]
+    return layout.narrowed(kept)
+
+
+def _layout_columns(layout, payloads, decode):
+    """One channel's leaves from its gathered bytes, the first and last message checked
+    against the official decoder."""
+    leaves = layout.columns(payloads.rows)
+    for row, whole in ((0, payloads.first), (-1, payloads.last)):
+        decoded = decode(whole)
         for path, values in leaves.items():
             official = FieldPath.parse(f"t:{path}").value(decoded)
             if official is _MISSING or float(official) != float(values[row]):
                 raise LayoutError(f"{path} differs from the official decoder")
-    return time_ns, leaves
+    return payloads.time_ns, leaves
 
 
 def read_fields(path, fields):
@@ -159,7 +185,8 @@ def read_fields(path, fields):
     if missing:
         raise TraceError(f"{path}: no topic {', '.join(missing)}; its topics: "
                          f"{', '.join(present)}.")
-    channels = columns(path, topics)
+    channels = columns(path, topics, keep={t: {p.text.partition(":")[2] for p in parsed
+                                               if p.topic == t} for t in topics})
     empty = [t for t in topics if not len(channels[t][0])]
     if empty:
         raise TraceError(f"{path}: topic {', '.join(empty)} holds no messages.")
@@ -171,6 +198,7 @@ def read_fields(path, fields):
         leaves = channels[p.topic][1]
         key = p.text.partition(":")[2]
         if key not in leaves:
+            leaves = columns(path, [p.topic])[p.topic][1]  # all of them, for the message
             inside = [k for k in leaves if k.startswith((key + ".", key + "["))]
             if inside:
                 raise TraceError(f"{path}: field {p.text} is a message, not a number; reach "
