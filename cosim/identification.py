@@ -9,7 +9,7 @@ from controllers import identify as ident
 
 from . import study as studies
 from .experiment import SYSTEM_DEFAULTS, run_excitation, run_system_excitation
-from .linearize import true_model
+from .linearize import NoLinearization, true_model
 
 
 def identify(plant, duration=None, hold=None, amplitude=None, seed=1, ts=None,
@@ -105,8 +105,19 @@ def identify_system(system, trace=None, progress=None, **options):
                "duration": _holdout_duration(record)}
     say(f"validation experiment (seed {holdout['seed']}, {holdout['duration']:g} s) ...")
     fit = ident.holdout_fit(model, run_system_excitation(system, **holdout))
-    model.provenance["validation"] = {"holdout": fit}
+    model.provenance["validation"] = {"holdout": fit, **linearization_check(model, system)}
     return model, result, fit
+
+
+def linearization_check(model, system):
+    """{"linearization": ``identify.summary`` of ``model`` against the system's exact linear
+    model (``cosim.linearize.true_model``)} when its plant FMU offers Model Exchange, else
+    {"linearization_skipped": why not}."""
+    try:
+        truth = true_model(system, model.ts)
+    except NoLinearization as e:
+        return {"linearization_skipped": str(e)}
+    return {"linearization": ident.summary(ident.validate(model, truth, truth.provenance["source"]))}
 
 
 #: The experiment's settings of an [identification] table; the rest are N4SID's.

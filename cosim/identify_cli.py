@@ -149,7 +149,8 @@ def _identify_system(args, system, start):
     summary = {"model": str(args.out), "wall_s": wall, "system": str(system.path),
                "order": result.order, "suggested_order": result.suggested_order,
                "order_reason": result.order_reason, "holdout": fit,
-               "singular_values": result.singular_values.tolist()}
+               "singular_values": result.singular_values.tolist(),
+               **{k: v for k, v in model.provenance["validation"].items() if k != "holdout"}}
     if args.json:
         print(json.dumps(summary, indent=1))
         return 0
@@ -165,6 +166,11 @@ def _identify_system(args, system, start):
         low, high = fit["etf_band_hz"]
         print(f"  H-inf error against the empirical transfer function, {low:.3g}-{high:.3g} Hz: "
               f"{fit['etf_hinf_relative']:.2%}")
+    if "linearization" in summary:
+        print(f"  against the {summary['linearization']['plant']}:")
+        _print_errors(summary["linearization"])
+    else:
+        print(f"  not compared with a linearization: {summary['linearization_skipped']}")
     if args.plot:
         print(f"  plot: {args.plot}")
     return 0
@@ -176,6 +182,14 @@ def _print_report(plant, model, result, report, args, wall):
           f"({wall:.1f} s)")
     print(f"  suggested order {result.suggested_order}: {result.order_reason}")
     print("  singular values / s_1: " + " ".join(f"{v / s[0]:.2e}" for v in s[:10]))
+    _print_errors(report)
+    for path in (args.plot, args.bode):
+        if path:
+            print(f"  plot: {path}")
+
+
+def _print_errors(report):
+    """The response, feedthrough and mode errors of a validation report against a truth."""
     for kind in ("inertance", "compliance"):
         e = report[kind]
         at = ", ".join(f"{f} {v:.2e}" for f, v in e["at"].items())
@@ -185,9 +199,6 @@ def _print_report(plant, model, result, report, args, wall):
     for m in report["modes"]:
         print(f"    mode {m['f_true_hz']:8.4f} Hz (true) {m['f_identified_hz']:8.4f} Hz "
               f"(identified), relative error {m['relative_error']:.2e}")
-    for path in (args.plot, args.bode):
-        if path:
-            print(f"  plot: {path}")
 
 
 def register(subparsers):

@@ -5,13 +5,15 @@ paper's Sec. V needs it, and taking it from the FMU keeps the physics in one
 place, the C model.
 """
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from controllers.model import Model
+from traces.naming import split_port
+
 from .fmi import FmuError, Instance, read_fmu, variable
 from .study import Study, for_plant, port_names
+from .system import mapping_variable
 
 
 @dataclass
@@ -130,6 +132,10 @@ def _units(fmu, names):
     return units
 
 
+class NoLinearization(ValueError):
+    """The system gives no exact linear model to compare with: the message says why."""
+
+
 def true_model(plant, ts, parameters=None):
     """The plant's exact linear model at ``ts`` [s], from the FMU's linearization.
 
@@ -137,38 +143,72 @@ def true_model(plant, ts, parameters=None):
     initial (equilibrium) state.  The accelerations are taken as the second
     derivative of the positions, C_acc = C_pos A_c^2 and D_acc = C_pos A_c B_c
     (the positions have relative degree two, C_pos B_c = 0), which for the
-    linkage is exactly the linearized rotation (6.14) of (acc_n, acc_t).
+    linkage is exactly the linearized rotation (6.14) of (acc_n, acc_t).  Ports
+    are in the system's units: the plant block's mapping (port = scale * variable
+    + offset) scales B's columns and C's rows, and the rest input is port 0.
 
     Parameters
     ----------
-    plant : str or cosim.study.Study
-        A study, or the name of a bundled plant (its study, ``cosim.study.for_plant``):
-        its plant FMU, parameters, positions and the names of its accelerations.
+    plant : str, cosim.study.Study or cosim.system.System
+        The name of a bundled plant (its study, ``cosim.study.for_plant``), a study,
+        or a system file with an [identification] table: the FMU block whose outputs
+        its ``positions`` are must also own its ``excite`` inputs and offer Model
+        Exchange.
     ts : float
         Sample time [s].
     parameters : dict, optional
-        FMU parameters over the study's.
+        FMU parameters over the plant block's.
+
+    Raises
+    ------
+    NoLinearization
+        No positions, ports on other blocks, or an FMU without Model Exchange.
     """
-    study = plant if isinstance(plant, Study) else for_plant(plant)
-    name, fmu = study.plant, study.plant_fmu()
-    parameters = {**study.plant_parameters(), **(parameters or {})}
-    variables, scales = zip(*study.plant_variables(study.positions))
-    lin = linearize(fmu, outputs=list(variables), parameters=parameters)
+    study = for_plant(plant) if isinstance(plant, str) else plant
+    system = study.experiment if isinstance(study, Study) else study
+    table = system.identification or {}
+    block, excite, positions = _plant_ports(system, table)
+    spec, fmu = system.blocks[block], system.file_of(block)
+    if read_fmu(fmu).modelExchange is None:
+        raise NoLinearization(f"{fmu.name} offers no Model Exchange, so there is no exact "
+                              f"linearization to compare with.")
+    parameters = {**spec.get("parameters", {}), **(parameters or {})}
+    inputs = [mapping_variable(system, block, port)[:3] for port in port_names(excite)]
+    outputs = [mapping_variable(system, block, port)[:3] for port in port_names(positions)]
+    lin = linearize(fmu, inputs=[v for v, _, _ in inputs], outputs=[v for v, _, _ in outputs],
+                    parameters=parameters, u0={v: -offset / scale for v, scale, offset in inputs})
+    name = fmu.stem
     if np.max(np.abs(lin.dx0)) > 1e-9:
         raise ValueError(f"true_model: {name} is not at an equilibrium at its initial state "
                          f"(|dx/dt| = {np.max(np.abs(lin.dx0)):.3g}); linearize at rest.")
-    C_pos = np.asarray(scales)[:, None] * lin.C
-    relative = np.max(np.abs(C_pos @ lin.B)) / max(1.0, np.max(np.abs(C_pos @ lin.A @ lin.B)))
+    B_c = lin.B / np.array([scale for _, scale, _ in inputs])
+    C_pos = np.array([scale for _, scale, _ in outputs])[:, None] * lin.C
+    relative = np.max(np.abs(C_pos @ B_c)) / max(1.0, np.max(np.abs(C_pos @ lin.A @ B_c)))
     if relative > 1e-8:
         raise ValueError(f"true_model: the positions of {name} respond directly to u "
                          f"(|C_pos B| = {relative:.3g}); the acceleration model needs relative "
                          f"degree two.")
     from controllers.zoh import c2d  # here: scipy.linalg costs every command 0.35 s to import
-    A, B = c2d(lin.A, lin.B, ts)
-    return Model(ts, A, B, C_pos @ lin.A @ lin.A, C_pos @ lin.A @ lin.B, C_pos,
-                 inputs=lin.inputs, outputs=port_names(study.accelerations),
-                 positions=port_names(study.positions),
-                 provenance={"source": f"linearization of {Path(fmu).name}", "states": lin.states,
+    A, B = c2d(lin.A, B_c, ts)
+    return Model(ts, A, B, C_pos @ lin.A @ lin.A, C_pos @ lin.A @ B_c, C_pos,
+                 inputs=port_names(excite), outputs=port_names(table["accelerations"]),
+                 positions=port_names(positions),
+                 provenance={"source": f"linearization of {fmu.name}", "states": lin.states,
                              "input_units": _units(fmu, lin.inputs),
                              "discretization": "ZOH, block-matrix exponential",
                              "parameters": parameters})
+
+
+def _plant_ports(system, table):
+    """(plant block, excite ports, position ports) of an [identification] table."""
+    positions, excite = list(table.get("positions") or []), list(table.get("excite") or [])
+    if not positions:
+        raise NoLinearization(f"{system.path.name} names no positions in [identification], so "
+                              f"there is no exact linear model of the accelerations.")
+    block = split_port(positions[0])[0]
+    others = [p for p in positions + excite if split_port(p)[0] != block]
+    if others or system.blocks[block].get("type", "fmu") != "fmu":
+        raise NoLinearization(f"{system.path.name}: the exact linear model is an FMU's, whose "
+                              f"outputs the positions and whose inputs the excited ports are; "
+                              f"{', '.join(others) or block} are not those of one FMU block.")
+    return block, excite, positions

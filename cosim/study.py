@@ -106,7 +106,6 @@ class Study:
     def plant(self):
         """The plant's name: its FMU's file name without .fmu."""
         return Path(str(self.experiment.blocks[self.plant_block]["file"])).stem
-
     def plant_fmu(self):
         """The plant's FMU file."""
         return self.experiment.file_of(self.plant_block)
@@ -118,13 +117,8 @@ class Study:
     def plant_variables(self, ports):
         """The FMU variables behind ``ports`` of the plant block, and their scales
         (the block's mapping: port = scale * variable + offset)."""
-        mapping = self.experiment.blocks[self.plant_block].get("mapping", {})
-        out = []
-        for name in port_names(ports):
-            entry = mapping.get(name, name)
-            out.append((entry, 1.0) if isinstance(entry, str)
-                       else (entry["variable"], float(entry.get("scale", 1.0))))
-        return out
+        return [systems.mapping_variable(self.experiment, self.plant_block, port)[:2]
+                for port in port_names(ports)]
 
 
 def load(path):

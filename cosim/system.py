@@ -331,7 +331,7 @@ def _fmu_block(system, name, spec, file):
                               f"interface (only Model Exchange); the master needs a Co-Simulation FMU.")
     _check_step(system, name, md, file)
     _check_parameters(system, name, md, spec.get("parameters", {}))
-    mapping = {port: _mapping_entry(system, name, port, m)
+    mapping = {port: mapping_entry(system, name, port, m)
                for port, m in spec.get("mapping", {}).items()}
     renamed = {m[0]: port for port, m in mapping.items()}
 
@@ -382,7 +382,15 @@ def _check_parameters(system, name, md, parameters):
                                   f"take start values.")
 
 
-def _mapping_entry(system, name, port, entry):
+def mapping_variable(system, name, port):
+    """(variable, scale, offset[, unit]) behind ``port`` of FMU block ``name``: port = scale *
+    variable + offset (the variable of the same name, unscaled, when the mapping is silent)."""
+    entry = system.blocks[name].get("mapping", {}).get(port, port)
+    return mapping_entry(system, name, port, entry)
+
+
+def mapping_entry(system, name, port, entry):
+    """(variable, scale, offset[, unit]) of a mapping entry of block ``name``, checked."""
     if isinstance(entry, str):
         return (entry, 1.0, 0.0)
     if not isinstance(entry, dict) or "variable" not in entry:

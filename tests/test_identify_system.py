@@ -73,6 +73,62 @@ def test_the_cli_reports_the_holdout_fit(system, tmp_path, capsys):
     assert saved["provenance"]["experiment"]["duration"] == 5.0
 
 
+def test_the_cli_compares_with_the_linearization_where_the_fmu_offers_it(system, tmp_path,
+                                                                          capsys):
+    """TwoBarLinkage offers Model Exchange: the system route reports the model's errors
+    against the exact linear model, as the bundled route does."""
+    out = tmp_path / "model.json"
+    assert main(["identify", str(system), "-o", str(out), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["linearization"]["plant"] == "linearization of TwoBarLinkage.fmu"
+    # the bundled route: the same experiment (test above), its truth from the study file
+    from cosim.identification import validate
+    reference, _ = identify("TwoBarLinkage", duration=10.0, hold=100, amplitude=0.1, seed=1)
+    bundled = validate(reference, "TwoBarLinkage")
+    for kind in ("inertance", "compliance"):
+        for error in ("hinf_relative", "band_relative"):
+            assert report["linearization"][kind][error] == pytest.approx(
+                bundled[kind][error], rel=1e-6), (kind, error)
+    assert report["linearization"]["max_mode_error"] == pytest.approx(
+        bundled["max_mode_error"], rel=1e-6)
+    saved = json.loads(out.read_text())["provenance"]["validation"]
+    assert saved["linearization"] == report["linearization"]
+
+
+def test_the_exact_model_is_in_the_mapped_ports_units(system, tmp_path):
+    """A mapping port = scale * variable + offset: the positions in mm (scale 1e3) and
+    the torque u1 in units of 0.5 N.m (variable = port / 2) scale C_pos's rows and B's
+    first column, and an input offset moves the rest point to port 0, which must stay
+    the FMU's equilibrium at u = 0 (an offset there would not be at rest)."""
+    from cosim.linearize import true_model
+    mapped = tmp_path / "mapped.toml"
+    mapped.write_text(system.read_text().replace('file = "TwoBarLinkage.fmu"\n', (
+        'file = "TwoBarLinkage.fmu"\n[blocks.plant.mapping]\n'
+        'u1 = { variable = "u1", scale = 2.0 }\n'
+        'X = { variable = "X", scale = 1e3 }\nY = { variable = "Y", scale = 1e3 }\n')))
+    plain, scaled = true_model(load(system), 1e-3), true_model(load(mapped), 1e-3)
+    np.testing.assert_allclose(scaled.A, plain.A, rtol=0, atol=0)
+    np.testing.assert_allclose(scaled.B, plain.B * [0.5, 1.0], rtol=1e-12, atol=0)
+    np.testing.assert_allclose(scaled.C_pos, 1e3 * plain.C_pos, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(scaled.C_acc, 1e3 * plain.C_acc, rtol=1e-12, atol=0)
+
+
+def test_without_model_exchange_the_report_says_why(tmp_path):
+    """The vendor-like FMU is Co-Simulation only: nothing to linearize, and the report
+    says so rather than leaving the comparison out silently."""
+    from cosim.identification import linearization_check
+    from cosim.linearize import true_model
+
+    def load_model_at(ts):  # any model: the FMU is refused before it is used
+        return true_model("TwoBarLinkage", ts)
+    from vendor_arm import SOURCES, build
+    build(tmp_path)
+    (tmp_path / "system.toml").write_text((SOURCES / "vendor_identification.toml").read_text())
+    system = load(tmp_path / "system.toml")
+    check = linearization_check(load_model_at(1e-3), system)
+    assert "offers no Model Exchange" in check["linearization_skipped"], check
+
+
 @pytest.mark.parametrize("change, message", [
     (('excite = ["plant.u1", "plant.u2"]', 'excite = ["plant.u9"]'), "plant.u9 is not an input"),
     (('accelerations = ["rotation.y_acc1", "rotation.y_acc2"]',
