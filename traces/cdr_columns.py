@@ -77,12 +77,16 @@ class Layout:
         _Walker(layout, types, package, bytes(payload)).message("", "", 4)
         return layout
 
-    def narrowed(self, paths):
+    def narrowed(self, paths, fill=0):
         """(byte positions (K,), the Layout of payloads cut to them): the leaves ``paths``
-        and every fixed byte, so that ``columns`` still checks the whole layout."""
+        and every fixed byte, so that ``columns`` still checks the whole layout; gaps of
+        at most ``fill`` bytes between them are kept too (fewer, longer runs to copy)."""
         spans = [(offset, len(expected)) for offset, expected in self.fixed]
         spans += [(self.leaves[p][0], np.dtype(self.leaves[p][1]).itemsize) for p in paths]
         positions = np.unique(np.concatenate([np.arange(o, o + size) for o, size in spans]))
+        gaps = np.flatnonzero((np.diff(positions) > 1) & (np.diff(positions) <= fill + 1))
+        positions = np.union1d(positions, np.concatenate(
+            [np.arange(positions[i] + 1, positions[i + 1]) for i in gaps] or [[]]).astype(int))
         at = {int(p): i for i, p in enumerate(positions)}  # kept in payload order
         return positions, Layout(self.order, {p: (at[self.leaves[p][0]], self.leaves[p][1])
                                               for p in paths},

@@ -13,7 +13,7 @@ from typing import NamedTuple
 import numpy as np
 from mcap.opcode import Opcode
 
-from .integrity import TraceError, check_message_index, chunk_records, read_chunk
+from .integrity import TraceError, check_message_index, chunk_records, read_chunk, windows
 
 #: Bytes of a Message record before its payload: opcode, length, channel, sequence,
 #: log and publish time.
@@ -78,21 +78,23 @@ class _Gathered:
             self.size = size
             whole = records[starts[0]:starts[0] + size].tobytes()
             self.keep = None if select is None else np.asarray(select(channel_id, whole))
-        windows = np.lib.stride_tricks.sliding_window_view(records, size)
-        self.rows.append(windows[starts] if self.keep is None else self._kept(records, starts))
+            self.runs = None if self.keep is None else _runs(self.keep)
+        whole = windows(records, size)
+        self.rows.append(whole[starts] if self.keep is None else self._kept(records, starts))
         self.times.append(log_time)
         i, j = int(np.argmin(log_time)), len(log_time) - 1 - int(np.argmax(log_time[::-1]))
         if self.first[0] is None or log_time[i] < self.first[0]:
-            self.first = (log_time[i], windows[starts[i]].tobytes())
+            self.first = (log_time[i], whole[starts[i]].tobytes())
         if self.last[0] is None or log_time[j] >= self.last[0]:
-            self.last = (log_time[j], windows[starts[j]].tobytes())
+            self.last = (log_time[j], whole[starts[j]].tobytes())
 
     def _kept(self, records, starts):
-        """(N, K) uint8: the kept bytes of each payload.  Whole rows up to the last kept
-        byte are copied from a windowed view of the chunk, then the columns picked: two
-        gathers, with no index per byte."""
-        windows = np.lib.stride_tricks.sliding_window_view(records, int(self.keep[-1]) + 1)
-        return windows[starts][:, self.keep]
+        """(N, K) uint8: the kept bytes of each payload, each run of consecutive kept bytes
+        copied row by row from a windowed view of the chunk (no index per byte)."""
+        out = np.empty((len(starts), self.keep.size), np.uint8)
+        for at, first, span in self.runs:
+            out[:, at:at + span] = windows(records, span)[starts + first]
+        return out
 
     def result(self):
         if not self.times:
@@ -102,6 +104,19 @@ class _Gathered:
             order = np.argsort(time_ns, kind="stable")
             time_ns, rows = time_ns[order], rows[order]
         return ChannelPayloads(time_ns, rows, self.first[1], self.last[1])
+
+
+#: [bytes] a caller keeping bytes closer than this had better keep those between too
+#: (``cdr_columns.Layout.narrowed``'s fill): one copy per run of kept bytes costs more.
+ROW_GAP = 32
+
+
+def _runs(keep):
+    """(column, first byte, length) of each run of consecutive byte positions in ``keep``."""
+    breaks = np.flatnonzero(np.diff(keep) != 1) + 1
+    starts = np.concatenate([[0], breaks])
+    lengths = np.diff(np.concatenate([starts, [keep.size]]))
+    return [(int(a), int(keep[a]), int(n)) for a, n in zip(starts, lengths)]
 
 
 def _decompressed(path, f, summary):

@@ -132,6 +132,14 @@ def decompress(compression, data, size):
     raise TraceError(f"compression {compression!r} is not one MCAP defines ('', 'lz4', 'zstd')")
 
 
+def windows(records, width):
+    """The (records.size - width + 1, width) view whose row i is records[i:i + width]:
+    indexed by message offsets, it copies rows of ``width`` bytes with no index per
+    byte.  (numpy's sliding_window_view gives the same view at 30 times the cost of
+    a call, which counts once per channel and chunk.)"""
+    return np.ndarray((max(records.size - width + 1, 0), width), np.uint8, records, 0, (1, 1))
+
+
 def check_message_index(path, index, channel_id, records, log_time, offsets):
     """Each (log_time, offset) of a channel's message index must land on a Message record
     of that channel and time, wholly inside ``records``.
@@ -144,8 +152,7 @@ def check_message_index(path, index, channel_id, records, log_time, offsets):
     inside = (offsets >= 0) & (offsets + 23 <= records.size)
     ok, head = inside.all(), np.zeros((0, 23), np.uint8)
     if ok and offsets.size:
-        # rows copied from a windowed view: no (N, 23) matrix of byte offsets
-        head = np.lib.stride_tricks.sliding_window_view(records, 23)[offsets]
+        head = windows(records, 23)[offsets]
         opcode, channel = head[:, 0], head[:, 9:11].copy().view("<u2")[:, 0]
         stamp = head[:, 15:23].copy().view("<u8")[:, 0]
         ok = bool(np.all(opcode == Opcode.MESSAGE) and np.all(channel == channel_id)

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .cdr_columns import Layout, LayoutError
-from .chunks import NotIndexed, payload_columns
+from .chunks import ROW_GAP, NotIndexed, payload_columns
 from .integrity import TraceError
 
 _PATH = re.compile(r"^[A-Za-z_]\w*(\[\d+\])*(\.[A-Za-z_]\w*(\[\d+\])*)*$")
@@ -147,7 +147,7 @@ def _narrowed(schema, payload, paths):
     except LayoutError:
         return np.arange(len(payload)), None
     kept = [p for p in layout.leaves if paths is None or p in paths or p in _STAMP]
-    return layout.narrowed(kept)
+    return layout.narrowed(kept, fill=ROW_GAP)
 
 
 def _layout_columns(layout, payloads, decode):
