@@ -354,19 +354,12 @@ def _samples(values, n):
     return values[:n]
 
 
-class FmuBlock(Block):
-    """An FMI 2.0 Co-Simulation FMU, stepped through fmpy's loaded library.
+class FmuBlockBase(Block):
+    """What the FMI 2.0 and FMI 3.0 blocks share (FMPy's ``_FMU`` base is the model):
+    the ports, the mapping and its conversions, the units and the checks.
 
-    The FMI calls go straight to the library's ``fmi2SetReal``, ``fmi2GetReal``
-    and ``fmi2DoStep`` with the port buffers passed as pointers, so a step costs
-    three foreign calls and no Python lists.
-
-    The block has direct feedthrough unless the model description declares
-    that none of its outputs depends on an input (``declares_feedthrough``).
-    Without feedthrough, or under Jacobi coupling, its inputs are set just
-    before ``fmi2DoStep``, after every block's outputs at t_k are known, so it
-    can close a loop with a plant whose accelerations depend directly on the
-    torque.
+    A subclass opens the instance (``_open``), says which variables can be ports
+    (``_check_port_type``), sets up its buffers and FMI calls (``_bind``) and steps.
 
     Parameters
     ----------
@@ -379,15 +372,15 @@ class FmuBlock(Block):
     mapping : dict, optional
         ``{port: (variable, scale, offset[, unit])}`` for ports whose FMU variable has
         another name, unit or sign (a vendor's plant).  In both directions
-        ``port = scale * variable + offset``: outputs are converted after
-        ``fmi2GetReal``, inputs before ``fmi2SetReal``.  Ports not listed map
-        to the variable of the same name, unscaled.
+        ``port = scale * variable + offset``: outputs are converted after they are
+        read from the FMU, inputs before they are set.  Ports not listed map to the
+        variable of the same name, unscaled.
     """
 
     def __init__(self, name, path, inputs=None, outputs=None, start_values=None, mapping=None):
         self.path, self.start_values = path, dict(start_values or {})
         self.mapping = {port: tuple(m) for port, m in (mapping or {}).items()}
-        self.instance = Instance(path, "CoSimulation", instance_name=name)
+        self.instance = self._open(path, name)
         md = self.instance.md
         inputs = inputs if inputs is not None else [
             v.name for v in md.modelVariables if v.causality == "input"]
@@ -402,54 +395,30 @@ class FmuBlock(Block):
                                f"{', '.join(self.inputs + self.outputs)}.")
             self._check_causality(md, self.inputs, "input")
             self._check_causality(md, self.outputs, "output")
+            self.units = {p: u for p in self.inputs + self.outputs if (u := self._unit(md, p))}
+            # Mapped ports go through a second buffer of FMU values; unmapped blocks
+            # pass the port buffers themselves, so the common case costs nothing.
+            self._u_conv = self._conversion(self.inputs, inverse=True)
+            self._y_conv = self._conversion(self.outputs, inverse=False)
+            self._u_fmu = self.u if self._u_conv is None else np.zeros(len(self.inputs))
+            self._y_fmu = self.y if self._y_conv is None else np.zeros(len(self.outputs))
+            self._bind(md)
         except FmuError:
             self.instance.close()  # a refused block leaves no instance or unzipped copy behind
             raise
-        self.units = {p: self._unit(md, p) for p in self.inputs + self.outputs if self._unit(md, p)}
-        #: {FMI type: (port indices, value references)} of the ports that are not Real,
-        #: read and written through their own getters as float64 port values; with any,
-        #: the block steps in the Python executor
-        self.typed_inputs, self.typed_outputs = (self._typed(md, ports)
-                                                 for ports in (self.inputs, self.outputs))
-        self.feedthrough = declares_feedthrough(md, [self.variable_name(p) for p in self.outputs])
-        # Mapped ports go through a second buffer of FMU values; unmapped blocks
-        # pass the port buffers themselves, so the common case costs nothing.
-        self._u_conv = self._conversion(self.inputs, inverse=True)
-        self._y_conv = self._conversion(self.outputs, inverse=False)
-        self._u_fmu = self.u if self._u_conv is None else np.zeros(len(self.inputs))
-        self._y_fmu = self.y if self._y_conv is None else np.zeros(len(self.outputs))
-        # fmi2Get/SetReal take the Real ports only: with typed ones, through a buffer of them
-        self._u_real, self._u_buffer = self._real_ports(self.inputs, self.typed_inputs, self._u_fmu)
-        self._y_real, self._y_buffer = self._real_ports(self.outputs, self.typed_outputs, self._y_fmu)
-        self._u_vr = self._references([self.inputs[i] for i in self._u_real])
-        self._y_vr = self._references([self.outputs[i] for i in self._y_real])
-        self._u_ptr = self._u_buffer.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
-        self._y_ptr = self._y_buffer.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
-        dll = self.instance.fmu.dll
-        self._set, self._get, self._step = dll.fmi2SetReal, dll.fmi2GetReal, dll.fmi2DoStep
-        # The same functions without argtypes, called on ctypes arguments made once in
-        # initialize(): ctypes then converts nothing per call (about 0.5 us saved each).
-        self._set_raw, self._get_raw, self._step_raw = (
-            _BARE_FMI2(ctypes.cast(f, ctypes.c_void_p).value) for f in (self._set, self._get, self._step))
         self._h = 0.0
 
-    def _typed(self, md, ports):
-        groups = {}
-        for i, port in enumerate(ports):
-            kind = _variable(md, self.variable_name(port), self.name).type
-            if kind != "Real":
-                indices, vrs = groups.setdefault(_PORT_TYPES[kind], ([], []))
-                indices.append(i)
-                vrs.append(self.instance.vr(self.variable_name(port)))
-        return {kind: (np.array(i), vrs) for kind, (i, vrs) in groups.items()}
+    def _open(self, path, name):
+        """The instance (``cosim.fmi.InstanceBase``) of the FMU at ``path``."""
+        raise NotImplementedError
 
-    @staticmethod
-    def _real_ports(ports, typed, values):
-        """(indices of the Real ports, the buffer fmi2Get/SetReal use): ``values`` itself
-        when every port is Real."""
-        other = {int(i) for indices, _ in typed.values() for i in indices}
-        real = [i for i in range(len(ports)) if i not in other]
-        return real, values if not other else np.zeros(len(real))
+    def _check_port_type(self, port, name, var):
+        """Raise FmuError if variable ``var`` (``name``) cannot be the port ``port``."""
+        raise NotImplementedError
+
+    def _bind(self, md):
+        """Value references, FMU-side buffers and the per-step FMI calls."""
+        raise NotImplementedError
 
     def variable_name(self, port):
         """The FMU variable behind ``port``."""
@@ -481,6 +450,18 @@ class FmuBlock(Block):
         # inputs: variable = (port - offset) / scale; outputs: port = scale * variable + offset
         return (1.0 / scale, -offset / scale) if inverse else (scale, offset)
 
+    def _inputs_to_fmu(self):
+        """_u_fmu from the input ports, through the mapping (cosim.native's OP_AFFINE)."""
+        if self._u_conv is not None:
+            np.multiply(self.u, self._u_conv[0], out=self._u_fmu)
+            self._u_fmu += self._u_conv[1]
+
+    def _outputs_from_fmu(self):
+        """The output ports from _y_fmu, through the mapping."""
+        if self._y_conv is not None:
+            np.multiply(self._y_fmu, self._y_conv[0], out=self.y)
+            self.y += self._y_conv[1]
+
     def _check_causality(self, md, ports, causality):
         for port in ports:
             name = self.variable_name(port)
@@ -490,9 +471,80 @@ class FmuBlock(Block):
                 raise FmuError(f"{self.name}: '{name}' has causality '{var.causality}', so it "
                                f"cannot be an {causality} port. {causality.capitalize()}s of "
                                f"{md.modelName}: {', '.join(valid)}.")
-            if var.type not in _PORT_TYPES:
-                raise FmuError(f"{self.name}: port '{port}' is {var.type}; ports are Real, "
-                               f"Integer, Enumeration or Boolean (a String is a start value).")
+            self._check_port_type(port, name, var)
+
+    def initial_output(self):
+        if not self.inputs_early:  # output(k) reads the FMU as its last inputs left it
+            self._set_inputs(0)
+        self.output(0)
+
+    def close(self):
+        self.instance.close()
+
+
+class FmuBlock(FmuBlockBase):
+    """An FMI 2.0 Co-Simulation FMU, stepped through fmpy's loaded library.
+
+    The FMI calls go straight to the library's ``fmi2SetReal``, ``fmi2GetReal``
+    and ``fmi2DoStep`` with the port buffers passed as pointers, so a step costs
+    three foreign calls and no Python lists.
+
+    The block has direct feedthrough unless the model description declares
+    that none of its outputs depends on an input (``declares_feedthrough``).
+    Without feedthrough, or under Jacobi coupling, its inputs are set just
+    before ``fmi2DoStep``, after every block's outputs at t_k are known, so it
+    can close a loop with a plant whose accelerations depend directly on the
+    torque.
+
+    Parameters: those of ``FmuBlockBase``.
+    """
+
+    def _open(self, path, name):
+        return Instance(path, "CoSimulation", instance_name=name)
+
+    def _check_port_type(self, port, name, var):
+        if var.type not in _PORT_TYPES:
+            raise FmuError(f"{self.name}: port '{port}' is {var.type}; ports are Real, "
+                           f"Integer, Enumeration or Boolean (a String is a start value).")
+
+    def _bind(self, md):
+        #: {FMI type: (port indices, value references)} of the ports that are not Real,
+        #: read and written through their own getters as float64 port values; with any,
+        #: the block steps in the Python executor
+        self.typed_inputs, self.typed_outputs = (self._typed(md, ports)
+                                                 for ports in (self.inputs, self.outputs))
+        self.feedthrough = declares_feedthrough(md, [self.variable_name(p) for p in self.outputs])
+        # fmi2Get/SetReal take the Real ports only: with typed ones, through a buffer of them
+        self._u_real, self._u_buffer = self._real_ports(self.inputs, self.typed_inputs, self._u_fmu)
+        self._y_real, self._y_buffer = self._real_ports(self.outputs, self.typed_outputs, self._y_fmu)
+        self._u_vr = self._references([self.inputs[i] for i in self._u_real])
+        self._y_vr = self._references([self.outputs[i] for i in self._y_real])
+        self._u_ptr = self._u_buffer.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        self._y_ptr = self._y_buffer.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        dll = self.instance.fmu.dll
+        self._set, self._get, self._step = dll.fmi2SetReal, dll.fmi2GetReal, dll.fmi2DoStep
+        # The same functions without argtypes, called on ctypes arguments made once in
+        # initialize(): ctypes then converts nothing per call (about 0.5 us saved each).
+        self._set_raw, self._get_raw, self._step_raw = (
+            _BARE_FMI2(ctypes.cast(f, ctypes.c_void_p).value) for f in (self._set, self._get, self._step))
+
+    def _typed(self, md, ports):
+        groups = {}
+        for i, port in enumerate(ports):
+            kind = _variable(md, self.variable_name(port), self.name).type
+            if kind != "Real":
+                indices, vrs = groups.setdefault(_PORT_TYPES[kind], ([], []))
+                indices.append(i)
+                vrs.append(self.instance.vr(self.variable_name(port)))
+        return {kind: (np.array(i), vrs) for kind, (i, vrs) in groups.items()}
+
+    @staticmethod
+    def _real_ports(ports, typed, values):
+        """(indices of the Real ports, the buffer fmi2Get/SetReal use): ``values`` itself
+        when every port is Real."""
+        other = {int(i) for indices, _ in typed.values() for i in indices}
+        real = [i for i in range(len(ports)) if i not in other]
+        return real, values if not other else np.zeros(len(real))
 
     def initialize(self, h, n_steps):
         self._h = h
@@ -521,19 +573,10 @@ class FmuBlock(Block):
             self._y_fmu[self._y_real] = self._y_buffer
             for kind, (indices, vrs) in self.typed_outputs.items():
                 self._y_fmu[indices] = self._typed_call(kind, k, vrs)
-        if self._y_conv is not None:
-            np.multiply(self._y_fmu, self._y_conv[0], out=self.y)
-            self.y += self._y_conv[1]
-
-    def initial_output(self):
-        if not self.inputs_early:  # output(k) reads the FMU as its last inputs left it
-            self._set_inputs(0)
-        self.output(0)
+        self._outputs_from_fmu()
 
     def _set_inputs(self, k):
-        if self._u_conv is not None:
-            np.multiply(self.u, self._u_conv[0], out=self._u_fmu)
-            self._u_fmu += self._u_conv[1]
+        self._inputs_to_fmu()
         if self.typed_inputs:
             self._u_buffer[:] = self._u_fmu[self._u_real]
             for kind, (indices, vrs) in self.typed_inputs.items():
@@ -562,9 +605,6 @@ class FmuBlock(Block):
         status = self._step_raw(*self._step_args)
         if status > 1:
             self._fail("fmi2DoStep", k, status)
-
-    def close(self):
-        self.instance.close()
 
 
 #: FMI 2.0 port types besides Real, by the name of their getter and setter (an

@@ -21,10 +21,9 @@ import ctypes
 import shutil
 
 import fmpy
-import numpy as np
 from fmpy.fmi3 import FMU3Slave
 
-from .blocks import Block, FmuBlock
+from .blocks import FmuBlockBase
 from .fmi import FmuError, FmuLog, InstanceBase, load_binary, read_fmu, variable
 
 _STATUS = ["fmi3OK", "fmi3Warning", "fmi3Discard", "fmi3Error", "fmi3Fatal"]
@@ -105,7 +104,7 @@ class Instance3(InstanceBase):
 
 
 
-class Fmu3Block(FmuBlock):
+class Fmu3Block(FmuBlockBase):
     """An FMI 3.0 Co-Simulation FMU, stepped through raw fmi3 calls on fmpy's library.
 
     A step costs three foreign calls whose arguments are ctypes objects built
@@ -113,21 +112,11 @@ class Fmu3Block(FmuBlock):
     buffers, and ``fmi3DoStep`` with its time updated in place and its four
     out-arguments preallocated.
 
-    The mapping and unit helpers are FmuBlock's own; only the FMI calls differ.
+    The ports, mapping, units and checks are ``FmuBlockBase``'s, as for
+    ``FmuBlock``; only the FMI calls differ.
 
-    Parameters
-    ----------
-    name : str
-    path : str or Path
-        An FMI 3.0 ``.fmu`` file offering Co-Simulation.
-    inputs, outputs : list of str
-        The port names (default: all the FMU's inputs and outputs, named as in
-        the FMU); each must map to a scalar Float64 variable of that causality.
-    start_values : dict, optional
-        Parameter and start values set before initialization.
-    mapping : dict, optional
-        ``{port: (variable, scale, offset[, unit])}``, ``port = scale * variable +
-        offset`` in both directions, as for ``FmuBlock``.
+    Parameters: those of ``cosim.blocks.FmuBlockBase``; each port must map to a
+    scalar Float64 variable of its causality.
 
     Raises
     ------
@@ -138,74 +127,28 @@ class Fmu3Block(FmuBlock):
         time and hold the FMU's log.
     """
 
-    def __init__(self, name, path, inputs=None, outputs=None, start_values=None, mapping=None):
-        # FmuBlock.__init__ would open the FMU as FMI 2.0; the steps below are its
-        # own with the FMI 3.0 instance and functions.
-        self.path, self.start_values = path, dict(start_values or {})
-        self.mapping = {port: tuple(m) for port, m in (mapping or {}).items()}
-        self.instance = Instance3(path, instance_name=name)
-        md = self.instance.md
-        inputs = inputs if inputs is not None else [
-            v.name for v in md.modelVariables if v.causality == "input"]
-        outputs = outputs if outputs is not None else [
-            v.name for v in md.modelVariables if v.causality == "output"]
-        Block.__init__(self, name, inputs, outputs)
-        try:
-            self._check_ports(md)
-            self.units = {p: u for p in self.inputs + self.outputs if (u := self._unit(md, p))}
-            self._buffers()
-        except FmuError:
-            self.instance.close()  # a refused block leaves no instance or unzipped copy behind
-            raise
-        self._bind()
-        self._h = 0.0
+    def _open(self, path, name):
+        return Instance3(path, instance_name=name)
 
-    def _check_ports(self, md):
-        unknown = sorted(set(self.mapping) - set(self.inputs) - set(self.outputs))
-        if unknown:
-            raise FmuError(f"{self.name}: the mapping names {', '.join(unknown)}, which are not "
-                           f"ports of this block; ports: {', '.join(self.inputs + self.outputs)}.")
-        self._check_causality(md, self.inputs, "input")
-        self._check_causality(md, self.outputs, "output")
+    def _check_port_type(self, port, name, var):
+        if var.type != "Float64" or var.dimensions:
+            kind = "an array" if var.dimensions else var.type
+            raise FmuError(f"{self.name}: port '{port}' ('{name}') is {kind}; ports must be "
+                           f"scalar Float64.")
 
-    def _check_causality(self, md, ports, causality):
-        for port in ports:
-            name = self.variable_name(port)
-            try:
-                var = variable(md, name)
-            except FmuError as e:
-                raise FmuError(f"{self.name}: {e}") from None
-            if var.causality != causality:
-                valid = [x.name for x in md.modelVariables if x.causality == causality]
-                raise FmuError(f"{self.name}: '{name}' has causality '{var.causality}', so it "
-                               f"cannot be an {causality} port. {causality.capitalize()}s of "
-                               f"{md.modelName}: {', '.join(valid)}.")
-            if var.type != "Float64" or var.dimensions:
-                kind = "an array" if var.dimensions else var.type
-                raise FmuError(f"{self.name}: port '{port}' ('{name}') is {kind}; ports must be "
-                               f"scalar Float64.")
-
-    def _buffers(self):
-        """Value references, unit conversions, FMU-side buffers and their pointers."""
-        self._u_vr = self._references(self.inputs)
-        self._y_vr = self._references(self.outputs)
-        # Mapped ports go through a second buffer of FMU values; unmapped blocks
-        # pass the port buffers themselves, as in FmuBlock.
-        self._u_conv = self._conversion(self.inputs, inverse=True)
-        self._y_conv = self._conversion(self.outputs, inverse=False)
-        self._u_fmu = self.u if self._u_conv is None else self.u.copy()
-        self._y_fmu = self.y if self._y_conv is None else self.y.copy()
-        self._u_ptr = self._u_fmu.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
-        self._y_ptr = self._y_fmu.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
-
-    def _bind(self):
-        """The three per-step functions and their argument tuples, built once.
+    def _bind(self, md):
+        """Value references, pointers to the FMU-side buffers, and the three per-step
+        functions with their argument tuples, built once.
 
         The functions are our own ctypes objects for fmpy's loaded symbols, left
         without argtypes: ctypes then passes the prebuilt arguments as they are,
         where fmpy's argtypes convert every argument at every call (2-3x the cost
         of the call, see docs/fmi3.md).  The tuples follow the fmi3 prototypes.
         """
+        self._u_vr = self._references(self.inputs)
+        self._y_vr = self._references(self.outputs)
+        self._u_ptr = self._u_fmu.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        self._y_ptr = self._y_fmu.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
         dll = self.instance.fmu.dll
         instance = ctypes.c_void_p(self.instance.fmu.component)
         n_u, n_y = ctypes.c_size_t(len(self.inputs)), ctypes.c_size_t(len(self.outputs))
@@ -242,9 +185,7 @@ class Fmu3Block(FmuBlock):
                        f"kept.\n{self.instance.log.text()}")
 
     def _set_inputs(self, k):
-        if self._u_conv is not None:
-            np.multiply(self.u, self._u_conv[0], out=self._u_fmu)
-            self._u_fmu += self._u_conv[1]
+        self._inputs_to_fmu()
         status = self._set_float64(*self._set_args)
         if status > 1:
             self._fail("fmi3SetFloat64", k, status)
@@ -255,9 +196,7 @@ class Fmu3Block(FmuBlock):
         status = self._get_float64(*self._get_args)
         if status > 1:
             self._fail("fmi3GetFloat64", k, status)
-        if self._y_conv is not None:
-            np.multiply(self._y_fmu, self._y_conv[0], out=self.y)
-            self.y += self._y_conv[1]
+        self._outputs_from_fmu()
 
     def advance(self, k):
         if not self.inputs_early:  # Jacobi: this step's inputs arrive after every output is read
@@ -279,6 +218,3 @@ class Fmu3Block(FmuBlock):
                    f"{self._last_time.value:.9g} s, short of the step from t = {start:.6g} s to "
                    f"{end:.6g} s; early return was not allowed, and the master needs every "
                    f"full step")
-
-    def close(self):
-        self.instance.close()
