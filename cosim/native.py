@@ -40,14 +40,10 @@ from .blocks import FmuBlock, FunctionBlock, SignalBlock, StateSpaceBlock
 
 LIBRARY_ENV = "LINKAGE_COSIM_NATIVE_LIB"
 
-# The op kinds of loop.c, in its order.
-(OP_COPY, OP_AFFINE, OP_SET_REAL, OP_GET_REAL, OP_DO_STEP, OP_GEMV64, OP_GEMV32, OP_TABLE,
- OP_RECORD, OP_ROTATION) = range(10)
-
 # Names numpy builds give cblas_dgemv, with the int width of their arguments:
 # numpy's wheels rename the OpenBLAS they bundle (64-bit ints, "64_" suffix).
-_DGEMV_NAMES = [("scipy_cblas_dgemv64_", OP_GEMV64), ("cblas_dgemv64_", OP_GEMV64),
-                ("scipy_cblas_dgemv", OP_GEMV32), ("cblas_dgemv", OP_GEMV32)]
+_DGEMV_NAMES = [("scipy_cblas_dgemv64_", "GEMV64"), ("cblas_dgemv64_", "GEMV64"),
+                ("scipy_cblas_dgemv", "GEMV32"), ("cblas_dgemv", "GEMV32")]
 
 
 class Op(ctypes.Structure):
@@ -70,11 +66,21 @@ def library():
     if path is None:
         return None
     lib = ctypes.CDLL(str(path))
+    lib.cosim_op_kinds.restype, lib.cosim_op_size.restype = ctypes.c_char_p, ctypes.c_int64
+    if lib.cosim_op_size() != ctypes.sizeof(Op):
+        raise RuntimeError(f"{path}: its Op has {lib.cosim_op_size()} bytes, this module's "
+                           f"{ctypes.sizeof(Op)}; rebuild the library (pip install .).")
     lib.cosim_run.argtypes = [ctypes.POINTER(Op), ctypes.c_int64, ctypes.c_int64,
                               ctypes.c_int64, ctypes.c_int64, ctypes.c_int64, ctypes.c_double,
                               ctypes.POINTER(ctypes.c_int64), ctypes.POINTER(ctypes.c_int32)]
     lib.cosim_run.restype = ctypes.c_int64
     return lib
+
+
+@functools.cache
+def op_kind(name):
+    """The number of op kind ``name`` (``COPY``, ``GEMV64``, ...), as loop.c lists them."""
+    return library().cosim_op_kinds().decode().split().index(name)
 
 
 def _packaged_library():
@@ -114,8 +120,8 @@ def _matches_numpy_dot(lib, address, kind):
         M, z = rng.standard_normal((rows, cols)), rng.standard_normal(cols)
         got, expected = np.empty(rows), np.empty(rows)
         np.dot(M, z, out=expected)
-        ops = (Op * 1)(Op(kind=kind, n=cols, rows=rows, dst=got.ctypes.data, src=z.ctypes.data,
-                          a=M.ctypes.data, fn=address))
+        ops = (Op * 1)(Op(kind=op_kind(kind), n=cols, rows=rows, dst=got.ctypes.data,
+                          src=z.ctypes.data, a=M.ctypes.data, fn=address))
         lib.cosim_run(ops, 1, 1, 0, 1, 0, 0.0, ctypes.byref(ctypes.c_int64()),
                       ctypes.byref(ctypes.c_int32()))
         if not np.array_equal(got, expected):
@@ -203,12 +209,13 @@ class _Program:
 
     def add(self, kind, n=0, dst=None, src=None, a=None, b=None, vr=None, c=None, fn=None,
             rows=0, stride=0, failure=None):
-        """Append an op; array arguments (numpy or ctypes) are kept alive and passed by address."""
+        """Append an op of kind ``kind`` (its name in loop.c's OP_KINDS); array arguments
+        (numpy or ctypes) are kept alive and passed by address."""
         if failure is not None:
             self.failures[len(self.ops)] = failure
-        self.ops.append(Op(kind=kind, n=n, rows=rows, stride=stride, dst=self._address(dst),
-                           src=self._address(src), a=self._address(a), b=self._address(b),
-                           vr=self._address(vr), c=c, fn=fn))
+        self.ops.append(Op(kind=op_kind(kind), n=n, rows=rows, stride=stride,
+                           dst=self._address(dst), src=self._address(src), a=self._address(a),
+                           b=self._address(b), vr=self._address(vr), c=c, fn=fn))
 
     def _address(self, x):
         if x is None or isinstance(x, int):
@@ -218,13 +225,13 @@ class _Program:
 
     def _copies(self, copies):
         for dst, i, src, j in copies:  # u[i] = y[j], as PythonSteps does
-            self.add(OP_COPY, 1, dst=dst.u[i:], src=src.y[j:])
+            self.add("COPY", 1, dst=dst.u[i:], src=src.y[j:])
 
     def _record(self, blocks, values):
         start = 0
         for b in blocks:  # the columns of simulator.column_slices
             if b.outputs:
-                self.add(OP_RECORD, len(b.outputs), dst=values.ctypes.data + 8 * start,
+                self.add("RECORD", len(b.outputs), dst=values.ctypes.data + 8 * start,
                          src=b.y, stride=values.shape[1])
             start += len(b.outputs)
 
@@ -251,9 +258,9 @@ def _nothing(program, block):
 def _fmu_inputs(program, fmu):
     """FmuBlock._set_inputs: convert mapped inputs, fmi2SetReal."""
     if fmu._u_conv is not None:
-        program.add(OP_AFFINE, len(fmu.inputs), dst=fmu._u_fmu, src=fmu.u, a=fmu._u_conv[0],
+        program.add("AFFINE", len(fmu.inputs), dst=fmu._u_fmu, src=fmu.u, a=fmu._u_conv[0],
                     b=fmu._u_conv[1])
-    program.add(OP_SET_REAL, len(fmu.inputs), src=fmu._u_fmu, vr=fmu._u_vr, c=fmu._c,
+    program.add("SET_REAL", len(fmu.inputs), src=fmu._u_fmu, vr=fmu._u_vr, c=fmu._c,
                 fn=_function(fmu._set), failure=(fmu, "fmi2SetReal"))
 
 
@@ -262,10 +269,10 @@ def _fmu_output(program, fmu):
     n_y = len(fmu.outputs)
     if fmu.inputs_early:
         _fmu_inputs(program, fmu)
-    program.add(OP_GET_REAL, n_y, dst=fmu._y_fmu, vr=fmu._y_vr, c=fmu._c,
+    program.add("GET_REAL", n_y, dst=fmu._y_fmu, vr=fmu._y_vr, c=fmu._c,
                 fn=_function(fmu._get), failure=(fmu, "fmi2GetReal"))
     if fmu._y_conv is not None:
-        program.add(OP_AFFINE, n_y, dst=fmu.y, src=fmu._y_fmu, a=fmu._y_conv[0],
+        program.add("AFFINE", n_y, dst=fmu.y, src=fmu._y_fmu, a=fmu._y_conv[0],
                     b=fmu._y_conv[1])
 
 
@@ -273,7 +280,7 @@ def _fmu_advance(program, fmu):
     """FmuBlock.advance: [the inputs,] fmi2DoStep."""
     if not fmu.inputs_early:
         _fmu_inputs(program, fmu)
-    program.add(OP_DO_STEP, c=fmu._c, fn=_function(fmu._step), failure=(fmu, "fmi2DoStep"))
+    program.add("DO_STEP", c=fmu._c, fn=_function(fmu._step), failure=(fmu, "fmi2DoStep"))
 
 
 def _function(ctypes_function):
@@ -287,18 +294,18 @@ def _signal_output(program, signal):
     if not table.flags.c_contiguous:  # row r must start at r * (number of outputs)
         raise _Unsupported(signal.name)
     program.rows = min(program.rows, table.shape[0])
-    program.add(OP_TABLE, len(signal.outputs), dst=signal.y, src=table, stride=table.shape[1])
+    program.add("TABLE", len(signal.outputs), dst=signal.y, src=table, stride=table.shape[1])
 
 
 def _rotation_output(program, rotation):
-    program.add(OP_ROTATION, dst=rotation.y, src=rotation.u)
+    program.add("ROTATION", dst=rotation.y, src=rotation.u)
 
 
 def _gemv(program, ss):
     """StateSpaceBlock._product: v = u + (-offset), then np.dot(_M, _z, out=_w) through
     numpy's own cblas_dgemv."""
     if ss._negated_offset is not None:  # u * 1 + b: the same bits as numpy's u + b
-        program.add(OP_AFFINE, len(ss.inputs), dst=ss._v, src=ss.u, a=np.ones(len(ss.inputs)),
+        program.add("AFFINE", len(ss.inputs), dst=ss._v, src=ss.u, a=np.ones(len(ss.inputs)),
                     b=ss._negated_offset)
     address, kind = numpy_dgemv()
     rows, cols = ss._M.shape
@@ -313,4 +320,4 @@ def _state_space_output(program, ss):
 def _state_space_advance(program, ss):
     if not ss.inputs_early:
         _gemv(program, ss)
-    program.add(OP_COPY, ss.n, dst=ss._z, src=ss._w)  # x = x_next
+    program.add("COPY", ss.n, dst=ss._z, src=ss._w)  # x = x_next

@@ -24,19 +24,24 @@
 #define EXPORT __attribute__((visibility("default")))
 #endif
 
-/* Op kinds; the names of the fields each one reads are in its comment. */
-enum {
-    OP_COPY,     /* dst[i] = src[i] for i < n */
-    OP_AFFINE,   /* dst[i] = src[i] * a[i] + b[i]: a mapped port's scale and offset */
-    OP_SET_REAL, /* fn = fmi2SetReal(c, vr, n, src) */
-    OP_GET_REAL, /* fn = fmi2GetReal(c, vr, n, dst) */
-    OP_DO_STEP,  /* fn = fmi2DoStep(c, k h, h, fmi2True) */
-    OP_GEMV64,   /* dst = a src, a of rows x n, row-major: fn = cblas_dgemv, 64-bit ints */
-    OP_GEMV32,   /* the same with 32-bit ints */
-    OP_TABLE,    /* dst[i] = src[(k - k0) stride + i]: this chunk's row of a SignalBlock */
-    OP_RECORD,   /* dst[(k - k0) stride + i] = src[i]: outputs into the chunk's row */
-    OP_ROTATION  /* (6.14): dst = rotation by src[2] + src[3] of (src[0], src[1]) */
-};
+/* The op kinds, listed once: the enum below and cosim_op_kinds() (which
+ * cosim/native.py reads) are made from this list.  Each comment says what the
+ * op does with the fields of Op. */
+#define OP_KINDS(X)                                                                        \
+    X(COPY)     /* dst[i] = src[i] for i < n */                                            \
+    X(AFFINE)   /* dst[i] = src[i] * a[i] + b[i]: a mapped port's scale and offset */       \
+    X(SET_REAL) /* fn = fmi2SetReal(c, vr, n, src) */                                      \
+    X(GET_REAL) /* fn = fmi2GetReal(c, vr, n, dst) */                                      \
+    X(DO_STEP)  /* fn = fmi2DoStep(c, k h, h, fmi2True) */                                 \
+    X(GEMV64)   /* dst = a src, a of rows x n, row-major: fn = cblas_dgemv, 64-bit ints */  \
+    X(GEMV32)   /* the same with 32-bit ints */                                            \
+    X(TABLE)    /* dst[i] = src[(k - k0) stride + i]: this chunk's row of a SignalBlock */  \
+    X(RECORD)   /* dst[(k - k0) stride + i] = src[i]: outputs into the chunk's row */       \
+    X(ROTATION) /* (6.14): dst = rotation by src[2] + src[3] of (src[0], src[1]) */
+
+#define OP_ENUM(name) OP_##name,
+#define OP_NAME(name) #name " "
+enum { OP_KINDS(OP_ENUM) };
 
 /* One op; cosim/native.py mirrors this layout in a ctypes.Structure. */
 typedef struct {
@@ -52,6 +57,11 @@ typedef struct {
     fmi2Component c;
     void *fn;
 } Op;
+
+/* The op kinds' names in their order, separated by spaces, and the size of Op
+ * [bytes]: cosim/native.py takes its op numbers from here and checks its Op. */
+EXPORT const char *cosim_op_kinds(void) { return OP_KINDS(OP_NAME); }
+EXPORT int64_t cosim_op_size(void) { return (int64_t)sizeof(Op); }
 
 /* CBLAS enum values (cblas.h), so that no BLAS header is needed. */
 enum { CBLAS_ROW_MAJOR = 101, CBLAS_NO_TRANS = 111 };
