@@ -38,6 +38,10 @@ _FLAGS = ["-O2", "-Wall", "-Wextra",
           # numpy's elementwise arithmetic, on every compiler and CPU
           "-ffp-contract=off"]
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.\[\]]*$")
+#: The FMI 2.0 glue a sampled-data FMU is compiled from (fmu/glue; no rk4.c, as it
+#: has no continuous states), and the headers its sources/ need besides the model's.
+GLUE_SOURCES = ("fmi2_glue.c", "instance.c")
+GLUE_HEADERS = ("model.h", "instance.h", "rotation.h")
 
 
 @dataclass
@@ -54,7 +58,7 @@ class Exported:
 
 
 def source_folder():
-    """The C sources export compiles: ``glue/``, the templates ``LqgController/``,
+    """The C sources export compiles: ``glue/`` (its FMI 2.0 part), the templates ``LqgController/``,
     ``Signal/`` and ``Rotation/`` (the last two for SSP packages), and ``config.h.in``.
 
     An installed package carries them in ``controllers/fmu_sources`` (put there by
@@ -247,14 +251,14 @@ def build_sampled_fmu(model_files, output, sample_time, feedthrough):
         stage = Path(tmp) / "stage"
         src = stage / "sources"
         src.mkdir(parents=True)
-        for name in ("fmi2_glue.c", "model.h", "rotation.h"):
+        for name in GLUE_SOURCES + GLUE_HEADERS:
             shutil.copy(sources / "glue" / name, src / name)
         for name, text in model_files.items():
             (src / name).write_text(text)
         (src / "config.h").write_text(
             _config_header(sources, identifier, guid, sample_time, feedthrough))
         includes = ["-I", str(src), "-I", str(headers)]
-        c_files = [str(src / "fmi2_glue.c"), str(src / "model.c")]
+        c_files = [str(src / name) for name in GLUE_SOURCES + ("model.c",)]
         md_gen = Path(tmp) / "md_gen"
         _compile(cc, [*_FLAGS, *includes, str(sources / "glue" / "md_gen.c"), *c_files,
                       "-o", str(md_gen), "-lm"], "the model-description generator")
@@ -262,7 +266,7 @@ def build_sampled_fmu(model_files, output, sample_time, feedthrough):
         binary.parent.mkdir(parents=True)
         _compile(cc, [*_FLAGS, "-shared", "-fPIC", "-fvisibility=hidden", *includes, *c_files,
                       "-o", str(binary), "-lm"], f"{identifier}{suffix}")
-        subprocess.run([str(md_gen), str(stage / "modelDescription.xml"), "fmi2_glue.c",
+        subprocess.run([str(md_gen), str(stage / "modelDescription.xml"), *GLUE_SOURCES,
                         "model.c"], check=True)
         _zip(stage, output)
     return guid

@@ -94,9 +94,10 @@ def test_model_description_is_a_strictly_proper_sampled_controller(exported, con
         names = set(z.namelist())
         xml = ElementTree.fromstring(z.read("modelDescription.xml"))
     listed = [f.get("name") for f in xml.findall("CoSimulation/SourceFiles/File")]
-    assert listed == ["fmi2_glue.c", "model.c"]
-    assert {"sources/fmi2_glue.c", "sources/model.c", "sources/model.h",
-            "sources/controller.h", "sources/config.h"} <= names
+    assert listed == ["fmi2_glue.c", "instance.c", "model.c"]
+    assert {"sources/fmi2_glue.c", "sources/instance.c", "sources/instance.h",
+            "sources/model.c", "sources/model.h", "sources/controller.h",
+            "sources/config.h"} <= names
 
 
 def numpy_run(c, v):
@@ -330,7 +331,7 @@ def test_fmu_rebuilds_from_its_own_sources(exported, controller, tmp_path):
     library = next((unzipped / "binaries").glob("*/*"))
     library.unlink()
     headers = Path(fmpy.__file__).parent / "c-code"
-    sources = [str(unzipped / "sources" / f) for f in ("fmi2_glue.c", "model.c")]
+    sources = [str(p) for p in (unzipped / "sources").glob("*.c")]
     subprocess.run(["cc", "-O2", "-shared", "-fPIC", "-I", str(headers), "-I",
                     str(unzipped / "sources"), *sources, "-o", str(library), "-lm"], check=True)
     rebuilt = tmp_path / "LqgRotation.fmu"

@@ -1,15 +1,19 @@
 """The FMI contract: bad parameters and steps give fmi2Error with a message that
 names the culprit, wrong call orders return errors without crashing, any step
-size lands exactly, and direct feedthrough is visible before a step."""
+size lands exactly, and direct feedthrough is visible before a step.  The glue's
+state table and parameter ranges are checked for the FMI 3.0 builds too."""
 import ctypes
+import sys
 
+import fmpy
 import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
 from conftest import run_cs
-from cosim import linearize
+from cosim import fmus, linearize
 from cosim.fmi import FmuError, Instance
+from cosim.fmu3 import Instance3
 
 
 @pytest.mark.parametrize("name,value", [("m1", -1.0), ("m2", 0.0), ("a2", 0.0), ("a1", -0.5)])
@@ -67,6 +71,89 @@ def test_wrong_call_order_returns_errors(linkage):
         assert raw(inst, "fmi2SetReal", c, param, ctypes.c_size_t(1), value) == 3
         assert "fixed" in inst.log.text()
         inst.fmu.doStep(0.0, 1e-3)  # the errors above left the instance usable
+
+
+def refusals(inst, call, *args):
+    """The status of a raw call and the messages it logged."""
+    before = len(inst.log.messages)
+    status = raw(inst, call, ctypes.c_void_p(inst.fmu.component), *args)
+    return status, inst.log.messages[before:]
+
+
+DT = ctypes.c_double
+
+
+@pytest.mark.parametrize("call, args, initialized, message", [
+    ("fmi2DoStep", (DT(0.0), DT(1e-3), 1), False,
+     "fmi2DoStep must not be called in state Instantiated."),
+    ("fmi2ExitInitializationMode", (), False,
+     "fmi2ExitInitializationMode must not be called in state Instantiated."),
+    ("fmi2SetupExperiment", (0, DT(0.0), DT(0.0), 0, DT(1.0)), True,
+     "fmi2SetupExperiment must not be called in state StepComplete."),
+    ("fmi2EnterEventMode", (), True,
+     "fmi2EnterEventMode is a Model Exchange function; this instance is Co-Simulation."),
+])
+def test_a_call_in_a_wrong_state_is_refused_with_its_name(two_mass, call, args, initialized,
+                                                          message):
+    with Instance(two_mass) as inst:
+        if initialized:
+            inst.initialize()
+        status, logged = refusals(inst, call, *args)
+        assert (status, logged) == (3, [f"[Error] {message}"])  # fmi2Error, one message
+        if not initialized:
+            inst.initialize()  # a refused call changed nothing: the instance goes on
+        inst.fmu.doStep(0.0, 1e-3)
+
+
+def test_the_fmi3_glue_refuses_by_the_same_table(two_mass):
+    with Instance3(fmus.path("TwoMass3")) as inst:
+        status, logged = refusals(inst, "fmi3DoStep", DT(0.0), DT(1e-3), 1, None, None, None, None)
+        assert (status, logged) == (3, ["[Error] fmi3DoStep must not be called in state "
+                                        "Instantiated."])
+        inst.initialize()
+        status, logged = refusals(inst, "fmi3EnterInitializationMode", 0, DT(0.0), DT(0.0), 0,
+                                  DT(1.0))
+        assert (status, logged) == (3, ["[Error] fmi3EnterInitializationMode must not be "
+                                        "called in state StepMode."])
+
+
+@pytest.mark.parametrize("model, name, value, message", [
+    ("TwoMass", "m1", -1.0, "parameter 'm1' = -1 kg is out of range; the model description says "
+                            "m1 > 0 kg."),
+    ("TwoMass", "k2", -400.0, "parameter 'k2' = -400 N/m is out of range; the model description "
+                              "says k2 >= 0 N/m."),
+    ("TwoMass", "rk4_max_step", 0.0, "'rk4_max_step' = 0 s is out of range; the model "
+                                     "description says rk4_max_step > 0 s."),
+    ("TwoBarLinkage", "a2", 0.0, "parameter 'a2' = 0 m is out of range; the model description "
+                                 "says a2 > 0 m."),
+    ("TwoBarLinkage", "acc_noise_std", -0.5, "'acc_noise_std' = -0.5 m/s2 is out of range; the "
+                                             "model description says acc_noise_std >= 0 m/s2."),
+])
+@pytest.mark.parametrize("fmi_version", [2, 3])
+def test_a_value_out_of_its_range_is_refused_with_the_range(model, name, value, message,
+                                                            fmi_version):
+    path = fmus.path(model + ("3" if fmi_version == 3 else ""))
+    with (Instance(path) if fmi_version == 2 else Instance3(path)) as inst:
+        with pytest.raises(FmuError, match=f"fmi{fmi_version}SetFloat64|fmi2SetReal") as refused:
+            inst.set({name: value})
+        assert message in str(refused.value)
+        inst.initialize()  # refused, so never stored: the start value holds
+        start = float(next(v.start for v in inst.md.modelVariables if v.name == name))
+        get = inst.fmu.getFloat64 if fmi_version == 3 else inst.fmu.getReal
+        assert get([inst.vr(name)])[0] == start
+
+
+@pytest.mark.parametrize("model", ["TwoMass", "TwoMass3"])
+def test_the_ranges_are_min_and_max_in_the_model_description(model):
+    variables = {v.name: v for v in fmpy.read_model_description(str(fmus.path(model)))
+                 .modelVariables}
+    # "> 0" as the smallest normal double: FMI's min is inclusive
+    for name in ("m1", "m2", "rk4_max_step"):
+        assert float(variables[name].min) == sys.float_info.min, name
+    for name in ("k1", "k2", "c1", "c2"):
+        assert float(variables[name].min) == 0.0, name
+    assert all(v.max is None for v in variables.values())
+    assert variables["u1"].min is None and variables["x1"].min is None
 
 
 def test_guid_mismatch_is_refused(linkage):

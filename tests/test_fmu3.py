@@ -1,10 +1,12 @@
-"""FMI 3.0 Co-Simulation in the master (cosim.fmu3).
+"""FMI 3.0 Co-Simulation in the master (cosim.fmu3), on the bundled plants' FMI 3.0 builds.
 
-TwoMass3 (tests/fmi3/) is built here with the system C compiler, its physical
-parameters filled in from TwoMass.fmu's model description.  Both FMUs integrate
-eqs. (2.1)-(2.2) with RK4 at the same internal step, but from independently
-written right-hand sides (TwoMass in spring-force form, TwoMass3 as printed),
-so they agree to rounding, not bit for bit.
+TwoMass3.fmu and TwoBarLinkage3.fmu are built by `pip install .` from the same
+model.c as TwoMass.fmu and TwoBarLinkage.fmu, on the FMI 3.0 glue
+(fmu/glue/fmi3_glue.c) instead of the FMI 2.0 one; both glues step through the
+same instance.c and rk4.c, so the two builds give the same bits.  Faults3
+(tests/fmi3/) is a one-integrator test FMU on the same glue whose step can fail,
+ask to terminate or return early, which the bundled plants never do; it is built
+here with the system C compiler.
 """
 import re
 import shutil
@@ -17,6 +19,7 @@ import fmpy.validation
 import numpy as np
 import pytest
 
+from cosim import fmus
 from cosim.blocks import FmuBlock, SignalBlock, StateSpaceBlock
 from cosim.diagram import Diagram
 from cosim.fmi import FmuError, read_fmu
@@ -24,27 +27,36 @@ from cosim.fmu3 import Fmu3Block, Instance3
 from cosim.run_cli import EXAMPLES
 from cosim.simulator import SimulationStopped, simulate
 from cosim.system import load
-from fmi3.build_two_mass3 import build
+from fmi3.build_faults3 import build
 from test_master import AC, BC, CC, closed_loop_numpy
 
 OUTPUTS = ("x1", "x2", "acc1", "acc2")
 H = 1e-4
-#: Relative to each signal's peak.  The two right-hand sides round differently
-#: (an ulp or so per evaluation) and the damped system does not amplify that:
-#: measured <= 1.1e-15 against TwoMass, <= 7.6e-15 against fmpy's master.
+#: Relative to each signal's peak, for fmpy's master against ours: fmpy steps by
+#: differences of communication points, (k+1) h - k h, which differ from h in the
+#: last bits (measured <= 7.6e-15).
 AGREEMENT = 1e-13
-# fault_kind values of TwoMass3.c
+# fault_kind values of Faults3.c
 FAULT_ERROR, FAULT_TERMINATE, FAULT_EARLY_RETURN = 1, 2, 3
+#: Each plant's FMI 2.0 file, a parameter off its start value, and its outputs.
+PLANTS = {"TwoMass": ({"m2": 3.0}, OUTPUTS),
+          "TwoBarLinkage": ({"Kd2": 5.0, "acc_noise_std": 0.01, "acc_noise_seed": 7},
+                            ("theta1", "theta2", "acc_n", "acc_t", "X", "Y"))}
 
 
 @pytest.fixture(scope="module")
-def two_mass3(tmp_path_factory, two_mass):
-    """TwoMass3.fmu, built with the system C compiler (tests/fmi3/build_two_mass3.py)."""
+def two_mass3():
+    return fmus.path("TwoMass3")
+
+
+@pytest.fixture(scope="module")
+def faults3(tmp_path_factory):
+    """Faults3.fmu, built with the system C compiler (tests/fmi3/build_faults3.py)."""
     compiler = shutil.which("cc") or shutil.which("gcc")
     if compiler is None or not sys.platform.startswith("linux"):
         pytest.skip("building the FMI 3.0 test FMU needs a C compiler (cc or gcc) on Linux")
     try:
-        return build(tmp_path_factory.mktemp("fmi3"), two_mass, compiler)
+        return build(tmp_path_factory.mktemp("fmi3"), compiler)
     except RuntimeError as e:
         pytest.fail(str(e))
 
@@ -65,14 +77,57 @@ def relative_error(got, expected):
     return np.max(np.abs(got - expected)) / scale
 
 
+def plant_run(block_type, model, h):
+    """The open loop of ``model``'s FMI 2.0 or 3.0 build, a parameter off its start value."""
+    parameters, _ = PLANTS[model]
+    name = model + ("3" if block_type is Fmu3Block else "")
+    return open_loop(block_type("plant", fmus.path(name), start_values=parameters), h=h)
+
+
+@pytest.mark.parametrize("model", PLANTS)
 @pytest.mark.parametrize("h", [1e-4, 1e-3])  # one internal RK4 step per step, and ten
-def test_fmi3_two_mass_agrees_with_the_fmi2_two_mass(two_mass3, two_mass, h):
-    fmi3 = open_loop(Fmu3Block("plant", two_mass3), h=h)
-    fmi2 = open_loop(FmuBlock("plant", two_mass), h=h)
+def test_the_fmi3_build_equals_the_fmi2_build_bit_for_bit(model, h):
+    fmi3 = plant_run(Fmu3Block, model, h)
+    fmi2 = plant_run(FmuBlock, model, h)
+    assert fmi3.columns == fmi2.columns
     np.testing.assert_array_equal(fmi3.time, fmi2.time)
-    for port in OUTPUTS:
-        error = relative_error(fmi3[f"plant.{port}"], fmi2[f"plant.{port}"])
-        assert error <= AGREEMENT, (port, error)
+    for port in PLANTS[model][1]:
+        column = fmi3[f"plant.{port}"]
+        assert np.ptp(column) > 0, port  # the excitation moved it
+        np.testing.assert_array_equal(column, fmi2[f"plant.{port}"], err_msg=port)
+
+
+@pytest.mark.parametrize("model", PLANTS)
+def test_fmpy_runs_both_builds_to_the_same_bits(model):
+    t = np.arange(0.0, 0.5, 0.01)
+    u = np.zeros(len(t), dtype=[("time", float), ("u1", float), ("u2", float)])
+    u["time"], u["u1"], u["u2"] = t, np.sin(7.0 * t), 0.3 * np.cos(3.0 * t)
+    parameters, outputs = PLANTS[model]
+    runs = [fmpy.simulate_fmu(str(fmus.path(name)), stop_time=0.5, step_size=H,
+                              output_interval=H, input=u, start_values=parameters,
+                              output=list(outputs), fmi_type="CoSimulation")
+            for name in (model, model + "3")]
+    np.testing.assert_array_equal(runs[1]["time"], runs[0]["time"])
+    for port in outputs:
+        assert np.ptp(runs[1][port]) > 0, port
+        np.testing.assert_array_equal(runs[1][port], runs[0][port], err_msg=port)
+
+
+@pytest.mark.parametrize("model", PLANTS)
+def test_the_fmi3_model_description_is_valid_and_says_what_the_fmi2_one_says(model):
+    fmi2, fmi3 = (str(fmus.path(name)) for name in (model, model + "3"))
+    assert fmpy.validation.validate_fmu(fmi3) == []
+    md2, md3 = fmpy.read_model_description(fmi2), fmpy.read_model_description(fmi3)
+    assert md3.fmiVersion == "3.0" and md3.modelExchange is None
+    assert md3.coSimulation.modelIdentifier == model + "3"
+    facts = lambda v: (v.name, v.valueReference, v.causality, v.unit, v.start, v.min, v.max,
+                       v.description)
+    # the same variable table, plus FMI 3.0's independent variable after it
+    assert [facts(v) for v in md3.modelVariables[:-1]] == [facts(v) for v in md2.modelVariables]
+    time = md3.modelVariables[-1]
+    assert (time.name, time.causality, time.valueReference) == ("time", "independent",
+                                                                len(md2.modelVariables))
+    assert [u.variable.name for u in md3.outputs] == [u.variable.name for u in md2.outputs]
 
 
 def test_fmi3_two_mass_in_closed_loop_matches_numpy(two_mass3, two_mass):
@@ -178,17 +233,26 @@ def test_a_binary_in_the_fmi2_folder_or_a_wrong_token_is_refused(tmp_path, two_m
                                        rf"contain binaries/{fmpy.platform_tuple}/TwoMass3"):
         Fmu3Block("plant", fmi2_layout)
     token = repacked(two_mass3, tmp_path / "Token.fmu",
-                     edit=lambda xml: xml.replace('instantiationToken="{6d', 'instantiationToken="{7d'))
+                     edit=lambda xml: re.sub(r'instantiationToken="\{.', 'instantiationToken="{x', xml))
     with pytest.raises(FmuError, match=r"(?s)fmi3InstantiateCoSimulation of .*Token.fmu failed.*"
-                                       r"\[Error\] instantiationToken '\{7d"):
+                                       r"\[Error\] fmi3InstantiateCoSimulation: GUID '\{x"):
         Fmu3Block("plant", token)
     assert len(extracted) == 2 and not any(folder.exists() for folder in extracted)
 
 
-def test_a_bad_parameter_fails_initialization_with_the_fmus_reason(two_mass3):
+def test_a_bad_parameter_is_refused_with_the_fmus_reason(two_mass3, faults3):
+    # out of its range in the variable table: refused when it is set
     plant = Fmu3Block("plant", two_mass3, start_values={"m2": 0.0})
+    with pytest.raises(SimulationStopped, match=r"(?s)plant: setting 'm2' = 0.0: fmi3SetFloat64 "
+                                                r"failed.*\[Error\] fmi3SetFloat64: parameter 'm2' "
+                                                r"= 0 kg is out of range; the model description "
+                                                r"says m2 > 0 kg\."):
+        open_loop(plant)
+    # in range, but refused with another parameter by the model: fails initialization
+    plant = Fmu3Block("plant", faults3, start_values={"fault_kind": FAULT_ERROR})
     with pytest.raises(SimulationStopped, match=r"(?s)plant: initialization.*fmi3ExitInitialization"
-                                                r"Mode.*\[Error\] A mass must be > 0 kg, got 0 kg"):
+                                                r"Mode.*\[Error\] fault_kind 1 needs a fault_time "
+                                                r"> 0 s, got 0 s"):
         open_loop(plant)
     plant = Fmu3Block("plant", two_mass3, start_values={"mass2": 1.0})
     with pytest.raises(FmuError, match=r"plant: TwoMass3 has no variable 'mass2'"):
@@ -204,9 +268,9 @@ def test_a_bad_parameter_fails_initialization_with_the_fmus_reason(two_mass3):
     (FAULT_EARLY_RETURN, r"plant: fmi3DoStep returned early \(earlyReturn\) at lastSuccessfulTime "
                          r"= 0.05005 s, short of the step from t = 0.05 s to 0.0501 s"),
 ])
-def test_a_step_that_fails_or_stops_short_ends_the_run(two_mass3, kind, message):
+def test_a_step_that_fails_or_stops_short_ends_the_run(faults3, kind, message):
     # fault_time mid-step, so the step it falls in (k = 500) does not depend on rounding
-    plant = Fmu3Block("plant", two_mass3, start_values={"fault_kind": kind, "fault_time": 0.05005})
+    plant = Fmu3Block("plant", faults3, start_values={"fault_kind": kind, "fault_time": 0.05005})
     with pytest.raises(SimulationStopped, match=message) as stopped:
         open_loop(plant)
     assert isinstance(stopped.value.__cause__, FmuError)
@@ -223,8 +287,7 @@ def run_system(path, plant_table):
     return type(diagram.blocks["plant"]), simulate(diagram, system.step_size, system.stop_time)
 
 
-def test_a_system_file_takes_an_fmi3_plant_by_its_file_name(tmp_path, two_mass3):
-    shutil.copy(two_mass3, tmp_path / "TwoMass3.fmu")
+def test_a_system_file_takes_an_fmi3_plant_by_its_file_name(tmp_path):
     # a parameter off its start value, so both FMUs must have received it to agree
     table = '[blocks.plant]\nfile = "{}"\nparameters = {{ m2 = 3.0 }}\n'
     kind2, fmi2 = run_system(tmp_path / "fmi2.toml", table.format("TwoMass.fmu"))
@@ -233,11 +296,11 @@ def test_a_system_file_takes_an_fmi3_plant_by_its_file_name(tmp_path, two_mass3)
     assert fmi3.columns == fmi2.columns
     for port in OUTPUTS:
         column = f"plant.{port}"
-        assert relative_error(fmi3[column], fmi2[column]) <= AGREEMENT, port
+        np.testing.assert_array_equal(fmi3[column], fmi2[column], err_msg=port)
 
 
-def test_a_system_file_maps_and_parametrizes_an_fmi3_plant(tmp_path, two_mass3):
-    shutil.copy(two_mass3, tmp_path / "TwoMass3.fmu")
+def test_a_system_file_maps_and_parametrizes_an_fmi3_plant(tmp_path, faults3):
+    shutil.copy(faults3, tmp_path / "Faults3.fmu")
     _, plain = run_system(tmp_path / "plain.toml", '[blocks.plant]\nfile = "TwoMass3.fmu"\n')
     _, mapped = run_system(tmp_path / "mapped.toml", '''[blocks.plant]
 file = "TwoMass3.fmu"
@@ -248,5 +311,5 @@ pos1 = { variable = "x1", scale = 1000.0, unit = "mm" }
     assert sorted(mapped.columns) == ["excitation.u1", "excitation.u2", "plant.pos1", "plant.x2"]
     np.testing.assert_allclose(mapped["plant.pos1"], 1000.0 * plain["plant.x1"], rtol=1e-15)
     with pytest.raises(SimulationStopped, match=r"plant: fmi3DoStep returned fmi3Error at t = 0.1 s"):
-        run_system(tmp_path / "fault.toml", '[blocks.plant]\nfile = "TwoMass3.fmu"\n'
+        run_system(tmp_path / "fault.toml", '[blocks.plant]\nfile = "Faults3.fmu"\n'
                                             'parameters = { fault_kind = 1, fault_time = 0.10005 }\n')

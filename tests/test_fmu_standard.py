@@ -1,5 +1,6 @@
 """Both FMUs are standard: fmpy's validator, fmutool -check, and a second FMI
-master (ecospy, C++) all accept them and agree with fmpy."""
+master (ecospy, C++) all accept them and agree with fmpy.  Their FMI 3.0 builds
+(TwoBarLinkage3, TwoMass3) pass the validator and fmutool too."""
 import shutil
 import subprocess
 import sys
@@ -13,15 +14,16 @@ from conftest import run_cs
 from external_masters import load_ecospy
 
 MODELS = ["TwoBarLinkage", "TwoMass"]
+ALL_BUILDS = MODELS + [m + "3" for m in MODELS]
 
 
-@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("model", ALL_BUILDS)
 def test_fmpy_validation_is_clean(model):
     from cosim import fmus
     assert validate_fmu(str(fmus.path(model))) == []
 
 
-@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("model", ALL_BUILDS)
 def test_fmutool_check_passes(model):
     from cosim import fmus
     fmutool = Path(sys.executable).with_name("fmutool")

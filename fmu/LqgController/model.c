@@ -36,9 +36,9 @@ static void controller_inputs(const double *var, double *v) {
     for (int i = 0; i < N_V; i++) v[i] += V_NEGATED_OFFSET[i];
 }
 
-fmi2Status model_check_parameters(ModelInstance *comp) { /* no parameters */
+Status model_check_parameters(ModelInstance *comp) { /* no parameters */
     (void)comp;
-    return fmi2OK;
+    return STATUS_OK;
 }
 
 void model_start(ModelInstance *comp) { /* the controller starts at rest */
@@ -47,7 +47,7 @@ void model_start(ModelInstance *comp) { /* the controller starts at rest */
 
 void model_sample(ModelInstance *comp) { (void)comp; }
 
-fmi2Status model_update(ModelInstance *comp) {
+Status model_update(ModelInstance *comp) {
     double *var = comp->v, v[N_V], next[N_X];
     controller_inputs(var, v);
     for (int i = 0; i < N_X; i++) {
@@ -65,11 +65,11 @@ fmi2Status model_update(ModelInstance *comp) {
             log_error(comp, "fmi2DoStep: state '%s' became %g in the step from t = %.17g s; "
                       "an input is not finite or the loop has diverged.",
                       MODEL_VARS[V_STATES + i].name, next[i], comp->time);
-            return fmi2Error;
+            return STATUS_ERROR;
         }
     }
     for (int i = 0; i < N_X; i++) var[V_STATES + i] = next[i];
-    return fmi2OK;
+    return STATUS_OK;
 }
 
 void model_outputs(ModelInstance *comp) {

@@ -19,10 +19,10 @@ const double MODEL_STOP_TIME = STOP_TIME;
 NO_CONTINUOUS_STATES(N_VARS);
 const VarInfo MODEL_VARS[N_VARS] = {VAR_TABLE};
 
-fmi2Status model_check_parameters(ModelInstance *comp) { (void)comp; return fmi2OK; }
+Status model_check_parameters(ModelInstance *comp) { (void)comp; return STATUS_OK; }
 void model_start(ModelInstance *comp) { (void)comp; }
 void model_sample(ModelInstance *comp) { (void)comp; }
-fmi2Status model_update(ModelInstance *comp) { (void)comp; return fmi2OK; }
+Status model_update(ModelInstance *comp) { (void)comp; return STATUS_OK; }
 
 void model_outputs(ModelInstance *comp) {
     double *v = comp->v;

@@ -29,21 +29,21 @@ const double MODEL_STOP_TIME = STOP_TIME;
 NO_CONTINUOUS_STATES(N_VARS);
 const VarInfo MODEL_VARS[N_VARS] = {VAR_TABLE};
 
-fmi2Status model_check_parameters(ModelInstance *comp) { (void)comp; return fmi2OK; }
+Status model_check_parameters(ModelInstance *comp) { (void)comp; return STATUS_OK; }
 void model_start(ModelInstance *comp) { comp->v[V_STEP] = 0.0; }
 void model_sample(ModelInstance *comp) { (void)comp; }
 
-fmi2Status model_update(ModelInstance *comp) {
+Status model_update(ModelInstance *comp) {
     const double next = comp->v[V_STEP] + 1.0;
     if (N_TABLE_COLUMNS > 0 && next >= (double)TABLE_ROWS) {
         log_error(comp, "fmi2DoStep: the step to t = %.17g s passes the %d steps this FMU's "
                   "noise and sample signals were tabulated for (the stop time of the export, "
                   "%g s); export again with a longer stop time.", next * SAMPLE_TIME,
                   TABLE_ROWS - 1, STOP_TIME);
-        return fmi2Error;
+        return STATUS_ERROR;
     }
     comp->v[V_STEP] = next;
-    return fmi2OK;
+    return STATUS_OK;
 }
 
 static double value(int i, long k, double t) {

@@ -44,10 +44,10 @@ const int MODEL_N_STATES = 6;
 #define PI_6 0.52359877559829887
 
 const VarInfo MODEL_VARS[N_VARS] = {
-    [V_M1] = PARAMETER("m1", "kg", 1.0, "Point mass at the end of link 1"),
-    [V_M2] = PARAMETER("m2", "kg", 2.0, "Point mass at the end of link 2 (the tip)"),
-    [V_A1] = PARAMETER("a1", "m", 1.0, "Length of link 1"),
-    [V_A2] = PARAMETER("a2", "m", 0.5, "Length of link 2"),
+    [V_M1] = RANGED_PARAMETER("m1", "kg", 1.0, ABOVE_ZERO, INFINITY, "Point mass at the end of link 1"),
+    [V_M2] = RANGED_PARAMETER("m2", "kg", 2.0, ABOVE_ZERO, INFINITY, "Point mass at the end of link 2 (the tip)"),
+    [V_A1] = RANGED_PARAMETER("a1", "m", 1.0, ABOVE_ZERO, INFINITY, "Length of link 1"),
+    [V_A2] = RANGED_PARAMETER("a2", "m", 0.5, ABOVE_ZERO, INFINITY, "Length of link 2"),
     [V_G] = PARAMETER("g", "m/s2", 9.81, "Gravitational acceleration, along -Y"),
     [V_KP1] = PARAMETER("Kp1", "N.m/rad", 480.0, "Proportional gain of joint 1"),
     [V_KP2] = PARAMETER("Kp2", "N.m/rad", 180.0, "Proportional gain of joint 2"),
@@ -72,13 +72,12 @@ const VarInfo MODEL_VARS[N_VARS] = {
                                       "Relative scale error e of acc_n: reads (1+e) times true"),
     [V_ACC_T_SCALE_ERROR] = PARAMETER("acc_t_scale_error", NULL, 0.0,
                                       "Relative scale error e of acc_t: reads (1+e) times true"),
-    [V_ACC_NOISE_STD] = PARAMETER("acc_noise_std", "m/s2", 0.0,
-                                  "Standard deviation of the white noise on acc_n and acc_t, "
-                                  "one sample per communication point (Co-Simulation only)"),
+    [V_ACC_NOISE_STD] = RANGED_PARAMETER("acc_noise_std", "m/s2", 0.0, 0.0, INFINITY,
+                                         "Standard deviation of the white noise on acc_n and "
+                                         "acc_t, one sample per communication point "
+                                         "(Co-Simulation only)"),
     [V_ACC_NOISE_SEED] = INT_PARAMETER("acc_noise_seed", 0.0, "Seed of the accelerometer noise"),
-    [V_RK4_MAX_STEP] = PARAMETER("rk4_max_step", "s", 1e-4,
-                                 "Largest internal RK4 step; each communication step is cut "
-                                 "into equal steps no longer than this"),
+    [V_RK4_MAX_STEP] = RK4_MAX_STEP_PARAMETER,
     [V_U1] = INPUT("u1", "N.m", "External torque at joint 1, added to the PID torque"),
     [V_U2] = INPUT("u2", "N.m", "External torque at joint 2, added to the PID torque"),
     [V_THETA1] = OUTPUT("theta1", "rad", "Measured angle of joint 1 from the horizontal"),
@@ -139,24 +138,9 @@ void model_derivatives(const double *v, const double *x, double *dx) {
     dynamics(v, x, dx, tau);
 }
 
-static const struct { int vr; const char *rule; } POSITIVE[] = {
-    {V_M1, "a mass"}, {V_M2, "a mass"}, {V_A1, "a link length"}, {V_A2, "a link length"}};
-
-fmi2Status model_check_parameters(ModelInstance *comp) {
-    for (unsigned i = 0; i < sizeof POSITIVE / sizeof POSITIVE[0]; i++) {
-        const int vr = POSITIVE[i].vr;
-        if (!(comp->v[vr] > 0.0)) {
-            log_error(comp, "Parameter '%s' = %g is invalid: %s must be > 0.",
-                      MODEL_VARS[vr].name, comp->v[vr], POSITIVE[i].rule);
-            return fmi2Error;
-        }
-    }
-    if (!(comp->v[V_ACC_NOISE_STD] >= 0.0)) {
-        log_error(comp, "Parameter 'acc_noise_std' = %g is invalid: a standard deviation "
-                  "must be >= 0.", comp->v[V_ACC_NOISE_STD]);
-        return fmi2Error;
-    }
-    return fmi2OK;
+Status model_check_parameters(ModelInstance *comp) { /* the table's ranges say it all */
+    (void)comp;
+    return STATUS_OK;
 }
 
 void model_start(ModelInstance *comp) {

@@ -24,15 +24,17 @@ const int MODEL_DERIVATIVES[] = {V_DER_X1, V_DER_X2, V_DER_V1, V_DER_V2};
 const int MODEL_N_STATES = 4;
 
 const VarInfo MODEL_VARS[N_VARS] = {
-    [V_M1] = PARAMETER("m1", "kg", 1.0, "Mass 1"),
-    [V_M2] = PARAMETER("m2", "kg", 2.0, "Mass 2"),
-    [V_K1] = PARAMETER("k1", "N/m", 400.0, "Spring between the wall and mass 1"),
-    [V_K2] = PARAMETER("k2", "N/m", 400.0, "Spring between mass 1 and mass 2"),
-    [V_C1] = PARAMETER("c1", "N.s/m", 2.0, "Damper between the wall and mass 1"),
-    [V_C2] = PARAMETER("c2", "N.s/m", 2.0, "Damper between mass 1 and mass 2"),
-    [V_RK4_MAX_STEP] = PARAMETER("rk4_max_step", "s", 1e-4,
-                                 "Largest internal RK4 step; each communication step is cut "
-                                 "into equal steps no longer than this"),
+    [V_M1] = RANGED_PARAMETER("m1", "kg", 1.0, ABOVE_ZERO, INFINITY, "Mass 1"),
+    [V_M2] = RANGED_PARAMETER("m2", "kg", 2.0, ABOVE_ZERO, INFINITY, "Mass 2"),
+    [V_K1] = RANGED_PARAMETER("k1", "N/m", 400.0, 0.0, INFINITY,
+                              "Spring between the wall and mass 1"),
+    [V_K2] = RANGED_PARAMETER("k2", "N/m", 400.0, 0.0, INFINITY,
+                              "Spring between mass 1 and mass 2"),
+    [V_C1] = RANGED_PARAMETER("c1", "N.s/m", 2.0, 0.0, INFINITY,
+                              "Damper between the wall and mass 1"),
+    [V_C2] = RANGED_PARAMETER("c2", "N.s/m", 2.0, 0.0, INFINITY,
+                              "Damper between mass 1 and mass 2"),
+    [V_RK4_MAX_STEP] = RK4_MAX_STEP_PARAMETER,
     [V_U1] = INPUT("u1", "N", "Force pair: -u1 on mass 1, +u1 on mass 2"),
     [V_U2] = INPUT("u2", "N", "Force on mass 2"),
     [V_X1] = OUTPUT("x1", "m", "Position of mass 1"),
@@ -56,21 +58,9 @@ void model_derivatives(const double *v, const double *x, double *dx) {
     dx[3] = (-spring2 + v[V_U1] + v[V_U2]) / v[V_M2];
 }
 
-static const struct { int vr; int strict; const char *rule; } RANGES[] = {
-    {V_M1, 1, "a mass must be > 0"}, {V_M2, 1, "a mass must be > 0"},
-    {V_K1, 0, "a stiffness must be >= 0"}, {V_K2, 0, "a stiffness must be >= 0"},
-    {V_C1, 0, "a damping must be >= 0"}, {V_C2, 0, "a damping must be >= 0"}};
-
-fmi2Status model_check_parameters(ModelInstance *comp) {
-    for (unsigned i = 0; i < sizeof RANGES / sizeof RANGES[0]; i++) {
-        const double p = comp->v[RANGES[i].vr];
-        if (RANGES[i].strict ? !(p > 0.0) : !(p >= 0.0)) {
-            log_error(comp, "Parameter '%s' = %g is invalid: %s.", MODEL_VARS[RANGES[i].vr].name,
-                      p, RANGES[i].rule);
-            return fmi2Error;
-        }
-    }
-    return fmi2OK;
+Status model_check_parameters(ModelInstance *comp) { /* the table's ranges say it all */
+    (void)comp;
+    return STATUS_OK;
 }
 
 void model_start(ModelInstance *comp) { /* at rest at the origin */

@@ -1,14 +1,26 @@
 /* Writes a model's modelDescription.xml from its variable table in model.c,
- * so the table is the one source of truth for names, units, start values and
- * the model structure.  Usage: md_gen OUTPUT.xml SOURCE_FILE...
+ * so the table is the one source of truth for names, units, start values,
+ * ranges and the model structure.
+ *
+ * Built with FMI_VERSION 2 (the default) it writes FMI 2.0 (Model Exchange and
+ * Co-Simulation, or Co-Simulation only for sampled data):
+ *     md_gen modelDescription.xml SOURCE_FILE...
+ * Built with -DFMI_VERSION=3 it writes FMI 3.0 Co-Simulation, and the source
+ * files go into the build description FMI 3.0 keeps beside them:
+ *     md_gen modelDescription.xml sources/buildDescription.xml SOURCE_FILE...
  */
 #include <stdio.h>
 #include <string.h>
 
 #include "model.h"
 
+#ifndef FMI_VERSION
+#define FMI_VERSION 2
+#endif
+
 static const char *CAUSALITY[] = {"parameter", "input", "output", "local"};
-static const char *TYPE[] = {"Real", "Integer", "Boolean"};
+static const char *TYPE[] = {FMI_VERSION == 3 ? "Float64" : "Real",
+                             FMI_VERSION == 3 ? "Int32" : "Integer", "Boolean"};
 
 /* Sampled-data models (SAMPLE_TIME in config.h): Co-Simulation only, discrete
  * outputs and states, the sample time as the default step. */
@@ -52,6 +64,48 @@ static void write_units(FILE *f) {
     fprintf(f, "  </UnitDefinitions>\n");
 }
 
+static const char *variability(const VarInfo *var) {
+    return var->causality == CAUSALITY_PARAMETER ? "fixed"
+           : var->type == TYPE_REAL && !SAMPLED   ? "continuous"
+           : var->type == TYPE_REAL && var->causality == CAUSALITY_INPUT
+               ? "continuous" /* a master may feed any signal */
+               : "discrete";
+}
+
+/* The attributes of both versions' type elements: unit, min, max, start. */
+static void write_value_attributes(FILE *f, const VarInfo *var) {
+    const int has_start =
+        var->causality == CAUSALITY_PARAMETER || var->causality == CAUSALITY_INPUT;
+    if (var->unit) fprintf(f, " unit=\"%s\"", var->unit);
+    if (var->type == TYPE_REAL && var->min > -INFINITY) fprintf(f, " min=\"%.17g\"", var->min);
+    if (var->type == TYPE_REAL && var->max < INFINITY) fprintf(f, " max=\"%.17g\"", var->max);
+    if (var->type == TYPE_INTEGER && var->min > -INFINITY) fprintf(f, " min=\"%d\"", (int)var->min);
+    if (var->type == TYPE_INTEGER && var->max < INFINITY) fprintf(f, " max=\"%d\"", (int)var->max);
+    if (has_start && var->type == TYPE_REAL) fprintf(f, " start=\"%.17g\"", var->start);
+    if (has_start && var->type == TYPE_INTEGER) fprintf(f, " start=\"%d\"", (int)var->start);
+    if (has_start && var->type == TYPE_BOOLEAN)
+        fprintf(f, " start=\"%s\"", var->start != 0.0 ? "true" : "false");
+}
+
+static void write_description(FILE *f, const VarInfo *var) {
+    if (var->description) fprintf(f, " description=\"%s\"", var->description);
+}
+
+/* Outputs, states and derivatives are all computed at initialization. */
+static int is_initial_unknown(int vr) {
+    return MODEL_VARS[vr].causality == CAUSALITY_OUTPUT ||
+           (FMI_VERSION == 2 && (index_of_state(vr) >= 0 || index_of_derivative(vr) >= 0));
+}
+
+/* Without a dependencies attribute an output depends on every input (FMI 2.0,
+ * 2.2.8; FMI 3.0, 2.4.8); a model without direct feedthrough says it depends on none. */
+static const char *dependencies(int vr) {
+    return NO_FEEDTHROUGH && MODEL_VARS[vr].causality == CAUSALITY_OUTPUT ? " dependencies=\"\""
+                                                                          : "";
+}
+
+#if FMI_VERSION == 2
+
 static void write_interface(FILE *f, const char *element, const char *extra, int n_sources,
                             char **sources) {
     fprintf(f, "  <%s modelIdentifier=\"%s\" canGetAndSetFMUstate=\"true\" "
@@ -61,40 +115,30 @@ static void write_interface(FILE *f, const char *element, const char *extra, int
     fprintf(f, "    </SourceFiles>\n  </%s>\n", element);
 }
 
+static void write_header(FILE *f, int argc, char **argv) {
+    fprintf(f, "<fmiModelDescription fmiVersion=\"2.0\" modelName=\"%s\" guid=\"%s\"\n"
+            "  description=\"%s\"\n  generationTool=\"linkage-cosim\" "
+            "variableNamingConvention=\"flat\" numberOfEventIndicators=\"0\">\n",
+            MODEL_IDENTIFIER, MODEL_GUID, MODEL_DESCRIPTION);
+    if (!SAMPLED) write_interface(f, "ModelExchange", "", argc - 2, argv + 2);
+    write_interface(f, "CoSimulation", " canHandleVariableCommunicationStepSize=\"true\"",
+                    argc - 2, argv + 2);
+}
+
 static void write_variable(FILE *f, int vr) {
     const VarInfo *var = &MODEL_VARS[vr];
     const int derivative_of = index_of_derivative(vr);
-    const int has_start =
-        var->causality == CAUSALITY_PARAMETER || var->causality == CAUSALITY_INPUT;
-    const char *variability = var->causality == CAUSALITY_PARAMETER ? "fixed"
-                              : var->type == TYPE_REAL && !SAMPLED   ? "continuous"
-                              : var->type == TYPE_REAL && var->causality == CAUSALITY_INPUT
-                                  ? "continuous" /* a master may feed any signal */
-                                  : "discrete";
     fprintf(f, "    <ScalarVariable name=\"%s\" valueReference=\"%d\" causality=\"%s\" "
-            "variability=\"%s\"", var->name, vr, CAUSALITY[var->causality], variability);
-    if (var->description) fprintf(f, " description=\"%s\"", var->description);
+            "variability=\"%s\"", var->name, vr, CAUSALITY[var->causality], variability(var));
+    write_description(f, var);
     fprintf(f, ">\n      <%s", TYPE[var->type]);
-    if (var->unit) fprintf(f, " unit=\"%s\"", var->unit);
-    if (has_start && var->type == TYPE_REAL) fprintf(f, " start=\"%.17g\"", var->start);
-    if (has_start && var->type == TYPE_INTEGER) fprintf(f, " start=\"%d\"", (int)var->start);
-    if (has_start && var->type == TYPE_BOOLEAN)
-        fprintf(f, " start=\"%s\"", var->start != 0.0 ? "true" : "false");
+    write_value_attributes(f, var);
     if (derivative_of >= 0) fprintf(f, " derivative=\"%d\"", MODEL_STATES[derivative_of] + 1);
     fprintf(f, "/>\n    </ScalarVariable>\n");
 }
 
-/* Outputs, states and derivatives are all computed at initialization. */
-static int is_initial_unknown(int vr) {
-    return MODEL_VARS[vr].causality == CAUSALITY_OUTPUT || index_of_state(vr) >= 0 ||
-           index_of_derivative(vr) >= 0;
-}
-
-/* Without a dependencies attribute an output depends on every input (FMI 2.0,
- * 2.2.8); a model without direct feedthrough says it depends on none. */
-static void write_unknown(FILE *f, int vr) {
-    const int no_inputs = NO_FEEDTHROUGH && MODEL_VARS[vr].causality == CAUSALITY_OUTPUT;
-    fprintf(f, "      <Unknown index=\"%d\"%s/>\n", vr + 1, no_inputs ? " dependencies=\"\"" : "");
+static void write_unknown(FILE *f, int vr) { /* FMI 2.0 names a variable by its index, 1-based */
+    fprintf(f, "      <Unknown index=\"%d\"%s/>\n", vr + 1, dependencies(vr));
 }
 
 static void write_structure(FILE *f) {
@@ -114,10 +158,75 @@ static void write_structure(FILE *f) {
     fprintf(f, "    </InitialUnknowns>\n  </ModelStructure>\n");
 }
 
+static int write_extra_files(int argc, char **argv) {
+    (void)argc, (void)argv;
+    return 0;
+}
+
+#define FIRST_SOURCE 2
+
+#else /* FMI 3.0, Co-Simulation only: the states stay local variables */
+
+static void write_header(FILE *f, int argc, char **argv) {
+    (void)argc, (void)argv;
+    fprintf(f, "<fmiModelDescription fmiVersion=\"3.0\" modelName=\"%s\" "
+            "instantiationToken=\"%s\"\n  description=\"%s\"\n  generationTool=\"linkage-cosim\" "
+            "variableNamingConvention=\"flat\">\n", MODEL_IDENTIFIER, MODEL_GUID,
+            MODEL_DESCRIPTION);
+    fprintf(f, "  <CoSimulation modelIdentifier=\"%s\" canGetAndSetFMUState=\"true\" "
+            "canHandleVariableCommunicationStepSize=\"true\" hasEventMode=\"false\"/>\n",
+            MODEL_IDENTIFIER);
+}
+
+static void write_variable(FILE *f, int vr) {
+    const VarInfo *var = &MODEL_VARS[vr];
+    fprintf(f, "    <%s name=\"%s\" valueReference=\"%d\" causality=\"%s\" variability=\"%s\"",
+            TYPE[var->type], var->name, vr, CAUSALITY[var->causality], variability(var));
+    write_description(f, var);
+    write_value_attributes(f, var);
+    fprintf(f, "/>\n");
+    if (vr == MODEL_N_VARS - 1) /* FMI 3.0 requires one independent variable; see model.h */
+        fprintf(f, "    <Float64 name=\"time\" valueReference=\"%d\" causality=\"independent\" "
+                "variability=\"continuous\" description=\"Simulation time [s]\"/>\n",
+                MODEL_N_VARS);
+}
+
+static void write_structure(FILE *f) { /* FMI 3.0 names a variable by its value reference */
+    fprintf(f, "  <ModelStructure>\n");
+    for (int vr = 0; vr < MODEL_N_VARS; vr++)
+        if (MODEL_VARS[vr].causality == CAUSALITY_OUTPUT)
+            fprintf(f, "    <Output valueReference=\"%d\"%s/>\n", vr, dependencies(vr));
+    for (int vr = 0; vr < MODEL_N_VARS; vr++)
+        if (is_initial_unknown(vr))
+            fprintf(f, "    <InitialUnknown valueReference=\"%d\"%s/>\n", vr, dependencies(vr));
+    fprintf(f, "  </ModelStructure>\n");
+}
+
+/* sources/buildDescription.xml: the C files that build the binary. */
+static int write_extra_files(int argc, char **argv) {
+    FILE *f = fopen(argv[2], "w");
+    if (!f) {
+        perror(argv[2]);
+        return 1;
+    }
+    fprintf(f, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
+            "<fmiBuildDescription fmiVersion=\"3.0\">\n"
+            "  <BuildConfiguration modelIdentifier=\"%s\">\n"
+            "    <SourceFileSet language=\"C99\">\n", MODEL_IDENTIFIER);
+    for (int i = 3; i < argc; i++) fprintf(f, "      <SourceFile name=\"%s\"/>\n", argv[i]);
+    fprintf(f, "    </SourceFileSet>\n  </BuildConfiguration>\n</fmiBuildDescription>\n");
+    return fclose(f) == 0 ? 0 : 1;
+}
+
+#define FIRST_SOURCE 3
+
+#endif
+
 int main(int argc, char **argv) {
     FILE *f;
-    if (argc < 2) {
-        fprintf(stderr, "usage: %s OUTPUT.xml SOURCE_FILE...\n", argv[0]);
+    if (argc < FIRST_SOURCE) {
+        fprintf(stderr, FMI_VERSION == 2 ? "usage: %s OUTPUT.xml SOURCE_FILE...\n"
+                : "usage: %s OUTPUT.xml BUILD_DESCRIPTION.xml SOURCE_FILE...\n", argv[0]);
         return 2;
     }
     for (int vr = 0; vr < MODEL_N_VARS; vr++) {
@@ -132,14 +241,8 @@ int main(int argc, char **argv) {
         perror(argv[1]);
         return 1;
     }
-    fprintf(f, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
-            "<fmiModelDescription fmiVersion=\"2.0\" modelName=\"%s\" guid=\"%s\"\n"
-            "  description=\"%s\"\n  generationTool=\"linkage-cosim\" "
-            "variableNamingConvention=\"flat\" numberOfEventIndicators=\"0\">\n",
-            MODEL_IDENTIFIER, MODEL_GUID, MODEL_DESCRIPTION);
-    if (!SAMPLED) write_interface(f, "ModelExchange", "", argc - 2, argv + 2);
-    write_interface(f, "CoSimulation", " canHandleVariableCommunicationStepSize=\"true\"",
-                    argc - 2, argv + 2);
+    fprintf(f, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
+    write_header(f, argc, argv);
     write_units(f);
     fprintf(f, "  <LogCategories>\n    <Category name=\"logStatusError\"/>\n"
             "  </LogCategories>\n"
@@ -149,5 +252,6 @@ int main(int argc, char **argv) {
     fprintf(f, "  </ModelVariables>\n");
     write_structure(f);
     fprintf(f, "</fmiModelDescription>\n");
-    return fclose(f) == 0 ? 0 : 1;
+    if (fclose(f) != 0) return 1;
+    return write_extra_files(argc, argv);
 }

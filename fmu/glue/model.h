@@ -1,16 +1,21 @@
-/* The contract between the shared FMI 2.0 glue (fmi2_glue.c) and one model.
+/* The contract between one model and the shared FMI glue, for FMI 2.0 and 3.0.
  *
  * A model folder holds a single model.c that defines the variable table and
- * the physics functions declared below.  Everything FMI (state machine, value
- * references, logging, the RK4 co-simulation stepper, Model Exchange access)
- * lives in the glue, so no model repeats the plumbing.
+ * the physics functions declared below.  Everything FMI lives in the glue:
+ * instance.c (what both versions do alike: state machine checks, variable
+ * access, parameter ranges, FMU state, the step), rk4.c (the integrator), and
+ * fmi2_glue.c or fmi3_glue.c (the functions of one FMI version).  This header
+ * knows no FMI version, so one model.c builds both the FMI 2.0 and the FMI 3.0
+ * FMU.
  *
  * Every variable, whatever its FMI type, is stored as a double in
  * ModelInstance.v, indexed by its value reference (= its index in the table).
  * Integers and Booleans are exact in a double, which keeps one storage array.
+ * FMI 3.0 requires an independent variable: the glue adds 'time' [s] at value
+ * reference MODEL_N_VARS, read-only.
  *
  * Sampled-data models (a discrete controller) have no continuous states: their
- * config.h defines SAMPLE_TIME [s].  They offer Co-Simulation only; fmi2DoStep
+ * config.h defines SAMPLE_TIME [s].  They offer Co-Simulation only; a step
  * takes whole multiples of SAMPLE_TIME and calls model_update once per sample.
  * They set MODEL_N_STATES = 0 and need neither model_derivatives nor the
  * 'rk4_max_step' parameter.  If config.h also defines NO_DIRECT_FEEDTHROUGH, the
@@ -20,10 +25,14 @@
 #ifndef LINKAGE_COSIM_MODEL_H
 #define LINKAGE_COSIM_MODEL_H
 
+#include <float.h>
+#include <math.h>
 #include <stddef.h>
 #include <stdint.h>
-#include "fmi2Functions.h"
 #include "config.h" /* generated per model: MODEL_IDENTIFIER, MODEL_GUID */
+
+/* The same values as fmi2Status and fmi3Status, so the glues return them as they are. */
+typedef enum { STATUS_OK, STATUS_WARNING, STATUS_DISCARD, STATUS_ERROR, STATUS_FATAL } Status;
 
 typedef enum { TYPE_REAL, TYPE_INTEGER, TYPE_BOOLEAN } VarType;
 typedef enum { CAUSALITY_PARAMETER, CAUSALITY_INPUT, CAUSALITY_OUTPUT, CAUSALITY_LOCAL } Causality;
@@ -34,40 +43,62 @@ typedef struct {
     Causality causality;
     const char *unit;        /* NULL for dimensionless */
     double start;            /* used for parameters and inputs only */
+    double min, max;         /* the valid range, inclusive, in the variable's unit */
     const char *description;
 } VarInfo;
 
-/* Table-building helpers, so a model's table reads as a list of facts. */
-#define PARAMETER(n, u, s, d) {n, TYPE_REAL, CAUSALITY_PARAMETER, u, s, d}
-#define INT_PARAMETER(n, s, d) {n, TYPE_INTEGER, CAUSALITY_PARAMETER, NULL, s, d}
-#define BOOL_PARAMETER(n, s, d) {n, TYPE_BOOLEAN, CAUSALITY_PARAMETER, NULL, s, d}
-#define INPUT(n, u, d) {n, TYPE_REAL, CAUSALITY_INPUT, u, 0.0, d}
-#define OUTPUT(n, u, d) {n, TYPE_REAL, CAUSALITY_OUTPUT, u, 0.0, d}
-#define LOCAL(n, u, d) {n, TYPE_REAL, CAUSALITY_LOCAL, u, 0.0, d}
+/* min = ABOVE_ZERO is "> 0": FMI's min is inclusive, and the smallest normal double
+ * is the least value a physical quantity that must be positive can sensibly take. */
+#define ABOVE_ZERO DBL_MIN
 
+/* Table-building helpers, so a model's table reads as a list of facts. */
+#define RANGED_PARAMETER(n, u, s, lo, hi, d) {n, TYPE_REAL, CAUSALITY_PARAMETER, u, s, lo, hi, d}
+#define PARAMETER(n, u, s, d) RANGED_PARAMETER(n, u, s, -INFINITY, INFINITY, d)
+#define INT_PARAMETER(n, s, d) {n, TYPE_INTEGER, CAUSALITY_PARAMETER, NULL, s, -INFINITY, INFINITY, d}
+#define BOOL_PARAMETER(n, s, d) {n, TYPE_BOOLEAN, CAUSALITY_PARAMETER, NULL, s, -INFINITY, INFINITY, d}
+#define INPUT(n, u, d) {n, TYPE_REAL, CAUSALITY_INPUT, u, 0.0, -INFINITY, INFINITY, d}
+#define OUTPUT(n, u, d) {n, TYPE_REAL, CAUSALITY_OUTPUT, u, 0.0, -INFINITY, INFINITY, d}
+#define LOCAL(n, u, d) {n, TYPE_REAL, CAUSALITY_LOCAL, u, 0.0, -INFINITY, INFINITY, d}
+/* The parameter every continuous model has, at MODEL_VR_RK4_MAX_STEP. */
+#define RK4_MAX_STEP_PARAMETER                                                                 \
+    RANGED_PARAMETER("rk4_max_step", "s", 1e-4, ABOVE_ZERO, INFINITY,                          \
+                     "Largest internal RK4 step; each communication step is cut into equal "   \
+                     "steps no longer than this")
+
+/* The states of the FMI state machines; each glue names them as its standard does. */
 typedef enum {
     STATE_INSTANTIATED = 1 << 0,
     STATE_INITIALIZATION = 1 << 1,
     STATE_EVENT = 1 << 2,
     STATE_CONTINUOUS_TIME = 1 << 3,
-    STATE_STEP_COMPLETE = 1 << 4,
+    STATE_STEP_COMPLETE = 1 << 4, /* FMI 3.0: Step Mode */
     STATE_TERMINATED = 1 << 5,
     STATE_ERROR = 1 << 6
 } MachineState;
 
-typedef struct {
+typedef enum { MODEL_EXCHANGE, CO_SIMULATION } InterfaceType;
+
+typedef struct ModelInstance ModelInstance;
+
+/* Hands one message to the importer's logger, whose type depends on the FMI version. */
+typedef void (*LogMessage)(const ModelInstance *comp, Status status, const char *category,
+                           const char *message);
+
+struct ModelInstance {
     double *v;               /* all variables, indexed by value reference */
-    double *x, *k1, *k2, *k3, *k4, *xtmp; /* RK4 scratch, n_states each */
+    double *x, *rk4_scratch; /* the states while stepping (n_states), RK4 stages (5 n_states) */
     double time;             /* s */
-    fmi2Type type;
+    InterfaceType type;
     MachineState state;
     int outputs_stale;       /* outputs must be recomputed before a read */
     int start_pending;       /* initial state must be recomputed from parameters */
     int logging_on;
     uint64_t rng;            /* state of the noise generator (xorshift64*) */
     char *instance_name;
-    const fmi2CallbackFunctions *callbacks;
-} ModelInstance;
+    LogMessage log_message;  /* set by the glue */
+    void (*logger)(void);    /* the importer's logger, cast back to its type by log_message */
+    void *logger_environment;
+};
 
 /* ---- provided by each model's model.c ---- */
 extern const char MODEL_DESCRIPTION[];
@@ -78,11 +109,12 @@ extern const int MODEL_DERIVATIVES[];  /* value references of their derivatives 
 extern const int MODEL_N_STATES;
 extern const double MODEL_STOP_TIME;   /* s, for the DefaultExperiment */
 /* Value reference of the Real parameter 'rk4_max_step' [s]: the largest internal
- * RK4 step of fmi2DoStep, which every continuous model has. */
+ * RK4 step of a co-simulation step, which every continuous model has. */
 extern const int MODEL_VR_RK4_MAX_STEP;
 
-/* Log and return fmi2Error for any parameter outside its physical range. */
-fmi2Status model_check_parameters(ModelInstance *comp);
+/* Log and return STATUS_ERROR for parameters that are invalid together or in a
+ * way a range cannot say; the glue has checked every min/max of the table. */
+Status model_check_parameters(ModelInstance *comp);
 /* Write the initial states (at their value references) from the parameters. */
 void model_start(ModelInstance *comp);
 /* dx = f(x, inputs, parameters); x and dx ordered as MODEL_STATES. */
@@ -93,8 +125,8 @@ void model_outputs(ModelInstance *comp);
 void model_sample(ModelInstance *comp);
 #ifdef SAMPLE_TIME
 /* One sample of a sampled-data model: its discrete states from k to k+1, inputs
- * held.  Logs and returns fmi2Error if a state turns non-finite. */
-fmi2Status model_update(ModelInstance *comp);
+ * held.  Logs and returns STATUS_ERROR if a state turns non-finite. */
+Status model_update(ModelInstance *comp);
 #endif
 
 /* The declarations of a model with no continuous states (sampled data), made the

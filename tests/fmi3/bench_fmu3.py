@@ -2,14 +2,15 @@
 
 Usage::
 
-    python tests/fmi3/build_two_mass3.py /tmp/fmi3
-    python tests/fmi3/bench_fmu3.py /tmp/fmi3/TwoMass3.fmu
+    python tests/fmi3/bench_fmu3.py
 
-Prints, in µs per step of h = 1e-4 s: the block alone (output + advance in a
-Python loop, the best of 40 runs of 2000 steps, so other load on the machine
-inflates it least), and whole open-loop runs of 5 s through ``simulate``.  The
-FMI 2.0 plant can run in cosim.native's C loop when its library is built
-(``LINKAGE_COSIM_NATIVE_LIB``, see cosim/native.py); an FMI 3.0 plant cannot.
+compares the bundled TwoMass3.fmu and TwoMass.fmu, the FMI 3.0 and FMI 2.0
+builds of one model.c.  Prints, in µs per step of h = 1e-4 s: the block alone
+(output + advance in a Python loop, the best of 40 runs of 2000 steps, so other
+load on the machine inflates it least), and whole open-loop runs of 5 s through
+``simulate``.  The FMI 2.0 plant can run in cosim.native's C loop when its
+library is built (``LINKAGE_COSIM_NATIVE_LIB``, see cosim/native.py); an FMI 3.0
+plant cannot.
 """
 import sys
 import time
@@ -64,6 +65,6 @@ def main(fmu3):
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 2:
+    if len(sys.argv) != 1:
         sys.exit(__doc__)
-    main(sys.argv[1])
+    main(fmus.path("TwoMass3"))
