@@ -7,7 +7,7 @@ the system C compiler, has the glue's ``md_gen`` write the model description, an
 zips ``modelDescription.xml``, ``binaries/<platform>/`` and ``sources/``.
 
 The compiler is called directly (``$CC``, else ``cc``), not through CMake: the
-FMU is one shared library from two C files, so two compiler calls are the whole
+FMU is one shared library from three C files, so two compiler calls are the whole
 build, and a user who can run ``pip install`` needs no CMake at export time.
 """
 import hashlib

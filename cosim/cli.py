@@ -22,6 +22,7 @@ from controllers.timing import TS_PAPER
 
 from . import fmus
 from .fmi import FmuError, Instance, read_fmu
+from .fmu3 import Instance3
 from .simulator import SimulationStopped, interrupted_status
 
 
@@ -55,14 +56,14 @@ def _resolve(name_or_path):
 def cmd_list(args):
     print(f"FMUs in {fmus.folder()}:")
     for name in fmus.names():
-        md = read_fmu(fmus.path(name))
-        print(f"  {name:15s} {md.description}")
+        md = read_fmu(fmus.path(name), versions=("2.0", "3.0"))
+        print(f"  {name:15s} FMI {md.fmiVersion}  {md.description}")
     return 0
 
 
 def cmd_info(args):
     path = _resolve(args.fmu)
-    md = read_fmu(path)
+    md = read_fmu(path, versions=("2.0", "3.0"))
     kinds = [k for k, v in (("CoSimulation", md.coSimulation),
                             ("ModelExchange", md.modelExchange)) if v is not None]
     print(f"{md.modelName}  (FMI {md.fmiVersion}, {' + '.join(kinds)})\n  {md.description}")
@@ -74,8 +75,9 @@ def cmd_info(args):
             if v.causality == causality:
                 start = "" if v.start is None else f"= {v.start}"
                 print(f"  {v.name:18s} {start:22s} [{v.unit or '1'}]  {v.description or ''}")
-    states = [d.variable.derivative.name for d in md.derivatives]
-    print(f"\nStates (Model Exchange): {', '.join(states)}")
+    if md.modelExchange is not None:
+        states = [d.variable.derivative.name for d in md.derivatives]
+        print(f"\nStates (Model Exchange): {', '.join(states)}")
     return 0
 
 
@@ -85,7 +87,8 @@ def cmd_validate(args):
     problems = validate_fmu(str(path))
     for p in problems:
         print(f"  problem: {p}")
-    md = read_fmu(path)
+    md = read_fmu(path, versions=("2.0", "3.0"))
+    fmi3 = md.fmiVersion.startswith("3.")
     offered = [i for i, kind in (("CoSimulation", md.coSimulation),
                                  ("ModelExchange", md.modelExchange)) if kind is not None]
     # a sampled-data FMU (an exported controller) takes only multiples of its sample time
@@ -93,10 +96,10 @@ def cmd_validate(args):
         md.defaultExperiment.stepSize else TS_PAPER
     for interface in offered:
         try:
-            with Instance(path, interface) as inst:
+            with Instance3(path) if fmi3 else Instance(path, interface) as inst:
                 inst.initialize()
                 if interface == "CoSimulation":
-                    with inst.errors("fmi2DoStep"):
+                    with inst.errors("fmi3DoStep" if fmi3 else "fmi2DoStep"):
                         for k in range(10):
                             inst.fmu.doStep(k * h, h)
             print(f"  {interface}: instantiates, initializes{' and steps' * (interface == 'CoSimulation')}")

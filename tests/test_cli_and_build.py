@@ -10,10 +10,19 @@ from cosim.cli import main
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_fmu_list_names_both_plants(capsys):
+def test_fmu_list_names_both_plants_in_both_fmi_versions(capsys):
     assert main(["fmu", "list"]) == 0
     out = capsys.readouterr().out
-    assert "TwoBarLinkage" in out and "TwoMass" in out
+    for name, version in (("TwoBarLinkage", "2.0"), ("TwoMass", "2.0"), ("TwoBarLinkage3", "3.0"),
+                          ("TwoMass3", "3.0")):
+        assert f"  {name:15s} FMI {version}  " in out, name
+
+
+def test_fmu_info_of_an_fmi3_build(capsys):
+    assert main(["fmu", "info", "TwoMass3"]) == 0
+    out = capsys.readouterr().out
+    assert "TwoMass3  (FMI 3.0, CoSimulation)" in out and "[N/m]" in out
+    assert "States (Model Exchange)" not in out
 
 
 def test_fmu_info_shows_units_and_starts(capsys):
@@ -23,7 +32,7 @@ def test_fmu_info_shows_units_and_starts(capsys):
     assert "States (Model Exchange): theta1, theta2, omega1, omega2, eta1, eta2" in out
 
 
-@pytest.mark.parametrize("model", ["TwoBarLinkage", "TwoMass"])
+@pytest.mark.parametrize("model", ["TwoBarLinkage", "TwoMass", "TwoBarLinkage3", "TwoMass3"])
 def test_fmu_validate_passes(model, capsys):
     assert main(["fmu", "validate", model]) == 0
     assert "valid" in capsys.readouterr().out

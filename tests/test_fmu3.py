@@ -34,7 +34,7 @@ OUTPUTS = ("x1", "x2", "acc1", "acc2")
 H = 1e-4
 #: Relative to each signal's peak, for fmpy's master against ours: fmpy steps by
 #: differences of communication points, (k+1) h - k h, which differ from h in the
-#: last bits (measured <= 7.6e-15).
+#: last bits (measured <= 8.4e-15 on TwoMass3).
 AGREEMENT = 1e-13
 # fault_kind values of Faults3.c
 FAULT_ERROR, FAULT_TERMINATE, FAULT_EARLY_RETURN = 1, 2, 3
@@ -232,10 +232,11 @@ def test_a_binary_in_the_fmi2_folder_or_a_wrong_token_is_refused(tmp_path, two_m
     with pytest.raises(FmuError, match=rf"cannot load its {fmpy.platform_tuple} binary.*must "
                                        rf"contain binaries/{fmpy.platform_tuple}/TwoMass3"):
         Fmu3Block("plant", fmi2_layout)
-    token = repacked(two_mass3, tmp_path / "Token.fmu",
-                     edit=lambda xml: re.sub(r'instantiationToken="\{.', 'instantiationToken="{x', xml))
+    token = repacked(two_mass3, tmp_path / "Token.fmu", edit=lambda xml: re.sub(
+        r'instantiationToken="\{.', 'instantiationToken="{x', xml))
     with pytest.raises(FmuError, match=r"(?s)fmi3InstantiateCoSimulation of .*Token.fmu failed.*"
-                                       r"\[Error\] fmi3InstantiateCoSimulation: GUID '\{x"):
+                                       r"\[Error\] fmi3InstantiateCoSimulation: the GUID \(FMI 3.0: "
+                                       r"instantiationToken\) '\{x"):
         Fmu3Block("plant", token)
     assert len(extracted) == 2 and not any(folder.exists() for folder in extracted)
 

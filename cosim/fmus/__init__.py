@@ -1,7 +1,8 @@
 """The plant FMUs built from ``fmu/`` and installed with the package.
 
 ``pip install .`` compiles the C sources in ``fmu/`` and puts ``TwoBarLinkage.fmu``
-and ``TwoMass.fmu`` next to this file.  Set ``LINKAGE_COSIM_FMU_DIR`` to use FMUs
+and ``TwoMass.fmu`` (FMI 2.0) and their FMI 3.0 builds ``TwoBarLinkage3.fmu`` and
+``TwoMass3.fmu`` next to this file.  Set ``LINKAGE_COSIM_FMU_DIR`` to use FMUs
 from another folder, e.g. a plain ``cmake -S fmu -B build`` build (``build/fmus``).
 """
 import os

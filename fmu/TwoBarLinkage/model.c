@@ -44,8 +44,10 @@ const int MODEL_N_STATES = 6;
 #define PI_6 0.52359877559829887
 
 const VarInfo MODEL_VARS[N_VARS] = {
-    [V_M1] = RANGED_PARAMETER("m1", "kg", 1.0, ABOVE_ZERO, INFINITY, "Point mass at the end of link 1"),
-    [V_M2] = RANGED_PARAMETER("m2", "kg", 2.0, ABOVE_ZERO, INFINITY, "Point mass at the end of link 2 (the tip)"),
+    [V_M1] = RANGED_PARAMETER("m1", "kg", 1.0, ABOVE_ZERO, INFINITY,
+                              "Point mass at the end of link 1"),
+    [V_M2] = RANGED_PARAMETER("m2", "kg", 2.0, ABOVE_ZERO, INFINITY,
+                              "Point mass at the end of link 2 (the tip)"),
     [V_A1] = RANGED_PARAMETER("a1", "m", 1.0, ABOVE_ZERO, INFINITY, "Length of link 1"),
     [V_A2] = RANGED_PARAMETER("a2", "m", 0.5, ABOVE_ZERO, INFINITY, "Length of link 2"),
     [V_G] = PARAMETER("g", "m/s2", 9.81, "Gravitational acceleration, along -Y"),

@@ -123,7 +123,8 @@ static int bad_value(ModelInstance *comp, const char *function, int vr, double v
                   value);
         return 1;
     }
-    if (!(value < var->min || value > var->max)) return 0; /* a NaN input passes: the model reports it */
+    /* a NaN input passes: the model reports it (LqgController) */
+    if (!(value < var->min || value > var->max)) return 0;
     describe_range(var, range, sizeof range);
     log_error(comp, "%s: %s '%s' = %g%s%s is out of range; the model description says %s.",
               function, var->causality == CAUSALITY_PARAMETER ? "parameter" : "input",
@@ -135,7 +136,8 @@ static int bad_value(ModelInstance *comp, const char *function, int vr, double v
 static Status ensure_started(ModelInstance *comp, const char *function) {
     if (!comp->start_pending) return STATUS_OK;
     for (int vr = 0; vr < MODEL_N_VARS; vr++)
-        if (MODEL_VARS[vr].causality <= CAUSALITY_INPUT && bad_value(comp, function, vr, comp->v[vr]))
+        if (MODEL_VARS[vr].causality <= CAUSALITY_INPUT && /* a parameter or an input */
+            bad_value(comp, function, vr, comp->v[vr]))
             return STATUS_ERROR;
     if (model_check_parameters(comp) != STATUS_OK) return STATUS_ERROR;
     model_start(comp);
@@ -177,10 +179,10 @@ ModelInstance *instance_new(const char *function, const char *name, const char *
         return NULL;
     }
     if (!token || strcmp(token, MODEL_GUID) != 0) {
-        log_error(&probe, "%s: GUID '%s' does not match this binary's GUID '%s'. The "
-                  "modelDescription.xml and the binary come from different builds of "
-                  MODEL_IDENTIFIER ": rebuild the FMU.", function, token ? token : "(null)",
-                  MODEL_GUID);
+        log_error(&probe, "%s: the GUID (FMI 3.0: instantiationToken) '%s' does not match "
+                  "this binary's GUID '%s'. The modelDescription.xml and the binary come from "
+                  "different builds of " MODEL_IDENTIFIER ": rebuild the FMU.", function,
+                  token ? token : "(null)", MODEL_GUID);
         return NULL;
     }
     if (type != MODEL_EXCHANGE && type != CO_SIMULATION) {
@@ -198,7 +200,8 @@ ModelInstance *instance_new(const char *function, const char *name, const char *
     if (!comp) return NULL;
     *comp = probe;
     comp->v = calloc((size_t)MODEL_N_VARS, sizeof(double));
-    comp->x = calloc(6 * (size_t)MODEL_N_STATES + 1, sizeof(double)); /* +1: calloc(0) may be NULL */
+    /* x and the RK4 stages; +1: calloc(0) may be NULL */
+    comp->x = calloc(6 * (size_t)MODEL_N_STATES + 1, sizeof(double));
     comp->instance_name = malloc(strlen(name) + 1);
     if (!comp->v || !comp->x || !comp->instance_name) {
         free(comp->v), free(comp->x), free(comp->instance_name), free(comp);

@@ -52,13 +52,14 @@ typedef struct {
 #define ABOVE_ZERO DBL_MIN
 
 /* Table-building helpers, so a model's table reads as a list of facts. */
+#define UNBOUNDED -INFINITY, INFINITY /* min, max of a variable without a range */
 #define RANGED_PARAMETER(n, u, s, lo, hi, d) {n, TYPE_REAL, CAUSALITY_PARAMETER, u, s, lo, hi, d}
-#define PARAMETER(n, u, s, d) RANGED_PARAMETER(n, u, s, -INFINITY, INFINITY, d)
-#define INT_PARAMETER(n, s, d) {n, TYPE_INTEGER, CAUSALITY_PARAMETER, NULL, s, -INFINITY, INFINITY, d}
-#define BOOL_PARAMETER(n, s, d) {n, TYPE_BOOLEAN, CAUSALITY_PARAMETER, NULL, s, -INFINITY, INFINITY, d}
-#define INPUT(n, u, d) {n, TYPE_REAL, CAUSALITY_INPUT, u, 0.0, -INFINITY, INFINITY, d}
-#define OUTPUT(n, u, d) {n, TYPE_REAL, CAUSALITY_OUTPUT, u, 0.0, -INFINITY, INFINITY, d}
-#define LOCAL(n, u, d) {n, TYPE_REAL, CAUSALITY_LOCAL, u, 0.0, -INFINITY, INFINITY, d}
+#define PARAMETER(n, u, s, d) {n, TYPE_REAL, CAUSALITY_PARAMETER, u, s, UNBOUNDED, d}
+#define INT_PARAMETER(n, s, d) {n, TYPE_INTEGER, CAUSALITY_PARAMETER, NULL, s, UNBOUNDED, d}
+#define BOOL_PARAMETER(n, s, d) {n, TYPE_BOOLEAN, CAUSALITY_PARAMETER, NULL, s, UNBOUNDED, d}
+#define INPUT(n, u, d) {n, TYPE_REAL, CAUSALITY_INPUT, u, 0.0, UNBOUNDED, d}
+#define OUTPUT(n, u, d) {n, TYPE_REAL, CAUSALITY_OUTPUT, u, 0.0, UNBOUNDED, d}
+#define LOCAL(n, u, d) {n, TYPE_REAL, CAUSALITY_LOCAL, u, 0.0, UNBOUNDED, d}
 /* The parameter every continuous model has, at MODEL_VR_RK4_MAX_STEP. */
 #define RK4_MAX_STEP_PARAMETER                                                                 \
     RANGED_PARAMETER("rk4_max_step", "s", 1e-4, ABOVE_ZERO, INFINITY,                          \

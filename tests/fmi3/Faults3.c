@@ -14,7 +14,8 @@
 enum { V_FAULT_TIME, V_FAULT_KIND, V_RK4_MAX_STEP, V_U1, V_U2, V_X, V_DER_X, N_VARS };
 enum { FAULT_NONE, FAULT_ERROR, FAULT_TERMINATE, FAULT_EARLY_RETURN };
 
-const char MODEL_DESCRIPTION[] = "An integrator x' = u1 + u2 with injectable step faults (test FMU)";
+const char MODEL_DESCRIPTION[] =
+    "An integrator x' = u1 + u2 with injectable step faults (test FMU)";
 const double MODEL_STOP_TIME = 1.0;
 const int MODEL_N_VARS = N_VARS;
 const int MODEL_VR_RK4_MAX_STEP = V_RK4_MAX_STEP;
@@ -23,7 +24,8 @@ const int MODEL_DERIVATIVES[] = {V_DER_X};
 const int MODEL_N_STATES = 1;
 
 const VarInfo MODEL_VARS[N_VARS] = {
-    [V_FAULT_TIME] = PARAMETER("fault_time", "s", 0.0, "The step that passes this time shows fault_kind"),
+    [V_FAULT_TIME] = PARAMETER("fault_time", "s", 0.0,
+                               "The step that passes this time shows fault_kind"),
     [V_FAULT_KIND] = INT_PARAMETER("fault_kind", 0.0, "0: none, 1: fmi3DoStep returns fmi3Error, "
                                    "2: terminateSimulation, 3: early return at fault_time"),
     [V_RK4_MAX_STEP] = RK4_MAX_STEP_PARAMETER,
