@@ -33,7 +33,7 @@ const char *const STATE_NAMES[7] = {"Instantiated", "InitializationMode", "Event
 #define MASK_fmi3GetFMUState ANY_STATE_BUT_ERROR
 #define MASK_fmi3SetFMUState ANY_STATE_BUT_ERROR
 #define MASK_fmi3FreeFMUState ANY_STATE
-#define MASK_fmi3DoStep (CS_FUNCTION | STATE_STEP_COMPLETE)
+#define MASK_fmi3DoStep STATE_STEP_COMPLETE /* every instance is Co-Simulation */
 /* the types the model has no variables of: an empty access succeeds where any would */
 #define MASK_NO_VARIABLES ANY_STATE_BUT_ERROR
 
@@ -75,10 +75,9 @@ fmi3Instance fmi3InstantiateCoSimulation(
 }
 
 /* Model Exchange and Scheduled Execution: refused with the reason. */
-static fmi3Instance co_simulation_only(const char *function, fmi3InstanceEnvironment env,
+static fmi3Instance co_simulation_only(const char *message, fmi3InstanceEnvironment env,
                                        fmi3LogMessageCallback logMessage) {
-    if (logMessage)
-        logMessage(env, fmi3Error, "logStatusError", function);
+    if (logMessage) logMessage(env, fmi3Error, "logStatusError", message);
     return NULL;
 }
 

@@ -25,13 +25,13 @@ const VarInfo MODEL_VARS[N_VARS] = {
     [V_K] = LOCAL("k", NULL, "Sample counter"),
 };
 
-fmi2Status model_check_parameters(ModelInstance *comp) { (void)comp; return fmi2OK; }
+Status model_check_parameters(ModelInstance *comp) { (void)comp; return STATUS_OK; }
 void model_start(ModelInstance *comp) { comp->v[V_K] = 0.0; }
 void model_sample(ModelInstance *comp) { (void)comp; }
 
-fmi2Status model_update(ModelInstance *comp) {
+Status model_update(ModelInstance *comp) {
     comp->v[V_K] += 1.0;
-    return fmi2OK;
+    return STATUS_OK;
 }
 
 void model_outputs(ModelInstance *comp) {
