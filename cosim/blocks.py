@@ -8,7 +8,10 @@ every step k with t_k = k h:
   feedthrough, from ``u``;
 - ``advance(k)``: move the state from t_k to t_k + h with ``u`` held.
 
-Both work in place, so the 10 kHz loop allocates nothing.  When the inputs
+Both work in place, so the 10 kHz loop allocates nothing.  A block the C
+executor can step also describes the same work as ops of ``cosim/native/loop.c``,
+next to its methods: ``native_output(program)`` and ``native_advance(program)``
+add them to a ``cosim.native`` program (or raise ``NotNative``).  When the inputs
 of step k arrive is the diagram's choice (``cosim.diagram``): before
 ``output(k)`` for a feedthrough block under Gauss-Seidel coupling, after every
 block's ``output(k)`` otherwise.  The diagram sets ``inputs_early`` to say
@@ -23,8 +26,16 @@ from controllers import matrix_file, rotation
 from .fmi import FmuError, Instance, variable
 
 
+class NotNative(Exception):
+    """This block, or this configuration of it, steps in the Python executor only."""
+
+
 class Block:
-    """Base class: names, port buffers, and the no-op life cycle."""
+    """Base class: names, port buffers, and the no-op life cycle.
+
+    ``cosim.native`` steps a block in C only if its own class (not a base) defines
+    ``native_output`` and ``native_advance``: a subclass may step differently.
+    """
 
     #: whether ``output`` reads ``u`` (a direct feedthrough path)
     feedthrough = True
@@ -131,6 +142,24 @@ class StateSpaceBlock(Block):
             self._product()
         np.copyto(self._x, self._x_next)
 
+    def native_output(self, program):
+        if min(self._M.shape) <= 1:  # numpy.dot calls gemv only for a matrix
+            raise NotNative(f"{self.name}: a {self._M.shape} product")
+        if self.feedthrough:
+            self._native_product(program)
+
+    def native_advance(self, program):
+        if not self.inputs_early:
+            self._native_product(program)
+        program.add("COPY", self.n, dst=self._z, src=self._w)  # x = x_next
+
+    def _native_product(self, program):
+        """_product: v = u + (-offset) (u * 1 + b: the same bits), then np.dot's gemv."""
+        if self._negated_offset is not None:
+            program.add("AFFINE", len(self.inputs), dst=self._v, src=self.u,
+                        a=np.ones(len(self.inputs)), b=self._negated_offset)
+        program.gemv(self._w, self._M, self._z)
+
 
 class FunctionBlock(Block):
     """A static map with direct feedthrough: ``function(u, y)`` fills ``y`` in place."""
@@ -150,14 +179,27 @@ def controller_block(controller, name="controller"):
                            input_offset=controller.input_offset)
 
 
-def accelerometer_rotation(name="rotation"):
+class RotationBlock(Block):
     """(6.14): (acc_n, acc_t, theta1, theta2) -> Cartesian (y_acc1, y_acc2) [m/s^2], the
-    function of ``controllers.rotation``; ``cosim.native`` steps it in C."""
-    def rotate(u, y):  # its own function, so the C loop's tag stays on this block's
-        rotation.rotate(u, y)
-    rotate.native_kind = "rotation"
-    return FunctionBlock(name, rotate, [n for n, _, _ in rotation.INPUTS],
-                         list(rotation.OUTPUTS), rotation.UNITS)
+    function of ``controllers.rotation`` (in C: ``fmu/glue/rotation.h``)."""
+
+    def __init__(self, name="rotation"):
+        super().__init__(name, [n for n, _, _ in rotation.INPUTS], list(rotation.OUTPUTS),
+                         rotation.UNITS)
+
+    def output(self, k):
+        rotation.rotate(self.u, self.y)
+
+    def native_output(self, program):
+        program.add("ROTATION", dst=self.y, src=self.u)
+
+    def native_advance(self, program):
+        pass  # no state
+
+
+def accelerometer_rotation(name="rotation"):
+    """The (6.14) block: ``RotationBlock(name)``."""
+    return RotationBlock(name)
 
 
 #: Longest stretch of simulated time [s] the loop steps between two returns to Python:
@@ -221,6 +263,12 @@ class SignalBlock(Block):
 
     def output(self, k):
         self.y[:] = self._table[k - self._k0]
+
+    def native_output(self, program):
+        program.table(self.y, self._table)  # the chunk's rows, filled by prepare in place
+
+    def native_advance(self, program):
+        pass  # no state
 
 
 #: Per signal kind: (required keys, optional keys); every kind may have a "unit".
@@ -605,6 +653,32 @@ class FmuBlock(FmuBlockBase):
         status = self._step_raw(*self._step_args)
         if status > 1:
             self._fail("fmi2DoStep", k, status)
+
+    def native_output(self, program):
+        """output: [the inputs,] fmi2GetReal, convert the outputs."""
+        if self.typed_inputs or self.typed_outputs:
+            raise NotNative(f"{self.name}: ports of types other than Real")
+        if self.inputs_early:
+            self._native_inputs(program)
+        program.add("GET_REAL", len(self.outputs), dst=self._y_fmu, vr=self._y_vr, c=self._c,
+                    fn=self._get, failure=(self, "fmi2GetReal"))
+        if self._y_conv is not None:
+            program.add("AFFINE", len(self.outputs), dst=self.y, src=self._y_fmu,
+                        a=self._y_conv[0], b=self._y_conv[1])
+
+    def native_advance(self, program):
+        """advance: [the inputs,] fmi2DoStep."""
+        if not self.inputs_early:
+            self._native_inputs(program)
+        program.add("DO_STEP", c=self._c, fn=self._step, failure=(self, "fmi2DoStep"))
+
+    def _native_inputs(self, program):
+        """_set_inputs: convert the mapped inputs, fmi2SetReal."""
+        if self._u_conv is not None:
+            program.add("AFFINE", len(self.inputs), dst=self._u_fmu, src=self.u,
+                        a=self._u_conv[0], b=self._u_conv[1])
+        program.add("SET_REAL", len(self.inputs), src=self._u_fmu, vr=self._u_vr, c=self._c,
+                    fn=self._set, failure=(self, "fmi2SetReal"))
 
 
 #: FMI 2.0 port types besides Real, by the name of their getter and setter (an

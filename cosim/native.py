@@ -20,14 +20,16 @@ numpy's operations in numpy's order.
          -o /tmp/cosim_native.so -lm
       export LINKAGE_COSIM_NATIVE_LIB=/tmp/cosim_native.so
 
-- a block is not one it knows: an ``FmuBlock``, a ``SignalBlock``, the ``FunctionBlock`` of ``accelerometer_rotation`` (its
-  function carries ``native_kind = "rotation"``), and a ``StateSpaceBlock``
-  whose fused matrix has more than one row and column (numpy.dot calls gemv
-  only then) while numpy's ``cblas_dgemv`` can be found.  Types must match
-  exactly: a subclass may step differently.
+- a block's own class does not define ``native_output`` and ``native_advance``
+  (a subclass may step differently, so a base's do not count), or they raise
+  ``cosim.blocks.NotNative`` for its configuration (an FMU with Integer or
+  Boolean ports, a state-space product numpy does not send to gemv, numpy's
+  ``cblas_dgemv`` not found).  Today FmuBlock, SignalBlock, RotationBlock and
+  StateSpaceBlock define them.
 
-The ops mirror those blocks' ``output`` and ``advance``: a change there needs
-the same change here, and ``tests/test_native.py`` shows any difference.
+A block's ops sit next to its ``output`` and ``advance`` and mirror them: a
+change to one needs the same change to the other, and ``tests/test_native.py``
+shows any difference.
 """
 import ctypes
 import functools
@@ -36,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .blocks import FmuBlock, FunctionBlock, SignalBlock, StateSpaceBlock
+from .blocks import NotNative
 
 LIBRARY_ENV = "LINKAGE_COSIM_NATIVE_LIB"
 
@@ -150,7 +152,7 @@ def build(diagram, values, n_steps, h):
         return None
     try:
         program = _Program(diagram, values, n_steps)
-    except _Unsupported:
+    except (_Unsupported, NotNative):
         return None
     return NativeSteps(lib, program, n_steps, h)
 
@@ -199,13 +201,13 @@ class _Program:
         compilers = {b: _compiler(b) for b in blocks}
         for b, copies in diagram.schedule.early:
             self._copies(copies)
-            compilers[b][0](self, b)
+            compilers[b][0](b, self)
         for _, copies in diagram.schedule.late:
             self._copies(copies)
         self._record(blocks, values)
         self.n_output = len(self.ops)
         for b in blocks:
-            compilers[b][1](self, b)
+            compilers[b][1](b, self)
 
     def add(self, kind, n=0, dst=None, src=None, a=None, b=None, vr=None, c=None, fn=None,
             rows=0, stride=0, failure=None):
@@ -213,9 +215,28 @@ class _Program:
         (numpy or ctypes) are kept alive and passed by address."""
         if failure is not None:
             self.failures[len(self.ops)] = failure
+        if fn is not None and not isinstance(fn, int):
+            fn = _function(fn)
         self.ops.append(Op(kind=op_kind(kind), n=n, rows=rows, stride=stride,
                            dst=self._address(dst), src=self._address(src), a=self._address(a),
                            b=self._address(b), vr=self._address(vr), c=c, fn=fn))
+
+    def gemv(self, dst, matrix, src):
+        """dst = matrix @ src through the ``cblas_dgemv`` that ``numpy.dot(matrix, src,
+        out=dst)`` calls, so the same bits; NotNative where it is not found."""
+        found = numpy_dgemv()
+        if found is None:
+            raise NotNative("numpy's cblas_dgemv was not found")
+        address, kind = found
+        rows, cols = matrix.shape
+        self.add(kind, cols, dst=dst, src=src, a=matrix, fn=address, rows=rows)
+
+    def table(self, dst, table):
+        """dst = row k - k0 of ``table``, the chunk's values (C order), each step."""
+        if not table.flags.c_contiguous:  # row r must start at r * (number of columns)
+            raise NotNative("a table not in C order")
+        self.rows = min(self.rows, table.shape[0])
+        self.add("TABLE", table.shape[1], dst=dst, src=table, stride=table.shape[1])
 
     def _address(self, x):
         if x is None or isinstance(x, int):
@@ -237,87 +258,14 @@ class _Program:
 
 
 def _compiler(block):
-    """(output, advance) functions adding ``block``'s ops to a _Program."""
-    kind = type(block)
-    if kind is FmuBlock and not (block.typed_inputs or block.typed_outputs):
-        return _fmu_output, _fmu_advance
-    if kind is SignalBlock:
-        return _signal_output, _nothing
-    if (kind is FunctionBlock and getattr(block.function, "native_kind", None) == "rotation"
-            and (len(block.inputs), len(block.outputs)) == (4, 2)):
-        return _rotation_output, _nothing
-    if kind is StateSpaceBlock and min(block._M.shape) > 1 and numpy_dgemv() is not None:
-        return _state_space_output, _state_space_advance
-    raise _Unsupported(block.name)
-
-
-def _nothing(program, block):
-    pass
-
-
-def _fmu_inputs(program, fmu):
-    """FmuBlock._set_inputs: convert mapped inputs, fmi2SetReal."""
-    if fmu._u_conv is not None:
-        program.add("AFFINE", len(fmu.inputs), dst=fmu._u_fmu, src=fmu.u, a=fmu._u_conv[0],
-                    b=fmu._u_conv[1])
-    program.add("SET_REAL", len(fmu.inputs), src=fmu._u_fmu, vr=fmu._u_vr, c=fmu._c,
-                fn=_function(fmu._set), failure=(fmu, "fmi2SetReal"))
-
-
-def _fmu_output(program, fmu):
-    """FmuBlock.output: [the inputs,] fmi2GetReal, convert outputs."""
-    n_y = len(fmu.outputs)
-    if fmu.inputs_early:
-        _fmu_inputs(program, fmu)
-    program.add("GET_REAL", n_y, dst=fmu._y_fmu, vr=fmu._y_vr, c=fmu._c,
-                fn=_function(fmu._get), failure=(fmu, "fmi2GetReal"))
-    if fmu._y_conv is not None:
-        program.add("AFFINE", n_y, dst=fmu.y, src=fmu._y_fmu, a=fmu._y_conv[0],
-                    b=fmu._y_conv[1])
-
-
-def _fmu_advance(program, fmu):
-    """FmuBlock.advance: [the inputs,] fmi2DoStep."""
-    if not fmu.inputs_early:
-        _fmu_inputs(program, fmu)
-    program.add("DO_STEP", c=fmu._c, fn=_function(fmu._step), failure=(fmu, "fmi2DoStep"))
+    """(output, advance) functions adding ``block``'s ops to a _Program: its own class's
+    ``native_output`` and ``native_advance`` (cosim.blocks.Block)."""
+    own = vars(type(block))
+    if "native_output" not in own or "native_advance" not in own:
+        raise _Unsupported(block.name)
+    return own["native_output"], own["native_advance"]
 
 
 def _function(ctypes_function):
     """The address of a function fmpy loaded, for the C loop to call directly."""
     return ctypes.cast(ctypes_function, ctypes.c_void_p).value
-
-
-def _signal_output(program, signal):
-    """SignalBlock.output: the row of its chunk table (filled by prepare, in place)."""
-    table = signal._table
-    if not table.flags.c_contiguous:  # row r must start at r * (number of outputs)
-        raise _Unsupported(signal.name)
-    program.rows = min(program.rows, table.shape[0])
-    program.add("TABLE", len(signal.outputs), dst=signal.y, src=table, stride=table.shape[1])
-
-
-def _rotation_output(program, rotation):
-    program.add("ROTATION", dst=rotation.y, src=rotation.u)
-
-
-def _gemv(program, ss):
-    """StateSpaceBlock._product: v = u + (-offset), then np.dot(_M, _z, out=_w) through
-    numpy's own cblas_dgemv."""
-    if ss._negated_offset is not None:  # u * 1 + b: the same bits as numpy's u + b
-        program.add("AFFINE", len(ss.inputs), dst=ss._v, src=ss.u, a=np.ones(len(ss.inputs)),
-                    b=ss._negated_offset)
-    address, kind = numpy_dgemv()
-    rows, cols = ss._M.shape
-    program.add(kind, cols, dst=ss._w, src=ss._z, a=ss._M, fn=address, rows=rows)
-
-
-def _state_space_output(program, ss):
-    if ss.feedthrough:
-        _gemv(program, ss)
-
-
-def _state_space_advance(program, ss):
-    if not ss.inputs_early:
-        _gemv(program, ss)
-    program.add("COPY", ss.n, dst=ss._z, src=ss._w)  # x = x_next

@@ -148,6 +148,22 @@ def test_unknown_block_falls_back_to_python(two_mass, built):
     np.testing.assert_array_equal(result["split.u2"], -0.5 * result["force.f"])
 
 
+def test_a_subclass_of_a_native_block_steps_in_python(two_mass, built):
+    """A subclass may step differently from its base, so the base's ops do not count:
+    only a class that defines native_output and native_advance itself runs in C."""
+    class Doubled(SignalBlock):
+        def output(self, k):
+            super().output(k)
+            self.y *= 2.0
+    plant = FmuBlock("plant", two_mass)
+    force = Doubled("force", {"u1": {"kind": "constant", "value": 1.0},
+                              "u2": {"kind": "constant", "value": 0.0}})
+    result = simulate(Diagram([plant, force], [("force.u1", "plant.u1"),
+                                               ("force.u2", "plant.u2")]), H, 0.01)
+    assert built == [None]
+    np.testing.assert_array_equal(result["force.u1"], 2.0)
+
+
 def test_stepper_keeps_to_the_run(two_mass):
     torque = {"kind": "white", "std": 1.0, "seed": 4}
     diagram = Diagram([FmuBlock("plant", two_mass), SignalBlock("u", {"u1": torque, "u2": torque})],
