@@ -34,9 +34,6 @@ from .zoh import c2d, d2c
 
 #: Number of Markov parameters in (4.11).
 MARKOV_PARAMETERS = 6
-#: Frequencies [Hz] at which the validation report gives pointwise errors:
-#: 1 and 2 Hz (two-mass), 3.18 and 6.36 Hz (the linkage's commands, Sec. VIII).
-REPORT_FREQUENCIES = (1.0, 2.0, 3.18, 6.36)
 #: The paper's command bandwidth [Hz] (Sec. VIII), for the in-band errors.
 BAND = (0.01, 50.0)
 COMPLIANCE_METHODS = ("printed", "exact")
@@ -244,22 +241,24 @@ def _sigma_max(G):
     return np.linalg.norm(G, ord=2, axis=(1, 2))
 
 
-def response_errors(G_id, G_true, freqs):
+def response_errors(G_id, G_true, freqs, at=()):
     """H-infinity-relative, in-band and pointwise relative errors of G_id against G_true.
 
     ``hinf_relative`` = max_f sigma_max(G_id - G_true) / max_f sigma_max(G_true), over the grid;
     ``band_relative``, the same with f restricted to BAND (pointwise ratios are
     not used there: the inertance, and the linkage's compliance with its
     integral action, vanish at DC);
-    ``at`` = the pointwise sigma_max(dG)/sigma_max(G_true) at REPORT_FREQUENCIES.
+    ``at`` = the pointwise sigma_max(dG)/sigma_max(G_true) at the frequencies ``at`` [Hz]
+    (the nearest grid point), keyed "3.18 Hz".
     """
     err, ref = _sigma_max(G_id - G_true), _sigma_max(G_true)
     freqs = np.asarray(freqs)
     band = (freqs >= BAND[0]) & (freqs <= BAND[1])
     pointwise = err / ref
-    at = {f"{f:g} Hz": float(pointwise[np.argmin(np.abs(freqs - f))]) for f in REPORT_FREQUENCIES}
     return {"hinf_relative": float(err.max() / ref.max()),
-            "band_relative": float(err[band].max() / ref[band].max()), "at": at}
+            "band_relative": float(err[band].max() / ref[band].max()),
+            "at": {f"{f:g} Hz": float(pointwise[np.argmin(np.abs(freqs - f))])
+                   for f in sorted(at)}}
 
 
 def continuous_modes(A, ts):
@@ -286,9 +285,10 @@ def match_modes(identified, true):
             for r, c in pairs]
 
 
-def validate(model, truth, plant):
+def validate(model, truth, plant, frequencies=()):
     """The validation report of ``model`` against ``truth``, the true model of ``plant`` at
-    model.ts (``cosim.linearize.true_model``).
+    model.ts (``cosim.linearize.true_model``), with pointwise errors at ``frequencies``
+    [Hz] (a study's command frequencies).
 
     Returns
     -------
@@ -300,7 +300,7 @@ def validate(model, truth, plant):
     modes_true = continuous_modes(truth.A, model.ts)
     modes_id = continuous_modes(model.A, model.ts)
     freqs = frequency_grid(model.ts, 1e-3, 3001,
-                           [*np.abs(modes_true) / (2 * np.pi), *REPORT_FREQUENCIES])
+                           [*np.abs(modes_true) / (2 * np.pi), *frequencies])
     zero = np.zeros((truth.C_pos.shape[0], truth.B.shape[1]))
     curves = {
         "freqs": freqs,
@@ -317,8 +317,10 @@ def validate(model, truth, plant):
     return {
         "plant": plant,
         "ts_s": model.ts,
-        "inertance": response_errors(curves["inertance_id"], curves["inertance_true"], freqs),
-        "compliance": response_errors(curves["compliance_id"], curves["compliance_true"], freqs),
+        "inertance": response_errors(curves["inertance_id"], curves["inertance_true"], freqs,
+                                     frequencies),
+        "compliance": response_errors(curves["compliance_id"], curves["compliance_true"], freqs,
+                                      frequencies),
         "D_error": float(np.max(np.abs(model.D_acc - truth.D_acc))),
         "modes": modes,
         "max_mode_error": max((m["relative_error"] for m in modes), default=float("inf")),

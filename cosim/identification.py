@@ -76,8 +76,10 @@ def _simulation_progress(say, ts):
 
 def validate(model, plant, parameters=None):
     """``controllers.identify.validate`` of ``model`` against the true linearization of the
-    bundled ``plant`` with FMU ``parameters``, at model.ts."""
-    return ident.validate(model, true_model(plant, model.ts, parameters), plant)
+    bundled ``plant`` with FMU ``parameters``, at model.ts, with pointwise errors at its
+    study's command frequencies."""
+    return ident.validate(model, true_model(plant, model.ts, parameters), plant,
+                          studies.for_plant(plant).commands["frequencies"])
 
 
 #: The validation experiment is this fraction of the identification's length, with

@@ -192,9 +192,10 @@ def _print_errors(report):
     """The response, feedthrough and mode errors of a validation report against a truth."""
     for kind in ("inertance", "compliance"):
         e = report[kind]
-        at = ", ".join(f"{f} {v:.2e}" for f, v in e["at"].items())
+        at = "".join(f"; at {f} {v:.2e}" if i == 0 else f", {f} {v:.2e}"
+                     for i, (f, v) in enumerate(e["at"].items()))
         print(f"  {kind:10s}: H-inf relative {e['hinf_relative']:.2e}, in {ident.BAND[0]:g}-"
-              f"{ident.BAND[1]:g} Hz {e['band_relative']:.2e}; at {at}")
+              f"{ident.BAND[1]:g} Hz {e['band_relative']:.2e}{at}")
     print(f"  D error {report['D_error']:.2e}; max mode error {report['max_mode_error']:.2e}")
     for m in report["modes"]:
         print(f"    mode {m['f_true_hz']:8.4f} Hz (true) {m['f_identified_hz']:8.4f} Hz "

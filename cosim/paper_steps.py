@@ -65,7 +65,7 @@ def identification_study(study, preset, seed, out, say):
         duration=preset.identification_s, seed=seed)
     model.save(out / f"{key}_model.json")
     truth = true_model(study, model.ts)
-    report = ident.validate(model, truth, plant)
+    report = ident.validate(model, truth, plant, study.commands["frequencies"])
     ident.plot_singular_values(result, out / f"{key}_singular_values.png")
     ident.plot_bode(report, out / f"{key}_identification.png")
     say(f"{plant}: identified order {model.n_states} (true {report['order_true']}), inertance "
