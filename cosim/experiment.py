@@ -103,8 +103,9 @@ def run_system_excitation(system, trace=None, progress=None, **overrides):
     any blocks between it and the measured ports).
 
     The ``excite`` ports get held white noise of std ``amplitude`` in their own units
-    after a lead-in at rest, instead of whatever the file connects to them (the
-    replaced connections are listed in the settings); every ``accelerations`` and
+    after a lead-in at rest, instead of the signal blocks the file may connect to them
+    (the replaced connections are listed in the settings; a port driven by any
+    other block is refused); every ``accelerations`` and
     ``positions`` port is recorded.  ``overrides`` replace settings of the table
     (duration, hold, amplitude, seed, rest).
 
@@ -179,6 +180,7 @@ def _check_ports(system, blocks, table):
         if name not in blocks[block].inputs:
             raise ValueError(f"{where} excite: {port} is not an input; the inputs of {block}: "
                              f"{', '.join(blocks[block].inputs) or 'none'}.")
+    _check_replaceable(where, system, blocks, table["excite"])
     for key in ("accelerations", "positions"):
         for port in table.get(key, []):
             block, name = split_port(port)
@@ -186,6 +188,19 @@ def _check_ports(system, blocks, table):
                 raise ValueError(f"{where} {key}: {port} is not an output; the outputs of "
                                  f"{block}: {', '.join(blocks[block].outputs) or 'none'}.")
     return list(table["excite"])
+
+
+def _check_replaceable(where, system, blocks, excite):
+    """An excite port may be connected only from a signal block (a placeholder source,
+    so that the file runs on its own): driven by any other block, the port is in a
+    loop or a chain the experiment would silently cut."""
+    for src, dst in system.connections:
+        source = blocks[split_port(src)[0]]
+        if dst in excite and not isinstance(source, SignalBlock):
+            raise ValueError(f"{where} excite: {dst} is connected from {src} (a "
+                             f"{type(source).__name__}); the experiment drives the excite "
+                             f"ports itself and replaces only signal sources. Remove the "
+                             f"connection \"{src} -> {dst}\", or excite another port.")
 
 
 def _simulate(diagram, ts, stop_time, trace, progress, what):

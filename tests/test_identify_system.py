@@ -136,6 +136,8 @@ def test_without_model_exchange_the_report_says_why(tmp_path):
     (('excite = ["plant.u1", "plant.u2"]', 'excite = ["plant.u1", "plant.u1"]'),
      "a port is listed twice"),
     (('amplitude = 0.1', ''), "no amplitude"),
+    (('connections = [', 'connections = [\n    "rotation.y_acc1 -> plant.u1",'),
+     'plant.u1 is connected from rotation.y_acc1 (a RotationBlock)'),
 ])
 def test_bad_identification_tables_name_the_port(tmp_path, capsys, change, message):
     path = tmp_path / "bad.toml"
