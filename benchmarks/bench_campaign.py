@@ -8,7 +8,10 @@ and with 2 single-threaded worker processes running the same samples through
 
 Printed: the one-time costs (cluster start; a first sample per worker, which imports
 the package), then per campaign the wall time from the first submission to the last
-row on disk [s], the per-sample overhead against the bare loop [ms and %], and the
+row on disk [s], the per-sample overhead against the bare loop [ms and %]; for one
+worker also the overhead within each run (the campaign's wall time beyond the
+samples' own runtimes on the worker, which the machine's drift between runs does not
+touch); and the
 speed-up of 2 workers over 1 and over the bare loop, next to the speed-up of two
 plain processes splitting the same samples (what this shared machine gives at the
 time).  Targets: speed-up >= 1.7 on 2 cores, overhead <= 5 %.
@@ -70,18 +73,24 @@ def two_processes(pool, path, n):
 
 
 def on_cluster(client, campaign, samples, folder):
-    """(wall [s], CPU [s]) of the campaign: the workers' CPU time and this process's (the
-    client writing the rows, and the LocalCluster's scheduler, which runs here)."""
+    """(wall [s], CPU [s], the samples' own runtimes on the workers [s]) of the campaign.
+    CPU is the workers' and this process's (the client writing the rows, and the
+    LocalCluster's scheduler, which runs here)."""
     out = Path(tempfile.mkdtemp(dir=folder))
     results = ResultsFolder(out / "out", campaign)
+    runtimes = []
+
+    def write(rows):
+        results.write(rows)
+        runtimes.extend(row["runtime_s"] for row in rows)
     workers = client.run(time.process_time)
     start, cpu = time.perf_counter(), time.process_time()
-    run(client, campaign, samples, list(range(len(samples))), results.write)
+    run(client, campaign, samples, list(range(len(samples))), write)
     wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     cpu += sum(t - workers[w] for w, t in client.run(time.process_time).items())
     assert len(results.done()) == len(samples)
     results.close()
-    return wall, cpu
+    return wall, cpu, sum(runtimes)
 
 
 def main():
@@ -105,8 +114,12 @@ def main():
             for n, client in clients.items():
                 walls[n].append(on_cluster(client, campaign, samples, folder))
             walls["two processes"].append((two_processes(pool, path, args.samples), None))
-        best = {k: min(w for w, _ in v) for k, v in walls.items()}
-        cpu = {k: min(c for _, c in v) for k, v in walls.items() if k != "two processes"}
+        best = {k: min(w[0] for w in v) for k, v in walls.items()}
+        cpu = {k: min(w[1] for w in v) for k, v in walls.items() if k != "two processes"}
+        # Dask's own cost, within each run: the campaign's wall time beyond its samples'
+        # runtimes on the worker (this machine's speed drifts by +-10 % between runs,
+        # which the bare-loop comparison cannot tell from overhead)
+        own = min((wall - ran) / ran for wall, _, ran in walls[1])
         bare, n_s = best["bare"], args.samples
         print(f"{n_s} samples of {args.stop_time:g} s, best of {args.repeat} (interleaved)")
         print(f"bare loop: {bare:.3f} s, {1e3 * bare / n_s:.1f} ms/sample "
@@ -117,6 +130,9 @@ def main():
                   f"per sample, wall {1e3 * extra * n / n_s:+.2f} ms ({100 * extra * n / bare:+.1f} "
                   f"%{'' if n == 1 else ', against a perfect split'}), CPU "
                   f"{1e3 * extra_cpu / n_s:+.2f} ms ({100 * extra_cpu / cpu['bare']:+.1f} %)")
+        print(f"LocalCluster, 1 worker, within each run: campaign wall beyond the samples' own "
+              f"runtimes on the worker {100 * own:+.1f} % (best of {args.repeat}), "
+              f"{1e3 * own * bare / n_s:+.2f} ms/sample")
         print(f"speed-up, 2 workers: {best[1] / best[2]:.2f}x over 1 worker, "
               f"{bare / best[2]:.2f}x over the bare loop; two plain processes splitting the "
               f"same samples (the machine's parallelism now): {bare / best['two processes']:.2f}x")
