@@ -55,13 +55,22 @@ def align(series):
     ``series`` is ``{name: (t [s], values)}``; the grid is the slowest series' stamps
     where every series has a sample.
     """
-    rates = {name: spacing(name, t) for name, (t, _) in series.items()}
+    # series of one topic share one array of stamps: their spacing and sample indexes
+    # are worked out once per array (each is 0.1 s for 10^6 stamps)
+    spacings, rates = {}, {}
+    for name, (t, _) in series.items():
+        if id(t) not in spacings:
+            spacings[id(t)] = spacing(name, t)
+        rates[name] = spacings[id(t)]
     slow = max(rates, key=rates.get)
     dt, grid = rates[slow], series[slow][0]
     grid = grid[(grid >= max(t[0] for t, _ in series.values()) - JITTER * dt)
                 & (grid <= min(t[-1] for t, _ in series.values()) + JITTER * dt)]
-    out = {}
+    out, indexes = {}, {}
     for name, (t, values) in series.items():
+        if id(t) in indexes:
+            out[name] = values[indexes[id(t)]]
+            continue
         ratio = dt / rates[name]
         if abs(ratio - round(ratio)) > 1e-6 * ratio:
             raise RecordingError(f"{name}: its rate {1 / rates[name]:.6g} Hz is not a whole "
@@ -73,6 +82,7 @@ def align(series):
             at = grid[int(np.argmax(far))]
             raise RecordingError(f"{name}: no sample at t = {at:.6f} s, where {slow} has one; "
                                  f"series must be sampled at common instants.")
+        indexes[id(t)] = index
         out[name] = values[index]
     return grid - grid[0], out, dt
 

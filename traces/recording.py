@@ -193,6 +193,7 @@ def read_fields(path, fields):
     stamps = {t: _stamps(*channels[t]) for t in topics}
     # from the first stamp, in integer ns: epoch seconds as doubles keep only ~0.2 us
     start = min(int(s[0]) for s in stamps.values())
+    times = {t: (s - start) * 1e-9 for t, s in stamps.items()}  # one array per topic
     out = {}
     for p in parsed:
         leaves = channels[p.topic][1]
@@ -205,7 +206,7 @@ def read_fields(path, fields):
                                  f"into it, e.g. {p.topic}:{inside[0]}.")
             raise TraceError(f"{path}: field {p.text}: {key} is not in the messages of "
                              f"{p.topic}; their fields: {', '.join(leaves)}.")
-        out[p.text] = ((stamps[p.topic] - start) * 1e-9, np.asarray(leaves[key], float))
+        out[p.text] = (times[p.topic], np.asarray(leaves[key], float))
     return out
 
 
