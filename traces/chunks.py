@@ -67,7 +67,7 @@ class _Gathered:
     """One channel's rows, chunk by chunk."""
 
     def __init__(self):
-        self.times, self.rows, self.size, self.keep = [], [], None, None
+        self.times, self.rows, self.size, self.keep, self.runs = [], [], None, None, None
         self.first = self.last = (None, b"")
 
     def add(self, channel_id, records, log_time, starts, sizes, select):
@@ -76,17 +76,19 @@ class _Gathered:
             raise NotIndexed()
         if self.size is None:
             self.size = size
-            whole = records[starts[0]:starts[0] + size].tobytes()
-            self.keep = None if select is None else np.asarray(select(channel_id, whole))
-            self.runs = None if self.keep is None else _runs(self.keep)
-        whole = windows(records, size)
-        self.rows.append(whole[starts] if self.keep is None else self._kept(records, starts))
+            if select is not None:
+                self.keep = np.asarray(select(channel_id, records[starts[0]:starts[0] + size]
+                                              .tobytes()))
+                self.runs = _runs(self.keep)
+        payloads = windows(records, size)
+        self.rows.append(payloads[starts] if self.keep is None else self._kept(records, starts))
         self.times.append(log_time)
+        # the first and last in time, whole, for the caller's check with the official decoder
         i, j = int(np.argmin(log_time)), len(log_time) - 1 - int(np.argmax(log_time[::-1]))
         if self.first[0] is None or log_time[i] < self.first[0]:
-            self.first = (log_time[i], whole[starts[i]].tobytes())
+            self.first = (log_time[i], payloads[starts[i]].tobytes())
         if self.last[0] is None or log_time[j] >= self.last[0]:
-            self.last = (log_time[j], whole[starts[j]].tobytes())
+            self.last = (log_time[j], payloads[starts[j]].tobytes())
 
     def _kept(self, records, starts):
         """(N, K) uint8: the kept bytes of each payload, each run of consecutive kept bytes

@@ -100,41 +100,45 @@ def columns(path, topics, keep=None):
     gathers only their bytes.  A path that is not in the messages is left out.
     """
     from mcap.reader import make_reader
-    from mcap_ros2.decoder import DecoderFactory
-    out, slow = {}, list(topics)
     with open(path, "rb") as f:
         summary = make_reader(f).get_summary()
-        if summary is not None and summary.chunk_indexes:
-            by_topic = {c.topic: c for c in summary.channels.values()}
-            wanted = {by_topic[t].id: t for t in topics
-                      if t in by_topic and by_topic[t].message_encoding == "cdr"}
-            layouts = {}
-
-            def select(channel_id, payload):
-                layouts[channel_id] = _narrowed(summary.schemas[by_topic[wanted[channel_id]]
-                                                                .schema_id], payload,
-                                                (keep or {}).get(wanted[channel_id]))
-                return layouts[channel_id][0]
-            try:
-                payloads = payload_columns(path, f, summary, list(wanted), select)
-            except NotIndexed:
-                payloads = {}
-            factory = DecoderFactory()
-            for channel_id, topic in wanted.items():
-                got = payloads.get(channel_id)
-                if got is None or not len(got.time_ns) or layouts[channel_id][1] is None:
-                    continue
-                schema = summary.schemas[by_topic[topic].schema_id]
-                try:
-                    out[topic] = _layout_columns(layouts[channel_id][1], got,
-                                                 factory.decoder_for("cdr", schema))
-                    slow.remove(topic)
-                except LayoutError:
-                    pass
+        indexed = summary is not None and summary.chunk_indexes
+        out = _indexed_columns(path, f, summary, topics, keep or {}) if indexed else {}
+    slow = [t for t in topics if t not in out]
     out.update(decoded_channels(path, slow) if slow else {})
     if keep:
         out = {t: (time_ns, {p: v for p, v in leaves.items() if p in keep.get(t, leaves)
                              or p in _STAMP}) for t, (time_ns, leaves) in out.items()}
+    return out
+
+
+def _indexed_columns(path, f, summary, topics, keep):
+    """``columns`` of the CDR channels whose messages share one layout, gathered through
+    the message indexes; the other topics are left out."""
+    from mcap_ros2.decoder import DecoderFactory
+    by_topic = {c.topic: c for c in summary.channels.values()}
+    wanted = {by_topic[t].id: t for t in topics
+              if t in by_topic and by_topic[t].message_encoding == "cdr"}
+    schemas = {c: summary.schemas[by_topic[t].schema_id] for c, t in wanted.items()}
+    layouts = {}
+
+    def select(channel_id, payload):
+        layouts[channel_id] = _narrowed(schemas[channel_id], payload, keep.get(wanted[channel_id]))
+        return layouts[channel_id][0]
+    try:
+        payloads = payload_columns(path, f, summary, list(wanted), select)
+    except NotIndexed:
+        return {}
+    factory, out = DecoderFactory(), {}
+    for channel_id, topic in wanted.items():
+        got = payloads[channel_id]
+        if not len(got.time_ns) or layouts[channel_id][1] is None:
+            continue
+        try:
+            out[topic] = _layout_columns(layouts[channel_id][1], got,
+                                         factory.decoder_for("cdr", schemas[channel_id]))
+        except LayoutError:
+            pass  # read message by message
     return out
 
 
