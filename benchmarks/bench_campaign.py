@@ -6,8 +6,8 @@ calling ``cosim.campaign.run_sample`` one after the other, then a LocalCluster w
 and with 2 single-threaded worker processes running the same samples through
 ``cosim.campaign_cli.run``, each row written to a Parquet file as the CLI does.
 
-Printed: the one-time costs (cluster start; a first sample per worker, which imports
-the package), then per campaign the wall time from the first submission to the last
+Each cluster runs alone, started afresh for each repetition.  Printed: the one-time
+costs (cluster start; a first sample per worker, which imports the package), then per campaign the wall time from the first submission to the last
 row on disk [s], the per-sample overhead against the bare loop [ms and %]; for one
 worker also the overhead within each run (the campaign's wall time beyond the
 samples' own runtimes on the worker, which the machine's drift between runs does not
@@ -105,14 +105,17 @@ def main():
         campaign = campaigns.load(path)
         samples = campaign.samples()
         campaigns.run_sample(campaign, 0, samples[0])  # imports, first FMU load
-        clients = {n: start_cluster(stack, n, campaign, samples[0]) for n in (1, 2)}
         pool = stack.enter_context(multiprocessing.get_context("spawn").Pool(2))
-        # interleaved, so that a busy spell of this shared machine hits every variant
+        # interleaved, so that a busy spell of this shared machine hits every variant; each
+        # cluster runs alone (a second one idling beside it costs its scheduler's and
+        # workers' chatter), started afresh and warmed up outside the timing
         walls = {"bare": [], 1: [], 2: [], "two processes": []}
-        for _ in range(args.repeat):
+        for repeat in range(args.repeat):
             walls["bare"].append(bare_loop(campaign, samples))
-            for n, client in clients.items():
-                walls[n].append(on_cluster(client, campaign, samples, folder))
+            for n in (1, 2):
+                with contextlib.ExitStack() as cluster:
+                    client = start_cluster(cluster, n, campaign, samples[0], say=repeat == 0)
+                    walls[n].append(on_cluster(client, campaign, samples, folder))
             walls["two processes"].append((two_processes(pool, path, args.samples), None))
         best = {k: min(w[0] for w in v) for k, v in walls.items()}
         cpu = {k: min(w[1] for w in v) for k, v in walls.items() if k != "two processes"}
@@ -138,17 +141,18 @@ def main():
               f"same samples (the machine's parallelism now): {bare / best['two processes']:.2f}x")
 
 
-def start_cluster(stack, n, campaign, sample):
+def start_cluster(stack, n, campaign, sample, say=True):
     """A client of a new LocalCluster of ``n`` workers, each of which has run one sample
-    (imports, first FMU load); prints the one-time costs."""
+    (imports, first FMU load); prints the one-time costs if ``say``."""
     from distributed import Client
     start = time.perf_counter()
     client = stack.enter_context(Client(stack.enter_context(local_cluster(n))))
     up = time.perf_counter() - start
     start = time.perf_counter()
     client.run(campaigns.run_sample, campaign, 0, sample)  # on every worker
-    print(f"LocalCluster of {n}: start {up:.2f} s, first sample per worker "
-          f"{time.perf_counter() - start:.2f} s (one-time)")
+    if say:
+        print(f"LocalCluster of {n}: start {up:.2f} s, first sample per worker "
+              f"{time.perf_counter() - start:.2f} s (once per cluster, not timed)")
     return client
 
 
