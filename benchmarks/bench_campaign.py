@@ -6,7 +6,8 @@ calling ``cosim.campaign.run_sample`` one after the other, then a LocalCluster w
 and with 2 single-threaded worker processes running the same samples through
 ``cosim.campaign_cli.run``, each row written to a Parquet file as the CLI does.
 
-Each cluster runs alone, started afresh for each repetition.  Printed: the one-time
+Each cluster runs alone, started afresh for each repetition, and is timed on its
+second campaign (the first pays a fresh cluster's one-time costs).  Printed: the one-time
 costs (cluster start; a first sample per worker, which imports the package), then per campaign the wall time from the first submission to the last
 row on disk [s], the per-sample overhead against the bare loop [ms and %]; for one
 worker also the overhead within each run (the campaign's wall time beyond the
@@ -115,6 +116,7 @@ def main():
             for n in (1, 2):
                 with contextlib.ExitStack() as cluster:
                     client = start_cluster(cluster, n, campaign, samples[0], say=repeat == 0)
+                    on_cluster(client, campaign, samples, folder)  # a fresh cluster's first run
                     walls[n].append(on_cluster(client, campaign, samples, folder))
             walls["two processes"].append((two_processes(pool, path, args.samples), None))
         best = {k: min(w[0] for w in v) for k, v in walls.items()}
