@@ -7,13 +7,13 @@ and with 2 single-threaded worker processes running the same samples through
 ``cosim.campaign_cli.run``, each row written to a Parquet file as the CLI does.
 
 Each cluster runs alone, started afresh for each repetition, and is timed on its
-second campaign (the first pays a fresh cluster's one-time costs).  Printed: the one-time
-costs (cluster start; a first sample per worker, which imports the package), then per campaign the wall time from the first submission to the last
-row on disk [s], the per-sample overhead against the bare loop [ms and %]; for one
-worker also the overhead within each run (the campaign's wall time beyond the
-samples' own runtimes on the worker, which the machine's drift between runs does not
-touch); and the
-speed-up of 2 workers over 1 and over the bare loop, next to the speed-up of two
+second campaign (the first pays a fresh cluster's one-time costs).  Printed: the
+one-time costs (cluster start; a first sample per worker, which imports the package),
+then per campaign the wall time from the first submission to the last row on disk
+[s] and the per-sample overhead against the bare loop [ms and %]; for one worker also
+the overhead within each run (the campaign's wall time beyond the samples' own
+runtimes on the worker, which the machine's drift between runs does not touch); and
+the speed-up of 2 workers over 1 and over the bare loop, next to the speed-up of two
 plain processes splitting the same samples (what this shared machine gives at the
 time).  Targets: speed-up >= 1.7 on 2 cores, overhead <= 5 %.
 
