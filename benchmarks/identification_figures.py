@@ -53,12 +53,12 @@ def main():
         model, result = identify(plant, **settings)
         rep = validate(model, plant)
         s = result.singular_values / result.singular_values[0]
-        at = ", ".join(f"{k} {v:.2e}" for k, v in rep["compliance"]["at"].items())
+        at = ", ".join(f"{k} {v:.2e}" for k, v in rep.compliance.at.items())
         print(f"{name}: order {result.order} (suggested {result.suggested_order}), "
               f"s/s1 {np.array2string(s[:8], precision=2)}\n"
-              f"    inertance H-inf {rep['inertance']['hinf_relative']:.2e}, compliance H-inf "
-              f"{rep['compliance']['hinf_relative']:.2e}, at {at}\n"
-              f"    D error {rep['D_error']:.1e}, modes {rep['max_mode_error']:.2e}, "
+              f"    inertance H-inf {rep.inertance.hinf_relative:.2e}, compliance H-inf "
+              f"{rep.compliance.hinf_relative:.2e}, at {at}\n"
+              f"    D error {rep.D_error:.1e}, modes {rep.max_mode_error:.2e}, "
               f"wall {time.perf_counter() - start:.1f} s", flush=True)
 
 

@@ -21,6 +21,7 @@ The compliance output matrix C_pos then follows from (4.3)-(4.11)
 (``compliance_printed``) or exactly from C_acc A_c^-2 (``compliance_exact``).
 """
 import time
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
@@ -241,6 +242,42 @@ def _sigma_max(G):
     return np.linalg.norm(G, ord=2, axis=(1, 2))
 
 
+@dataclass
+class ResponseErrors:
+    """How far an identified frequency response is from the true one (``response_errors``)."""
+
+    hinf_relative: float  # max_f sigma_max(G_id - G_true) / max_f sigma_max(G_true)
+    band_relative: float  # the same with f in BAND
+    at: dict              # {"3.18 Hz": sigma_max(dG) / sigma_max(G_true) there}
+
+
+@dataclass
+class ValidationReport:
+    """``validate``'s report: an identified model against the true model of ``plant``."""
+
+    plant: str
+    ts_s: float
+    inertance: ResponseErrors
+    compliance: ResponseErrors
+    D_error: float          # max |D_acc - D_acc,true| [m/s^2 per input unit]
+    modes: list             # ``match_modes``: the paired continuous modes and their errors
+    max_mode_error: float   # the largest of their relative errors (inf without a pair)
+    order_true: int
+    input_units: list       # the FMU's units of the inputs where the truth says, else "u"
+    order_identified: int
+    #: "freqs" [Hz] and the responses (F, p, m) "inertance_true", "inertance_id",
+    #: "compliance_true", "compliance_id", for ``plot_bode``; not in ``summary``
+    curves: dict = field(repr=False)
+
+    def summary(self):
+        """JSON-ready: everything but the curves, eigenvalues as [real, imag] [rad/s]."""
+        out = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "curves"}
+        out.update(inertance=asdict(self.inertance), compliance=asdict(self.compliance))
+        out["modes"] = [{k: [v.real, v.imag] if isinstance(v, complex) else v
+                         for k, v in m.items()} for m in self.modes]
+        return out
+
+
 def response_errors(G_id, G_true, freqs, at=()):
     """H-infinity-relative, in-band and pointwise relative errors of G_id against G_true.
 
@@ -255,10 +292,9 @@ def response_errors(G_id, G_true, freqs, at=()):
     freqs = np.asarray(freqs)
     band = (freqs >= BAND[0]) & (freqs <= BAND[1])
     pointwise = err / ref
-    return {"hinf_relative": float(err.max() / ref.max()),
-            "band_relative": float(err[band].max() / ref[band].max()),
-            "at": {f"{f:g} Hz": float(pointwise[np.argmin(np.abs(freqs - f))])
-                   for f in sorted(at)}}
+    return ResponseErrors(float(err.max() / ref.max()), float(err[band].max() / ref[band].max()),
+                          {f"{f:g} Hz": float(pointwise[np.argmin(np.abs(freqs - f))])
+                           for f in sorted(at)})
 
 
 def continuous_modes(A, ts):
@@ -292,10 +328,7 @@ def validate(model, truth, plant, frequencies=()):
 
     Returns
     -------
-    dict
-        ``inertance`` and ``compliance`` errors (see ``response_errors``),
-        ``D_error`` (max abs), ``modes`` (see ``match_modes``) and
-        ``max_mode_error``; plus the responses for plotting under ``_curves``.
+    ValidationReport
     """
     modes_true = continuous_modes(truth.A, model.ts)
     modes_id = continuous_modes(model.A, model.ts)
@@ -314,22 +347,17 @@ def validate(model, truth, plant, frequencies=()):
                                             model.ts),
     }
     modes = match_modes(modes_id, modes_true)
-    return {
-        "plant": plant,
-        "ts_s": model.ts,
-        "inertance": response_errors(curves["inertance_id"], curves["inertance_true"], freqs,
-                                     frequencies),
-        "compliance": response_errors(curves["compliance_id"], curves["compliance_true"], freqs,
-                                      frequencies),
-        "D_error": float(np.max(np.abs(model.D_acc - truth.D_acc))),
-        "modes": modes,
-        "max_mode_error": max((m["relative_error"] for m in modes), default=float("inf")),
-        "order_true": truth.n_states,
-        # the FMU's units where the truth says (cosim.linearize.true_model), else "u"
-        "input_units": truth.provenance.get("input_units", ["u"] * truth.B.shape[1]),
-        "order_identified": model.n_states,
-        "_curves": curves,
-    }
+    return ValidationReport(
+        plant=plant, ts_s=model.ts,
+        inertance=response_errors(curves["inertance_id"], curves["inertance_true"], freqs,
+                                  frequencies),
+        compliance=response_errors(curves["compliance_id"], curves["compliance_true"], freqs,
+                                   frequencies),
+        D_error=float(np.max(np.abs(model.D_acc - truth.D_acc))), modes=modes,
+        max_mode_error=max((m["relative_error"] for m in modes), default=float("inf")),
+        order_true=truth.n_states,
+        input_units=truth.provenance.get("input_units", ["u"] * truth.B.shape[1]),
+        order_identified=model.n_states, curves=curves)
 
 
 def holdout_fit(model, record, scored_from=0):
@@ -472,7 +500,7 @@ def plot_bode(report, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    c = report["_curves"]
+    c = report.curves
     f = c["freqs"]
     p, m = c["inertance_true"].shape[1:]
     fig, axes = plt.subplots(2 * p, m, figsize=(4 * m, 2.6 * 2 * p), sharex=True, squeeze=False)
@@ -485,21 +513,13 @@ def plot_bode(report, path):
                 ax.set_title(f"{kind} y{i + 1}/u{j + 1}", fontsize=9)
                 if j == 0:
                     unit = "(m/s²)" if kind == "inertance" else "m"
-                    ax.set_ylabel(f"|{kind}| [{unit}/{report['input_units'][j]}]", fontsize=8)
+                    ax.set_ylabel(f"|{kind}| [{unit}/{report.input_units[j]}]", fontsize=8)
                 ax.grid(True, which="both", alpha=0.3)
     axes[0, 0].legend(fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("frequency [Hz]")
-    fig.suptitle(f"{report['plant']}: identified vs true linearization (ts = {report['ts_s']:g} s)",
+    fig.suptitle(f"{report.plant}: identified vs true linearization (ts = {report.ts_s:g} s)",
                  fontsize=10)
     fig.tight_layout()
     save_figure(fig, path, dpi=110)
     plt.close(fig)
-
-
-def summary(report):
-    """The report without the curves, JSON-ready (eigenvalues as [real, imag] [rad/s])."""
-    out = {k: v for k, v in report.items() if not k.startswith("_")}
-    out["modes"] = [{k: [v.real, v.imag] if isinstance(v, complex) else v for k, v in m.items()}
-                    for m in report["modes"]]
-    return out

@@ -112,14 +112,14 @@ def identify_system(system, trace=None, progress=None, **options):
 
 
 def linearization_check(model, system):
-    """{"linearization": ``identify.summary`` of ``model`` against the system's exact linear
-    model (``cosim.linearize.true_model``)} when its plant FMU offers Model Exchange, else
-    {"linearization_skipped": why not}."""
+    """{"linearization": the ``ValidationReport.summary()`` of ``model`` against the
+    system's exact linear model (``cosim.linearize.true_model``)} when its plant FMU offers
+    Model Exchange, else {"linearization_skipped": why not}."""
     try:
         truth = true_model(system, model.ts)
     except NoLinearization as e:
         return {"linearization_skipped": str(e)}
-    return {"linearization": ident.summary(ident.validate(model, truth, truth.provenance["source"]))}
+    return {"linearization": ident.validate(model, truth, truth.provenance["source"]).summary()}
 
 
 #: The experiment's settings of an [identification] table; the rest are N4SID's.

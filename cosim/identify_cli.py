@@ -105,7 +105,7 @@ def cmd_identify(args):
         progress=None if args.json else _say)
     # The truth is linearized with the same FMU parameters as the experiment.
     report = identification.validate(model, plant, parameters=start_values or None)
-    model.provenance["validation"] = ident.summary(report)
+    model.provenance["validation"] = report.summary()
     model.save(args.out)
     if args.plot:
         ident.plot_singular_values(result, args.plot)
@@ -113,7 +113,7 @@ def cmd_identify(args):
         ident.plot_bode(report, args.bode)
     wall = time.perf_counter() - start
     if args.json:
-        print(json.dumps({"model": str(args.out), "wall_s": wall, **ident.summary(report),
+        print(json.dumps({"model": str(args.out), "wall_s": wall, **report.summary(),
                           "singular_values": result.singular_values.tolist(),
                           "order": result.order, "suggested_order": result.suggested_order,
                           "order_reason": result.order_reason}, indent=1))
@@ -182,14 +182,14 @@ def _print_report(plant, model, result, report, args, wall):
           f"({wall:.1f} s)")
     print(f"  suggested order {result.suggested_order}: {result.order_reason}")
     print("  singular values / s_1: " + " ".join(f"{v / s[0]:.2e}" for v in s[:10]))
-    _print_errors(report)
+    _print_errors(report.summary())
     for path in (args.plot, args.bode):
         if path:
             print(f"  plot: {path}")
 
 
 def _print_errors(report):
-    """The response, feedthrough and mode errors of a validation report against a truth."""
+    """The response, feedthrough and mode errors of a validation report's ``summary()``."""
     for kind in ("inertance", "compliance"):
         e = report[kind]
         at = "".join(f"; at {f} {v:.2e}" if i == 0 else f", {f} {v:.2e}"

@@ -68,10 +68,10 @@ def identification_study(study, preset, seed, out, say):
     report = ident.validate(model, truth, plant, study.commands["frequencies"])
     ident.plot_singular_values(result, out / f"{key}_singular_values.png")
     ident.plot_bode(report, out / f"{key}_identification.png")
-    say(f"{plant}: identified order {model.n_states} (true {report['order_true']}), inertance "
-        f"error {report['inertance']['hinf_relative']:.2e}, compliance error "
-        f"{report['compliance']['hinf_relative']:.2e} in band")
-    return {"model": model, "truth": truth, "validation": ident.summary(report),
+    say(f"{plant}: identified order {model.n_states} (true {report.order_true}), inertance "
+        f"error {report.inertance.hinf_relative:.2e}, compliance error "
+        f"{report.compliance.hinf_relative:.2e} in band")
+    return {"model": model, "truth": truth, "validation": report.summary(),
             "runtime_s": time.perf_counter() - started}
 
 

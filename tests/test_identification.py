@@ -47,9 +47,9 @@ def test_two_mass_raw_noise_free_matches_true_model(two_mass_raw):
     model, result = identify_experiment(two_mass_raw, horizon=10)
     report = validate(model, "TwoMass")
     assert result.order == 4, result.order_reason
-    assert report["inertance"]["hinf_relative"] <= 1e-6
-    assert report["D_error"] <= 1e-8
-    freqs = sorted({round(m["f_identified_hz"], 4) for m in report["modes"]})
+    assert report.inertance.hinf_relative <= 1e-6
+    assert report.D_error <= 1e-8
+    freqs = sorted({round(m["f_identified_hz"], 4) for m in report.modes})
     assert freqs == [1.4904, 4.8072]
 
 
@@ -59,8 +59,8 @@ def test_two_mass_one_percent_noise_breaks_the_raw_path(two_mass_raw):
     report = validate(model, "TwoMass")
     # The order-revealing singular values (1e-3 of the first) drown in the noise.
     assert result.singular_values[3] / result.singular_values[4] < 10
-    assert report["inertance"]["hinf_relative"] > 0.3
-    assert report["max_mode_error"] > 0.1
+    assert report.inertance.hinf_relative > 0.3
+    assert report.max_mode_error > 0.1
 
 
 def test_two_mass_one_percent_noise_held_path_gets_the_compliance():
@@ -68,19 +68,19 @@ def test_two_mass_one_percent_noise_held_path_gets_the_compliance():
                              decimation="sample")
     report = validate(model, "TwoMass")
     assert result.order == 4, result.order_reason
-    assert report["compliance"]["hinf_relative"] <= 0.05
-    assert report["compliance"]["at"]["1 Hz"] <= 0.02
-    assert report["compliance"]["at"]["2 Hz"] <= 0.02
+    assert report.compliance.hinf_relative <= 0.05
+    assert report.compliance.at["1 Hz"] <= 0.02
+    assert report.compliance.at["2 Hz"] <= 0.02
 
 
 def test_linkage_held_path_gets_modes_and_compliance(linkage_held, tmp_path):
     model, result = identify_experiment(linkage_held, horizon=40, decimation="sample")
     report = validate(model, "TwoBarLinkage")
     assert result.order == 6, result.order_reason
-    assert len(report["modes"]) == 6
-    assert report["max_mode_error"] <= 0.01
-    assert report["compliance"]["at"]["3.18 Hz"] <= 0.01
-    assert report["compliance"]["at"]["6.36 Hz"] <= 0.01
+    assert len(report.modes) == 6
+    assert report.max_mode_error <= 0.01
+    assert report.compliance.at["3.18 Hz"] <= 0.01
+    assert report.compliance.at["6.36 Hz"] <= 0.01
     path = tmp_path / "model.json"
     model.save(path)
     again = load(path)
@@ -94,13 +94,13 @@ def test_linkage_one_percent_noise_needs_the_interval_means(linkage_held):
     averaged, result = identify_experiment(linkage_held, noise=0.01, decimation="average")
     report = validate(averaged, "TwoBarLinkage")
     assert result.order == 6, result.order_reason
-    assert report["max_mode_error"] <= 0.01
-    assert report["compliance"]["at"]["3.18 Hz"] <= 0.01
-    assert report["compliance"]["at"]["6.36 Hz"] <= 0.01
+    assert report.max_mode_error <= 0.01
+    assert report.compliance.at["3.18 Hz"] <= 0.01
+    assert report.compliance.at["6.36 Hz"] <= 0.01
     sampled, _ = _quiet(identify_experiment, linkage_held, noise=0.01, decimation="sample",
                         order=6)
     # Every hold-th sample alone keeps the full noise: several times the error.
-    assert validate(sampled, "TwoBarLinkage")["compliance"]["at"]["3.18 Hz"] > 0.01
+    assert validate(sampled, "TwoBarLinkage").compliance.at["3.18 Hz"] > 0.01
 
 
 def test_printed_compliance_has_the_half_sample_error_and_exact_has_none():

@@ -88,9 +88,9 @@ def test_the_cli_compares_with_the_linearization_where_the_fmu_offers_it(system,
     for kind in ("inertance", "compliance"):
         for error in ("hinf_relative", "band_relative"):
             assert report["linearization"][kind][error] == pytest.approx(
-                bundled[kind][error], rel=1e-6), (kind, error)
+                getattr(getattr(bundled, kind), error), rel=1e-6), (kind, error)
     assert report["linearization"]["max_mode_error"] == pytest.approx(
-        bundled["max_mode_error"], rel=1e-6)
+        bundled.max_mode_error, rel=1e-6)
     saved = json.loads(out.read_text())["provenance"]["validation"]
     assert saved["linearization"] == report["linearization"]
 
