@@ -360,6 +360,25 @@ def validate(model, truth, plant, frequencies=()):
         order_identified=model.n_states, curves=curves)
 
 
+@dataclass
+class HoldoutFit:
+    """``holdout_fit``'s report: a model simulated on data it was not identified from."""
+
+    fit_percent: list       # per acceleration channel, 100 (1 - |y - y_model| / |y - mean y|)
+    samples: int            # scored, at the hold rate
+    channels: list          # the acceleration channels' names
+    seed: object            # the experiment's seed (None for a recording)
+    etf_hinf_relative: object = None  # ``etf_error``; None where the ETF is nowhere defined
+    etf_band_hz: object = None        # [low, high] where it is
+    position_fit_percent: list = None  # the compliance against recorded positions, if any
+    positions: list = None
+
+    def summary(self):
+        """JSON-ready; the positions' entries only when the record has positions."""
+        return {k: v for k, v in asdict(self).items()
+                if v is not None or k not in ("position_fit_percent", "positions")}
+
+
 def holdout_fit(model, record, scored_from=0):
     """The model's simulation fit on a validation experiment it was not identified from,
     per acceleration channel: 100 (1 - |y - y_model| / |y - mean y|) [%].
@@ -386,17 +405,16 @@ def holdout_fit(model, record, scored_from=0):
         y_model[k] = model.C_acc @ x + model.D_acc @ u[k]
         p_model[k] = model.C_pos @ x
         x = A_h @ x + B_h @ u[k]
-    fit = {"fit_percent": _fit(y[scored_from:], y_model[scored_from:]),
-           "samples": int(len(y) - scored_from), "channels": record.acceleration_names(),
-           "seed": record.settings.get("seed")}
+    fit = HoldoutFit(_fit(y[scored_from:], y_model[scored_from:]), int(len(y) - scored_from),
+                     record.acceleration_names(), record.settings.get("seed"),
+                     **etf_error((A_h, B_h, model.C_acc, model.D_acc), u[scored_from:],
+                                 y[scored_from:], model.ts * hold))
     measured = _measured_positions(record, len(u))
     if measured is not None:
         # the compliance is derived from the accelerations alone; the recorded positions,
         # never used to identify, check it
-        fit["position_fit_percent"] = _fit(measured[scored_from:], p_model[scored_from:])
-        fit["positions"] = record.position_names()
-    fit.update(etf_error((A_h, B_h, model.C_acc, model.D_acc), u[scored_from:],
-                         y[scored_from:], model.ts * hold))
+        fit.position_fit_percent = _fit(measured[scored_from:], p_model[scored_from:])
+        fit.positions = record.position_names()
     return fit
 
 

@@ -97,7 +97,7 @@ def identify_system(system, trace=None, progress=None, **options):
 
     Returns
     -------
-    (Model, N4sidResult, dict)
+    (Model, N4sidResult, controllers.identify.HoldoutFit)
         The model, the N4SID result and the hold-out fit (``identify.holdout_fit``).
     """
     say = progress or (lambda text: None)
@@ -107,7 +107,8 @@ def identify_system(system, trace=None, progress=None, **options):
                "duration": _holdout_duration(record)}
     say(f"validation experiment (seed {holdout['seed']}, {holdout['duration']:g} s) ...")
     fit = ident.holdout_fit(model, run_system_excitation(system, **holdout))
-    model.provenance["validation"] = {"holdout": fit, **linearization_check(model, system)}
+    model.provenance["validation"] = {"holdout": fit.summary(),
+                                      **linearization_check(model, system)}
     return model, result, fit
 
 

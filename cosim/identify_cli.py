@@ -148,7 +148,7 @@ def _identify_system(args, system, start):
     wall = time.perf_counter() - start
     summary = {"model": str(args.out), "wall_s": wall, "system": str(system.path),
                "order": result.order, "suggested_order": result.suggested_order,
-               "order_reason": result.order_reason, "holdout": fit,
+               "order_reason": result.order_reason, "holdout": fit.summary(),
                "singular_values": result.singular_values.tolist(),
                **{k: v for k, v in model.provenance["validation"].items() if k != "holdout"}}
     if args.json:
@@ -157,15 +157,15 @@ def _identify_system(args, system, start):
     print(f"{system.path.name}: order {result.order} model at ts = {model.ts:g} s -> "
           f"{args.out}  ({wall:.1f} s)")
     print(f"  suggested order {result.suggested_order}: {result.order_reason}")
-    print(f"  hold-out fit (seed {fit['seed']}, {fit['samples']} samples): " + ", ".join(
-        f"{c} {v:.1f} %" for c, v in zip(fit["channels"], fit["fit_percent"])))
-    if "positions" in fit:
+    print(f"  hold-out fit (seed {fit.seed}, {fit.samples} samples): " + ", ".join(
+        f"{c} {v:.1f} %" for c, v in zip(fit.channels, fit.fit_percent)))
+    if fit.positions:
         print("  compliance against the measured positions: " + ", ".join(
-            f"{c} {v:.1f} %" for c, v in zip(fit["positions"], fit["position_fit_percent"])))
-    if fit.get("etf_hinf_relative") is not None:
-        low, high = fit["etf_band_hz"]
+            f"{c} {v:.1f} %" for c, v in zip(fit.positions, fit.position_fit_percent)))
+    if fit.etf_hinf_relative is not None:
+        low, high = fit.etf_band_hz
         print(f"  H-inf error against the empirical transfer function, {low:.3g}-{high:.3g} Hz: "
-              f"{fit['etf_hinf_relative']:.2%}")
+              f"{fit.etf_hinf_relative:.2%}")
     if "linearization" in summary:
         print(f"  against the {summary['linearization']['plant']}:")
         _print_errors(summary["linearization"])

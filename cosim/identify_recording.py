@@ -53,21 +53,21 @@ def run(args, say):
                                               ts=args.ts, **options)
     scored_from = (len(identified.time) - record.rest_steps) // record.hold
     fit = ident.holdout_fit(_at_rate(model, record), record, scored_from=scored_from)
-    model.provenance["validation"] = {"holdout": fit}
+    model.provenance["validation"] = {"holdout": fit.summary()}
     model.provenance["runtime_s"]["reading"] = read_s
     model.save(args.out)
     summary = {"model": str(args.out), "recording": str(args.from_trace),
                "samples": len(record.time), "sample_time_s": record.ts, "hold": record.hold,
                "rest_samples": record.rest_steps, "order": result.order,
-               "order_reason": result.order_reason, "holdout": fit,
+               "order_reason": result.order_reason, "holdout": fit.summary(),
                "wall_s": time.perf_counter() - start, "reading_s": read_s}
     if args.json:
         print(json.dumps(summary, indent=1))
         return 0
     print(f"{args.from_trace}: order {result.order} model at ts = {model.ts:g} s -> {args.out} "
           f"({summary['wall_s']:.1f} s, {read_s:.1f} s of it reading)")
-    print(f"  hold-out fit (last {HOLDOUT_FRACTION:.0%}, {fit['samples']} samples): " + ", ".join(
-        f"{c} {v:.1f} %" for c, v in zip(fit["channels"], fit["fit_percent"])))
+    print(f"  hold-out fit (last {HOLDOUT_FRACTION:.0%}, {fit.samples} samples): " + ", ".join(
+        f"{c} {v:.1f} %" for c, v in zip(fit.channels, fit.fit_percent)))
     return 0
 
 

@@ -60,7 +60,7 @@ def test_the_system_route_equals_the_bundled_route(system):
                                    atol=1e-12 * np.abs(getattr(reference, key)).max())
     assert model.outputs == ["rotation.y_acc1", "rotation.y_acc2"]
     assert model.positions == ["plant.X", "plant.Y"]
-    assert min(fit["fit_percent"]) > 95.0  # on another seed's experiment
+    assert min(fit.fit_percent) > 95.0  # on another seed's experiment
 
 
 def test_the_cli_reports_the_holdout_fit(system, tmp_path, capsys):
