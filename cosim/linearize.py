@@ -122,13 +122,16 @@ def _double_p():
     return POINTER(c_double)
 
 
-def _units(fmu, names):
-    """The units of the FMU's variables ``names``, as its model description gives them."""
+def _port_units(fmu, mapped):
+    """The units of ports mapped to FMU variables (``system.mapping_variable`` entries):
+    the mapping's unit, else the variable's when the mapping does not scale it, else
+    "" (unknown), as ``FmuBlockBase`` gives them."""
     md = read_fmu(fmu)
     units = []
-    for name in names:
+    for name, scale, offset, *unit in mapped:
         v = variable(md, name)
-        units.append(v.unit or (v.declaredType.unit if v.declaredType else None) or "1")
+        own = v.unit or (v.declaredType.unit if v.declaredType else None) or "1"
+        units.append(unit[0] if unit else own if (scale, offset) == (1.0, 0.0) else "")
     return units
 
 
@@ -173,7 +176,8 @@ def true_model(plant, ts, parameters=None):
         raise NoLinearization(f"{fmu.name} offers no Model Exchange, so there is no exact "
                               f"linearization to compare with.")
     parameters = {**spec.get("parameters", {}), **(parameters or {})}
-    inputs = [mapping_variable(system, block, port)[:3] for port in port_names(excite)]
+    mapped = [mapping_variable(system, block, port) for port in port_names(excite)]
+    inputs = [entry[:3] for entry in mapped]
     outputs = [mapping_variable(system, block, port)[:3] for port in port_names(positions)]
     lin = linearize(fmu, inputs=[v for v, _, _ in inputs], outputs=[v for v, _, _ in outputs],
                     parameters=parameters, u0={v: -offset / scale for v, scale, offset in inputs})
@@ -194,7 +198,7 @@ def true_model(plant, ts, parameters=None):
                  inputs=port_names(excite), outputs=port_names(table["accelerations"]),
                  positions=port_names(positions),
                  provenance={"source": f"linearization of {fmu.name}", "states": lin.states,
-                             "input_units": _units(fmu, lin.inputs),
+                             "input_units": _port_units(fmu, mapped),
                              "discretization": "ZOH, block-matrix exponential",
                              "parameters": parameters})
 

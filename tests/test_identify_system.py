@@ -111,6 +111,8 @@ def test_the_exact_model_is_in_the_mapped_ports_units(system, tmp_path):
     np.testing.assert_allclose(scaled.B, plain.B * [0.5, 1.0], rtol=1e-12, atol=0)
     np.testing.assert_allclose(scaled.C_pos, 1e3 * plain.C_pos, rtol=1e-12, atol=0)
     np.testing.assert_allclose(scaled.C_acc, 1e3 * plain.C_acc, rtol=1e-12, atol=0)
+    # u1 is scaled without a unit in the mapping: its unit is unknown, no longer the FMU's
+    assert scaled.provenance["input_units"] == ["", "N.m"] != plain.provenance["input_units"]
 
 
 def test_without_model_exchange_the_report_says_why(tmp_path):
