@@ -473,14 +473,7 @@ class FmuBlockBase(Block):
         return self.mapping.get(port, (port,))[0]
 
     def _unit(self, md, port):
-        """The FMU variable's unit; unknown ('') for a scaled port unless the mapping names one."""
-        entry = self.mapping.get(port)
-        if entry is not None and len(entry) > 3:
-            return entry[3]
-        if entry is not None and (float(entry[1]) != 1.0 or float(entry[2]) != 0.0):
-            return ""
-        var = _variable(md, self.variable_name(port), self.name)
-        return var.unit or (var.declaredType.unit if var.declaredType is not None else "") or ""
+        return port_unit(md, self.mapping.get(port, (port, 1.0, 0.0)), self.name)
 
     def _references(self, ports):
         return (ctypes.c_uint * len(ports))(
@@ -706,6 +699,19 @@ def declares_feedthrough(md, output_variables):
         if any(v.causality == "input" for v in unknown.dependencies):
             return True
     return False
+
+
+def port_unit(md, entry, block):
+    """The unit of a port that the mapping ``entry`` (variable, scale, offset[, unit]) ties
+    to an FMU variable of block ``block``: the mapping's unit, else the variable's when
+    the mapping does not scale it, else '' (unknown)."""
+    name, scale, offset, *unit = entry
+    if unit:
+        return unit[0]
+    if float(scale) != 1.0 or float(offset) != 0.0:
+        return ""
+    var = _variable(md, name, block)
+    return var.unit or (var.declaredType.unit if var.declaredType is not None else "") or ""
 
 
 def _variable(md, name, block):

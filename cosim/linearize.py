@@ -11,7 +11,8 @@ import numpy as np
 from controllers.model import Model
 from traces.naming import split_port
 
-from .fmi import FmuError, Instance, read_fmu, variable
+from .blocks import port_unit
+from .fmi import FmuError, Instance, read_fmu
 from .study import Study, for_plant, port_names
 from .system import mapping_variable
 
@@ -122,19 +123,6 @@ def _double_p():
     return POINTER(c_double)
 
 
-def _port_units(fmu, mapped):
-    """The units of ports mapped to FMU variables (``system.mapping_variable`` entries):
-    the mapping's unit, else the variable's when the mapping does not scale it, else
-    "" (unknown), as ``FmuBlockBase`` gives them."""
-    md = read_fmu(fmu)
-    units = []
-    for name, scale, offset, *unit in mapped:
-        v = variable(md, name)
-        own = v.unit or (v.declaredType.unit if v.declaredType else None) or "1"
-        units.append(unit[0] if unit else own if (scale, offset) == (1.0, 0.0) else "")
-    return units
-
-
 class NoLinearization(ValueError):
     """The system gives no exact linear model to compare with: the message says why."""
 
@@ -172,7 +160,8 @@ def true_model(plant, ts, parameters=None):
     table = system.identification or {}
     block, excite, positions = _plant_ports(system, table)
     spec, fmu = system.blocks[block], system.file_of(block)
-    if read_fmu(fmu).modelExchange is None:
+    md = read_fmu(fmu)
+    if md.modelExchange is None:
         raise NoLinearization(f"{fmu.name} offers no Model Exchange, so there is no exact "
                               f"linearization to compare with.")
     parameters = {**spec.get("parameters", {}), **(parameters or {})}
@@ -198,7 +187,7 @@ def true_model(plant, ts, parameters=None):
                  inputs=port_names(excite), outputs=port_names(table["accelerations"]),
                  positions=port_names(positions),
                  provenance={"source": f"linearization of {fmu.name}", "states": lin.states,
-                             "input_units": _port_units(fmu, mapped),
+                             "input_units": [port_unit(md, entry, block) for entry in mapped],
                              "discretization": "ZOH, block-matrix exponential",
                              "parameters": parameters})
 
