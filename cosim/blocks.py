@@ -514,6 +514,33 @@ class FmuBlockBase(Block):
                                f"{md.modelName}: {', '.join(valid)}.")
             self._check_port_type(port, name, var)
 
+    def _read_outputs(self, k):
+        """_y_fmu from the FMU (the version's get calls)."""
+        raise NotImplementedError
+
+    def _write_inputs(self, k):
+        """_u_fmu to the FMU (the version's set calls)."""
+        raise NotImplementedError
+
+    def _step_fmu(self, k):
+        """The version's doStep from t_k = k h over h."""
+        raise NotImplementedError
+
+    def output(self, k):
+        if self.inputs_early:
+            self._set_inputs(k)
+        self._read_outputs(k)
+        self._outputs_from_fmu()
+
+    def advance(self, k):
+        if not self.inputs_early:  # its inputs arrive after all outputs of step k are read
+            self._set_inputs(k)
+        self._step_fmu(k)
+
+    def _set_inputs(self, k):
+        self._inputs_to_fmu()
+        self._write_inputs(k)
+
     def initial_output(self):
         if not self.inputs_early:  # output(k) reads the FMU as its last inputs left it
             self._set_inputs(0)
@@ -604,9 +631,7 @@ class FmuBlock(FmuBlockBase):
         raise FmuError(f"{self.name}: {what} returned status {status} at t = {k * self._h:.6g} s."
                        f"{hint} The run stopped there; the trace so far is kept.\n{log}")
 
-    def output(self, k):
-        if self.inputs_early:
-            self._set_inputs(k)
+    def _read_outputs(self, k):
         status = self._get_raw(*self._get_args)
         if status > 1:
             self._fail("fmi2GetReal", k, status)
@@ -614,10 +639,8 @@ class FmuBlock(FmuBlockBase):
             self._y_fmu[self._y_real] = self._y_buffer
             for kind, (indices, vrs) in self.typed_outputs.items():
                 self._y_fmu[indices] = self._typed_call(kind, k, vrs)
-        self._outputs_from_fmu()
 
-    def _set_inputs(self, k):
-        self._inputs_to_fmu()
+    def _write_inputs(self, k):
         if self.typed_inputs:
             self._u_buffer[:] = self._u_fmu[self._u_real]
             for kind, (indices, vrs) in self.typed_inputs.items():
@@ -639,9 +662,7 @@ class FmuBlock(FmuBlockBase):
         except Exception as e:  # fmpy raises FMICallException, carrying the status
             self._fail(f"fmi2{direction.capitalize()}{kind}", k, getattr(e, "status", e))
 
-    def advance(self, k):
-        if not self.inputs_early:  # its inputs arrive after all outputs of step k are read
-            self._set_inputs(k)
+    def _step_fmu(self, k):
         self._t.value = k * self._h
         status = self._step_raw(*self._step_args)
         if status > 1:

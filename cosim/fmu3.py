@@ -184,23 +184,17 @@ class Fmu3Block(FmuBlockBase):
         raise FmuError(f"{self.name}: {problem}. The run stopped there; the trace so far is "
                        f"kept.\n{self.instance.log.text()}")
 
-    def _set_inputs(self, k):
-        self._inputs_to_fmu()
+    def _write_inputs(self, k):
         status = self._set_float64(*self._set_args)
         if status > 1:
             self._fail("fmi3SetFloat64", k, status)
 
-    def output(self, k):
-        if self.inputs_early:
-            self._set_inputs(k)
+    def _read_outputs(self, k):
         status = self._get_float64(*self._get_args)
         if status > 1:
             self._fail("fmi3GetFloat64", k, status)
-        self._outputs_from_fmu()
 
-    def advance(self, k):
-        if not self.inputs_early:  # Jacobi: this step's inputs arrive after every output is read
-            self._set_inputs(k)
+    def _step_fmu(self, k):
         self._time.value = k * self._h
         status = self._do_step(*self._step_args)
         if status > 1 or self._terminate.value or self._early.value:
