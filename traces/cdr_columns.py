@@ -94,15 +94,27 @@ class Layout:
 
     def columns(self, payloads):
         """{path: values (N,)} of (N, L) uint8 payloads of this layout."""
-        for offset, expected in self.fixed:
-            got = payloads[:, offset:offset + len(expected)]
-            if not np.all(got == np.frombuffer(expected, np.uint8)):
-                raise LayoutError(f"the messages differ in their layout at byte {offset}")
         payloads = np.ascontiguousarray(payloads)
+        self._check_fixed(payloads)
         rows, width = payloads.shape
         # each leaf is a strided view into the payloads: no copy per field
         return {path: np.ndarray((rows,), self.order + kind, payloads, offset, (width,))
                 for path, (offset, kind) in self.leaves.items()}
+
+
+    def _check_fixed(self, payloads, rows=1 << 15):
+        """Every payload holds the fixed bytes: compared whole rows at a time against a
+        template under a mask, ``rows`` payloads per pass (they stay in the cache)."""
+        template = np.zeros(payloads.shape[1], np.uint8)
+        fixed = np.zeros(payloads.shape[1], bool)
+        for offset, expected in self.fixed:
+            template[offset:offset + len(expected)] = np.frombuffer(expected, np.uint8)
+            fixed[offset:offset + len(expected)] = True
+        for start in range(0, len(payloads), rows):
+            differ = (payloads[start:start + rows] != template) & fixed
+            if differ.any():
+                raise LayoutError(f"the messages differ in their layout at byte "
+                                  f"{int(np.argmax(differ.any(axis=0)))}")
 
 
 class _Walker:

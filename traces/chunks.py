@@ -53,7 +53,7 @@ def payload_columns(path, f, summary, channel_ids, select=None):
         for channel_id, offset in index.message_index_offsets.items():
             log_time, offsets = _message_index(path, f, offset, index)
             head = check_message_index(path, index, channel_id, records, log_time, offsets)
-            length = head[:, 1:9].copy().view("<u8")[:, 0].astype(np.int64)
+            length = head["length"].astype(np.int64)
             starts.append(offsets)
             ends.append(offsets + 9 + length)
             if channel_id in gathered and offsets.size:

@@ -140,23 +140,26 @@ def windows(records, width):
     return np.ndarray((max(records.size - width + 1, 0), width), np.uint8, records, 0, (1, 1))
 
 
+#: The head of a Message record, packed: opcode, record length, channel, sequence, log time.
+MESSAGE_HEAD = np.dtype([("opcode", "u1"), ("length", "<u8"), ("channel", "<u2"),
+                         ("sequence", "<u4"), ("log_time", "<u8")])
+
+
 def check_message_index(path, index, channel_id, records, log_time, offsets):
     """Each (log_time, offset) of a channel's message index must land on a Message record
     of that channel and time, wholly inside ``records``.
 
     Returns
     -------
-    ndarray (N, 23) uint8
-        The records' heads (opcode, length, channel, sequence, log time), for the caller.
+    ndarray (N,) of MESSAGE_HEAD
+        The records' heads, for the caller.
     """
-    inside = (offsets >= 0) & (offsets + 23 <= records.size)
-    ok, head = inside.all(), np.zeros((0, 23), np.uint8)
+    inside = (offsets >= 0) & (offsets + MESSAGE_HEAD.itemsize <= records.size)
+    ok, head = inside.all(), np.zeros(0, MESSAGE_HEAD)
     if ok and offsets.size:
-        head = windows(records, 23)[offsets]
-        opcode, channel = head[:, 0], head[:, 9:11].copy().view("<u2")[:, 0]
-        stamp = head[:, 15:23].copy().view("<u8")[:, 0]
-        ok = bool(np.all(opcode == Opcode.MESSAGE) and np.all(channel == channel_id)
-                  and np.array_equal(stamp, log_time))
+        head = windows(records, MESSAGE_HEAD.itemsize)[offsets].view(MESSAGE_HEAD)[:, 0]
+        ok = bool(np.all(head["opcode"] == Opcode.MESSAGE) and np.all(head["channel"] == channel_id)
+                  and np.array_equal(head["log_time"], log_time))
     if not ok:
         raise TraceError(f"{path}: the message index of channel {channel_id} for the chunk at "
                          f"byte {index.chunk_start_offset} (t = "
