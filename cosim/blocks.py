@@ -675,7 +675,7 @@ class FmuBlock(FmuBlockBase):
         if self.inputs_early:
             self._native_inputs(program)
         program.add("GET_REAL", len(self.outputs), dst=self._y_fmu, vr=self._y_vr, c=self._c,
-                    fn=self._get, failure=(self, "fmi2GetReal"))
+                    fn=self._get, failure=(self._fail, "fmi2GetReal"))
         if self._y_conv is not None:
             program.add("AFFINE", len(self.outputs), dst=self.y, src=self._y_fmu,
                         a=self._y_conv[0], b=self._y_conv[1])
@@ -684,7 +684,7 @@ class FmuBlock(FmuBlockBase):
         """advance: [the inputs,] fmi2DoStep."""
         if not self.inputs_early:
             self._native_inputs(program)
-        program.add("DO_STEP", c=self._c, fn=self._step, failure=(self, "fmi2DoStep"))
+        program.add("DO_STEP", c=self._c, fn=self._step, failure=(self._fail, "fmi2DoStep"))
 
     def _native_inputs(self, program):
         """_set_inputs: convert the mapped inputs, fmi2SetReal."""
@@ -692,7 +692,7 @@ class FmuBlock(FmuBlockBase):
             program.add("AFFINE", len(self.inputs), dst=self._u_fmu, src=self.u,
                         a=self._u_conv[0], b=self._u_conv[1])
         program.add("SET_REAL", len(self.inputs), src=self._u_fmu, vr=self._u_vr, c=self._c,
-                    fn=self._set, failure=(self, "fmi2SetReal"))
+                    fn=self._set, failure=(self._fail, "fmi2SetReal"))
 
 
 #: FMI 2.0 port types besides Real, by the name of their getter and setter (an

@@ -180,8 +180,8 @@ class NativeSteps:
                            ctypes.byref(self._status))
         if failed >= 0:
             self.k = self._k_failed.value
-            block, what = self._program.failures[failed]
-            block._fail(what, self.k, self._status.value)  # raises the Python loop's FmuError
+            fail, what = self._program.failures[failed]
+            fail(what, self.k, self._status.value)  # raises the Python loop's FmuError
         self.k = k1
 
 
@@ -190,8 +190,9 @@ class _Program:
 
     The order is ``diagram.schedule``'s, as PythonSteps runs it: the early
     blocks' input copies and outputs; the late input copies; the record of row
-    k; then each block's advance.  ``failures[i]`` is ``(block, FMI function)``
-    for the FMI ops, and ``keep`` holds every array an op points into.
+    k; then each block's advance.  ``failures[i]`` is ``(fail, FMI function)`` for
+    the FMI ops, ``fail(what, k, status)`` (given by the block) raising its error;
+    ``keep`` holds every array an op points into.
     """
 
     def __init__(self, diagram, values, n_steps):
