@@ -36,6 +36,7 @@ from cosim import fmus, native
 from cosim.blocks import (FmuBlock, SignalBlock, StateSpaceBlock, accelerometer_rotation,
                           chunk_rows)
 from cosim.diagram import Diagram
+from cosim.program import step_program
 from cosim.simulator import simulate
 import traces.writer
 from traces.writer import TraceWriter
@@ -99,7 +100,7 @@ def native_steps_only(make_diagram, n_steps):
     values = np.empty((chunk, sum(len(b.outputs) for b in blocks)))
     for b in blocks:
         b.initialize(H, n_steps)
-    stepper = native.build(diagram, values, n_steps, H)
+    stepper = native.build(step_program(diagram, values), n_steps, H)
     try:
         start = time.perf_counter()
         for k in range(0, n_steps + 1, chunk):

@@ -1,21 +1,22 @@
 """Blocks of the co-simulation diagram, each with named input and output ports.
 
 A block owns two preallocated float64 arrays, ``u`` (inputs) and ``y``
-(outputs), in the order of ``inputs`` and ``outputs``.  The simulator calls, at
-every step k with t_k = k h:
+(outputs), in the order of ``inputs`` and ``outputs``.  At every step k with
+t_k = k h, two pieces of work run:
 
-- ``output(k)``: compute ``y`` from the state and, for blocks with direct
+- output: compute ``y`` from the state and, for blocks with direct
   feedthrough, from ``u``;
-- ``advance(k)``: move the state from t_k to t_k + h with ``u`` held.
+- advance: move the state from t_k to t_k + h with ``u`` held.
 
-Both work in place, so the 10 kHz loop allocates nothing.  A block the C
-executor can step also describes the same work as ops of ``cosim/native/loop.c``,
-next to its methods: ``native_output(program)`` and ``native_advance(program)``
-add them to a ``cosim.native`` program (or raise ``NotNative``).  When the inputs
-of step k arrive is the diagram's choice (``cosim.diagram``): before
-``output(k)`` for a feedthrough block under Gauss-Seidel coupling, after every
-block's ``output(k)`` otherwise.  The diagram sets ``inputs_early`` to say
-which, and a block that reads ``u`` in both methods looks at it.
+A block describes each once (``cosim.program``): as ops pointing into its
+buffers, ``output_ops(program)`` and ``advance_ops(program)`` (the blocks here),
+which both executors run, or in Python as ``output(k)`` and ``advance(k)``
+(``FunctionBlock``, a user's block), which only the Python executor runs.  The
+work is done in place, so the 10 kHz loop allocates nothing.  When the inputs
+of step k arrive is the diagram's choice (``cosim.diagram``): before the output
+for a feedthrough block under Gauss-Seidel coupling, after every block's output
+otherwise.  The diagram sets ``inputs_early`` to say which, and a block that
+reads ``u`` in both pieces of work looks at it.
 """
 import ctypes
 
@@ -26,20 +27,16 @@ from controllers import matrix_file, rotation
 from .fmi import FmuError, Instance, variable
 
 
-class NotNative(Exception):
-    """This block, or this configuration of it, steps in the Python executor only."""
-
-
 class Block:
     """Base class: names, port buffers, and the no-op life cycle.
 
-    ``cosim.native`` steps a block in C only if its own class (not a base) defines
-    ``native_output`` and ``native_advance``: a subclass may step differently.
+    A subclass describes its step with ``output_ops`` and ``advance_ops``, or with
+    ``output`` and ``advance`` (module docstring); one it leaves out has no work.
     """
 
     #: whether ``output`` reads ``u`` (a direct feedthrough path)
     feedthrough = True
-    #: whether step k's inputs are in ``u`` before ``output(k)``; set by the Diagram
+    #: whether step k's inputs are in ``u`` before its output; set by the Diagram
     inputs_early = True
 
     def __init__(self, name, inputs, outputs, units=None):
@@ -63,15 +60,24 @@ class Block:
         """Get ready for the chunk of steps k0 <= k < k1 (e.g. compute its source values)."""
 
     def output(self, k):
-        """Compute ``self.y`` at step k."""
-
-    def initial_output(self):
-        """Compute ``self.y`` at t = 0 from the inputs in ``self.u``, before step 0
-        (``Diagram.propagate_initial_values``)."""
-        self.output(0)
+        """Compute ``self.y`` at step k (a block written in Python)."""
+        self._described_as_ops("output")
 
     def advance(self, k):
-        """Advance the state over step k."""
+        """Advance the state over step k (a block written in Python)."""
+        self._described_as_ops("advance")
+
+    def _described_as_ops(self, work):
+        """A block whose work is ops has no Python method to call: say how to step it."""
+        if hasattr(self, f"{work}_ops"):
+            raise TypeError(f"{self.name}: {type(self).__name__} describes its {work} as ops "
+                            f"({work}_ops); step it in a diagram, or on its own with "
+                            f"cosim.program.BlockSteps(block, h).{work}(k).")
+
+    def initial_ops(self, program):
+        """The work that computes ``self.y`` at t = 0 from the inputs in ``self.u``, before
+        step 0 (``cosim.program.initial_program``): the output's."""
+        program.describe(self, "output")
 
     def close(self):
         """Release resources (FMU instances, files)."""
@@ -126,35 +132,19 @@ class StateSpaceBlock(Block):
         self.u[:] = 0.0
         self.y[:] = self._C @ self._x0
 
-    def _product(self):
-        if self._negated_offset is not None:
-            np.add(self.u, self._negated_offset, out=self._v)
-        np.dot(self._M, self._z, out=self._w)
-
-    def output(self, k):
+    def output_ops(self, program):
         if self.feedthrough:
-            self._product()
+            self._product(program)
 
-    def advance(self, k):
+    def advance_ops(self, program):
         # Strictly proper: the product forms x_next and y_next.  With feedthrough under
-        # Jacobi coupling, u changed after output(k): form x_next again from it.
+        # Jacobi coupling, u changed after the output: form x_next again from it.
         if not self.inputs_early:
-            self._product()
-        np.copyto(self._x, self._x_next)
+            self._product(program)
+        program.add("COPY", self.n, dst=self._x, src=self._x_next)
 
-    def native_output(self, program):
-        if min(self._M.shape) <= 1:  # numpy.dot calls gemv only for a matrix
-            raise NotNative(f"{self.name}: a {self._M.shape} product")
-        if self.feedthrough:
-            self._native_product(program)
-
-    def native_advance(self, program):
-        if not self.inputs_early:
-            self._native_product(program)
-        program.add("COPY", self.n, dst=self._z, src=self._w)  # x = x_next
-
-    def _native_product(self, program):
-        """_product: v = u + (-offset) (u * 1 + b: the same bits), then np.dot's gemv."""
+    def _product(self, program):
+        """v = u + (-offset) (as u * 1 + (-offset): the same bits), then the one product."""
         if self._negated_offset is not None:
             program.add("AFFINE", len(self.inputs), dst=self._v, src=self.u,
                         a=np.ones(len(self.inputs)), b=self._negated_offset)
@@ -187,14 +177,8 @@ class RotationBlock(Block):
         super().__init__(name, [n for n, _, _ in rotation.INPUTS], list(rotation.OUTPUTS),
                          rotation.UNITS)
 
-    def output(self, k):
-        rotation.rotate(self.u, self.y)
-
-    def native_output(self, program):
+    def output_ops(self, program):
         program.add("ROTATION", dst=self.y, src=self.u)
-
-    def native_advance(self, program):
-        pass  # no state
 
 
 def accelerometer_rotation(name="rotation"):
@@ -244,10 +228,10 @@ class SignalBlock(Block):
         super().__init__(name, [], list(signals),
                          {out: spec["unit"] for out, spec in signals.items() if "unit" in spec})
         self.specs = [dict(spec) for spec in signals.values()]
-        self._table, self._k0, self._h, self._sources = np.zeros((0, len(self.outputs))), 0, 0.0, []
+        self._table, self._h, self._sources = np.zeros((0, len(self.outputs))), 0.0, []
 
     def initialize(self, h, n_steps):
-        self._h, self._k0 = h, 0
+        self._h = h
         self._table = np.zeros((min(n_steps + 1, chunk_rows(h)), len(self.outputs)))
         self._sources = [_source(spec, n_steps) for spec in self.specs]  # fresh noise streams
 
@@ -259,16 +243,9 @@ class SignalBlock(Block):
 
     def prepare(self, k0, k1):
         self._table[:k1 - k0] = self.values(k0, k1)
-        self._k0 = k0
 
-    def output(self, k):
-        self.y[:] = self._table[k - self._k0]
-
-    def native_output(self, program):
+    def output_ops(self, program):
         program.table(self.y, self._table)  # the chunk's rows, filled by prepare in place
-
-    def native_advance(self, program):
-        pass  # no state
 
 
 #: Per signal kind: (required keys, optional keys); every kind may have a "unit".
@@ -407,7 +384,9 @@ class FmuBlockBase(Block):
     the ports, the mapping and its conversions, the units and the checks.
 
     A subclass opens the instance (``_open``), says which variables can be ports
-    (``_check_port_type``), sets up its buffers and FMI calls (``_bind``) and steps.
+    (``_check_port_type``), sets up its buffers and FMI calls (``_bind``) and
+    describes its FMI calls (``_write_ops``, ``_read_ops``, ``_step_ops``); the step
+    sequence around them is this class's (``output_ops``, ``advance_ops``).
 
     Parameters
     ----------
@@ -491,18 +470,6 @@ class FmuBlockBase(Block):
         # inputs: variable = (port - offset) / scale; outputs: port = scale * variable + offset
         return (1.0 / scale, -offset / scale) if inverse else (scale, offset)
 
-    def _inputs_to_fmu(self):
-        """_u_fmu from the input ports, through the mapping (cosim.native's OP_AFFINE)."""
-        if self._u_conv is not None:
-            np.multiply(self.u, self._u_conv[0], out=self._u_fmu)
-            self._u_fmu += self._u_conv[1]
-
-    def _outputs_from_fmu(self):
-        """The output ports from _y_fmu, through the mapping."""
-        if self._y_conv is not None:
-            np.multiply(self._y_fmu, self._y_conv[0], out=self.y)
-            self.y += self._y_conv[1]
-
     def _check_causality(self, md, ports, causality):
         for port in ports:
             name = self.variable_name(port)
@@ -514,37 +481,44 @@ class FmuBlockBase(Block):
                                f"{md.modelName}: {', '.join(valid)}.")
             self._check_port_type(port, name, var)
 
-    def _read_outputs(self, k):
-        """_y_fmu from the FMU (the version's get calls)."""
-        raise NotImplementedError
-
-    def _write_inputs(self, k):
+    def _write_ops(self, program):
         """_u_fmu to the FMU (the version's set calls)."""
         raise NotImplementedError
 
-    def _step_fmu(self, k):
+    def _read_ops(self, program):
+        """_y_fmu from the FMU (the version's get calls)."""
+        raise NotImplementedError
+
+    def _step_ops(self, program):
         """The version's doStep from t_k = k h over h."""
         raise NotImplementedError
 
-    def output(self, k):
+    def output_ops(self, program):
+        """[The inputs,] the get calls, the outputs through the mapping."""
         if self.inputs_early:
-            self._set_inputs(k)
-        self._read_outputs(k)
-        self._outputs_from_fmu()
+            self._input_ops(program)
+        self._read_ops(program)
+        if self._y_conv is not None:  # port = scale * variable + offset
+            program.add("AFFINE", len(self.outputs), dst=self.y, src=self._y_fmu,
+                        a=self._y_conv[0], b=self._y_conv[1])
 
-    def advance(self, k):
+    def advance_ops(self, program):
+        """[The inputs,] the doStep."""
         if not self.inputs_early:  # its inputs arrive after all outputs of step k are read
-            self._set_inputs(k)
-        self._step_fmu(k)
+            self._input_ops(program)
+        self._step_ops(program)
 
-    def _set_inputs(self, k):
-        self._inputs_to_fmu()
-        self._write_inputs(k)
+    def _input_ops(self, program):
+        """The inputs through the mapping, then the set calls."""
+        if self._u_conv is not None:
+            program.add("AFFINE", len(self.inputs), dst=self._u_fmu, src=self.u,
+                        a=self._u_conv[0], b=self._u_conv[1])
+        self._write_ops(program)
 
-    def initial_output(self):
-        if not self.inputs_early:  # output(k) reads the FMU as its last inputs left it
-            self._set_inputs(0)
-        self.output(0)
+    def initial_ops(self, program):
+        if not self.inputs_early:  # the output reads the FMU as its last inputs left it
+            self._input_ops(program)
+        self.output_ops(program)
 
     def close(self):
         self.instance.close()
@@ -554,8 +528,10 @@ class FmuBlock(FmuBlockBase):
     """An FMI 2.0 Co-Simulation FMU, stepped through fmpy's loaded library.
 
     The FMI calls go straight to the library's ``fmi2SetReal``, ``fmi2GetReal``
-    and ``fmi2DoStep`` with the port buffers passed as pointers, so a step costs
-    three foreign calls and no Python lists.
+    and ``fmi2DoStep`` with the port buffers passed as pointers (the SET_REAL,
+    GET_REAL and DO_STEP ops of ``cosim.program``), so a step costs three foreign
+    calls and no Python lists.  Integer, Enumeration and Boolean ports go through
+    fmpy's getters and setters, in Python.
 
     The block has direct feedthrough unless the model description declares
     that none of its outputs depends on an input (``declares_feedthrough``).
@@ -577,8 +553,8 @@ class FmuBlock(FmuBlockBase):
 
     def _bind(self, md):
         #: {FMI type: (port indices, value references)} of the ports that are not Real,
-        #: read and written through their own getters as float64 port values; with any,
-        #: the block steps in the Python executor
+        #: read and written through their own getters as float64 port values (a CALL op:
+        #: with any, the block steps in the Python executor)
         self.typed_inputs, self.typed_outputs = (self._typed(md, ports)
                                                  for ports in (self.inputs, self.outputs))
         self.feedthrough = declares_feedthrough(md, [self.variable_name(p) for p in self.outputs])
@@ -587,14 +563,8 @@ class FmuBlock(FmuBlockBase):
         self._y_real, self._y_buffer = self._real_ports(self.outputs, self.typed_outputs, self._y_fmu)
         self._u_vr = self._references([self.inputs[i] for i in self._u_real])
         self._y_vr = self._references([self.outputs[i] for i in self._y_real])
-        self._u_ptr = self._u_buffer.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
-        self._y_ptr = self._y_buffer.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
         dll = self.instance.fmu.dll
         self._set, self._get, self._step = dll.fmi2SetReal, dll.fmi2GetReal, dll.fmi2DoStep
-        # The same functions without argtypes, called on ctypes arguments made once in
-        # initialize(): ctypes then converts nothing per call (about 0.5 us saved each).
-        self._set_raw, self._get_raw, self._step_raw = (
-            _BARE_FMI2(ctypes.cast(f, ctypes.c_void_p).value) for f in (self._set, self._get, self._step))
 
     def _typed(self, md, ports):
         groups = {}
@@ -618,11 +588,6 @@ class FmuBlock(FmuBlockBase):
         self._h = h
         self.instance.initialize(self.start_values)
         self._c = self.instance.fmu.component
-        component = ctypes.c_void_p(self._c)
-        self._set_args = (component, self._u_vr, ctypes.c_size_t(len(self._u_vr)), self._u_ptr)
-        self._get_args = (component, self._y_vr, ctypes.c_size_t(len(self._y_vr)), self._y_ptr)
-        self._t = ctypes.c_double(0.0)  # the step's start time, updated in place
-        self._step_args = (component, self._t, ctypes.c_double(h), ctypes.c_int(1))
 
     def _fail(self, what, k, status):
         log = self.instance.log.text()
@@ -631,25 +596,34 @@ class FmuBlock(FmuBlockBase):
         raise FmuError(f"{self.name}: {what} returned status {status} at t = {k * self._h:.6g} s."
                        f"{hint} The run stopped there; the trace so far is kept.\n{log}")
 
-    def _read_outputs(self, k):
-        status = self._get_raw(*self._get_args)
-        if status > 1:
-            self._fail("fmi2GetReal", k, status)
-        if self.typed_outputs:
-            self._y_fmu[self._y_real] = self._y_buffer
-            for kind, (indices, vrs) in self.typed_outputs.items():
-                self._y_fmu[indices] = self._typed_call(kind, k, vrs)
-
-    def _write_inputs(self, k):
+    def _write_ops(self, program):
         if self.typed_inputs:
-            self._u_buffer[:] = self._u_fmu[self._u_real]
-            for kind, (indices, vrs) in self.typed_inputs.items():
-                values = self._u_fmu[indices]
-                self._typed_call(kind, k, vrs, [int(round(v)) for v in values]
-                                 if kind == "Integer" else [bool(v) for v in values])
-        status = self._set_raw(*self._set_args)
-        if status > 1:
-            self._fail("fmi2SetReal", k, status)
+            program.call(self._write_typed)
+        program.add("SET_REAL", len(self._u_real), src=self._u_buffer, vr=self._u_vr, c=self._c,
+                    fn=self._set, failure=(self._fail, "fmi2SetReal"))
+
+    def _read_ops(self, program):
+        program.add("GET_REAL", len(self._y_real), dst=self._y_buffer, vr=self._y_vr, c=self._c,
+                    fn=self._get, failure=(self._fail, "fmi2GetReal"))
+        if self.typed_outputs:
+            program.call(self._read_typed)
+
+    def _step_ops(self, program):
+        program.add("DO_STEP", c=self._c, fn=self._step, failure=(self._fail, "fmi2DoStep"))
+
+    def _write_typed(self, k):
+        """The typed inputs through fmpy's setters; the Real ones into their buffer."""
+        self._u_buffer[:] = self._u_fmu[self._u_real]
+        for kind, (indices, vrs) in self.typed_inputs.items():
+            values = self._u_fmu[indices]
+            self._typed_call(kind, k, vrs, [int(round(v)) for v in values]
+                             if kind == "Integer" else [bool(v) for v in values])
+
+    def _read_typed(self, k):
+        """The Real outputs from their buffer; the typed ones through fmpy's getters."""
+        self._y_fmu[self._y_real] = self._y_buffer
+        for kind, (indices, vrs) in self.typed_outputs.items():
+            self._y_fmu[indices] = self._typed_call(kind, k, vrs)
 
     def _typed_call(self, kind, k, vrs, values=None):
         """fmpy's get/set of Integer or Boolean values (as float64 when read); a status above
@@ -662,47 +636,12 @@ class FmuBlock(FmuBlockBase):
         except Exception as e:  # fmpy raises FMICallException, carrying the status
             self._fail(f"fmi2{direction.capitalize()}{kind}", k, getattr(e, "status", e))
 
-    def _step_fmu(self, k):
-        self._t.value = k * self._h
-        status = self._step_raw(*self._step_args)
-        if status > 1:
-            self._fail("fmi2DoStep", k, status)
-
-    def native_output(self, program):
-        """output: [the inputs,] fmi2GetReal, convert the outputs."""
-        if self.typed_inputs or self.typed_outputs:
-            raise NotNative(f"{self.name}: ports of types other than Real")
-        if self.inputs_early:
-            self._native_inputs(program)
-        program.add("GET_REAL", len(self.outputs), dst=self._y_fmu, vr=self._y_vr, c=self._c,
-                    fn=self._get, failure=(self._fail, "fmi2GetReal"))
-        if self._y_conv is not None:
-            program.add("AFFINE", len(self.outputs), dst=self.y, src=self._y_fmu,
-                        a=self._y_conv[0], b=self._y_conv[1])
-
-    def native_advance(self, program):
-        """advance: [the inputs,] fmi2DoStep."""
-        if not self.inputs_early:
-            self._native_inputs(program)
-        program.add("DO_STEP", c=self._c, fn=self._step, failure=(self._fail, "fmi2DoStep"))
-
-    def _native_inputs(self, program):
-        """_set_inputs: convert the mapped inputs, fmi2SetReal."""
-        if self._u_conv is not None:
-            program.add("AFFINE", len(self.inputs), dst=self._u_fmu, src=self.u,
-                        a=self._u_conv[0], b=self._u_conv[1])
-        program.add("SET_REAL", len(self.inputs), src=self._u_fmu, vr=self._u_vr, c=self._c,
-                    fn=self._set, failure=(self._fail, "fmi2SetReal"))
 
 
 #: FMI 2.0 port types besides Real, by the name of their getter and setter (an
 #: Enumeration goes through the Integer functions).
 _PORT_TYPES = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer",
                "Boolean": "Boolean"}
-
-#: A C function returning fmi2Status (int), arguments passed as the ctypes objects given.
-_BARE_FMI2 = ctypes.CFUNCTYPE(ctypes.c_int)
-
 
 def declares_feedthrough(md, output_variables):
     """Whether any of these outputs may depend on an input within a step.

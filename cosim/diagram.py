@@ -6,23 +6,23 @@ sees the outputs of the blocks feeding it:
 
 - ``"gauss-seidel"`` (the default): within the step.  Each block with direct
   feedthrough comes after the blocks feeding it, and its inputs are copied
-  just before its ``output(k)``; a cycle of direct-feedthrough ports is an
+  just before its output; a cycle of direct-feedthrough ports is an
   algebraic loop, reported, naming the cycle, when the diagram is built.
 - ``"jacobi"``: as libcosim, ecos and ``fmpy.ssp`` do.  Every block's
-  ``output(k)`` is evaluated on the inputs of step k - 1, and only then are
+  output at step k is evaluated on the inputs of step k - 1, and only then are
   the inputs of step k copied, so an FMU's output at t_k still carries the
   previous input through its feedthrough.  There are no algebraic loops.
 
-``schedule`` is the one definition of a step that both executors (the
-simulator's Python loop and ``cosim.native``) run.  Before step 0, under Jacobi
-coupling, ``propagate_initial_values`` sets the inputs of "step -1" as libcosim's
-initialization does; then, every step:
+``schedule`` is the one definition of a step; ``cosim.program`` lays it out as
+ops, which both executors (Python and ``cosim.native``) run.  Before step 0,
+under Jacobi coupling, ``cosim.program.initial_program`` sets the inputs of
+"step -1" as libcosim's initialization does; then, every step:
 
-1. for each block of ``early``, in order: copy its inputs, if listed, then
-   ``output(k)``;
+1. for each block of ``early``, in order: copy its inputs, if listed, then its
+   output;
 2. copy the inputs of ``late``;
 3. record every block's outputs at t_k;
-4. ``advance(k)`` every block.
+4. advance every block.
 """
 from dataclasses import dataclass
 
@@ -90,24 +90,6 @@ class Diagram:
         return Schedule(early=[(b, copies[b] if b.inputs_early else []) for b in self.order],
                         late=[(b, copies[b]) for b in self.order
                               if not b.inputs_early and copies[b]])
-
-    def propagate_initial_values(self):
-        """Under Jacobi coupling, the inputs step 0's outputs are evaluated on: the outputs
-        at t = 0 copied through the connections, once per block, so that they settle
-        through any chain of feedthrough blocks (libcosim initializes the same way).
-
-        Without it, those inputs would be zeros: a controller behind a separate rotation
-        block would see its accelerometer's 1 g rest reading as a one-step kick.
-        Gauss-Seidel coupling needs none: a feedthrough block reads its inputs within
-        the step, and a strictly proper block's output does not depend on them.
-        """
-        if self.coupling != "jacobi":
-            return
-        for _ in self.order:
-            for b in self.order:
-                b.initial_output()
-            for (dst, i), (src, j) in self.sources.items():
-                dst.u[i] = src.y[j]
 
     def _port(self, endpoint, kind):
         name, port = split_port(endpoint)

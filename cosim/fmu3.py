@@ -184,6 +184,16 @@ class Fmu3Block(FmuBlockBase):
         raise FmuError(f"{self.name}: {problem}. The run stopped there; the trace so far is "
                        f"kept.\n{self.instance.log.text()}")
 
+    # The FMI 3.0 calls run in Python (CALL ops): the C loop knows only FMI 2.0's.
+    def _write_ops(self, program):
+        program.call(self._write_inputs)
+
+    def _read_ops(self, program):
+        program.call(self._read_outputs)
+
+    def _step_ops(self, program):
+        program.call(self._step_fmu)
+
     def _write_inputs(self, k):
         status = self._set_float64(*self._set_args)
         if status > 1:

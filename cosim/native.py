@@ -1,12 +1,12 @@
-"""The stepping loop in C, for diagrams whose blocks it knows.
+"""The stepping loop in C, for programs whose ops it knows.
 
-``build`` compiles a diagram into a flat program of ops that point into the
-blocks' buffers (``native/loop.c`` says what each op does) and returns a
-stepper with the interface of ``cosim.simulator.PythonSteps`` that runs a
-whole chunk of steps in one C call.  It gives the same bits as the Python
-loop: the FMI calls go to the functions fmpy loaded, the state-space product
-to the very ``cblas_dgemv`` that ``numpy.dot`` calls, and every other op does
-numpy's operations in numpy's order.
+``build`` packs a ``cosim.program`` program (a diagram's step as ops pointing
+into the blocks' buffers; ``native/loop.c`` says what each op does) into C
+structs and returns a stepper with the interface of
+``cosim.program.PythonSteps`` that runs a whole chunk of steps in one C call.
+It gives the same bits as the Python executor: the FMI calls go to the
+functions fmpy loaded, the state-space product to the very ``cblas_dgemv`` that
+``numpy.dot`` calls, and every other op does numpy's operations in numpy's order.
 
 ``build`` returns None, and the simulator steps in Python, when
 
@@ -16,20 +16,14 @@ numpy's operations in numpy's order.
   by hand for development (fmpy ships the FMI headers)::
 
       FMI2=$(python -c "import fmpy, os; print(os.path.dirname(fmpy.__file__))")/c-code
-      cc -O2 -shared -fPIC -ffp-contract=off -I "$FMI2" cosim/native/loop.c \\
+      cc -O2 -shared -fPIC -ffp-contract=off -I "$FMI2" -I fmu/glue cosim/native/loop.c \\
          -o /tmp/cosim_native.so -lm
       export LINKAGE_COSIM_NATIVE_LIB=/tmp/cosim_native.so
 
-- a block's own class does not define ``native_output`` and ``native_advance``
-  (a subclass may step differently, so a base's do not count), or they raise
-  ``cosim.blocks.NotNative`` for its configuration (an FMU with Integer or
-  Boolean ports, a state-space product numpy does not send to gemv, numpy's
-  ``cblas_dgemv`` not found).  Today FmuBlock, SignalBlock, RotationBlock and
-  StateSpaceBlock define them.
-
-A block's ops sit next to its ``output`` and ``advance`` and mirror them: a
-change to one needs the same change to the other, and ``tests/test_native.py``
-shows any difference.
+- an op is one C cannot run: a CALL (a block's work written in Python, FMI 3.0
+  calls, an FMU's Integer or Boolean ports), a product numpy does not send to
+  gemv (a vector), numpy's ``cblas_dgemv`` not found, or a table or record
+  whose rows are not contiguous.
 """
 import ctypes
 import functools
@@ -38,7 +32,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .blocks import NotNative
 
 LIBRARY_ENV = "LINKAGE_COSIM_NATIVE_LIB"
 
@@ -58,7 +51,7 @@ class Op(ctypes.Structure):
 
 
 class _Unsupported(Exception):
-    """The diagram holds a block the C loop does not know."""
+    """The program holds an op the C loop cannot run."""
 
 
 @functools.cache
@@ -131,140 +124,98 @@ def _matches_numpy_dot(lib, address, kind):
     return True
 
 
-def build(diagram, values, n_steps, h):
-    """A C stepper with the interface of ``PythonSteps``, or None.
-
-    Call it after every block is initialized: the ops point into the buffers
-    the blocks hold then.  ``values`` is the chunk buffer: step k of a chunk
-    that starts at k0 is recorded in row k - k0.
-
-    Raises
-    ------
-    ValueError
-        If ``values`` does not have one column per output.
-    """
-    n_columns = sum(len(b.outputs) for b in diagram.order)
-    if values.ndim != 2 or values.shape[1] != n_columns:  # C would write past its end
-        raise ValueError(f"values has shape {values.shape}; the diagram records {n_columns} "
-                         f"outputs per step.")
+def build(program, n_steps, h):
+    """A C stepper for ``program`` (``cosim.program``) with the interface of
+    ``PythonSteps``, or None where the library or an op is not supported (module
+    docstring)."""
     lib = library()
-    if lib is None or values.dtype != np.float64 or not values.flags.c_contiguous:
+    if lib is None:
         return None
     try:
-        program = _Program(diagram, values, n_steps)
-    except (_Unsupported, NotNative):
+        return NativeSteps(lib, _Packed(program), n_steps, h)
+    except _Unsupported:
         return None
-    return NativeSteps(lib, program, n_steps, h)
 
 
 class NativeSteps:
     """Steps k0 <= k < k1 in one C call; ``k`` is the step in progress, as in PythonSteps."""
 
-    def __init__(self, lib, program, n_steps, h):
-        self._run, self._program = lib.cosim_run, program
-        self._ops = (Op * len(program.ops))(*program.ops)
+    def __init__(self, lib, packed, n_steps, h):
+        self._run, self._packed = lib.cosim_run, packed
         self._k_failed, self._status = ctypes.c_int64(), ctypes.c_int32()
         self.n_steps, self.h, self.k = n_steps, h, 0
 
     def __call__(self, k0, k1):
         if not 0 <= k0 <= k1 <= self.n_steps + 1:
             raise ValueError(f"steps {k0} to {k1} are outside the run's 0 to {self.n_steps}.")
-        if k1 - k0 > self._program.rows:  # C would run past the chunk buffers
+        if k1 - k0 > self._packed.rows:  # C would run past the chunk buffers
             raise ValueError(f"a chunk of {k1 - k0} steps; the buffers hold "
-                             f"{self._program.rows}.")
+                             f"{self._packed.rows}.")
         # Rows before k0 are complete; an interrupt that lands right after the
         # C call returns costs this chunk and no more.
         self.k = k0
-        failed = self._run(self._ops, len(self._ops), self._program.n_output, k0, k1,
-                           self.n_steps, self.h, ctypes.byref(self._k_failed),
-                           ctypes.byref(self._status))
+        packed = self._packed
+        failed = self._run(packed.ops, len(packed.ops), packed.n_output, k0, k1, self.n_steps,
+                           self.h, ctypes.byref(self._k_failed), ctypes.byref(self._status))
         if failed >= 0:
             self.k = self._k_failed.value
-            fail, what = self._program.failures[failed]
-            fail(what, self.k, self._status.value)  # raises the Python loop's FmuError
+            fail, what = packed.failures[failed]
+            fail(what, self.k, self._status.value)  # raises the Python executor's error
         self.k = k1
 
 
-class _Program:
-    """A diagram as ops: ``ops[:n_output]`` run every step, the rest advance the blocks.
+class _Packed:
+    """A program as C ``Op`` structs; ``failures[i]`` is op i's ``(fail, what)``, ``rows``
+    the longest chunk its tables and records hold, ``keep`` every object an op points
+    into."""
 
-    The order is ``diagram.schedule``'s, as PythonSteps runs it: the early
-    blocks' input copies and outputs; the late input copies; the record of row
-    k; then each block's advance.  ``failures[i]`` is ``(fail, FMI function)`` for
-    the FMI ops, ``fail(what, k, status)`` (given by the block) raising its error;
-    ``keep`` holds every array an op points into.
-    """
+    def __init__(self, program):
+        self.n_output, self.failures, self.keep, self.rows = program.n_output, {}, [], 2 ** 62
+        structs = []
+        for i, op in enumerate(program.ops):
+            if op.failure is not None:
+                self.failures[i] = op.failure
+            structs.append(getattr(self, f"_{op.kind.lower()}", self._plain)(op))
+        self.ops = (Op * len(structs))(*structs)
 
-    def __init__(self, diagram, values, n_steps):
-        blocks = diagram.order
-        self.n_steps, self.rows = n_steps, values.shape[0]  # rows: the longest chunk
-        self.ops, self.failures, self.keep = [], {}, [values]
-        compilers = {b: _compiler(b) for b in blocks}
-        for b, copies in diagram.schedule.early:
-            self._copies(copies)
-            compilers[b][0](b, self)
-        for _, copies in diagram.schedule.late:
-            self._copies(copies)
-        self._record(blocks, values)
-        self.n_output = len(self.ops)
-        for b in blocks:
-            compilers[b][1](b, self)
+    def _plain(self, op):
+        """COPY, AFFINE, the FMI calls, ROTATION: the fields as they are."""
+        if op.kind == "CALL":
+            raise _Unsupported(op.kind)
+        return self._struct(op.kind, op)
 
-    def add(self, kind, n=0, dst=None, src=None, a=None, b=None, vr=None, c=None, fn=None,
-            rows=0, stride=0, failure=None):
-        """Append an op of kind ``kind`` (its name in loop.c's OP_KINDS); array arguments
-        (numpy or ctypes) are kept alive and passed by address."""
-        if failure is not None:
-            self.failures[len(self.ops)] = failure
-        if fn is not None and not isinstance(fn, int):
-            fn = _function(fn)
-        self.ops.append(Op(kind=op_kind(kind), n=n, rows=rows, stride=stride,
-                           dst=self._address(dst), src=self._address(src), a=self._address(a),
-                           b=self._address(b), vr=self._address(vr), c=c, fn=fn))
-
-    def gemv(self, dst, matrix, src):
-        """dst = matrix @ src through the ``cblas_dgemv`` that ``numpy.dot(matrix, src,
-        out=dst)`` calls, so the same bits; NotNative where it is not found."""
-        found = numpy_dgemv()
-        if found is None:
-            raise NotNative("numpy's cblas_dgemv was not found")
+    def _gemv(self, op):
+        found, (rows, cols) = numpy_dgemv(), op.a.shape
+        # numpy.dot calls gemv only for a C-ordered matrix (not a vector)
+        if found is None or min(rows, cols) <= 1 or not op.a.flags.c_contiguous:
+            raise _Unsupported("GEMV")
         address, kind = found
-        rows, cols = matrix.shape
-        self.add(kind, cols, dst=dst, src=src, a=matrix, fn=address, rows=rows)
+        return self._struct(kind, op._replace(n=cols, fn=address), rows=rows)
 
-    def table(self, dst, table):
-        """dst = row k - k0 of ``table``, the chunk's values (C order), each step."""
-        if not table.flags.c_contiguous:  # row r must start at r * (number of columns)
-            raise NotNative("a table not in C order")
-        self.rows = min(self.rows, table.shape[0])
-        self.add("TABLE", table.shape[1], dst=dst, src=table, stride=table.shape[1])
+    def _table(self, op):
+        return self._struct(op.kind, op, stride=self._row_stride(op.src))
+
+    def _record(self, op):
+        return self._struct(op.kind, op, stride=self._row_stride(op.dst))
+
+    def _row_stride(self, rows):
+        """The distance between rows [doubles] of a 2-D array whose rows are contiguous."""
+        if rows.dtype != np.float64 or rows.strides[1] != 8 or rows.strides[0] % 8:
+            raise _Unsupported("rows that are not contiguous")
+        self.rows = min(self.rows, rows.shape[0])
+        return rows.strides[0] // 8
+
+    def _struct(self, kind, op, rows=0, stride=0):
+        fn = op.fn if op.fn is None or isinstance(op.fn, int) else _function(op.fn)
+        return Op(kind=op_kind(kind), n=op.n, rows=rows, stride=stride,
+                  dst=self._address(op.dst), src=self._address(op.src), a=self._address(op.a),
+                  b=self._address(op.b), vr=self._address(op.vr), c=op.c, fn=fn)
 
     def _address(self, x):
-        if x is None or isinstance(x, int):
-            return x
+        if x is None:
+            return None
         self.keep.append(x)
         return x.ctypes.data if isinstance(x, np.ndarray) else ctypes.addressof(x)
-
-    def _copies(self, copies):
-        for dst, i, src, j in copies:  # u[i] = y[j], as PythonSteps does
-            self.add("COPY", 1, dst=dst.u[i:], src=src.y[j:])
-
-    def _record(self, blocks, values):
-        start = 0
-        for b in blocks:  # the columns of simulator.column_slices
-            if b.outputs:
-                self.add("RECORD", len(b.outputs), dst=values.ctypes.data + 8 * start,
-                         src=b.y, stride=values.shape[1])
-            start += len(b.outputs)
-
-
-def _compiler(block):
-    """(output, advance) functions adding ``block``'s ops to a _Program: its own class's
-    ``native_output`` and ``native_advance`` (cosim.blocks.Block)."""
-    own = vars(type(block))
-    if "native_output" not in own or "native_advance" not in own:
-        raise _Unsupported(block.name)
-    return own["native_output"], own["native_advance"]
 
 
 def _function(ctypes_function):

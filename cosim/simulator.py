@@ -3,8 +3,9 @@
 Per step k: the blocks' inputs are copied from their sources and their outputs
 evaluated, in the diagram's schedule (Gauss-Seidel or Jacobi coupling, see
 ``cosim.diagram``); the port values are recorded; then every block advances
-from t_k to t_k + h.  Time is k h from an integer counter, so it
-never drifts.
+from t_k to t_k + h.  That step is one program of ops (``cosim.program``), run
+in C (``cosim.native``) or, where C cannot run an op, in Python.  Time is k h
+from an integer counter, so it never drifts.
 
 The steps run in chunks of at most ``blocks.CHUNK_TIME`` = 0.1 s of simulated
 time, into a buffer of one chunk.  After each chunk the rows go to the MCAP
@@ -27,6 +28,7 @@ import numpy as np
 
 from . import native
 from .blocks import chunk_rows
+from .program import PythonSteps, column_slices, initial_program, step_program
 
 
 @dataclass
@@ -59,54 +61,6 @@ class SimulationStopped(RuntimeError):
     def __init__(self, message, result):
         super().__init__(message)
         self.result = result
-
-
-class PythonSteps:
-    """Steps k0 <= k < k1 of a diagram in Python; ``k`` is the step in progress.
-
-    It runs ``diagram.schedule`` (see ``cosim.diagram``), recording step k into
-    row k - k0 of ``values`` (one chunk).  ``native.build`` runs the same
-    schedule in C for diagrams whose blocks it knows; this is the reference it is
-    tested against.
-    """
-
-    def __init__(self, diagram, values, n_steps):
-        blocks = diagram.order
-
-        def buffers(copies):
-            return [(dst.u, i, src.y, j) for dst, i, src, j in copies]
-        self.plan = [(b, buffers(copies)) for b, copies in diagram.schedule.early]
-        self.late = [(b, buffers(copies)) for b, copies in diagram.schedule.late]
-        self.record = [(b.y, cols) for b, cols in column_slices(blocks)]
-        self.blocks, self.values, self.n_steps, self.k = blocks, values, n_steps, 0
-
-    def __call__(self, k0, k1):
-        values, n_steps = self.values, self.n_steps
-        for k in range(k0, k1):
-            self.k = k
-            for b, copies in self.plan:
-                for u, i, y, j in copies:
-                    u[i] = y[j]
-                b.output(k)
-            for b, copies in self.late:  # inputs that arrive after every output
-                for u, i, y, j in copies:
-                    u[i] = y[j]
-            row = values[k - k0]
-            for y, cols in self.record:
-                row[cols] = y
-            if k < n_steps:
-                for b in self.blocks:
-                    b.advance(k)
-        self.k = k1
-
-
-def column_slices(blocks):
-    """[(block, slice of its output columns)] in the recorded ``values``."""
-    out, start = [], 0
-    for b in blocks:
-        out.append((b, slice(start, start + len(b.outputs))))
-        start += len(b.outputs)
-    return out
 
 
 def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
@@ -165,7 +119,7 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
     chunk = chunk_rows(h)
     values = np.empty((min(chunk, n_steps + 1), len(columns)))
     traced_columns = [cols for b, cols in column_slices(blocks) if b in traced]
-    stepper, k, done = PythonSteps(diagram, values, n_steps), 0, 0
+    stepper, k, done = None, 0, 0
 
     def hand_on(k0, k1):
         """Steps k0..k1-1, in rows 0.. of values, to the trace and the kept rows."""
@@ -179,19 +133,21 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
         with sigterm_as_interrupt():
             for b in blocks:
                 b.initialize(h, n_steps)
-            stepper = (use_native and native.build(diagram, values, n_steps, h)) or stepper
+            program = step_program(diagram, values)  # after initialize: it points into buffers
+            stepper = ((use_native and native.build(program, n_steps, h))
+                       or PythonSteps(program, n_steps, h))
             while k <= n_steps:
                 k1 = min(k + chunk, n_steps + 1)
                 for b in blocks:
                     b.prepare(k, k1)
                 if k == 0:
-                    diagram.propagate_initial_values()
+                    PythonSteps(initial_program(diagram), 0, h)(0, 1)
                 stepper(k, k1)
                 done = k = hand_on(k, k1)
                 if progress:
                     progress(_durable_step(writer, k - 1, h), n_steps)
     except (KeyboardInterrupt, Exception) as e:
-        k = stepper.k
+        k = stepper.k if stepper else 0
         if k > done:  # the complete steps of the chunk in progress
             hand_on(done, k)
         if writer and k == 0:  # refused before its first step: an existing trace stays
@@ -280,7 +236,7 @@ def _check_disk(path, rows, writer_step_bytes):
 
 
 def _loop_name(stepper):
-    return "Python" if isinstance(stepper, PythonSteps) else "C"
+    return "C" if isinstance(stepper, native.NativeSteps) else "Python"
 
 
 def _step_count(h, stop_time):

@@ -18,6 +18,7 @@ from controllers.identify import (compliance_exact, compliance_printed, identify
 from controllers.model import load
 from controllers.zoh import c2d
 from cosim.blocks import accelerometer_rotation
+from cosim.program import BlockSteps
 from cosim.experiment import run_excitation
 from cosim.identification import identify, validate
 from cosim.linearize import true_model
@@ -161,9 +162,10 @@ def test_rotation_and_rest_bias_removal():
     y_plain = exp.cartesian_accelerations(plain)
     # Vectorized (6.14) equals the master's block, sample by sample.
     block = accelerometer_rotation()
+    steps = BlockSteps(block, plain.ts)
     for k in (0, 1234, 5999):
         block.u[:] = [plain.outputs[n][k] for n in block.inputs]
-        block.output(k)
+        steps.output(k)
         assert np.allclose(block.y, y_plain[k], rtol=0, atol=1e-12)
     # A real accelerometer's 1 g pickup, measured at rest, is removed exactly.
     y_raw = exp.cartesian_accelerations(biased)

@@ -6,6 +6,7 @@ from conftest import start_values
 from cosim.blocks import (FmuBlock, FunctionBlock, SignalBlock, StateSpaceBlock,
                           accelerometer_rotation)
 from cosim.diagram import Diagram
+from cosim.program import BlockSteps
 from cosim.fmi import FmuError
 from cosim.simulator import simulate
 from test_two_mass import printed_model, zoh
@@ -92,7 +93,7 @@ def test_fmu_ports_must_have_the_right_causality(linkage):
 def test_rotation_block_is_6_14():
     rot = accelerometer_rotation()
     rot.u[:] = [2.0, 0.5, 0.3, -0.1]
-    rot.output(0)
+    BlockSteps(rot, H).output(0)
     a = 0.2
     np.testing.assert_allclose(rot.y, [2 * np.cos(a) - 0.5 * np.sin(a), 2 * np.sin(a) + 0.5 * np.cos(a)])
 

@@ -15,6 +15,7 @@ from cosim import native
 from cosim.blocks import (FmuBlock, FunctionBlock, SignalBlock, StateSpaceBlock,
                           accelerometer_rotation)
 from cosim.diagram import Diagram
+from cosim.program import step_program
 from cosim.simulator import SimulationStopped, simulate
 
 H = 1e-4
@@ -148,12 +149,15 @@ def test_unknown_block_falls_back_to_python(two_mass, built):
     np.testing.assert_array_equal(result["split.u2"], -0.5 * result["force.f"])
 
 
-def test_a_subclass_of_a_native_block_steps_in_python(two_mass, built):
-    """A subclass may step differently from its base, so the base's ops do not count:
-    only a class that defines native_output and native_advance itself runs in C."""
+def test_python_work_in_a_block_steps_in_python(two_mass, built):
+    """A block whose ops include a CALL (work written in Python) runs in the Python
+    executor, its base's ops and its own work in their order."""
     class Doubled(SignalBlock):
-        def output(self, k):
-            super().output(k)
+        def output_ops(self, program):
+            super().output_ops(program)
+            program.call(self.double)
+
+        def double(self, k):
             self.y *= 2.0
     plant = FmuBlock("plant", two_mass)
     force = Doubled("force", {"u1": {"kind": "constant", "value": 1.0},
@@ -164,6 +168,21 @@ def test_a_subclass_of_a_native_block_steps_in_python(two_mass, built):
     np.testing.assert_array_equal(result["force.u1"], 2.0)
 
 
+def test_a_python_override_of_a_blocks_ops_is_what_steps(two_mass, built):
+    """A subclass that writes its output in Python replaces the ops it inherits: the most
+    derived definition is the block's work, in whichever executor."""
+    class Ramp(SignalBlock):
+        def output(self, k):
+            self.y[:] = [k * 1e-3, 0.0]
+    plant = FmuBlock("plant", two_mass)
+    force = Ramp("force", {"u1": {"kind": "constant", "value": 1.0},
+                           "u2": {"kind": "constant", "value": 0.0}})
+    result = simulate(Diagram([plant, force], [("force.u1", "plant.u1"),
+                                               ("force.u2", "plant.u2")]), H, 0.01)
+    assert built == [None]
+    np.testing.assert_array_equal(result["force.u1"], np.arange(101) * 1e-3)
+
+
 def test_stepper_keeps_to_the_run(two_mass):
     torque = {"kind": "white", "std": 1.0, "seed": 4}
     diagram = Diagram([FmuBlock("plant", two_mass), SignalBlock("u", {"u1": torque, "u2": torque})],
@@ -172,9 +191,9 @@ def test_stepper_keeps_to_the_run(two_mass):
         b.initialize(H, 10)
     try:
         with pytest.raises(ValueError, match="values has shape"):
-            native.build(diagram, np.empty((11, 5)), 10, H)
+            step_program(diagram, np.empty((11, 5)))
         values = np.full((4, 6), np.nan)  # a chunk buffer of 4 steps
-        stepper = native.build(diagram, values, 10, H)
+        stepper = native.build(step_program(diagram, values), 10, H)
         with pytest.raises(ValueError, match="outside the run"):
             stepper(5, 12)
         with pytest.raises(ValueError, match="a chunk of 5 steps; the buffers hold 4"):

@@ -23,6 +23,7 @@ from cosim import ssp
 from cosim import system as systems
 from cosim.blocks import SignalBlock
 from cosim.diagram import Diagram
+from cosim.program import BlockSteps
 from cosim.simulator import simulate
 from cosim.ssp_export import export
 from cosim.ssp_fmus import rotation_fmu, signal_fmu
@@ -193,11 +194,12 @@ def test_generated_rotation_fmu_equals_the_python_rotation(tmp_path):
     rng = np.random.default_rng(7)
     u = rng.normal(scale=[20.0, 20.0, 3.0, 3.0], size=(200, 4))
     block.initialize(H, 1)
+    steps = BlockSteps(block, H)
     expected = np.empty((2, len(u)))
     rotation.rotate(u.T, expected)
     for row, want in zip(u, expected.T):
         block.u[:] = row
-        block.output(0)
+        steps.output(0)
         assert np.array_equal(block.y, want)
     block.close()
 

@@ -5,8 +5,8 @@
  * fmpy loaded.  cosim_run executes steps k0 <= k < k1 of that program with no
  * allocation and no Python in between.
  *
- * Each op does the floating-point operations of the Python block it replaces,
- * in the same order, so both loops give the same bits.  That is why this file
+ * Each op does the floating-point operations of the same op in the Python
+ * executor (cosim/program.py), in the same order, so both give the same bits.  That is why this file
  * must be built with -ffp-contract=off (numpy multiplies, then adds; a fused
  * multiply-add rounds once) and why the state-space product calls numpy's own
  * cblas_dgemv instead of a loop of ours (BLAS sums in its own order).

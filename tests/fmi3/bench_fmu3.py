@@ -20,6 +20,7 @@ import numpy as np
 from cosim import fmus, native
 from cosim.blocks import FmuBlock, SignalBlock
 from cosim.diagram import Diagram
+from cosim.program import BlockSteps
 from cosim.fmu3 import Fmu3Block
 from cosim.simulator import simulate
 
@@ -30,13 +31,14 @@ MAPPING = {"u1": ("u1", 2.0, 0.0), "x1": ("x1", 1e3, 0.0)}
 def block_step(block):
     """Best µs per output(k) + advance(k) of one block with inputs held."""
     block.initialize(H, RUNS * STEPS)
+    steps = BlockSteps(block, H)
     block.u[:] = [0.3, -0.2]
     best = np.inf
     for run in range(RUNS):
         start = time.perf_counter()
         for k in range(run * STEPS, (run + 1) * STEPS):
-            block.output(k)
-            block.advance(k)
+            steps.output(k)
+            steps.advance(k)
         best = min(best, (time.perf_counter() - start) / STEPS)
     block.close()
     return 1e6 * best
