@@ -637,11 +637,11 @@ class FmuBlock(FmuBlockBase):
             self._fail(f"fmi2{direction.capitalize()}{kind}", k, getattr(e, "status", e))
 
 
-
 #: FMI 2.0 port types besides Real, by the name of their getter and setter (an
 #: Enumeration goes through the Integer functions).
 _PORT_TYPES = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer",
                "Boolean": "Boolean"}
+
 
 def declares_feedthrough(md, output_variables):
     """Whether any of these outputs may depend on an input within a step.
