@@ -20,7 +20,6 @@ import numpy as np
 
 from traces.files import save_figure
 
-from .h2 import spectral_radius
 from .model import Model
 from .timing import as_sampled
 
@@ -94,15 +93,6 @@ def poles(plant, controller, coupling="gauss-seidel"):
     """Closed-loop poles (eigenvalues of A_cl), sorted by decreasing |z|."""
     eig = np.linalg.eigvals(closed_loop(plant, controller, coupling)[0])
     return eig[np.argsort(-np.abs(eig))]
-
-
-def summary(plant, controller, coupling="gauss-seidel"):
-    """Spectral radius, 1 - radius and the slowest time constant [s] of the closed loop."""
-    A_cl = closed_loop(plant, controller, coupling)[0]
-    rho = spectral_radius(A_cl)
-    tau = np.inf if rho >= 1 else -plant.ts / np.log(rho)
-    return {"closed_loop_spectral_radius": rho, "closed_loop_1_minus_radius": 1 - rho,
-            "slowest_time_constant_s": float(tau), "stable": bool(rho < 1)}
 
 
 def tracking_error(plant, controller, amplitudes, frequencies, coupling="gauss-seidel"):

@@ -73,8 +73,8 @@ def design(model, mixed=False, timing=DEFAULT_TIMING, R=paper.R_GAIN, D1=None, D
     report = robustness.report(model, controller)
     # in exact arithmetic the loop's poles are the regulator's and predictor's, checked above;
     # this checks the loop as it will run, with A_c rounded and the L D K cancellation
-    nominal = report["nominal_coupling"]
-    check_margin(report["couplings"][nominal]["closed_loop_1_minus_radius"], margin,
+    nominal = report.nominal_coupling
+    check_margin(report.couplings[nominal].closed_loop_1_minus_radius, margin,
                   f"closed loop (5.2) on the model under {nominal} coupling",
                   "rounding in A_c + B_c12 D_acc C_c; increase R or eps")
     controller.provenance = {
@@ -84,7 +84,7 @@ def design(model, mixed=False, timing=DEFAULT_TIMING, R=paper.R_GAIN, D1=None, D
                        "source": "the model's acc_offset" if model.acc_offset is not None
                        else "the model has no acc_offset: assumed 0"},
         "riccati": sol.checks, "optimal_h2_cost": optimal_cost(problem, sol),
-        "robustness": report,
+        robustness.PROVENANCE_KEY: report.summary(),
     }
     return controller
 

@@ -108,8 +108,11 @@ def write(path, entries):
 
 
 def plain(value):
-    """A JSON-ready version of a numpy array or scalar, a complex number ([re, im]) or a
-    path (for ``json.dumps(default=)``)."""
+    """A JSON-ready version of a numpy array or scalar, a complex number ([re, im]), a
+    path, or a report with a ``summary()`` (``identify.ValidationReport``,
+    ``robustness.RobustnessReport``, ...), for ``json.dumps(default=)``."""
+    if callable(getattr(value, "summary", None)):
+        return value.summary()
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):

@@ -73,7 +73,7 @@ def cmd_design(args):
                                    eps=args.eps, wcs_gain=args.wcs_gain, ws_zero=args.ws_zero,
                                    position_unit=args.position_unit)
     controller.save(args.out)
-    rep = controller.provenance["robustness"]
+    rep = robustness.of(controller)
     if args.plot:
         curves = {}
         if args.mixed:
@@ -92,7 +92,7 @@ def cmd_design(args):
     ric = controller.provenance["riccati"]
     print(f"DARE residuals: regulator {ric['regulator_residual']:.2g}, predictor "
           f"{ric['predictor_residual']:.2g} (tolerance {ric['residual_tol']:g})")
-    for line in robustness.format_report(rep):
+    for line in rep.lines():
         print("  " + line)
     if args.plot:
         print(f"plot: {args.plot}")
@@ -111,7 +111,7 @@ def cmd_analyse(args):
             "amplitudes_m": amplitudes, "frequencies_hz": frequencies,
             "rms_error_over_rms_command": {
                 c: analysis.tracking_error(plant, controller, amplitudes, frequencies, c).tolist()
-                for c in COUPLINGS if rep["couplings"][c]["stable"]}}
+                for c in COUPLINGS if rep.couplings[c].stable}}
     if args.plot:
         curves = {}
         if args.before:
@@ -123,7 +123,7 @@ def cmd_analyse(args):
         print(json.dumps(result, indent=1, default=plain))
         return status
     print(f"{args.controller} on {source}:")
-    for line in robustness.format_report(rep):
+    for line in rep.lines():
         print("  " + line)
     if "tracking_error" in result:
         for coupling, te in result["tracking_error"]["rms_error_over_rms_command"].items():
@@ -137,16 +137,17 @@ def cmd_analyse(args):
 
 
 def _verdict(rep):
-    """Stable under the coupling the controller's timing is for (its ``nominal_coupling``):
-    what `analyse`'s exit code says, and why."""
-    coupling = rep["nominal_coupling"]
-    loop = rep["couplings"][coupling]
-    if loop["stable"]:
+    """Whether the loop of a ``robustness.RobustnessReport`` is stable under the coupling
+    the controller's timing is for (its ``nominal_coupling``): what `analyse`'s exit code
+    says, and why."""
+    coupling = rep.nominal_coupling
+    loop = rep.couplings[coupling]
+    if loop.stable:
         return {"stable": True, "coupling": coupling, "reason": None}
     return {"stable": False, "coupling": coupling,
             "reason": f"the closed loop is UNSTABLE under {coupling} coupling, the one its "
-                      f"'{rep['timing']}' timing is for: rho(A_cl) = "
-                      f"{loop['closed_loop_spectral_radius']:.6g} >= 1"}
+                      f"'{rep.timing}' timing is for: rho(A_cl) = "
+                      f"{loop.closed_loop_spectral_radius:.6g} >= 1"}
 
 
 def register(subparsers):

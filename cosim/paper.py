@@ -146,10 +146,13 @@ def _channels(study):
 
 
 def _gain_ranges(design):
-    """The strict accelerometer gain error ranges under both couplings ([0, 0] if unknown)."""
-    couplings = design.get("robustness_on_true_plant", {}).get("couplings", {})
-    return [couplings.get(c, {}).get("acc_gain_error_range", {}).get("strict", [0.0, 0.0])
-            for c in ("gauss-seidel", "jacobi")]
+    """The strict accelerometer gain error ranges under both couplings ([0, 0] if unknown:
+    a refused design, or a loop without margins)."""
+    report = design.get("robustness_on_true_plant")
+    if report is None:
+        return [[0.0, 0.0], [0.0, 0.0]]
+    gains = (report.couplings[c].acc_gain_error_range for c in ("gauss-seidel", "jacobi"))
+    return [[0.0, 0.0] if g is None else g.strict for g in gains]
 
 
 def _tracking_claims(study, designs):
@@ -204,11 +207,10 @@ def _delayed_claims(study, designs):
                     "values": {"gauss-seidel": ranges[0], "jacobi": ranges[1]},
                     "passed": all(r[0] <= low and r[1] >= high for r in ranges)})
     if "lqg" in designs and "refused" not in designs["lqg"]:
+        jacobi = designs["lqg"]["robustness_on_true_plant"].couplings["jacobi"]
         out.append({"claim": f"{key} paper-timing LQG is unstable under Jacobi coupling (as "
                              f"libcosim and ecos run it), as the analysis says",
-                    "values": {"ρ(A_cl) under Jacobi": designs["lqg"][
-                        "robustness_on_true_plant"]["couplings"]["jacobi"][
-                        "closed_loop_spectral_radius"]},
+                    "values": {"ρ(A_cl) under Jacobi": jacobi.closed_loop_spectral_radius},
                     "passed": not designs["lqg"]["runs_under_jacobi"]})
     return out
 

@@ -162,20 +162,22 @@ def table_rows(results):
 
 
 def _robustness_text(rob):
-    parts = [f"ρ(A_c) {rob['controller_spectral_radius']:.3g}"]
+    """One cell of a ``robustness.RobustnessReport``: rho(A_c), then stability, the strict
+    gain-error range and the disk margins under each coupling."""
+    parts = [f"ρ(A_c) {rob.controller_spectral_radius:.3g}"]
     for coupling, name in (("gauss-seidel", "Gauss-Seidel"), ("jacobi", "Jacobi")):
-        sub = rob["couplings"][coupling]
-        if not sub["stable"]:
-            parts.append(f"{name}: UNSTABLE (ρ(A_cl) = {sub['closed_loop_spectral_radius']:.3g})")
+        sub = rob.couplings[coupling]
+        if not sub.stable:
+            parts.append(f"{name}: UNSTABLE (ρ(A_cl) = {sub.closed_loop_spectral_radius:.3g})")
             continue
         text = f"{name}: stable"
-        if "acc_gain_error_range" in sub:
-            lo, hi = sub["acc_gain_error_range"]["strict"]
+        if sub.acc_gain_error_range is not None:
+            lo, hi = sub.acc_gain_error_range.strict
             text += f" for acc gain errors {lo:+.1%} .. {hi:+.1%}"
-        if "disk_margins_at_input" in sub:
+        if sub.disk_margins_at_input is not None:
             text += ", disk margins " + ", ".join(
-                f"±{m['gain_range'][1] - 1:.1%}" if m["gain_range"][1] else "inf"
-                for m in sub["disk_margins_at_input"])
+                f"±{m.gain_range[1] - 1:.1%}" if m.gain_range[1] else "inf"
+                for m in sub.disk_margins_at_input)
         parts.append(text)
     return "; ".join(parts)
 

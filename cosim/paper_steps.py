@@ -177,8 +177,8 @@ def _analysis(truth, controller, commands, coupling):
                                     truth.ts)
     report = robustness.report(truth, controller)
     return {"sensitivity_at_commands": [float(abs(G[i][i, i])) for i in range(len(freqs))],
-            "stable_on_true_plant": bool(report["couplings"][coupling]["stable"]),
-            "runs_under_jacobi": bool(report["couplings"]["jacobi"]["stable"]),
+            "stable_on_true_plant": report.couplings[coupling].stable,
+            "runs_under_jacobi": report.couplings["jacobi"].stable,
             "robustness_on_true_plant": report}
 
 

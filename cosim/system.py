@@ -207,6 +207,7 @@ def identification_table(path, table, blocks, where="[identification]"):
 def coupling_warnings(system):
     """Warnings for controller files whose own analysis finds them unstable under the
     system's coupling (a paper-timing design in a Jacobi master), with the numbers."""
+    from controllers import robustness
     from controllers.controller_file import load as load_controller
     out = []
     for name, spec in system.blocks.items():
@@ -214,13 +215,13 @@ def coupling_warnings(system):
             continue
         file = _resolve_file(system, name, str(spec["file"]))
         controller = load_controller(file)
-        couplings = controller.provenance.get("robustness", {}).get("couplings", {})
-        verdict = couplings.get(system.coupling)
-        if verdict is not None and not verdict["stable"]:
+        report = robustness.of(controller, file)
+        verdict = report.couplings.get(system.coupling) if report else None
+        if verdict is not None and not verdict.stable:
             out.append(f"{system.path}: blocks.{name}: {file.name} has '{controller.timing}' "
                        f"timing; its design analysis finds the loop UNSTABLE under "
                        f"{system.coupling} coupling (rho(A_cl) = "
-                       f"{verdict['closed_loop_spectral_radius']:.4g}): expect the run to "
+                       f"{verdict.closed_loop_spectral_radius:.4g}): expect the run to "
                        f"diverge. `cosim design --timing "
                        f"{'delayed' if system.coupling == 'jacobi' else 'paper'}` fits this "
                        f"coupling.")

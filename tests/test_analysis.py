@@ -4,13 +4,15 @@ The truths: a co-simulation of TwoMass.fmu with the controller block, a
 time-domain run of the linear loop, python-control's feedback interconnection,
 and a model rebuilt with scaled accelerometers.
 """
+import json
+
 import control
 import numpy as np
 import pytest
 
 from controllers import analysis, h2, lqg, robustness
 from controllers import weights as paper
-from controllers.controller_file import Controller
+from controllers.controller_file import Controller, load as load_controller
 from controllers.model import Model
 from cosim.linearize import true_model
 from cosim import fmus
@@ -84,10 +86,10 @@ def test_disk_margin_is_the_worst_frequency(plant, controller):
     G = analysis.frequency_response(S_in, grid, TS)
     for i, dm in enumerate(robustness.disk_margins(plant, controller)):
         worst_on_grid = np.max(np.abs(G[:, i, i] - 0.5))
-        assert 1 / dm["alpha"] >= worst_on_grid * (1 - 1e-3)
-        at = analysis.frequency_response(S_in, [dm["at_hz"]], TS)[0, i, i]
-        assert 1 / abs(at - 0.5) == pytest.approx(dm["alpha"], rel=1e-12)
-        assert dm["phase_margin_deg"] == pytest.approx(np.degrees(2 * np.arctan(dm["alpha"] / 2)))
+        assert 1 / dm.alpha >= worst_on_grid * (1 - 1e-3)
+        at = analysis.frequency_response(S_in, [dm.at_hz], TS)[0, i, i]
+        assert 1 / abs(at - 0.5) == pytest.approx(dm.alpha, rel=1e-12)
+        assert dm.phase_margin_deg == pytest.approx(np.degrees(2 * np.arctan(dm.alpha / 2)))
 
 
 def test_gain_error_range_brackets_the_instability(plant, controller):
@@ -104,12 +106,64 @@ def test_gain_error_range_brackets_the_instability(plant, controller):
             assert rho(end * (1 - 1e-3), only) < 1 < rho(end * (1 + 1e-3), only)
 
 
-def test_poles_and_summary_agree(plant, controller):
+def test_poles_and_stability_agree(plant, controller):
     poles = analysis.poles(plant, controller)
     assert np.all(np.diff(np.abs(poles)) <= 0)
-    summary = analysis.summary(plant, controller)
-    assert summary["closed_loop_spectral_radius"] == abs(poles[0]) < 1
-    assert summary["slowest_time_constant_s"] == pytest.approx(-TS / np.log(abs(poles[0])))
+    stability = robustness.stability(plant, controller)
+    assert stability.closed_loop_spectral_radius == abs(poles[0]) < 1
+    assert stability.slowest_time_constant_s == pytest.approx(-TS / np.log(abs(poles[0])))
+
+
+def test_the_report_reads_back_from_its_summary_and_a_controller_file(plant, controller,
+                                                                      tmp_path):
+    """summary() -> JSON -> from_summary is the report again, for a loop with margins
+    (Gauss-Seidel) and an unstable one with a note (Jacobi); the design stores that
+    summary in the controller file, and ``of`` reads it back."""
+    report = robustness.report(plant, controller)
+    assert report.couplings["gauss-seidel"].disk_margins_at_input
+    assert report.couplings["jacobi"].note is not None
+    again = json.loads(json.dumps(report.summary()))
+    assert robustness.RobustnessReport.from_summary(again, "test") == report
+    controller.save(tmp_path / "c.json")
+    assert robustness.of(load_controller(tmp_path / "c.json"), "c.json") == report
+    assert robustness.of(Controller(TS, controller.A, controller.B, controller.C,
+                                    controller.D)) is None
+
+
+@pytest.fixture
+def summary(plant, controller):
+    """A fresh JSON copy of the stored report's summary, to break."""
+    return json.loads(json.dumps(controller.provenance["robustness"]))
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda s: s.pop("timing"), r"^where lacks timing, one of delayed, paper\.$"),
+    (lambda s: s.update(timing="late"), r"^where\.timing = 'late'; give one of delayed, paper"),
+    (lambda s: s["couplings"].update(seidel={}),
+     r"^where\.couplings = .*; give an object with an entry per coupling of gauss-seidel, "
+     r"jacobi\.$"),
+    (lambda s: s["couplings"]["gauss-seidel"].update(closed_loop_spectral_radius="0.5"),
+     r"^where\.couplings\.gauss-seidel\.closed_loop_spectral_radius = '0\.5'; give a number"),
+    (lambda s: s["couplings"]["gauss-seidel"]["acc_gain_error_range"].update(strict=[-0.5]),
+     r"^where\.couplings\.gauss-seidel\.acc_gain_error_range\.strict = \[-0\.5\]; give "
+     r"\[low, high\], two numbers"),
+    (lambda s: s["couplings"]["gauss-seidel"]["disk_margins_at_input"][1].pop("alpha"),
+     r"^where\.couplings\.gauss-seidel\.disk_margins_at_input\[1\] lacks alpha, a number"),
+    (lambda s: s["couplings"]["gauss-seidel"]["sensitivity_peaks"].update(S11=3.0),
+     r"^where\.couplings\.gauss-seidel\.sensitivity_peaks\.S11 = 3\.0; it must be a JSON "
+     r"object"),
+])
+def test_a_malformed_stored_report_is_refused_naming_the_field(summary, edit, message):
+    edit(summary)
+    with pytest.raises(ValueError, match=message):
+        robustness.RobustnessReport.from_summary(summary, "where")
+
+
+def test_of_names_the_controller_file(controller):
+    broken = Controller(TS, controller.A, controller.B, controller.C, controller.D,
+                        provenance={"robustness": {"timing": "paper"}})
+    with pytest.raises(ValueError, match=r"^c\.json: provenance robustness lacks couplings"):
+        robustness.of(broken, "c.json")
 
 
 def test_bad_controllers_are_refused(plant, controller):
@@ -171,6 +225,6 @@ def test_disk_margin_matches_python_control(plant, controller):
     assert not np.any(M.D)
     L1 = control.ss(A + B[:, 1:] @ C[1:], B[:, :1], -C[:1], 0, TS)  # negative-feedback loop 1
     ours = robustness.disk_margins(plant, controller)[0]
-    omega = 2 * np.pi * ours["at_hz"] * np.linspace(0.999, 1.001, 21)
+    omega = 2 * np.pi * ours.at_hz * np.linspace(0.999, 1.001, 21)
     dm, _, _ = control.disk_margins(L1, omega, skew=0.0)
-    assert dm == pytest.approx(ours["alpha"], rel=1e-6)
+    assert dm == pytest.approx(ours.alpha, rel=1e-6)
