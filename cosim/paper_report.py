@@ -145,9 +145,9 @@ def table_rows(results):
     for key in results["studies"]:
         plant = results[key]["plant"]
         ident = results[key]["identification"]
-        id_text = (f"order {ident['order_identified']}/{ident['order_true']}; inertance "
-                   f"{ident['inertance']['hinf_relative']:.1e}, compliance "
-                   f"{ident['compliance']['hinf_relative']:.1e}")
+        id_text = (f"order {ident.order_identified}/{ident.order_true}; inertance "
+                   f"{ident.inertance.hinf_relative:.1e}, compliance "
+                   f"{ident.compliance.hinf_relative:.1e}")
         for name, d in results[key]["designs"].items():
             if "refused" in d:
                 rows.append((plant, d["label"], id_text, "refused", "-", d["refused"][:120]))

@@ -71,7 +71,7 @@ def identification_study(study, preset, seed, out, say):
     say(f"{plant}: identified order {model.n_states} (true {report.order_true}), inertance "
         f"error {report.inertance.hinf_relative:.2e}, compliance error "
         f"{report.compliance.hinf_relative:.2e} in band")
-    return {"model": model, "truth": truth, "validation": report.summary(),
+    return {"model": model, "truth": truth, "validation": report,
             "runtime_s": time.perf_counter() - started}
 
 
