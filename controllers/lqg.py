@@ -9,7 +9,7 @@ couplings (``controllers.robustness``).
 """
 import numpy as np
 
-from . import mixed_sensitivity, robustness
+from . import mixed_sensitivity, robustness, robustness_report
 from . import weights as paper
 from .controller_file import Controller
 from .h2 import (STABILITY_MARGIN, check_margin, checked_matrix, optimal_cost, solve,
@@ -84,7 +84,7 @@ def design(model, mixed=False, timing=DEFAULT_TIMING, R=paper.R_GAIN, D1=None, D
                        "source": "the model's acc_offset" if model.acc_offset is not None
                        else "the model has no acc_offset: assumed 0"},
         "riccati": sol.checks, "optimal_h2_cost": optimal_cost(problem, sol),
-        robustness.PROVENANCE_KEY: report.summary(),
+        robustness_report.PROVENANCE_KEY: report.summary(),
     }
     return controller
 

@@ -110,7 +110,7 @@ def write(path, entries):
 def plain(value):
     """A JSON-ready version of a numpy array or scalar, a complex number ([re, im]), a
     path, or a report with a ``summary()`` (``identify.ValidationReport``,
-    ``robustness.RobustnessReport``, ...), for ``json.dumps(default=)``."""
+    ``robustness_report.RobustnessReport``, ...), for ``json.dumps(default=)``."""
     if callable(getattr(value, "summary", None)):
         return value.summary()
     if isinstance(value, np.ndarray):

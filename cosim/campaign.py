@@ -513,8 +513,8 @@ def tracking_errors(result, tracking, step_size):
 def _tolerance(controller, coupling):
     """The accelerometer gain-error range the design predicts under ``coupling`` (None,
     None where the design's own loop is unstable there)."""
-    from controllers import robustness
-    gains = robustness.of(controller).couplings[coupling].acc_gain_error_range
+    from controllers import robustness_report
+    gains = robustness_report.of(controller).couplings[coupling].acc_gain_error_range
     low, high = (None, None) if gains is None else gains.strict
     return {"gain_tolerance_low": low, "gain_tolerance_high": high}
 

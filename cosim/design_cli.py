@@ -20,7 +20,7 @@ import json
 import sys
 from pathlib import Path
 
-from controllers import analysis, lqg, robustness
+from controllers import analysis, lqg, robustness, robustness_report
 from controllers import weights as paper
 from controllers.controller_file import load as load_controller
 from controllers.matrix_file import plain
@@ -73,7 +73,7 @@ def cmd_design(args):
                                    eps=args.eps, wcs_gain=args.wcs_gain, ws_zero=args.ws_zero,
                                    position_unit=args.position_unit)
     controller.save(args.out)
-    rep = robustness.of(controller)
+    rep = robustness_report.of(controller)
     if args.plot:
         curves = {}
         if args.mixed:
@@ -137,9 +137,9 @@ def cmd_analyse(args):
 
 
 def _verdict(rep):
-    """Whether the loop of a ``robustness.RobustnessReport`` is stable under the coupling
-    the controller's timing is for (its ``nominal_coupling``): what `analyse`'s exit code
-    says, and why."""
+    """Whether the loop of a ``robustness_report.RobustnessReport`` is stable under the
+    coupling the controller's timing is for (its ``nominal_coupling``): what `analyse`'s
+    exit code says, and why."""
     coupling = rep.nominal_coupling
     loop = rep.couplings[coupling]
     if loop.stable:

@@ -162,8 +162,8 @@ def table_rows(results):
 
 
 def _robustness_text(rob):
-    """One cell of a ``robustness.RobustnessReport``: rho(A_c), then stability, the strict
-    gain-error range and the disk margins under each coupling."""
+    """One cell of a ``robustness_report.RobustnessReport``: rho(A_c), then stability, the
+    strict gain-error range and the disk margins under each coupling."""
     parts = [f"ρ(A_c) {rob.controller_spectral_radius:.3g}"]
     for coupling, name in (("gauss-seidel", "Gauss-Seidel"), ("jacobi", "Jacobi")):
         sub = rob.couplings[coupling]

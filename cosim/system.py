@@ -207,7 +207,7 @@ def identification_table(path, table, blocks, where="[identification]"):
 def coupling_warnings(system):
     """Warnings for controller files whose own analysis finds them unstable under the
     system's coupling (a paper-timing design in a Jacobi master), with the numbers."""
-    from controllers import robustness
+    from controllers import robustness_report
     from controllers.controller_file import load as load_controller
     out = []
     for name, spec in system.blocks.items():
@@ -215,7 +215,7 @@ def coupling_warnings(system):
             continue
         file = _resolve_file(system, name, str(spec["file"]))
         controller = load_controller(file)
-        report = robustness.of(controller, file)
+        report = robustness_report.of(controller, file)
         verdict = report.couplings.get(system.coupling) if report else None
         if verdict is not None and not verdict.stable:
             out.append(f"{system.path}: blocks.{name}: {file.name} has '{controller.timing}' "

@@ -10,7 +10,7 @@ import control
 import numpy as np
 import pytest
 
-from controllers import analysis, h2, lqg, robustness
+from controllers import analysis, h2, lqg, robustness, robustness_report
 from controllers import weights as paper
 from controllers.controller_file import Controller, load as load_controller
 from controllers.model import Model
@@ -123,10 +123,10 @@ def test_the_report_reads_back_from_its_summary_and_a_controller_file(plant, con
     assert report.couplings["gauss-seidel"].disk_margins_at_input
     assert report.couplings["jacobi"].note is not None
     again = json.loads(json.dumps(report.summary()))
-    assert robustness.RobustnessReport.from_summary(again, "test") == report
+    assert robustness_report.RobustnessReport.from_summary(again, "test") == report
     controller.save(tmp_path / "c.json")
-    assert robustness.of(load_controller(tmp_path / "c.json"), "c.json") == report
-    assert robustness.of(Controller(TS, controller.A, controller.B, controller.C,
+    assert robustness_report.of(load_controller(tmp_path / "c.json"), "c.json") == report
+    assert robustness_report.of(Controller(TS, controller.A, controller.B, controller.C,
                                     controller.D)) is None
 
 
@@ -156,14 +156,14 @@ def summary(plant, controller):
 def test_a_malformed_stored_report_is_refused_naming_the_field(summary, edit, message):
     edit(summary)
     with pytest.raises(ValueError, match=message):
-        robustness.RobustnessReport.from_summary(summary, "where")
+        robustness_report.RobustnessReport.from_summary(summary, "where")
 
 
 def test_of_names_the_controller_file(controller):
     broken = Controller(TS, controller.A, controller.B, controller.C, controller.D,
                         provenance={"robustness": {"timing": "paper"}})
     with pytest.raises(ValueError, match=r"^c\.json: provenance robustness lacks couplings"):
-        robustness.of(broken, "c.json")
+        robustness_report.of(broken, "c.json")
 
 
 def test_bad_controllers_are_refused(plant, controller):

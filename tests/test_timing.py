@@ -10,7 +10,7 @@ import json
 import numpy as np
 import pytest
 
-from controllers import analysis, lqg, robustness
+from controllers import analysis, lqg, robustness_report
 from controllers.controller_file import Controller, load as load_controller
 from controllers.model import Model
 from cosim.linearize import true_model
@@ -115,14 +115,14 @@ def test_c_loop_equals_python_loop_with_offset_rotation_and_mapping(coupling):
 
 def test_paper_timing_diverges_under_jacobi_as_the_analysis_predicts(two_mass):
     paper = lqg.design(two_mass, timing="paper")
-    jacobi = robustness.of(paper).couplings["jacobi"]
+    jacobi = robustness_report.of(paper).couplings["jacobi"]
     assert not jacobi.stable
     assert jacobi.closed_loop_spectral_radius == pytest.approx(
         rho(explicit_closed_loop(two_mass, paper, "jacobi")), rel=1e-9)
     with pytest.raises(SimulationStopped, match="not finite|nan|inf") as stop:
         two_mass_loop(paper, "jacobi")
     assert len(stop.value.result.time) < 0.1 / TS  # it diverges within 0.1 s
-    assert robustness.of(paper).couplings["gauss-seidel"].stable
+    assert robustness_report.of(paper).couplings["gauss-seidel"].stable
 
 
 @pytest.mark.parametrize("plant, options, bounds", [
