@@ -31,6 +31,7 @@ from . import experiment as exp
 from .analysis import frequency_grid, frequency_response
 from .model import Model
 from .n4sid import n4sid
+from .progress import quarters
 from .zoh import c2d, d2c
 
 #: Number of Markov parameters in (4.11).
@@ -149,7 +150,7 @@ def output_map_from_average(A, B, C_avg, D_avg, hold):
 
 def identify_experiment(record, noise=0.0, order=None, horizon=40, weighting="N4SID",
                         compliance="exact", enforce_stability=True, decimation="average",
-                        progress=None, ts=None):
+                        say=None, ts=None):
     """Identify the inertance and compliance from an experiment's record.
 
     Parameters
@@ -168,7 +169,8 @@ def identify_experiment(record, noise=0.0, order=None, horizon=40, weighting="N4
         With hold > 1: identify on the means of y_acc over the hold intervals
         (sqrt(hold) times less white noise; C and D are then mapped back
         exactly by ``output_map_from_average``), or on every hold-th sample.
-    progress : callable(str), optional
+    say : callable(str), optional
+        Receives a line at each quarter of the QR and one with N4SID's result.
     ts : float, optional
         The model's sample time [s]; default the record's.  Another one (a recording
         at 1 kHz, a controller at 10 kHz) maps (A, B) exactly through the ZOH
@@ -184,16 +186,12 @@ def identify_experiment(record, noise=0.0, order=None, horizon=40, weighting="N4
                          f"{', '.join(COMPLIANCE_METHODS)}.")
     if decimation not in ("sample", "average"):
         raise ValueError(f"identify: decimation must be 'sample' or 'average', not {decimation!r}.")
-    say = progress or (lambda text: None)
+    say = say or (lambda text: None)
     start, hold, model_ts = time.perf_counter(), record.hold, ts or record.ts
     ts = record.ts
     u, y, ts_id = exp.preprocess(record, noise=noise, decimation=decimation)
-    last = [0.0]
-
-    def qr_progress(fraction, text):
-        if fraction - last[0] >= 0.25 or fraction == 1.0:
-            last[0] = fraction
-            say(f"  {text}")
+    qr_progress = quarters(say, lambda done, total: f"  QR of the block Hankel matrix: "
+                                                    f"{done}/{total} columns")
     result = n4sid(u, y, order=order, horizon=horizon, weighting=weighting,
                    enforce_stability=enforce_stability, progress=qr_progress)
     A, B = (result.A, result.B) if hold == 1 else to_fast_rate(result.A, result.B, ts_id, ts)

@@ -156,7 +156,9 @@ def lq_factor(u, y, horizon, chunk=20000, progress=None):
         Block rows i.
     chunk : int
         Columns of H per QR update (memory ~ chunk * r * 8 bytes).
-    progress : callable(fraction, text), optional
+    progress : callable(done, total), optional
+        Called after each update with the columns of H factored so far and their number
+        (``controllers.progress``).
     """
     i2 = 2 * horizon
     m, p = u.shape[1], y.shape[1]
@@ -172,7 +174,7 @@ def lq_factor(u, y, horizon, chunk=20000, progress=None):
                            windows_y[start:stop].reshape(stop - start, -1)])
         R = np.linalg.qr(np.vstack([R, block]), mode="r")
         if progress is not None:
-            progress(stop / j, f"QR of the block Hankel matrix: {stop}/{j} columns")
+            progress(stop, j)
     if R.shape[0] < rows:
         R = np.vstack([R, np.zeros((rows - R.shape[0], rows))])
     return R.T / np.sqrt(j)
@@ -298,7 +300,8 @@ def n4sid(u, y, order=None, horizon=20, weighting="N4SID", enforce_stability=Fal
         Replace an A with spectral radius >= 1 by the stable Maciejowski estimate.
     chunk : int
         Hankel columns per QR update.
-    progress : callable(fraction, text), optional
+    progress : callable(done, total), optional
+        The QR's progress in Hankel columns (``lq_factor``).
 
     Returns
     -------

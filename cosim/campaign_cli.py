@@ -92,8 +92,9 @@ def _run_missing(args, campaign, folder):
     with sigterm_as_interrupt(), _client(args) as (client, where):
         print(f"cosim campaign: {len(done)} of {campaign.n_samples} samples already in "
               f"{args.out}; running {len(todo)} on {where}", file=sys.stderr)
-        run(client, campaign, campaign.samples(), todo, folder.write, Progress(len(todo)),
-            args.batch)
+        progress = RowProgress(len(todo))
+        run(client, campaign, campaign.samples(), todo, folder.write, progress, args.batch)
+        progress.finish()
     return len(done), len(todo), where
 
 
@@ -165,9 +166,9 @@ MAX_BATCH = 16
 IN_FLIGHT = 2  # tasks per worker: one running, one waiting, none piling up in the scheduler
 
 
-def run(client, campaign, samples, todo, write, progress=None, batch=None):
+def run(client, campaign, samples, todo, write, on_row=None, batch=None):
     """Run the samples ``todo`` on ``client`` and ``write`` the rows of each task (a list)
-    as they arrive.
+    as they arrive; ``on_row(row)``, if given, sees each row after it is written.
 
     At most IN_FLIGHT tasks per worker are out at once.  A task holds ``batch``
     samples, or by default as many as last about TASK_S seconds by the median runtime
@@ -202,11 +203,9 @@ def run(client, campaign, samples, todo, write, progress=None, batch=None):
         write(rows)
         for row in rows:
             runtimes.append(row.get("runtime_s") or 0.0)
-            if progress:
-                progress(row)
+            if on_row:
+                on_row(row)
         top_up()
-    if progress:
-        progress.finish()
 
 
 class _WorkerCount:
@@ -231,8 +230,9 @@ def _batch_size(runtimes):
     return int(min(MAX_BATCH, max(1, np.ceil(TASK_S / median))))
 
 
-class Progress:
-    """Samples done, failed, rate [samples/s] and ETA [s] on one stderr line."""
+class RowProgress:
+    """Samples done, failed, rate [samples/s] and ETA [s] on one stderr line: an ``on_row``
+    of ``run``, with ``finish`` to end the line."""
 
     def __init__(self, total, stream=None):
         self.total, self.stream = total, stream or sys.stderr

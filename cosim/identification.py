@@ -6,6 +6,7 @@ FMU's own linearization (``cosim.linearize.true_model``).
 import time
 
 from controllers import identify as ident
+from controllers.progress import quarters
 
 from . import study as studies
 from .experiment import SYSTEM_DEFAULTS, run_excitation, run_system_excitation
@@ -13,7 +14,7 @@ from .linearize import NoLinearization, true_model
 
 
 def identify(plant, duration=None, hold=None, amplitude=None, seed=1, ts=None,
-             start_values=None, trace=None, progress=None, **options):
+             start_values=None, trace=None, say=None, **options):
     """Run the excitation experiment on ``plant`` and identify its inertance and compliance.
 
     Parameters
@@ -35,8 +36,8 @@ def identify(plant, duration=None, hold=None, amplitude=None, seed=1, ts=None,
         FMU parameters for the experiment.
     trace : str or Path, optional
         MCAP file for the experiment.
-    progress : callable(str), optional
-        Receives a line per stage.
+    say : callable(str), optional
+        Receives a line per stage, and at each quarter of the simulation and of the QR.
     **options
         Passed to ``controllers.identify.identify_experiment``.
 
@@ -44,7 +45,7 @@ def identify(plant, duration=None, hold=None, amplitude=None, seed=1, ts=None,
     -------
     (Model, N4sidResult)
     """
-    say = progress or (lambda text: None)
+    say = say or (lambda text: None)
     experiment = studies.for_plant(plant).experiment
     table = {**SYSTEM_DEFAULTS, **experiment.identification}
     duration, hold, amplitude = (table[k] if v is None else v for k, v in (
@@ -55,23 +56,19 @@ def identify(plant, duration=None, hold=None, amplitude=None, seed=1, ts=None,
         f"{amplitude:g}, hold {hold} ...")
     record = run_excitation(plant, duration, amplitude, seed=seed, hold=hold, ts=ts,
                             start_values=start_values, trace=trace,
-                            progress=_simulation_progress(say, ts) if progress else None)
+                            progress=_simulated(say, ts))
     elapsed = time.perf_counter() - start
     say(f"  done in {elapsed:.1f} s; preprocessing and N4SID ...")
-    model, result = ident.identify_experiment(record, progress=progress, **options)
+    model, result = ident.identify_experiment(record, say=say, **options)
     model.provenance["runtime_s"]["simulation"] = elapsed
     return model, result
 
 
-def _simulation_progress(say, ts):
-    """A simulator progress callback that says each quarter of the run simulated."""
-    shown = [0.0]
-
-    def sim_progress(k, n_steps):
-        if k / n_steps - shown[0] >= 0.25:
-            shown[0] = k / n_steps
-            say(f"  simulated {k * ts:.1f} s of {n_steps * ts:.1f} s")
-    return sim_progress
+def _simulated(say, ts):
+    """A simulator ``progress(k, n_steps)`` that says how much of the run is simulated,
+    each quarter and at the end (``controllers.progress.quarters``), for a step of ``ts`` [s]."""
+    return quarters(say, lambda k, n_steps: f"  simulated {k * ts:.1f} s of "
+                                            f"{n_steps * ts:.1f} s")
 
 
 def validate(model, plant, parameters=None):
@@ -87,21 +84,21 @@ def validate(model, plant, parameters=None):
 HOLDOUT_FRACTION = 0.2
 
 
-def identify_system(system, trace=None, progress=None, **options):
+def identify_system(system, trace=None, say=None, **options):
     """Identify what a system file's [identification] table describes, and validate it on
     a held-back experiment with another seed (no Model Exchange needed).
 
     ``options`` override the table's settings (experiment: duration, hold, amplitude,
     seed, rest; identification: noise, order, horizon, weighting, decimation, compliance,
-    enforce_stability).
+    enforce_stability).  ``say`` (callable(str), optional) receives a line per stage.
 
     Returns
     -------
     (Model, N4sidResult, controllers.identify.HoldoutFit)
         The model, the N4SID result and the hold-out fit (``identify.holdout_fit``).
     """
-    say = progress or (lambda text: None)
-    model, result, record = identify_experiment_of(system, trace, progress, **options)
+    say = say or (lambda text: None)
+    model, result, record = identify_experiment_of(system, trace, say, **options)
     experiment = {k: record.settings.get(k) for k in _EXPERIMENT}
     holdout = {**experiment, "seed": record.settings["seed"] + 1,
                "duration": _holdout_duration(record)}
@@ -129,26 +126,27 @@ _N4SID = ("noise", "order", "horizon", "weighting", "decimation", "compliance",
           "enforce_stability")
 
 
-def identify_experiment_of(system, trace=None, progress=None, **options):
+def identify_experiment_of(system, trace=None, say=None, **options):
     """The experiment a system file's [identification] table describes, and N4SID on it.
 
-    ``options`` override the table's settings (see ``identify_system``).
+    ``options`` override the table's settings (see ``identify_system``); ``say``
+    (callable(str), optional) receives a line per stage.
 
     Returns
     -------
     (Model, N4sidResult, controllers.experiment.Experiment)
     """
-    say = progress or (lambda text: None)
+    say = say or (lambda text: None)
     table = {**(system.identification or {}), **{k: v for k, v in options.items()
                                                  if v is not None}}
     start = time.perf_counter()
     say(f"simulating the experiment of {system.path.name} ...")
-    progress_of_run = _simulation_progress(say, system.step_size) if progress else None
-    record = run_system_excitation(system, trace=trace, progress=progress_of_run,
+    record = run_system_excitation(system, trace=trace,
+                                   progress=_simulated(say, system.step_size),
                                    **{k: table.get(k) for k in _EXPERIMENT})
     elapsed = time.perf_counter() - start
     say(f"  done in {elapsed:.1f} s; preprocessing and N4SID ...")
-    model, result = ident.identify_experiment(record, progress=progress,
+    model, result = ident.identify_experiment(record, say=say,
                                               **{k: table[k] for k in _N4SID if k in table})
     model.provenance["runtime_s"]["simulation"] = elapsed
     return model, result, record

@@ -102,7 +102,7 @@ def cmd_identify(args):
     start_values.update(_assignment(s) for s in args.set)
     model, result = identification.identify(
         plant, **_options(args), ts=ts, start_values=start_values, trace=args.trace,
-        progress=None if args.json else _say)
+        say=None if args.json else _say)
     # The truth is linearized with the same FMU parameters as the experiment.
     report = identification.validate(model, plant, parameters=start_values or None)
     model.provenance["validation"] = report.summary()
@@ -141,7 +141,7 @@ def _identify_system(args, system, start):
                          f"linearization, which this route does not use (it reports a "
                          f"hold-out fit instead).")
     model, result, fit = identification.identify_system(
-        system, trace=args.trace, progress=None if args.json else _say, **_options(args))
+        system, trace=args.trace, say=None if args.json else _say, **_options(args))
     model.save(args.out)
     if args.plot:
         ident.plot_singular_values(result, args.plot)

@@ -49,7 +49,7 @@ def run(args, say):
     options = {k: getattr(args, k) for k in ("noise", "order", "horizon", "weighting",
                                               "compliance", "decimation")
                if getattr(args, k) is not None}
-    model, result = ident.identify_experiment(identified, progress=None if args.json else say,
+    model, result = ident.identify_experiment(identified, say=None if args.json else say,
                                               ts=args.ts, **options)
     scored_from = (len(identified.time) - record.rest_steps) // record.hold
     fit = ident.holdout_fit(_at_rate(model, record), record, scored_from=scored_from)

@@ -61,7 +61,7 @@ def identification_study(study, preset, seed, out, say):
     started = time.perf_counter()
     plant, key = study.plant, study.key
     model, result, _ = identify_experiment_of(
-        study.experiment, trace=out / f"{key}_experiment.mcap", progress=say,
+        study.experiment, trace=out / f"{key}_experiment.mcap", say=say,
         duration=preset.identification_s, seed=seed)
     model.save(out / f"{key}_model.json")
     truth = true_model(study, model.ts)

@@ -121,8 +121,9 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
         one message per recorded step.
     metadata : dict of str, optional
         Extra entries of the trace's ``cosim`` metadata record (e.g. the system file).
-    progress : callable, optional
-        ``progress(k, n_steps)`` after each chunk of steps.  With a trace, k is the
+    progress : callable(done, total), optional
+        ``progress(k, n_steps)`` after each chunk of steps (``controllers.progress``'s
+        convention; ``quarters`` turns a ``say(text)`` into one).  With a trace, k is the
         last step whose trace rows are on disk (the trace is compressed and written
         on a second thread), so a killed run keeps at least what was reported.
     use_native : bool

@@ -8,6 +8,7 @@ import pytest
 import scipy.signal
 
 from controllers.n4sid import OrderWarning, lq_factor, n4sid, suggest_order
+from controllers.progress import quarters
 
 
 def _system():
@@ -75,6 +76,22 @@ def test_chunked_lq_factor_equals_one_block():
     # The factor is unique up to column signs: compare L L^T = H H^T / j.
     assert np.allclose(L_one @ L_one.T, L_chunked @ L_chunked.T, rtol=0, atol=1e-12)
     assert np.allclose(np.tril(L_chunked), L_chunked)
+
+
+def test_the_qr_reports_its_columns_and_quarters_says_them():
+    """lq_factor reports (Hankel columns done, columns) after each update; ``quarters``
+    speaks when another quarter is done since it last spoke, and once at the end."""
+    rng = np.random.default_rng(1)
+    u, y = rng.standard_normal((900, 2)), rng.standard_normal((900, 2))
+    calls = []
+    lq_factor(u, y, 5, chunk=50, progress=lambda done, total: calls.append((done, total)))
+    columns = 900 - 2 * 5 + 1
+    assert calls == [(min(start + 50, columns), columns) for start in range(0, columns, 50)]
+    lines = []
+    progress = quarters(lines.append, lambda done, total: f"{done}/{total}")
+    for done in [*range(1, 11), 10]:
+        progress(done, 10)
+    assert lines == ["3/10", "6/10", "9/10", "10/10"]
 
 
 def test_noisy_data_converge_with_more_samples():
