@@ -68,7 +68,7 @@ def _campaign(folder, vary, samples=6, stop=STOP, extra=""):
     shutil.copy(EXAMPLES / "linkage_closed_loop.toml", folder / "loop.toml")
     shutil.copy(EXAMPLES / "linkage_controller.json", folder)
     path = folder / "campaign.toml"
-    lines = [f'system = "loop.toml"', f"stop_time = {stop}", f"seed = 7", extra]
+    lines = ['system = "loop.toml"', f"stop_time = {stop}", "seed = 7", extra]
     if samples is not None:
         lines.append(f"samples = {samples}")
     lines += ["[vary]", *vary, "[metrics]",

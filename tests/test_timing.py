@@ -53,7 +53,7 @@ def explicit_closed_loop(plant, controller, coupling, gain=1.0):
     y(k) = g C_acc x(k) + g D_acc u(k) (Gauss-Seidel) or + g D_acc u(k-1) (Jacobi)."""
     A, B, C, D = plant.A, plant.B, gain * plant.C_acc, gain * plant.D_acc
     Ac, By, Cc = controller.A, controller.B[:, :C.shape[0]], controller.C
-    n, m, nc = A.shape[0], B.shape[1], Ac.shape[0]
+    n, m = A.shape[0], B.shape[1]
     if coupling == "gauss-seidel":
         return np.block([[A, B @ Cc], [By @ C, Ac + By @ D @ Cc]])
     return np.block([[A, np.zeros((n, m)), B @ Cc],          # x
