@@ -26,7 +26,6 @@ PROVENANCE_KEY = "robustness"
 NO_MARGINS = "closed loop not stable by the margin; no margins computed"
 
 
-
 @dataclass
 class GainErrorRange:
     """The stable intervals [d_low, d_high] of a gain error d (``gain_error_range``)."""
