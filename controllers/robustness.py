@@ -24,47 +24,61 @@ it holds u(k-1), as in libcosim, ecos and fmpy.ssp):
 
 Frequency peaks are taken on ``analysis.frequency_grid`` (0.01 Hz to Nyquist)
 and refined by a finer grid around the peak.
+
+``report`` gives a ``controllers.robustness_report.RobustnessReport``.
 """
 import numpy as np
 
 from . import analysis
 from .h2 import STABILITY_MARGIN, spectral_radius
-from .timing import COUPLINGS, NOMINAL_COUPLING
-
-#: how each coupling is named in reports
-COUPLING_LABELS = {"gauss-seidel": "Gauss-Seidel coupling (our master's default; the sample "
-                                   "holds u(k))",
-                   "jacobi": "Jacobi coupling (libcosim, ecos, fmpy.ssp; the sample holds "
-                             "u(k-1))"}
+from .robustness_report import (NO_MARGINS, SLOW_GROWTH_S, CouplingReport, DiskMargin,
+                                GainErrorRange, Peak, RobustnessReport)
+from .timing import COUPLINGS
 
 GAIN_ERROR_LIMITS = (-0.99, 10.0)  # d is searched within these
 BISECTION_STEPS = 30
-SLOW_GROWTH_S = 1000.0  # [s] the "fast" criterion tolerates growth slower than exp(t / this)
 
 
 def report(plant, controller):
-    """The robustness report (JSON-ready dict) of ``controller`` on ``plant``, both couplings.
+    """The robustness report of ``controller`` on ``plant``, under both couplings.
 
-    Keys: ``controller_spectral_radius``, ``timing``, ``nominal_coupling`` (where the
-    design model is exact) and ``couplings``: {coupling: ``coupling_report``}.
+    Returns
+    -------
+    RobustnessReport
     """
-    return {"controller_spectral_radius": spectral_radius(controller.A),
-            "timing": controller.timing, "nominal_coupling": NOMINAL_COUPLING[controller.timing],
-            "couplings": {c: coupling_report(plant, controller, c) for c in COUPLINGS}}
+    return RobustnessReport(spectral_radius(controller.A), controller.timing,
+                            {c: coupling_report(plant, controller, c) for c in COUPLINGS})
+
+
+def stability(plant, controller, coupling="gauss-seidel"):
+    """The closed loop's spectral radius and slowest time constant [s] under ``coupling``,
+    without margins.
+
+    Returns
+    -------
+    CouplingReport
+    """
+    rho = spectral_radius(analysis.closed_loop(plant, controller, coupling)[0])
+    return CouplingReport(rho, float(np.inf if rho >= 1 else -plant.ts / np.log(rho)))
 
 
 def coupling_report(plant, controller, coupling):
-    """Stability, gain-error ranges, disk margins and sensitivity peaks under ``coupling``."""
-    out = analysis.summary(plant, controller, coupling)
-    if not out["stable"] or out["closed_loop_1_minus_radius"] <= STABILITY_MARGIN:
-        out["note"] = "closed loop not stable by the margin; no margins computed"
+    """Stability, gain-error ranges, disk margins and sensitivity peaks under ``coupling``.
+
+    Returns
+    -------
+    CouplingReport
+    """
+    out = stability(plant, controller, coupling)
+    if not out.stable or out.closed_loop_1_minus_radius <= STABILITY_MARGIN:
+        out.note = NO_MARGINS
         return out
-    for key, which in (("acc_gain_error_range", "acc_gain"),
-                       ("d_acc_gain_error_range", "feedthrough_gain")):
-        out[key] = {"strict": gain_error_range(plant, controller, which, coupling=coupling),
-                    "fast": gain_error_range(plant, controller, which, SLOW_GROWTH_S, coupling)}
-    out["disk_margins_at_input"] = disk_margins(plant, controller, coupling)
-    out["sensitivity_peaks"] = sensitivity_peaks(plant, controller, coupling)
+    out.acc_gain_error_range, out.d_acc_gain_error_range = (
+        GainErrorRange(gain_error_range(plant, controller, which, coupling=coupling),
+                       gain_error_range(plant, controller, which, SLOW_GROWTH_S, coupling))
+        for which in ("acc_gain", "feedthrough_gain"))
+    out.disk_margins_at_input = disk_margins(plant, controller, coupling)
+    out.sensitivity_peaks = sensitivity_peaks(plant, controller, coupling)
     return out
 
 
@@ -122,7 +136,8 @@ def _peak(matrices, ts, value):
 
 
 def disk_margins(plant, controller, coupling="gauss-seidel"):
-    """Per input loop: balanced disk margin alpha, gain range, phase margin [deg], peak f [Hz]."""
+    """Per input loop, its balanced disk margin: alpha, gain range, phase margin [deg], peak
+    f [Hz] (a list of DiskMargin)."""
     S_in = input_sensitivity(plant, controller, coupling)
     out = []
     for i in range(plant.B.shape[1]):
@@ -130,55 +145,18 @@ def disk_margins(plant, controller, coupling="gauss-seidel"):
         alpha = 1.0 / worst
         low, high = ((1 - alpha / 2) / (1 + alpha / 2), (1 + alpha / 2) / (1 - alpha / 2)) \
             if alpha < 2 else (0.0, np.inf)
-        out.append({"loop": plant.inputs[i], "alpha": alpha,
-                    "gain_range": [low, float(high) if np.isfinite(high) else None],
-                    "phase_margin_deg": float(np.degrees(2 * np.arctan(alpha / 2))),
-                    "at_hz": f})
+        out.append(DiskMargin(plant.inputs[i], alpha,
+                              [low, float(high) if np.isfinite(high) else None],
+                              float(np.degrees(2 * np.arctan(alpha / 2))), f))
     return out
 
 
 def sensitivity_peaks(plant, controller, coupling="gauss-seidel"):
-    """Peaks of |G_sens_ii| and of sigma_max(G_sens), with their frequencies [Hz]."""
+    """Peaks of |G_sens_ii| and of sigma_max(G_sens), with their frequencies [Hz]: {"S11":
+    Peak, ..., "sigma_max": Peak}."""
     G = analysis.closed_loop(plant, controller, coupling)
     out = {}
     for i in range(plant.C_pos.shape[0]):
-        peak, f = _peak(G, plant.ts, lambda M: abs(M[i, i]))
-        out[f"S{i + 1}{i + 1}"] = {"peak": peak, "at_hz": f}
-    peak, f = _peak(G, plant.ts, lambda M: np.linalg.norm(M, 2))
-    out["sigma_max"] = {"peak": peak, "at_hz": f}
+        out[f"S{i + 1}{i + 1}"] = Peak(*_peak(G, plant.ts, lambda M: abs(M[i, i])))
+    out["sigma_max"] = Peak(*_peak(G, plant.ts, lambda M: np.linalg.norm(M, 2)))
     return out
-
-
-def format_report(rep):
-    """Plain-text lines of a report, fragility first, one block per coupling."""
-    rho = rep["controller_spectral_radius"]
-    lines = [f"timing '{rep['timing']}' (its design model is exact under "
-             f"{rep['nominal_coupling']} coupling); controller spectral radius rho(A_c) = "
-             f"{rho:.4g}{'  (the controller alone is unstable)' if rho > 1 + 1e-9 else ''}"]
-    for coupling, sub in rep["couplings"].items():
-        lines.append(f"under {COUPLING_LABELS[coupling]}:")
-        lines += ["  " + line for line in _coupling_lines(sub)]
-    return lines
-
-
-def _coupling_lines(rep):
-    head = f"closed loop: rho(A_cl) = 1 {-rep['closed_loop_1_minus_radius']:+.3g}, "
-    if not rep["stable"]:
-        return [head + "UNSTABLE: a run coupled this way diverges"]
-    if "note" in rep:
-        return [head + rep["note"]]
-    lines = [head + f"slowest time constant {rep['slowest_time_constant_s']:.3g} s, stable"]
-    for key, text in (("acc_gain_error_range", "accelerometer gain error (C_acc, D_acc x (1+d))"),
-                      ("d_acc_gain_error_range", "feedthrough error (D_acc alone x (1+d))        ")):
-        (lo, hi), (flo, fhi) = rep[key]["strict"], rep[key]["fast"]
-        lines.append(f"{text}: stable for d in [{100 * lo:+.3g} %, {100 * hi:+.3g} %]; no growth "
-                     f"faster than e^(t/{SLOW_GROWTH_S:g} s) for [{100 * flo:+.3g} %, {100 * fhi:+.3g} %]")
-    for dm in rep["disk_margins_at_input"]:
-        high = "inf" if dm["gain_range"][1] is None else f"{dm['gain_range'][1]:.3g}"
-        lines.append(f"disk margin at input {dm['loop']}: alpha = {dm['alpha']:.3g} (gain "
-                     f"{dm['gain_range'][0]:.3g} to {high}, phase "
-                     f"+-{dm['phase_margin_deg']:.3g} deg), worst at {dm['at_hz']:.4g} Hz")
-    for key, pk in rep["sensitivity_peaks"].items():
-        lines.append(f"sensitivity peak {key}: {pk['peak']:.4g} ({20 * np.log10(pk['peak']):.3g} dB)"
-                     f" at {pk['at_hz']:.4g} Hz")
-    return lines

@@ -145,9 +145,9 @@ def table_rows(results):
     for key in results["studies"]:
         plant = results[key]["plant"]
         ident = results[key]["identification"]
-        id_text = (f"order {ident['order_identified']}/{ident['order_true']}; inertance "
-                   f"{ident['inertance']['hinf_relative']:.1e}, compliance "
-                   f"{ident['compliance']['hinf_relative']:.1e}")
+        id_text = (f"order {ident.order_identified}/{ident.order_true}; inertance "
+                   f"{ident.inertance.hinf_relative:.1e}, compliance "
+                   f"{ident.compliance.hinf_relative:.1e}")
         for name, d in results[key]["designs"].items():
             if "refused" in d:
                 rows.append((plant, d["label"], id_text, "refused", "-", d["refused"][:120]))
@@ -162,20 +162,22 @@ def table_rows(results):
 
 
 def _robustness_text(rob):
-    parts = [f"ρ(A_c) {rob['controller_spectral_radius']:.3g}"]
+    """One cell of a ``robustness_report.RobustnessReport``: rho(A_c), then stability, the
+    strict gain-error range and the disk margins under each coupling."""
+    parts = [f"ρ(A_c) {rob.controller_spectral_radius:.3g}"]
     for coupling, name in (("gauss-seidel", "Gauss-Seidel"), ("jacobi", "Jacobi")):
-        sub = rob["couplings"][coupling]
-        if not sub["stable"]:
-            parts.append(f"{name}: UNSTABLE (ρ(A_cl) = {sub['closed_loop_spectral_radius']:.3g})")
+        sub = rob.couplings[coupling]
+        if not sub.stable:
+            parts.append(f"{name}: UNSTABLE (ρ(A_cl) = {sub.closed_loop_spectral_radius:.3g})")
             continue
         text = f"{name}: stable"
-        if "acc_gain_error_range" in sub:
-            lo, hi = sub["acc_gain_error_range"]["strict"]
+        if sub.acc_gain_error_range is not None:
+            lo, hi = sub.acc_gain_error_range.strict
             text += f" for acc gain errors {lo:+.1%} .. {hi:+.1%}"
-        if "disk_margins_at_input" in sub:
+        if sub.disk_margins_at_input is not None:
             text += ", disk margins " + ", ".join(
-                f"±{m['gain_range'][1] - 1:.1%}" if m["gain_range"][1] else "inf"
-                for m in sub["disk_margins_at_input"])
+                f"±{m.gain_range[1] - 1:.1%}" if m.gain_range[1] else "inf"
+                for m in sub.disk_margins_at_input)
         parts.append(text)
     return "; ".join(parts)
 

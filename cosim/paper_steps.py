@@ -61,7 +61,7 @@ def identification_study(study, preset, seed, out, say):
     started = time.perf_counter()
     plant, key = study.plant, study.key
     model, result, _ = identify_experiment_of(
-        study.experiment, trace=out / f"{key}_experiment.mcap", progress=say,
+        study.experiment, trace=out / f"{key}_experiment.mcap", say=say,
         duration=preset.identification_s, seed=seed)
     model.save(out / f"{key}_model.json")
     truth = true_model(study, model.ts)
@@ -71,7 +71,7 @@ def identification_study(study, preset, seed, out, say):
     say(f"{plant}: identified order {model.n_states} (true {report.order_true}), inertance "
         f"error {report.inertance.hinf_relative:.2e}, compliance error "
         f"{report.compliance.hinf_relative:.2e} in band")
-    return {"model": model, "truth": truth, "validation": report.summary(),
+    return {"model": model, "truth": truth, "validation": report,
             "runtime_s": time.perf_counter() - started}
 
 
@@ -177,8 +177,8 @@ def _analysis(truth, controller, commands, coupling):
                                     truth.ts)
     report = robustness.report(truth, controller)
     return {"sensitivity_at_commands": [float(abs(G[i][i, i])) for i in range(len(freqs))],
-            "stable_on_true_plant": bool(report["couplings"][coupling]["stable"]),
-            "runs_under_jacobi": bool(report["couplings"]["jacobi"]["stable"]),
+            "stable_on_true_plant": report.couplings[coupling].stable,
+            "runs_under_jacobi": report.couplings["jacobi"].stable,
             "robustness_on_true_plant": report}
 
 
