@@ -73,9 +73,14 @@ def library():
 
 
 @functools.cache
+def op_kinds():
+    """The op kinds' names (``COPY``, ``GEMV64``, ...) in their order in loop.c."""
+    return tuple(library().cosim_op_kinds().decode().split())
+
+
 def op_kind(name):
-    """The number of op kind ``name`` (``COPY``, ``GEMV64``, ...), as loop.c lists them."""
-    return library().cosim_op_kinds().decode().split().index(name)
+    """The number of op kind ``name``, as loop.c lists them."""
+    return op_kinds().index(name)
 
 
 def _packaged_library():
@@ -175,12 +180,16 @@ class _Packed:
         for i, op in enumerate(program.ops):
             if op.failure is not None:
                 self.failures[i] = op.failure
-            structs.append(getattr(self, f"_{op.kind.lower()}", self._plain)(op))
+            structs.append(self._packed(op))
         self.ops = (Op * len(structs))(*structs)
 
-    def _plain(self, op):
-        """COPY, AFFINE, the FMI calls, ROTATION: the fields as they are."""
-        if op.kind == "CALL":
+    def _packed(self, op):
+        """GEMV, TABLE and RECORD with their C details; the other kinds loop.c knows
+        (COPY, AFFINE, the FMI calls, ROTATION) with the fields as they are."""
+        special = {"GEMV": self._gemv, "TABLE": self._table, "RECORD": self._record}
+        if op.kind in special:
+            return special[op.kind](op)
+        if op.kind not in op_kinds():  # CALL: work written in Python
             raise _Unsupported(op.kind)
         return self._struct(op.kind, op)
 

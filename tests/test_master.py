@@ -98,6 +98,15 @@ def test_rotation_block_is_6_14():
     np.testing.assert_allclose(rot.y, [2 * np.cos(a) - 0.5 * np.sin(a), 2 * np.sin(a) + 0.5 * np.cos(a)])
 
 
+def test_a_block_described_as_ops_says_how_to_step_it_alone():
+    """Its work is ops, not Python methods: a direct call must not silently do nothing."""
+    rot = accelerometer_rotation()
+    with pytest.raises(TypeError, match=r"rotation: RotationBlock describes its output as ops"
+                                        r".*BlockSteps\(block, h\)\.output\(k\)"):
+        rot.output(0)
+    rot.advance(0)  # no advance work: nothing to do, nothing to refuse
+
+
 def test_signals_are_tabulated_from_the_step_index():
     sig = SignalBlock("s", {"w": {"kind": "white", "std": 2.0, "seed": 3, "hold": 50},
                             "p": {"kind": "prbs", "amplitude": 0.1, "seed": 1, "hold": 10},
