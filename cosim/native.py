@@ -20,10 +20,14 @@ functions fmpy loaded, the state-space product to the very ``cblas_dgemv`` that
          -o /tmp/cosim_native.so -lm
       export LINKAGE_COSIM_NATIVE_LIB=/tmp/cosim_native.so
 
-- an op is one C cannot run: a CALL (a block's work written in Python, FMI 3.0
-  calls, an FMU's Integer or Boolean ports), a product numpy does not send to
-  gemv (a vector), numpy's ``cblas_dgemv`` not found, or a table or record
-  whose rows are not contiguous.
+- an op is one C cannot run: a product numpy does not send to gemv (a
+  vector), numpy's ``cblas_dgemv`` not found, or a table or record whose rows
+  are not contiguous.
+
+A CALL op (a block's work written in Python, FMI 3.0 calls, an FMU's Integer or
+Boolean ports) is a ctypes callback the loop calls at its place in the step,
+so a diagram with a few such blocks still steps in C around them; each costs a
+round trip into Python (``_Callback``).
 """
 import ctypes
 import functools
@@ -178,6 +182,8 @@ class _Packed:
         self.n_output, self.failures, self.keep, self.rows = program.n_output, {}, [], 2 ** 62
         structs = []
         for i, op in enumerate(program.ops):
+            if op.kind == "CALL":
+                op = self._callback(op)
             if op.failure is not None:
                 self.failures[i] = op.failure
             structs.append(self._packed(op))
@@ -185,13 +191,21 @@ class _Packed:
 
     def _packed(self, op):
         """GEMV, TABLE and RECORD with their C details; the other kinds loop.c knows
-        (COPY, AFFINE, the FMI calls, ROTATION) with the fields as they are."""
+        (COPY, AFFINE, the FMI calls, ROTATION, CALL) with the fields as they are."""
         special = {"GEMV": self._gemv, "TABLE": self._table, "RECORD": self._record}
         if op.kind in special:
             return special[op.kind](op)
-        if op.kind not in op_kinds():  # CALL: work written in Python
+        if op.kind not in op_kinds():
             raise _Unsupported(op.kind)
         return self._struct(op.kind, op)
+
+    def _callback(self, op):
+        """A CALL op with its Python function as a C function pointer, and as its failure
+        the exception the function raised."""
+        callback = _Callback(op.call)
+        self.keep.append(callback)
+        return op._replace(fn=ctypes.cast(callback.pointer, ctypes.c_void_p).value,
+                           failure=(callback.fail, "CALL"))
 
     def _gemv(self, op):
         found, (rows, cols) = numpy_dgemv(), op.a.shape
@@ -225,6 +239,34 @@ class _Packed:
             return None
         self.keep.append(x)
         return x.ctypes.data if isinstance(x, np.ndarray) else ctypes.addressof(x)
+
+
+#: The C type of a CALL op's function (loop.c's call_fn): int32 status of int64 k.
+_CALL_FN = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_int64)
+_FMI2_ERROR = 3  # fmi2Error: what a CALL returns once its Python function raised
+
+
+class _Callback:
+    """A block's Python work called from the C loop.  An exception cannot cross C, so it
+    is kept, the loop stops at that op, and ``fail`` raises it again: the same error,
+    at the same step, as in the Python executor.  Ctrl-C and SIGTERM raise within
+    the function too (Python runs its signal handlers there) and stop the run alike."""
+
+    def __init__(self, function):
+        self.function, self.error = function, None
+        self.pointer = _CALL_FN(self._call)
+
+    def _call(self, k):
+        try:
+            self.function(k)
+        except BaseException as e:  # noqa: BLE001 - raised again by fail, outside C
+            self.error = e
+            return _FMI2_ERROR
+        return 0
+
+    def fail(self, what, k, status):
+        error, self.error = self.error, None
+        raise error
 
 
 def _function(ctypes_function):

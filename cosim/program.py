@@ -13,8 +13,8 @@ that overrides ``output`` in Python is stepped by its override.
 ``step_program`` lays a diagram's ops out in ``diagram.schedule``'s order, and
 two executors run that one list: ``PythonSteps`` here, each op a numpy
 operation or a foreign call, and ``cosim.native``, the whole list in one C call
-per chunk when every op is of a kind ``native/loop.c`` knows (no ``CALL``).
-Both give the same bits (``tests/test_native.py``).
+per chunk, calling back into Python for each ``CALL``.  Both give the same bits
+(``tests/test_native.py``).
 
 The op kinds (fields of ``Op``; k is the step, k0 the first step of the chunk):
 
@@ -29,7 +29,7 @@ GEMV        dst = a @ src, as ``numpy.dot(a, src, out=dst)``
 TABLE       dst = src[k - k0]: this chunk's row of a table (a signal)
 RECORD      dst[k - k0] = src: outputs into the chunk's row of the recorded values
 ROTATION    dst = (6.14) of src (``controllers.rotation.rotate``)
-CALL        call(k): a block's work in Python; the C executor does not run it
+CALL        call(k): a block's work in Python (the C executor calls it back)
 ==========  ==================================================================
 """
 import ctypes

@@ -136,22 +136,55 @@ def test_fmu_error_mid_run_stops_both_loops_alike(two_mass, built):
     np.testing.assert_array_equal(ours.result.values, theirs.result.values)
 
 
-def test_unknown_block_falls_back_to_python(two_mass, built):
+def split_loop(two_mass, split, cls=FunctionBlock):
+    """TwoMass driven through a block written in Python, ``split(u, y)``."""
     plant = FmuBlock("plant", two_mass)
     force = SignalBlock("force", {"f": {"kind": "white", "std": 1.0, "seed": 4}})
-    split = FunctionBlock("split", lambda u, y: np.multiply(u[0], [1.0, -0.5], out=y),
-                          ["f"], ["u1", "u2"])
-    diagram = Diagram([plant, force, split], [("force.f", "split.f"), ("split.u1", "plant.u1"),
-                                             ("split.u2", "plant.u2")])
-    result = simulate(diagram, H, 0.01)
-    assert built == [None]
-    assert result.complete and result.values.shape == (101, 7)
-    np.testing.assert_array_equal(result["split.u2"], -0.5 * result["force.f"])
+    return Diagram([plant, force, cls("split", split, ["f"], ["u1", "u2"])],
+                   [("force.f", "split.f"), ("split.u1", "plant.u1"), ("split.u2", "plant.u2")])
 
 
-def test_python_work_in_a_block_steps_in_python(two_mass, built):
-    """A block whose ops include a CALL (work written in Python) runs in the Python
-    executor, its base's ops and its own work in their order."""
+def test_a_python_block_is_called_back_from_c(two_mass, built):
+    """A block written in Python is a CALL op: the C loop calls it at its place in the
+    step, with the Python executor's bits."""
+    split = lambda u, y: np.multiply(u[0], [1.0, -0.5], out=y)  # noqa: E731
+    ours, theirs = both_loops(lambda: split_loop(two_mass, split), 0.2, built)
+    assert_busy(theirs.values)
+    np.testing.assert_array_equal(ours.values, theirs.values)
+    np.testing.assert_array_equal(ours["split.u2"], -0.5 * ours["force.f"])
+
+
+def test_an_error_in_python_work_stops_both_loops_alike(two_mass, built):
+    """An exception cannot cross C: it is kept, the loop stops at its op, and it is raised
+    again, at the same step, with the same rows kept."""
+    def split(u, y):
+        if abs(u[0]) > 3.0:
+            raise ValueError(f"force {u[0]:.3f} out of range")
+        np.multiply(u[0], [1.0, -0.5], out=y)
+    stops = []
+    for use_native in (True, False):
+        with pytest.raises(SimulationStopped) as stop:
+            simulate(split_loop(two_mass, split), H, 1.0, use_native=use_native)
+        stops.append(stop.value)
+    assert isinstance(built[-1], native.NativeSteps)
+    ours, theirs = stops
+    assert "out of range" in str(theirs) and 0 < len(theirs.result.time) < 10000
+    assert str(ours) == str(theirs)
+    assert type(ours.__cause__) is ValueError and str(ours.__cause__) == str(theirs.__cause__)
+    np.testing.assert_array_equal(ours.result.values, theirs.result.values)
+
+
+def forced(two_mass, signal_class):
+    """TwoMass pushed by a constant 1 N on u1, from a block of ``signal_class``."""
+    force = signal_class("force", {"u1": {"kind": "constant", "value": 1.0},
+                                   "u2": {"kind": "constant", "value": 0.0}})
+    return Diagram([FmuBlock("plant", two_mass), force],
+                   [("force.u1", "plant.u1"), ("force.u2", "plant.u2")])
+
+
+def test_python_work_in_a_block_runs_in_its_place(two_mass, built):
+    """A block whose ops include a CALL (work written in Python) runs its base's ops and
+    its own work in their order, in both loops."""
     class Doubled(SignalBlock):
         def output_ops(self, program):
             super().output_ops(program)
@@ -159,13 +192,10 @@ def test_python_work_in_a_block_steps_in_python(two_mass, built):
 
         def double(self, k):
             self.y *= 2.0
-    plant = FmuBlock("plant", two_mass)
-    force = Doubled("force", {"u1": {"kind": "constant", "value": 1.0},
-                              "u2": {"kind": "constant", "value": 0.0}})
-    result = simulate(Diagram([plant, force], [("force.u1", "plant.u1"),
-                                               ("force.u2", "plant.u2")]), H, 0.01)
-    assert built == [None]
-    np.testing.assert_array_equal(result["force.u1"], 2.0)
+
+    ours, theirs = both_loops(lambda: forced(two_mass, Doubled), 0.01, built)
+    np.testing.assert_array_equal(ours["force.u1"], 2.0)
+    np.testing.assert_array_equal(ours.values, theirs.values)
 
 
 def test_a_python_override_of_a_blocks_ops_is_what_steps(two_mass, built):
@@ -174,13 +204,23 @@ def test_a_python_override_of_a_blocks_ops_is_what_steps(two_mass, built):
     class Ramp(SignalBlock):
         def output(self, k):
             self.y[:] = [k * 1e-3, 0.0]
-    plant = FmuBlock("plant", two_mass)
-    force = Ramp("force", {"u1": {"kind": "constant", "value": 1.0},
-                           "u2": {"kind": "constant", "value": 0.0}})
-    result = simulate(Diagram([plant, force], [("force.u1", "plant.u1"),
-                                               ("force.u2", "plant.u2")]), H, 0.01)
-    assert built == [None]
-    np.testing.assert_array_equal(result["force.u1"], np.arange(101) * 1e-3)
+
+    ours, theirs = both_loops(lambda: forced(two_mass, Ramp), 0.01, built)
+    np.testing.assert_array_equal(ours["force.u1"], np.arange(101) * 1e-3)
+    np.testing.assert_array_equal(ours.values, theirs.values)
+
+
+def test_a_vector_product_steps_in_python(two_mass, built):
+    """numpy.dot sends a vector product to another BLAS routine than gemv, so the C loop
+    would not give its bits: such a diagram steps in Python."""
+    gain = StateSpaceBlock("gain", np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((2, 0)),
+                           [[1.0], [-0.5]], H, inputs=["f"], outputs=["u1", "u2"])
+    force = SignalBlock("force", {"f": {"kind": "white", "std": 1.0, "seed": 4}})
+    diagram = Diagram([FmuBlock("plant", two_mass), force, gain],
+                      [("force.f", "gain.f"), ("gain.u1", "plant.u1"), ("gain.u2", "plant.u2")])
+    result = simulate(diagram, H, 0.01)
+    assert built == [None] and result.loop == "Python"
+    np.testing.assert_array_equal(result["gain.u2"], -0.5 * result["force.f"])
 
 
 def test_stepper_keeps_to_the_run(two_mass):

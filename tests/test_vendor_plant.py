@@ -22,6 +22,7 @@ import pytest
 import vendor_arm
 from controllers.analysis import frequency_response
 from controllers.model import load as load_model
+from cosim import native
 from traces.reader import read
 
 SOURCES = Path(__file__).with_name("vendor_fmu")
@@ -185,7 +186,8 @@ def test_integer_boolean_and_string_variables_load_set_and_record(tmp_path):
             't1 = { kind = "constant", value = 0.0 }\nt2 = { kind = "constant", value = 0.0 }\n')
     (tmp_path / "typed.toml").write_text(text.replace("RANGE", "4"))
     summary = json.loads(cosim("run", "typed.toml", "--trace", "typed.mcap", "--json", cwd=tmp_path))
-    assert summary["loop"] == "Python"  # typed ports step in the Python executor
+    # the C loop, calling back into Python for the typed ports' getters and setters
+    assert summary["loop"] == ("C" if native.library() else "Python")
     trace = read(tmp_path / "typed.mcap")
     steps, ok = trace.series("plant.status.steps")[1], trace.series("plant.status.ok")[1]
     np.testing.assert_array_equal(steps, 4 * np.arange(len(steps)))  # 4 RK4 steps of 25 us each

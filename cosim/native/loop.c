@@ -37,7 +37,8 @@
     X(GEMV32)   /* the same with 32-bit ints */                                            \
     X(TABLE)    /* dst[i] = src[(k - k0) stride + i]: this chunk's row of a SignalBlock */  \
     X(RECORD)   /* dst[(k - k0) stride + i] = src[i]: outputs into the chunk's row */       \
-    X(ROTATION) /* (6.14): dst = rotation by src[2] + src[3] of (src[0], src[1]) */
+    X(ROTATION) /* (6.14): dst = rotation by src[2] + src[3] of (src[0], src[1]) */     \
+    X(CALL)     /* fn = call(k): a block's work written in Python, a ctypes callback */
 
 #define OP_ENUM(name) OP_##name,
 #define OP_NAME(name) #name " "
@@ -70,6 +71,10 @@ typedef void dgemv64(int, int, int64_t, int64_t, double, const double *, int64_t
                      const double *, int64_t, double, double *, int64_t);
 typedef void dgemv32(int, int, int32_t, int32_t, double, const double *, int32_t,
                      const double *, int32_t, double, double *, int32_t);
+
+/* A CALL op's function: the Python work of step k (ctypes takes the GIL for it);
+ * it returns fmi2OK, or fmi2Error once Python raised, which stops the run. */
+typedef int32_t call_fn(int64_t k);
 
 /* numpy.dot(M, z, out=w) for a C-contiguous M calls exactly this. */
 static void gemv(const Op *op) {
@@ -118,6 +123,8 @@ static fmi2Status run_op(const Op *op, int64_t k, int64_t k0, double h) {
     case OP_ROTATION:
         rotation(op);
         break;
+    case OP_CALL:
+        return (fmi2Status)((call_fn *)op->fn)(k);
     }
     return fmi2OK;
 }

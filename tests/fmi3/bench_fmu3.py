@@ -8,9 +8,9 @@ compares the bundled TwoMass3.fmu and TwoMass.fmu, the FMI 3.0 and FMI 2.0
 builds of one model.c.  Prints, in µs per step of h = 1e-4 s: the block alone
 (output + advance in a Python loop, the best of 40 runs of 2000 steps, so other
 load on the machine inflates it least), and whole open-loop runs of 5 s through
-``simulate``.  The FMI 2.0 plant can run in cosim.native's C loop when its
-library is built (``LINKAGE_COSIM_NATIVE_LIB``, see cosim/native.py); an FMI 3.0
-plant cannot.
+``simulate``, in cosim.native's C loop when its library is built
+(``LINKAGE_COSIM_NATIVE_LIB``, see cosim/native.py) and in the Python loop.  In
+the C loop the FMI 3.0 calls are callbacks into Python (CALL ops).
 """
 import sys
 import time
@@ -61,9 +61,10 @@ def main(fmu3):
     print(f"block, mapped:   FMI 2.0 {block_step(FmuBlock('plant', fmu2, mapping=MAPPING)):.2f} us, "
           f"FMI 3.0 {block_step(Fmu3Block('plant', fmu3, mapping=MAPPING)):.2f} us")
     c_loop = "C loop" if native.library() else "C loop missing, so Python"
-    print(f"simulate 5 s:    FMI 2.0 ({c_loop}) {whole_run(FmuBlock('plant', fmu2), True):.2f} us, "
-          f"FMI 2.0 Python loop {whole_run(FmuBlock('plant', fmu2), False):.2f} us, "
-          f"FMI 3.0 Python loop {whole_run(Fmu3Block('plant', fmu3), True):.2f} us")
+    for name, make in (("FMI 2.0", lambda: FmuBlock("plant", fmu2)),
+                       ("FMI 3.0", lambda: Fmu3Block("plant", fmu3))):
+        print(f"simulate 5 s, {name}: {c_loop} {whole_run(make(), True):.2f} us, "
+              f"Python loop {whole_run(make(), False):.2f} us")
 
 
 if __name__ == "__main__":
