@@ -182,6 +182,24 @@ def forced(two_mass, signal_class):
                    [("force.u1", "plant.u1"), ("force.u2", "plant.u2")])
 
 
+def test_ctrl_c_in_python_work_stops_both_loops_alike(two_mass, built):
+    """A KeyboardInterrupt raised within a callback (where Python runs its signal
+    handlers) stops the C loop at that step, as the Python loop stops."""
+    def split(u, y):
+        if u[0] > 2.5:  # the white force's first such sample stands for Ctrl-C
+            raise KeyboardInterrupt
+        np.multiply(u[0], [1.0, -0.5], out=y)
+    stops = []
+    for use_native in (True, False):
+        with pytest.raises(SimulationStopped, match="interrupted") as stop:
+            simulate(split_loop(two_mass, split), H, 1.0, use_native=use_native)
+        stops.append(stop.value.result)
+    assert isinstance(built[-1], native.NativeSteps)
+    assert 0 < len(stops[1].time) < 10000
+    np.testing.assert_array_equal(stops[0].time, stops[1].time)
+    np.testing.assert_array_equal(stops[0].values, stops[1].values)
+
+
 def test_python_work_in_a_block_runs_in_its_place(two_mass, built):
     """A block whose ops include a CALL (work written in Python) runs its base's ops and
     its own work in their order, in both loops."""
