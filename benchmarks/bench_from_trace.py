@@ -5,10 +5,11 @@ The recording is the linkage's excitation experiment written as a ROS 2 bag by t
 official writers (sensor_msgs/msg/JointState and sensor_msgs/msg/Imu, both at 10 kHz:
 2e6 messages, zstd chunks).  Reading and decoding are ``traces.recording.read_fields``
 of the command's fields, as the command calls it; within it, reading is
-``traces.chunks.payload_columns`` with the same byte selection (the chunks'
-decompression and CRC on a thread pool, the message-index checks and the gather of
-the fields' bytes), and decoding is the rest (the columns through each channel's CDR
-layout, checked against the official decoder).  For comparison: the official decoder
+``traces.chunks.payload_columns`` with the same byte selection (each chunk's
+decompression, CRC, message-index checks and the gather of the fields' bytes, on a
+thread pool), and decoding is the rest (the columns through each channel's CDR
+layout, checked against the official decoder).  The floor of reading is printed too:
+the chunks' decompression and CRC alone, on the same threads.  For comparison: the official decoder
 message by message (``iter_decoded_messages``) on a tenth of the messages.  The
 N4SID is ``identify_experiment`` on the aligned record, with the command's defaults.
 Target: reading and decoding together take less time than the N4SID.
@@ -19,6 +20,7 @@ import argparse
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
@@ -31,6 +33,7 @@ from controllers import identify as ident  # noqa: E402
 from controllers.recording import experiment_from_samples  # noqa: E402
 from cosim.experiment import run_excitation  # noqa: E402
 from traces.chunks import WORKERS, payload_columns  # noqa: E402
+from traces.integrity import chunk_records, read_chunk  # noqa: E402
 from traces.recording import _narrowed, read_fields  # noqa: E402
 
 
@@ -51,6 +54,7 @@ def main():
         series = read_fields(path, fields)
         read_fields_s = time.perf_counter() - start
         reading, messages = _reading(path, fields)
+        floor = _decompressing(path)
         start = time.perf_counter()
         with open(path, "rb") as f:
             for i, _ in enumerate(make_reader(f, decoder_factories=[DecoderFactory()])
@@ -67,7 +71,8 @@ def main():
     n4sid = time.perf_counter() - start
     print(f"recording: {args.duration:g} s at 10 kHz, {messages} messages, {size / 1e6:.0f} MB, "
           f"written in {written:.1f} s")
-    print(f"  reading (chunks, indexes)  {reading:8.2f} s   ({WORKERS} decompression threads)")
+    print(f"  reading (chunks, indexes)  {reading:8.2f} s   ({WORKERS} worker threads; the "
+          f"decompression and CRC alone: {floor:.2f} s)")
     print(f"  decoding (CDR columns)     {read_fields_s - reading:8.2f} s   (the official decoder "
           f"one by one: {one_by_one:.0f} s, extrapolated from a tenth)")
     print(f"  read_fields, all of it     {read_fields_s:8.2f} s")
@@ -94,6 +99,17 @@ def _reading(path, fields):
         payloads = payload_columns(path, f, summary, list(channels), select)
         seconds = time.perf_counter() - start
     return seconds, sum(len(p.time_ns) for p in payloads.values())
+
+def _decompressing(path):
+    """[s] of only decompressing and CRC-checking every chunk, on ``WORKERS`` threads."""
+    with open(path, "rb") as f:
+        indexes = make_reader(f).get_summary().chunk_indexes
+        records = [read_chunk(path, f, index) for index in indexes]
+    start = time.perf_counter()
+    with ThreadPoolExecutor(WORKERS) as pool:
+        list(pool.map(chunk_records, [path] * len(indexes), indexes, records))
+    return time.perf_counter() - start
+
 
 if __name__ == "__main__":
     main()

@@ -308,6 +308,25 @@ def test_info_plot_and_csv_export(recorded, tmp_path, capsys):
     assert "x1" in capsys.readouterr().err
 
 
+def test_evenly_spaced_offsets_read_the_bytes_the_gather_reads():
+    """The strided view taken for evenly spaced messages holds the same bytes as the
+    gather any offsets take, and refuses an item past the end as the gather does."""
+    from traces.integrity import at_offsets, even_step
+    records = np.random.default_rng(3).integers(0, 256, 10_000).astype(np.uint8)
+    even = 17 + 478 * np.arange(20)
+    assert even_step(even) == 478
+    for uneven in (even + (np.arange(20) == 7), even[::-1], even[:1]):
+        assert even_step(uneven) == 0
+    for width in (1, 23, 300):
+        got, gathered = at_offsets(records, even, width, 478), at_offsets(records, even, width, 0)
+        assert got.shape == gathered.shape == (20,) and got.tobytes() == gathered.tobytes()
+        assert got[5].tobytes() == records[17 + 5 * 478:][:width].tobytes()
+    past = np.array([9000, 9990])
+    for step in (990, 0):
+        with pytest.raises((ValueError, IndexError)):
+            at_offsets(records, past, 23, step)
+
+
 def test_reading_through_the_indexes_equals_reading_message_by_message(recorded, tmp_path):
     """read() gathers the values with numpy through the message indexes; the mcap
     library's own message iterator is the reference, on our file and on one written

@@ -13,13 +13,14 @@ from typing import NamedTuple
 import numpy as np
 from mcap.opcode import Opcode
 
-from .integrity import TraceError, check_message_index, chunk_records, read_chunk, windows
+from .integrity import (TraceError, at_offsets, check_message_index, chunk_records, even_step,
+                        read_chunk)
 
 #: Bytes of a Message record before its payload: opcode, length, channel, sequence,
 #: log and publish time.
 PAYLOAD_START = 1 + 8 + 2 + 4 + 8 + 8
-#: Threads that decompress and CRC-check chunks while the caller gathers the previous
-#: one; zstd, lz4 and zlib.crc32 release the GIL.
+#: Threads that decompress, check and gather chunks while the caller reads the next
+#: ones; zstd, lz4, the CRC and numpy's copies release the GIL.
 WORKERS = min(4, os.cpu_count() or 1)
 
 
@@ -47,65 +48,109 @@ def payload_columns(path, f, summary, channel_ids, select=None):
         each payload (the fields a caller reads), not the whole payload.  Called once
         per channel, with one of its payloads.
     """
-    gathered = {channel_id: _Gathered() for channel_id in channel_ids}
-    for index, records in _decompressed(path, f, summary):
-        starts, ends = [], []
-        for channel_id, offset in index.message_index_offsets.items():
-            log_time, offsets = _message_index(path, f, offset, index)
-            head = check_message_index(path, index, channel_id, records, log_time, offsets)
-            length = head["length"].astype(np.int64)
-            starts.append(offsets)
-            ends.append(offsets + 9 + length)
-            if channel_id in gathered and offsets.size:
-                gathered[channel_id].add(channel_id, records, log_time, offsets + PAYLOAD_START,
-                                         length - (PAYLOAD_START - 9), select)
-        _check_covered(records, starts, ends)
+    gathered = {channel_id: _Gathered(channel_id, select) for channel_id in channel_ids}
+    for parts in _chunk_parts(path, f, summary, gathered):
+        for channel_id, part in parts.items():
+            gathered[channel_id].add(part)
     return {channel_id: g.result() for channel_id, g in gathered.items()}
 
 
-class _Gathered:
-    """One channel's rows, chunk by chunk."""
+class _Part(NamedTuple):
+    """One channel's messages in one chunk."""
 
-    def __init__(self):
+    size: int            # [bytes] of each payload
+    log_time: np.ndarray  # (n,) uint64 [ns]
+    rows: np.ndarray     # (n, size) uint8 whole payloads, or (n, K) the kept bytes
+    narrowed: bool       # whether ``rows`` holds only the kept bytes
+    first: tuple         # (log time, whole payload) of the first message in time
+    last: tuple          # and of the last
+
+
+class _Gathered:
+    """One channel's rows, chunk by chunk, on the caller's thread."""
+
+    def __init__(self, channel_id, select):
+        self.channel_id, self.select = channel_id, select
         self.times, self.rows, self.size, self.keep, self.runs = [], [], None, None, None
         self.first = self.last = (None, b"")
 
-    def add(self, channel_id, records, log_time, starts, sizes, select):
-        size = int(sizes[0])
-        if np.any(sizes != size) or self.size not in (None, size):
+    def add(self, part):
+        if self.size not in (None, part.size):
             raise NotIndexed()
         if self.size is None:
-            self.size = size
-            if select is not None:
-                self.keep = np.asarray(select(channel_id, records[starts[0]:starts[0] + size]
-                                              .tobytes()))
+            self.size = part.size
+            if self.select is not None:
+                self.keep = np.asarray(self.select(self.channel_id, part.first[1]))
                 self.runs = _runs(self.keep)
-        payloads = windows(records, size)
-        self.rows.append(payloads[starts] if self.keep is None else self._kept(records, starts))
-        self.times.append(log_time)
-        # the first and last in time, whole, for the caller's check with the official decoder
-        i, j = int(np.argmin(log_time)), len(log_time) - 1 - int(np.argmax(log_time[::-1]))
-        if self.first[0] is None or log_time[i] < self.first[0]:
-            self.first = (log_time[i], payloads[starts[i]].tobytes())
-        if self.last[0] is None or log_time[j] >= self.last[0]:
-            self.last = (log_time[j], payloads[starts[j]].tobytes())
-
-    def _kept(self, records, starts):
-        """(N, K) uint8: the kept bytes of each payload, each run of consecutive kept bytes
-        copied row by row from a windowed view of the chunk (no index per byte)."""
-        out = np.empty((len(starts), self.keep.size), np.uint8)
-        for at, first, span in self.runs:
-            out[:, at:at + span] = windows(records, span)[starts + first]
-        return out
+        # chunks sent to the workers before ``keep`` was known come back whole
+        narrow = self.keep is not None and not part.narrowed
+        self.rows.append(part.rows[:, self.keep] if narrow else part.rows)
+        self.times.append(part.log_time)
+        if self.first[0] is None or part.first[0] < self.first[0]:
+            self.first = part.first
+        if self.last[0] is None or part.last[0] >= self.last[0]:
+            self.last = part.last
 
     def result(self):
         if not self.times:
             return ChannelPayloads(np.zeros(0, np.int64), np.zeros((0, 0), np.uint8), b"", b"")
-        time_ns, rows = np.concatenate(self.times).astype(np.int64), np.vstack(self.rows)
+        time_ns, rows = np.concatenate(self.times).astype(np.int64), np.concatenate(self.rows)
         if np.any(np.diff(time_ns) < 0):  # the indexes need not list messages in time order
             order = np.argsort(time_ns, kind="stable")
             time_ns, rows = time_ns[order], rows[order]
         return ChannelPayloads(time_ns, rows, self.first[1], self.last[1])
+
+
+def _chunk_parts(path, f, summary, gathered):
+    """{channel id: _Part} of the ``gathered`` channels in every chunk, in time order.
+
+    Each chunk is decompressed, CRC-checked, checked against its message indexes and
+    gathered on one of ``WORKERS`` threads, a few chunks ahead; the file is read on
+    the caller's thread, in order.
+    """
+    indexes = sorted(summary.chunk_indexes, key=lambda c: c.message_start_time)
+    with ThreadPoolExecutor(WORKERS) as pool:
+        ahead = deque()
+        for index in indexes:
+            record, message_indexes = read_chunk(path, f, index), _message_indexes(path, f, index)
+            runs = {channel_id: g.runs for channel_id, g in gathered.items()}
+            ahead.append(pool.submit(_parts, path, index, record, message_indexes, runs))
+            if len(ahead) > 2 * WORKERS:
+                yield ahead.popleft().result()
+        while ahead:
+            yield ahead.popleft().result()
+
+
+def _parts(path, index, record, message_indexes, runs):
+    """{channel id: _Part} of the channels in ``runs`` (their kept bytes' runs, or None
+    for whole payloads) in one chunk, after checking it; on a worker thread."""
+    records = chunk_records(path, index, record)
+    steps = {c: even_step(offsets) for c, (_, offsets) in message_indexes.items()}
+    lengths = {c: check_message_index(path, index, c, records, *pairs, steps[c])["length"]
+               for c, pairs in message_indexes.items()}
+    _check_covered(records, [pairs[1] for pairs in message_indexes.values()],
+                   [pairs[1] + 9 + lengths[c].astype(np.int64)
+                    for c, pairs in message_indexes.items()])
+    return {c: _part(records, *message_indexes[c], steps[c], lengths[c], runs[c])
+            for c in runs if c in message_indexes and message_indexes[c][1].size}
+
+
+def _part(records, log_time, offsets, step, lengths, runs):
+    size = int(lengths[0]) - (PAYLOAD_START - 9)
+    if np.any(lengths != lengths[0]):
+        raise NotIndexed()
+    starts = offsets + PAYLOAD_START
+    if runs is None:  # a copy: ``records`` is let go
+        rows = at_offsets(records, starts, size, step).copy().view(np.uint8).reshape(-1, size)
+    else:
+        rows = np.empty((len(starts), sum(span for _, _, span in runs)), np.uint8)
+        for at, first, span in runs:  # one copy of a span of bytes per run and message
+            rows[:, at:at + span].view((np.void, span))[:, 0] = \
+                at_offsets(records, starts + first, span, step)
+    i, j = int(np.argmin(log_time)), len(log_time) - 1 - int(np.argmax(log_time[::-1]))
+    whole = (lambda k: records[starts[k]:starts[k] + size].tobytes())
+    return _Part(size, log_time, rows, runs is not None, (log_time[i], whole(i)),
+                 (log_time[j], whole(j)))
 
 
 #: [bytes] a caller keeping bytes closer than this had better keep those between too
@@ -121,33 +166,32 @@ def _runs(keep):
     return [(int(a), int(keep[a]), int(n)) for a, n in zip(starts, lengths)]
 
 
-def _decompressed(path, f, summary):
-    """(chunk index, records (uint8 array)) of every chunk, in time order.  A few chunks
-    ahead are decompressed and CRC-checked on ``WORKERS`` threads; the file is read on
-    the caller's thread, in order."""
-    indexes = sorted(summary.chunk_indexes, key=lambda c: c.message_start_time)
-    with ThreadPoolExecutor(WORKERS) as pool:
-        ahead = deque()
-        for index in indexes:
-            ahead.append((index, pool.submit(chunk_records, path, index,
-                                             read_chunk(path, f, index))))
-            if len(ahead) > 2 * WORKERS:
-                index, job = ahead.popleft()
-                yield index, job.result()
-        while ahead:
-            index, job = ahead.popleft()
-            yield index, job.result()
+def _message_indexes(path, f, index):
+    """{channel id: (log times (n,) uint64 [ns], offsets (n,) int64 [bytes])} of a chunk's
+    message indexes, read in one piece from after the chunk where they lie."""
+    offsets = index.message_index_offsets
+    if not offsets:
+        return {}
+    first = min(offsets.values())
+    f.seek(first)
+    block = f.read(index.message_index_length)
+    return {channel_id: _pairs(path, f, block, offset - first, offset, index)
+            for channel_id, offset in offsets.items()}
 
 
-def _message_index(path, f, offset, index):
-    f.seek(offset)
-    head = f.read(1 + 8 + 2 + 4)
+def _pairs(path, f, block, at, offset, index):
+    head = block[at:at + 15]
     opcode, _, _, size = struct.unpack("<BQHI", head) if len(head) == 15 else (0, 0, 0, 0)
-    if opcode != Opcode.MESSAGE_INDEX or size % 16:
+    if at + 15 + size > len(block):  # not within the length the chunk index gives
+        f.seek(offset + 15)
+        data = f.read(size)
+    else:
+        data = block[at + 15:at + 15 + size]
+    if opcode != Opcode.MESSAGE_INDEX or size % 16 or len(data) != size:
         raise TraceError(f"{path}: the message index at byte {offset} of the chunk at byte "
                          f"{index.chunk_start_offset} is damaged; `cosim trace recover {path} "
                          f"recovered.mcap` rebuilds the indexes.")
-    pairs = np.frombuffer(f.read(size), dtype="<u8").reshape(-1, 2)
+    pairs = np.frombuffer(data, dtype="<u8").reshape(-1, 2)
     return pairs[:, 0], pairs[:, 1].astype(np.int64)
 
 
@@ -155,10 +199,10 @@ def _check_covered(records, starts, ends):
     """The indexed messages and other records (schemas and channels, which other writers
     put in chunks) must tile the chunk: a message no index lists is only seen by a
     record-by-record read."""
-    start = np.concatenate(starts) if starts else np.zeros(0, np.int64)
-    end = np.concatenate(ends) if ends else np.zeros(0, np.int64)
-    order = np.argsort(start)
-    start, end = start[order], end[order]
+    # sorted apart: where no two messages overlap, both orders agree, and an overlap
+    # shows as an end past the next start
+    start = np.sort(np.concatenate(starts)) if starts else np.zeros(0, np.int64)
+    end = np.sort(np.concatenate(ends)) if ends else np.zeros(0, np.int64)
     gap_start, gap_end = np.concatenate([[0], end]), np.concatenate([start, [records.size]])
     if np.any(gap_end < gap_start):  # overlapping messages
         raise NotIndexed()

@@ -14,11 +14,11 @@ that names the file and the part of it that is wrong:
 MCAP layout: https://mcap.dev/spec.  A zero CRC means "not computed" there.
 """
 import struct
-import zlib
 
 import lz4.frame
 import numpy as np
 import zstandard
+from isal.isal_zlib import crc32  # zlib's CRC-32, as MCAP uses, at ~10x zlib's speed
 from mcap.opcode import Opcode
 
 from .writer import MAGIC
@@ -52,7 +52,7 @@ def check_footer(path, f, size):
     if summary_start and crc:
         f.seek(summary_start)
         covered = f.read(size - len(MAGIC) - 4 - summary_start)  # up to the CRC field itself
-        if zlib.crc32(covered) != crc:
+        if crc32(covered) != crc:
             raise TraceError(f"{path}: the summary section (bytes {summary_start} to "
                              f"{size - len(MAGIC)}) fails its CRC: its indexes cannot be "
                              f"trusted; {_recover_hint(path)}.")
@@ -70,7 +70,7 @@ def check_data_section(path, f, summary_start):
     f.seek(0)
     end, value = summary_start - _DATA_END.size, 0
     while f.tell() < end:
-        value = zlib.crc32(f.read(min(1 << 24, end - f.tell())), value)
+        value = crc32(f.read(min(1 << 24, end - f.tell())), value)
     if value != crc:
         raise TraceError(f"{path}: the data section (bytes 0 to {end}) fails its CRC; a "
                          f"chunk CRC may still hold, so {_recover_hint(path)}.")
@@ -113,7 +113,7 @@ def unpack_chunk(record):
     (stored,) = struct.unpack_from("<Q", record, at + name_length)
     records = decompress(compression, record[at + name_length + 8:at + name_length + 8 + stored],
                          size)
-    if len(records) != size or (crc and zlib.crc32(records) != crc):
+    if len(records) != size or (crc and crc32(records) != crc):
         raise TraceError("its data fails its CRC (it is damaged)")
     return records
 
@@ -132,12 +132,29 @@ def decompress(compression, data, size):
     raise TraceError(f"compression {compression!r} is not one MCAP defines ('', 'lz4', 'zstd')")
 
 
-def windows(records, width):
-    """The (records.size - width + 1, width) view whose row i is records[i:i + width]:
-    indexed by message offsets, it copies rows of ``width`` bytes with no index per
-    byte.  (numpy's sliding_window_view gives the same view at 30 times the cost of
-    a call, which counts once per channel and chunk.)"""
-    return np.ndarray((max(records.size - width + 1, 0), width), np.uint8, records, 0, (1, 1))
+def even_step(offsets):
+    """[bytes] the spacing of evenly spaced ``offsets`` (a channel alone in its chunks,
+    or channels interleaved at one rate, are), or 0."""
+    if offsets.size < 2 or offsets[1] <= offsets[0]:
+        return 0
+    step = int(offsets[1] - offsets[0])
+    return step if np.all(np.diff(offsets) == step) else 0
+
+
+def at_offsets(records, offsets, width, step):
+    """(N,) items of ``width`` bytes (numpy void), item i ``records[offsets[i]:][:width]``.
+
+    With ``step = even_step(offsets)`` non-zero, a strided view (no copy); else a copy
+    gathered through a windowed view, with no index per byte.  An item outside
+    ``records`` raises ValueError or IndexError.
+    """
+    item = np.dtype((np.void, width))
+    if step:
+        return np.ndarray(offsets.shape, item, records, int(offsets[0]), (step,))
+    # row i of this view is records[i:i + width] (numpy's sliding_window_view gives the
+    # same view at 30 times the cost of a call, which counts once per channel and chunk)
+    windows = np.ndarray((max(records.size - width + 1, 0),), item, records, 0, (1,))
+    return windows[offsets]
 
 
 #: The head of a Message record, packed: opcode, record length, channel, sequence, log time.
@@ -145,19 +162,21 @@ MESSAGE_HEAD = np.dtype([("opcode", "u1"), ("length", "<u8"), ("channel", "<u2")
                          ("sequence", "<u4"), ("log_time", "<u8")])
 
 
-def check_message_index(path, index, channel_id, records, log_time, offsets):
+def check_message_index(path, index, channel_id, records, log_time, offsets, step):
     """Each (log_time, offset) of a channel's message index must land on a Message record
-    of that channel and time, wholly inside ``records``.
+    of that channel and time, wholly inside ``records``; ``step`` is
+    ``even_step(offsets)``.
 
     Returns
     -------
     ndarray (N,) of MESSAGE_HEAD
         The records' heads, for the caller.
     """
-    inside = (offsets >= 0) & (offsets + MESSAGE_HEAD.itemsize <= records.size)
-    ok, head = inside.all(), np.zeros(0, MESSAGE_HEAD)
+    ends = offsets[[0, -1]] if step else offsets  # evenly spaced: the first and last bound all
+    ok = bool(np.all((ends >= 0) & (ends + MESSAGE_HEAD.itemsize <= records.size)))
+    head = np.zeros(0, MESSAGE_HEAD)
     if ok and offsets.size:
-        head = windows(records, MESSAGE_HEAD.itemsize)[offsets].view(MESSAGE_HEAD)[:, 0]
+        head = at_offsets(records, offsets, MESSAGE_HEAD.itemsize, step).view(MESSAGE_HEAD)
         ok = bool(np.all(head["opcode"] == Opcode.MESSAGE) and np.all(head["channel"] == channel_id)
                   and np.array_equal(head["log_time"], log_time))
     if not ok:

@@ -51,12 +51,12 @@ import os
 import queue
 import struct
 import threading
-import zlib
 from pathlib import Path
 
 import lz4.frame
 import numpy as np
 import zstandard
+from isal.isal_zlib import crc32  # zlib's CRC-32, as MCAP uses, at ~10x zlib's speed
 from mcap.opcode import Opcode
 
 from .files import OutputError, check_folder, exclusive_lock
@@ -319,7 +319,7 @@ class TraceWriter:
         start, end = int(t_ns[0]), int(t_ns[-1])
         chunk_offset = self._file.tell()
         chunk = _record("chunk", struct.pack("<QQQI", start, end, len(records),
-                                             zlib.crc32(records)) +
+                                             crc32(records)) +
                         _string(self.compression) + struct.pack("<Q", len(compressed)) +
                         compressed)
         self._emit(chunk)
@@ -344,7 +344,7 @@ class TraceWriter:
     def _emit(self, data):
         """Write data-section bytes, keeping their CRC."""
         self._file.write(data)
-        self._data_crc = zlib.crc32(data, self._data_crc)
+        self._data_crc = crc32(data, self._data_crc)
 
     def _raise_thread_error(self):
         if self._error is not None:
@@ -393,7 +393,7 @@ class TraceWriter:
         footer_head = struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, offset_start)
         with open(self.partial_path, "rb") as r:
             r.seek(summary_start)
-            crc = zlib.crc32(footer_head, zlib.crc32(r.read()))
+            crc = crc32(footer_head, crc32(r.read()))
         f.write(footer_head + struct.pack("<I", crc) + MAGIC)
         f.flush()
         os.replace(self.partial_path, self.path)  # still locked: a finished file or none
