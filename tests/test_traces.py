@@ -327,6 +327,26 @@ def test_evenly_spaced_offsets_read_the_bytes_the_gather_reads():
             at_offsets(records, past, 23, step)
 
 
+def test_message_indexes_outside_the_length_the_chunk_index_gives_are_read_where_they_are(
+        recorded):
+    """A chunk's message indexes are read in one piece of the length its chunk index
+    gives; a writer that gives too short a length still has each index read at its
+    offset, to the same pairs."""
+    from types import SimpleNamespace
+    from traces.chunks import _message_indexes
+    _, path, _ = recorded
+    with open(path, "rb") as f:
+        index = make_reader(f).get_summary().chunk_indexes[0]
+        short = SimpleNamespace(message_index_offsets=index.message_index_offsets,
+                                message_index_length=20, chunk_start_offset=0)
+        whole, cut = _message_indexes(path, f, index), _message_indexes(path, f, short)
+    assert len(whole) == len(index.message_index_offsets) > 1
+    for channel_id, (log_time, offsets) in whole.items():
+        assert log_time.size > 0
+        np.testing.assert_array_equal(cut[channel_id][0], log_time)
+        np.testing.assert_array_equal(cut[channel_id][1], offsets)
+
+
 def test_reading_through_the_indexes_equals_reading_message_by_message(recorded, tmp_path):
     """read() gathers the values with numpy through the message indexes; the mcap
     library's own message iterator is the reference, on our file and on one written

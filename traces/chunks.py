@@ -166,27 +166,34 @@ def _runs(keep):
     return [(int(a), int(keep[a]), int(n)) for a, n in zip(starts, lengths)]
 
 
+#: A MessageIndex record's head: opcode, record length, channel, the pairs' byte length.
+_INDEX_HEAD = struct.Struct("<BQHI")
+
+
 def _message_indexes(path, f, index):
     """{channel id: (log times (n,) uint64 [ns], offsets (n,) int64 [bytes])} of a chunk's
-    message indexes, read in one piece from after the chunk where they lie."""
+    message indexes, read in one piece from after the chunk, where they lie."""
     offsets = index.message_index_offsets
     if not offsets:
         return {}
     first = min(offsets.values())
     f.seek(first)
-    block = f.read(index.message_index_length)
-    return {channel_id: _pairs(path, f, block, offset - first, offset, index)
+    block = memoryview(f.read(index.message_index_length))
+    return {channel_id: _pairs(path, f, block[offset - first:], offset, index)
             for channel_id, offset in offsets.items()}
 
 
-def _pairs(path, f, block, at, offset, index):
-    head = block[at:at + 15]
-    opcode, _, _, size = struct.unpack("<BQHI", head) if len(head) == 15 else (0, 0, 0, 0)
-    if at + 15 + size > len(block):  # not within the length the chunk index gives
-        f.seek(offset + 15)
-        data = f.read(size)
-    else:
-        data = block[at + 15:at + 15 + size]
+def _pairs(path, f, record, offset, index):
+    """One message index's pairs from ``record`` (the bytes from it on), or from the file
+    when it does not lie within them (a chunk index's length that is short)."""
+    if len(record) < _INDEX_HEAD.size or \
+            len(record) < _INDEX_HEAD.size + _INDEX_HEAD.unpack_from(record)[3]:
+        f.seek(offset)
+        record = f.read(_INDEX_HEAD.size)
+        record += f.read(_INDEX_HEAD.unpack(record)[3]) if len(record) == _INDEX_HEAD.size else b""
+    opcode, _, _, size = (_INDEX_HEAD.unpack_from(record) if len(record) >= _INDEX_HEAD.size
+                          else (0, 0, 0, 0))
+    data = record[_INDEX_HEAD.size:_INDEX_HEAD.size + size]
     if opcode != Opcode.MESSAGE_INDEX or size % 16 or len(data) != size:
         raise TraceError(f"{path}: the message index at byte {offset} of the chunk at byte "
                          f"{index.chunk_start_offset} is damaged; `cosim trace recover {path} "
