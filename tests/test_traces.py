@@ -327,6 +327,44 @@ def test_evenly_spaced_offsets_read_the_bytes_the_gather_reads():
             at_offsets(records, past, 23, step)
 
 
+def test_gathered_payloads_equal_the_official_readers_messages(tmp_path):
+    """payload_columns against the mcap library's reader, on a file the mcap writer wrote:
+    channels of empty, short and long payloads, sent in a random order (offsets that are
+    not evenly spaced) and one channel alone in the last chunks (evenly spaced), whole
+    and with a byte selection."""
+    from mcap.writer import Writer
+    from traces.chunks import payload_columns
+    rng, path = np.random.default_rng(8), tmp_path / "mixed.mcap"
+    sizes = {"empty": 0, "short": 5, "long": 300}
+    with open(path, "wb") as f:
+        writer = Writer(f, chunk_size=4096)
+        writer.start()
+        schema = writer.register_schema("raw", "none", b"")
+        ids = {t: writer.register_channel(t, "raw", schema) for t in sizes}
+        order = list(rng.choice(list(sizes), 600)) + ["long"] * 100
+        for k, topic in enumerate(order):
+            writer.add_message(ids[topic], log_time=k, publish_time=k, sequence=k,
+                               data=rng.integers(0, 256, sizes[topic]).astype(np.uint8).tobytes())
+        writer.finish()
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        expected = {ids[t]: [] for t in sizes}
+        for _, channel, message in reader.iter_messages():
+            expected[channel.id].append((message.log_time, message.data))
+        summary = reader.get_summary()
+        assert len(summary.chunk_indexes) > 10
+        whole = payload_columns(path, f, summary, list(ids.values()))
+        kept = payload_columns(path, f, summary, [ids["long"]], lambda c, p: [0, 1, 2, 7, 299])
+    for channel_id, messages in expected.items():
+        got = whole[channel_id]
+        assert got.time_ns.tolist() == [t for t, _ in messages]
+        assert [row.tobytes() for row in got.rows] == [data for _, data in messages]
+        assert (got.first, got.last) == (messages[0][1], messages[-1][1])
+    got = kept[ids["long"]]
+    assert [row.tobytes() for row in got.rows] == \
+        [bytes(data[i] for i in (0, 1, 2, 7, 299)) for _, data in expected[ids["long"]]]
+
+
 def test_message_indexes_outside_the_length_the_chunk_index_gives_are_read_where_they_are(
         recorded):
     """A chunk's message indexes are read in one piece of the length its chunk index

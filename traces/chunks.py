@@ -137,11 +137,12 @@ def _parts(path, index, record, message_indexes, runs):
 
 def _part(records, log_time, offsets, step, lengths, runs):
     size = int(lengths[0]) - (PAYLOAD_START - 9)
-    if np.any(lengths != lengths[0]):
+    if size < 0 or np.any(lengths != lengths[0]):  # too short for a Message record, or sizes
         raise NotIndexed()
     starts = offsets + PAYLOAD_START
     if runs is None:  # a copy: ``records`` is let go
-        rows = at_offsets(records, starts, size, step).copy().view(np.uint8).reshape(-1, size)
+        rows = at_offsets(records, starts, size, step).copy().view(np.uint8)
+        rows = rows.reshape(len(starts), size)
     else:
         rows = np.empty((len(starts), sum(span for _, _, span in runs)), np.uint8)
         for at, first, span in runs:  # one copy of a span of bytes per run and message
