@@ -9,7 +9,8 @@ doing takes ``say(text)``, a line at a time.  ``quarters`` turns a ``say`` into 
 
 def quarters(say, line):
     """A ``progress(done, total)`` that says ``line(done, total)`` each time another
-    quarter of the work is done since it last spoke, and once at the end.
+    quarter of the work is done since it last spoke, and once at the end.  A count
+    that falls (a second pass over the work) is said afresh.
 
     Parameters
     ----------
@@ -26,6 +27,7 @@ def quarters(say, line):
 
     def progress(done, total):
         fraction = done / total
+        said[0] = 0.0 if fraction < said[0] else said[0]
         if fraction - said[0] >= 0.25 or (fraction == 1.0 and said[0] < 1.0):
             said[0] = fraction
             say(line(done, total))

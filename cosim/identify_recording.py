@@ -16,6 +16,7 @@ import json
 import time
 
 from controllers import identify as ident
+from controllers.progress import quarters
 from controllers.recording import RecordingError, experiment_from_samples
 from traces.recording import read_fields
 
@@ -34,7 +35,9 @@ def run(args, say):
         raise ValueError("identify --from-trace: give --excite (the inputs' fields) and "
                          "--accelerations (the measured accelerations' fields), as TOPIC:PATH.")
     say(f"reading {args.from_trace} ...")
-    series = read_fields(args.from_trace, [f for fields in groups.values() for f in fields or []])
+    series = read_fields(args.from_trace, [f for fields in groups.values() for f in fields or []],
+                         progress=quarters(say, lambda done, total: f"  read {done / 1e6:.0f} "
+                                           f"of {total / 1e6:.0f} MB"))
     read_s = time.perf_counter() - start
     try:
         record = experiment_from_samples(

@@ -190,6 +190,22 @@ def test_whole_columns_equal_the_official_decoder_message_by_message(experiment,
             np.testing.assert_array_equal(np.asarray(fast[topic][1][leaf], float), values, leaf)
 
 
+def test_reading_reports_the_bytes_of_the_file_on_either_path(experiment, tmp_path):
+    """read_fields' progress counts the file's bytes up to its size, through the message
+    indexes and, for a channel without them, through the official decoder."""
+    from traces.recording import decoded_channels, read_fields
+    path = tmp_path / "short.mcap"
+    write_recording(path, _head(experiment, 0.2))
+    size = path.stat().st_size
+    for read in (lambda progress: read_fields(path, FIELDS[1:3], progress=progress),
+                 lambda progress: decoded_channels(path, ["/imu"], progress=progress)):
+        calls = []
+        read(lambda done, total: calls.append((done, total)))
+        done = [d for d, _ in calls]
+        assert len(calls) > 3 and {t for _, t in calls} == {size}
+        assert done == sorted(done) and 0 < done[0] < size and done[-1] == size
+
+
 def test_kept_leaves_equal_the_official_decoder(experiment, tmp_path):
     """read_fields gathers only the bytes of the fields it is asked for (and the stamps
     and the bytes that fix the layout); the official decoder is the truth."""

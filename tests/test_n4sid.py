@@ -94,6 +94,15 @@ def test_the_qr_reports_its_columns_and_quarters_says_them():
     assert lines == ["3/10", "6/10", "9/10", "10/10"]
 
 
+def test_quarters_says_a_second_pass_afresh():
+    """A count that falls (a reader's second pass over a file) is said again by quarters."""
+    lines = []
+    progress = quarters(lines.append, lambda done, total: f"{done}/{total}")
+    for done in [*range(1, 5), *range(1, 5)]:
+        progress(done, 4)
+    assert lines == ["1/4", "2/4", "3/4", "4/4"] * 2
+
+
 def test_noisy_data_converge_with_more_samples():
     truth = _system()
     errors = []

@@ -38,7 +38,7 @@ class ChannelPayloads(NamedTuple):
     last: bytes          # and of the last
 
 
-def payload_columns(path, f, summary, channel_ids, select=None):
+def payload_columns(path, f, summary, channel_ids, select=None, progress=None):
     """{channel id: ChannelPayloads} for channels whose messages all have one size.
 
     Parameters
@@ -47,11 +47,19 @@ def payload_columns(path, f, summary, channel_ids, select=None):
         ``select(channel_id, payload) -> positions (K,) int``: keep only these bytes of
         each payload (the fields a caller reads), not the whole payload.  Called once
         per channel, with one of its payloads.
+    progress : callable(done, total), optional
+        Called after each chunk with the bytes of the file read so far and in all.
     """
     gathered = {channel_id: _Gathered(channel_id, select) for channel_id in channel_ids}
-    for parts in _chunk_parts(path, f, summary, gathered):
+    total = os.fstat(f.fileno()).st_size
+    for index, parts in _chunk_parts(path, f, summary, gathered):
         for channel_id, part in parts.items():
             gathered[channel_id].add(part)
+        if progress is not None:
+            progress(min(index.chunk_start_offset + index.chunk_length
+                         + index.message_index_length, total), total)
+    if progress is not None:
+        progress(total, total)  # the summary after the chunks was read first
     return {channel_id: g.result() for channel_id, g in gathered.items()}
 
 
@@ -102,7 +110,8 @@ class _Gathered:
 
 
 def _chunk_parts(path, f, summary, gathered):
-    """{channel id: _Part} of the ``gathered`` channels in every chunk, in time order.
+    """(chunk index, {channel id: _Part} of the ``gathered`` channels) of every chunk, in
+    time order.
 
     Each chunk is decompressed, CRC-checked, checked against its message indexes and
     gathered on one of ``WORKERS`` threads, a few chunks ahead; the file is read on
@@ -114,11 +123,14 @@ def _chunk_parts(path, f, summary, gathered):
         for index in indexes:
             record, message_indexes = read_chunk(path, f, index), _message_indexes(path, f, index)
             runs = {channel_id: g.runs for channel_id, g in gathered.items()}
-            ahead.append(pool.submit(_parts, path, index, record, message_indexes, runs))
+            ahead.append((index, pool.submit(_parts, path, index, record, message_indexes,
+                                             runs)))
             if len(ahead) > 2 * WORKERS:
-                yield ahead.popleft().result()
+                index, job = ahead.popleft()
+                yield index, job.result()
         while ahead:
-            yield ahead.popleft().result()
+            index, job = ahead.popleft()
+            yield index, job.result()
 
 
 def _parts(path, index, record, message_indexes, runs):

@@ -15,6 +15,7 @@ A message's time is its ``header.stamp`` when it has one (the sensor's clock),
 else the MCAP log time.
 """
 import json
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -89,7 +90,7 @@ def _decoders():
 _STAMP = ("header.stamp.sec", "header.stamp.nanosec")
 
 
-def columns(path, topics, keep=None):
+def columns(path, topics, keep=None, progress=None):
     """{topic: (log time (N,) int64 [ns], {leaf path: values (N,)})} of whole channels.
 
     A channel whose messages share one CDR layout is read with numpy through the
@@ -98,21 +99,24 @@ def columns(path, topics, keep=None):
     message by message (``decoded_channels``).  ``keep`` ({topic: leaf paths}, optional)
     reads only those leaves of a channel and its header stamp: the fast path then
     gathers only their bytes.  A path that is not in the messages is left out.
+    ``progress(done, total)`` (optional) receives the bytes of the file read, for
+    each pass over it.
     """
     from mcap.reader import make_reader
     with open(path, "rb") as f:
         summary = make_reader(f).get_summary()
         indexed = summary is not None and summary.chunk_indexes
-        out = _indexed_columns(path, f, summary, topics, keep or {}) if indexed else {}
+        out = (_indexed_columns(path, f, summary, topics, keep or {}, progress) if indexed
+               else {})
     slow = [t for t in topics if t not in out]
-    out.update(decoded_channels(path, slow) if slow else {})
+    out.update(decoded_channels(path, slow, progress) if slow else {})
     if keep:
         out = {t: (time_ns, {p: v for p, v in leaves.items() if p in keep.get(t, leaves)
                              or p in _STAMP}) for t, (time_ns, leaves) in out.items()}
     return out
 
 
-def _indexed_columns(path, f, summary, topics, keep):
+def _indexed_columns(path, f, summary, topics, keep, progress):
     """``columns`` of the CDR channels whose messages share one layout, gathered through
     the message indexes; the other topics are left out."""
     from mcap_ros2.decoder import DecoderFactory
@@ -126,7 +130,7 @@ def _indexed_columns(path, f, summary, topics, keep):
         layouts[channel_id] = _narrowed(schemas[channel_id], payload, keep.get(wanted[channel_id]))
         return layouts[channel_id][0]
     try:
-        payloads = payload_columns(path, f, summary, list(wanted), select)
+        payloads = payload_columns(path, f, summary, list(wanted), select, progress)
     except NotIndexed:
         return {}
     factory, out = DecoderFactory(), {}
@@ -167,9 +171,10 @@ def _layout_columns(layout, payloads, decode):
     return payloads.time_ns, leaves
 
 
-def read_fields(path, fields):
+def read_fields(path, fields, progress=None):
     """{field text: (time [s] (N,), values (N,))} of each ``TOPIC:PATH`` in ``fields``, the
-    times from the recording's first stamp among these topics.
+    times from the recording's first stamp among these topics.  ``progress(done,
+    total)`` (optional) receives the bytes of the file read, for each pass over it.
 
     Raises
     ------
@@ -190,7 +195,8 @@ def read_fields(path, fields):
         raise TraceError(f"{path}: no topic {', '.join(missing)}; its topics: "
                          f"{', '.join(present)}.")
     channels = columns(path, topics, keep={t: {p.text.partition(":")[2] for p in parsed
-                                               if p.topic == t} for t in topics})
+                                               if p.topic == t} for t in topics},
+                       progress=progress)
     empty = [t for t in topics if not len(channels[t][0])]
     if empty:
         raise TraceError(f"{path}: topic {', '.join(empty)} holds no messages.")
@@ -222,20 +228,23 @@ def _stamps(log_time_ns, leaves):
     return log_time_ns
 
 
-def decoded_channels(path, topics):
+def decoded_channels(path, topics, progress=None):
     """{topic: (log time [ns] (N,), {field path: values (N,)})} of channels the flat
     float64 reader cannot take (nested ROS 2 messages, other field types, protobuf,
-    JSON), through
-    the official decoders.  The fields are every numeric leaf of the first message,
-    named as ``TOPIC:PATH`` takes them (``linear_acceleration.x``, ``effort[0]``); a
-    later message without one gives NaN there."""
+    JSON), through the official decoders.  The fields are every numeric leaf of the
+    first message, named as ``TOPIC:PATH`` takes them (``linear_acceleration.x``,
+    ``effort[0]``); a later message without one gives NaN there.  ``progress(done,
+    total)`` (optional) receives the bytes of the file read."""
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
     times, rows, leaves = {t: [] for t in topics}, {t: [] for t in topics}, {}
+    progress = progress or (lambda done, total: None)
     with open(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
         reader = make_reader(f, decoder_factories=_decoders())
         try:
             for _, channel, message, decoded in reader.iter_decoded_messages(topics=list(topics)):
+                progress(min(f.tell(), size), size)
                 topic = channel.topic
                 if topic not in leaves:
                     leaves[topic] = [FieldPath(f"{topic}:{p}", topic, steps)
@@ -244,6 +253,7 @@ def decoded_channels(path, topics):
                 rows[topic].append([_leaf(field.value(decoded)) for field in leaves[topic]])
         except McapError as e:
             raise TraceError(f"{path}: {e}") from None
+    progress(size, size)
     return {t: (np.asarray(times[t], dtype=np.int64),
                 dict(zip((f.text.partition(":")[2] for f in leaves.get(t, [])),
                          np.asarray(rows[t], float).reshape(len(rows[t]), -1).T)))
