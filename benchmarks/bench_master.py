@@ -147,17 +147,17 @@ def cosim_run(seconds, every, trace):
 
 
 def whole_processes(repeat):
-    """Best-of wall times of `cosim run` 10 s traced and of simulate_fmu 10 s, and the peak
-    RSS of 36 s and 600 s runs."""
+    """Best-of wall times of `cosim run` 10 s traced and of simulate_fmu 10 s, run in turn
+    (as ``best_of`` does), and the peak RSS of 36 s and 600 s runs."""
     plant = str(fmus.path("TwoBarLinkage"))
     fmpy_code = (f"import fmpy; fmpy.simulate_fmu({plant!r}, stop_time=10.0, step_size={H}, "
                  f"output_interval={H})")
     with tempfile.TemporaryDirectory() as tmp:
         trace = Path(tmp, "run.mcap")
-        ours = min(cosim_run(10.0, 1, trace)[0] for _ in range(repeat))
-        peer = min(process(fmpy_code)[0] for _ in range(repeat))
+        walls = best_of(repeat, {"ours": (lambda: cosim_run(10.0, 1, trace)[0],),
+                                 "peer": (lambda: process(fmpy_code)[0],)})
         rss = {s: cosim_run(s, 10, trace)[1] for s in (36.0, 600.0)}
-    return ours, peer, rss
+    return walls["ours"], walls["peer"], rss
 
 
 def best_of(repeat, variants):
