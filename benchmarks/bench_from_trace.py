@@ -9,12 +9,14 @@ of the command's fields, as the command calls it; within it, reading is
 decompression, CRC, message-index checks and the gather of the fields' bytes, on a
 thread pool), and decoding is the rest (the columns through each channel's CDR
 layout, checked against the official decoder).  The floor of reading is printed too:
-the chunks' decompression and CRC alone, on the same threads.  For comparison: the official decoder
-message by message (``iter_decoded_messages``) on a tenth of the messages.  The
-N4SID is ``identify_experiment`` on the aligned record, with the command's defaults.
-Target: reading and decoding together take less time than the N4SID.
+the chunks' decompression and CRC alone, on the same threads.  For comparison: the
+official decoder message by message (``iter_decoded_messages``) on a tenth of the
+messages.  The N4SID is ``identify_experiment`` on the aligned record, with the
+command's defaults.  The parts are timed in ``--repeat`` rounds, interleaved, and
+the best of each counts (every round is printed); the first round also pays the
+imports.  Target: reading and decoding together take less time than the N4SID.
 
-    python benchmarks/bench_from_trace.py [--duration 100]
+    python benchmarks/bench_from_trace.py [--duration 100] [--repeat 3]
 """
 import argparse
 import sys
@@ -32,6 +34,7 @@ import test_identify_recording as rig  # noqa: E402
 from controllers import identify as ident  # noqa: E402
 from controllers.recording import experiment_from_samples  # noqa: E402
 from cosim.experiment import run_excitation  # noqa: E402
+from traces import scan  # noqa: E402
 from traces.chunks import WORKERS, payload_columns  # noqa: E402
 from traces.integrity import chunk_records, read_chunk  # noqa: E402
 from traces.recording import _narrowed, read_fields  # noqa: E402
@@ -40,21 +43,27 @@ from traces.recording import _narrowed, read_fields  # noqa: E402
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=100.0, help="[s] of recording")
+    parser.add_argument("--repeat", type=int, default=3,
+                        help="rounds of the timed parts, interleaved; the best of each counts")
     args = parser.parse_args()
     record = run_excitation("TwoBarLinkage", args.duration, 0.1, seed=1, hold=100)
     rig.IMU_EVERY = 1  # the IMU at 10 kHz too
+    fields = [f for f in rig.FIELDS if not f.startswith("--")]
+    groups = [fields[0:2], fields[2:4], [], fields[4:6]]
+    times = {part: [] for part in ("read_fields", "reading", "floor", "aligning", "n4sid")}
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "rig.mcap"
         start = time.perf_counter()
         rig.write_recording(path, record)
         written = time.perf_counter() - start
         size = path.stat().st_size
-        fields = [f for f in rig.FIELDS if not f.startswith("--")]
-        start = time.perf_counter()
-        series = read_fields(path, fields)
-        read_fields_s = time.perf_counter() - start
-        reading, messages = _reading(path, fields)
-        floor = _decompressing(path)
+        for _ in range(args.repeat):  # round by round, so a burst of load hits every part
+            series = _timed(times["read_fields"], read_fields, path, fields)
+            messages = _timed(times["reading"], _reading, path, fields)
+            times["floor"].append(_decompressing(path))
+            experiment = _timed(times["aligning"], experiment_from_samples,
+                                *({f: series[f] for f in g} for g in groups))
+            _timed(times["n4sid"], ident.identify_experiment, experiment)
         start = time.perf_counter()
         with open(path, "rb") as f:
             for i, _ in enumerate(make_reader(f, decoder_factories=[DecoderFactory()])
@@ -62,30 +71,36 @@ def main():
                 if i >= messages // 10:
                     break
         one_by_one = 10 * (time.perf_counter() - start)
-    groups = [fields[0:2], fields[2:4], [], fields[4:6]]
-    start = time.perf_counter()
-    experiment = experiment_from_samples(*({f: series[f] for f in g} for g in groups))
-    aligning = time.perf_counter() - start
-    start = time.perf_counter()
-    ident.identify_experiment(experiment)
-    n4sid = time.perf_counter() - start
+    best = {part: min(seconds) for part, seconds in times.items()}
     print(f"recording: {args.duration:g} s at 10 kHz, {messages} messages, {size / 1e6:.0f} MB, "
           f"written in {written:.1f} s")
-    print(f"  reading (chunks, indexes)  {reading:8.2f} s   ({WORKERS} worker threads; the "
-          f"decompression and CRC alone: {floor:.2f} s)")
-    print(f"  decoding (CDR columns)     {read_fields_s - reading:8.2f} s   (the official decoder "
-          f"one by one: {one_by_one:.0f} s, extrapolated from a tenth)")
-    print(f"  read_fields, all of it     {read_fields_s:8.2f} s")
-    print(f"  aligning                   {aligning:8.2f} s")
-    print(f"  N4SID and model            {n4sid:8.2f} s")
-    ratio = read_fields_s / n4sid
+    print(f"best of {args.repeat} rounds (every round: "
+          + "; ".join(f"{part} {' '.join(f'{s:.2f}' for s in seconds)}"
+                      for part, seconds in times.items()) + ")")
+    print(f"  reading (chunks, indexes)  {best['reading']:8.2f} s   ({WORKERS} worker threads, "
+          f"the {'C' if scan.NATIVE is not None else 'numpy'} scanner; the decompression and "
+          f"CRC alone: {best['floor']:.2f} s)")
+    print(f"  decoding (CDR columns)     {best['read_fields'] - best['reading']:8.2f} s   (the "
+          f"official decoder one by one: {one_by_one:.0f} s, extrapolated from a tenth)")
+    print(f"  read_fields, all of it     {best['read_fields']:8.2f} s")
+    print(f"  aligning                   {best['aligning']:8.2f} s")
+    print(f"  N4SID and model            {best['n4sid']:8.2f} s")
+    ratio = best["read_fields"] / best["n4sid"]
     print(f"(reading + decoding) / N4SID = {ratio:.2f}  (target < 1: "
           f"{'met' if ratio < 1 else 'NOT met'})")
 
 
+def _timed(seconds, function, *args):
+    """``function(*args)``, its wall time appended to ``seconds``."""
+    start = time.perf_counter()
+    result = function(*args)
+    seconds.append(time.perf_counter() - start)
+    return result
+
+
 def _reading(path, fields):
-    """[s] of payload_columns gathering the bytes of ``fields`` as read_fields does, and
-    the number of messages on their topics."""
+    """The number of messages on the topics of ``fields``, after payload_columns gathered
+    their bytes as read_fields does."""
     topics = {f.partition(":")[0] for f in fields}
     keep = {t: {f.partition(":")[2] for f in fields if f.startswith(t + ":")} for t in topics}
     with open(path, "rb") as f:
@@ -95,19 +110,19 @@ def _reading(path, fields):
         def select(channel_id, payload):
             channel = channels[channel_id]
             return _narrowed(summary.schemas[channel.schema_id], payload, keep[channel.topic])[0]
-        start = time.perf_counter()
         payloads = payload_columns(path, f, summary, list(channels), select)
-        seconds = time.perf_counter() - start
-    return seconds, sum(len(p.time_ns) for p in payloads.values())
+    return sum(len(p.time_ns) for p in payloads.values())
 
 def _decompressing(path):
-    """[s] of only decompressing and CRC-checking every chunk, on ``WORKERS`` threads."""
+    """[s] of only decompressing and CRC-checking every chunk (read beforehand), on
+    ``WORKERS`` threads."""
     with open(path, "rb") as f:
         indexes = make_reader(f).get_summary().chunk_indexes
         records = [read_chunk(path, f, index) for index in indexes]
     start = time.perf_counter()
-    with ThreadPoolExecutor(WORKERS) as pool:
-        list(pool.map(chunk_records, [path] * len(indexes), indexes, records))
+    with ThreadPoolExecutor(WORKERS) as pool:  # each chunk let go at once, as the reader does
+        for _ in pool.map(chunk_records, [path] * len(indexes), indexes, records):
+            pass
     return time.perf_counter() - start
 
 

@@ -151,3 +151,5 @@ install(FILES "${CMAKE_CURRENT_SOURCE_DIR}/config.h.in" DESTINATION "${SOURCE_IN
 
 # The C stepping loop of the co-simulation master (cosim/native.py)
 add_subdirectory("${CMAKE_CURRENT_SOURCE_DIR}/../cosim/native" "${CMAKE_BINARY_DIR}/native")
+# The chunk scanner of the trace reader (traces/scan.py)
+add_subdirectory("${CMAKE_CURRENT_SOURCE_DIR}/../traces/native" "${CMAKE_BINARY_DIR}/traces_native")

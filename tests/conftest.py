@@ -1,13 +1,32 @@
-"""Shared fixtures: the installed plant FMUs and a plain Co-Simulation runner.
+"""Shared fixtures: the installed plant FMUs, a plain Co-Simulation runner, and the
+trace reader's two chunk scanners.
 
 The runner uses fmpy's list-based calls through cosim.fmi.Instance: slow but
 obviously right, which is what a test wants.
 """
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+import traces
 from cosim import fmus
 from cosim.fmi import Instance, read_fmu
+from traces import scan
+
+
+@pytest.fixture(params=["C", "numpy"])
+def implementation(request, monkeypatch):
+    """The test runs with traces.scan's C library and again with its numpy code; C is
+    skipped only from a source tree, where the library is not built."""
+    if request.param == "numpy":
+        monkeypatch.setattr(scan, "NATIVE", None)
+    elif scan.NATIVE is None:
+        if (Path(traces.__file__).resolve().parent.parent / "pyproject.toml").is_file():
+            pytest.skip(f"traces is imported from the source tree, which has no scan library "
+                        f"(`pip install .` builds it; or set {scan.LIBRARY_ENV})")
+        pytest.fail("the installed traces package has no traces_native library")
+    return request.param
 
 
 @pytest.fixture(scope="session")

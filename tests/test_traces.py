@@ -327,13 +327,13 @@ def test_evenly_spaced_offsets_read_the_bytes_the_gather_reads():
             at_offsets(records, past, 23, step)
 
 
-def test_gathered_payloads_equal_the_official_readers_messages(tmp_path):
+def test_gathered_payloads_equal_the_official_readers_messages(tmp_path, implementation):
     """payload_columns against the mcap library's reader, on a file the mcap writer wrote:
     channels of empty, short and long payloads, sent in a random order (offsets that are
     not evenly spaced) and one channel alone in the last chunks (evenly spaced), whole
-    and with a byte selection."""
+    and with a byte selection, whose fixed bytes count the payloads that change them."""
     from mcap.writer import Writer
-    from traces.chunks import payload_columns
+    from traces.chunks import Selection, payload_columns
     rng, path = np.random.default_rng(8), tmp_path / "mixed.mcap"
     sizes = {"empty": 0, "short": 5, "long": 300}
     with open(path, "wb") as f:
@@ -354,7 +354,12 @@ def test_gathered_payloads_equal_the_official_readers_messages(tmp_path):
         summary = reader.get_summary()
         assert len(summary.chunk_indexes) > 10
         whole = payload_columns(path, f, summary, list(ids.values()))
-        kept = payload_columns(path, f, summary, [ids["long"]], lambda c, p: [0, 1, 2, 7, 299])
+        seen = []
+
+        def select(channel_id, payload):  # keeps 5 bytes, and counts changes of 2 others
+            seen.append(payload)
+            return Selection([0, 1, 2, 7, 299], [5, 6])
+        kept = payload_columns(path, f, summary, [ids["long"]], select)
     for channel_id, messages in expected.items():
         got = whole[channel_id]
         assert got.time_ns.tolist() == [t for t, _ in messages]
@@ -363,6 +368,8 @@ def test_gathered_payloads_equal_the_official_readers_messages(tmp_path):
     got = kept[ids["long"]]
     assert [row.tobytes() for row in got.rows] == \
         [bytes(data[i] for i in (0, 1, 2, 7, 299)) for _, data in expected[ids["long"]]]
+    assert len(seen) == 1 and whole[ids["long"]].differing == 0
+    assert got.differing == sum(data[5:7] != seen[0][5:7] for _, data in expected[ids["long"]]) > 0
 
 
 def test_message_indexes_outside_the_length_the_chunk_index_gives_are_read_where_they_are(
@@ -379,13 +386,12 @@ def test_message_indexes_outside_the_length_the_chunk_index_gives_are_read_where
                                 message_index_length=20, chunk_start_offset=0)
         whole, cut = _message_indexes(path, f, index), _message_indexes(path, f, short)
     assert len(whole) == len(index.message_index_offsets) > 1
-    for channel_id, (log_time, offsets) in whole.items():
-        assert log_time.size > 0
-        np.testing.assert_array_equal(cut[channel_id][0], log_time)
-        np.testing.assert_array_equal(cut[channel_id][1], offsets)
+    for channel_id, pairs in whole.items():
+        assert pairs.shape[0] > 0 and pairs.shape[1] == 2
+        np.testing.assert_array_equal(cut[channel_id], pairs)
 
 
-def test_reading_through_the_indexes_equals_reading_message_by_message(recorded, tmp_path):
+def test_reading_through_the_indexes_equals_reading_message_by_message(recorded, tmp_path, implementation):
     """read() gathers the values with numpy through the message indexes; the mcap
     library's own message iterator is the reference, on our file and on one written
     by the mcap library's writer (recover's output)."""
@@ -558,7 +564,7 @@ def _assert_exact(got, clean):
         np.testing.assert_array_equal(v.view(np.uint64), clean[name][1].view(np.uint64))
 
 
-def test_a_flipped_byte_anywhere_is_an_error_or_changes_nothing(tmp_path):
+def test_a_flipped_byte_anywhere_is_an_error_or_changes_nothing(tmp_path, implementation):
     """Property over 400 seeds: a byte of a real trace set to another value, anywhere.
     The read raises a TraceError (naming the chunk when the byte is in one) or returns
     exactly the clean values; never a wrong value."""
@@ -628,7 +634,7 @@ def test_a_big_endian_cdr_message_is_decoded_by_its_header(tmp_path):
     np.testing.assert_array_equal(trace["/p"]["y"], [-2.25, -2.25])
 
 
-def test_a_message_index_that_moves_a_sample_is_an_error_without_the_data_crc(tmp_path):
+def test_a_message_index_that_moves_a_sample_is_an_error_without_the_data_crc(tmp_path, implementation):
     """Writers that leave the data-section CRC at 0 (allowed) still get their indexes
     checked: an index entry whose log time is off names the index."""
     path = _two_mass_trace(tmp_path)

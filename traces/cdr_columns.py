@@ -10,8 +10,9 @@ and numpy can read it for all messages at once.
 (plain CDR, either byte order, alignment relative to the 4-byte encapsulation
 header): the offset and type of every numeric leaf, named by its path
 (``position[0]``, ``header.stamp.sec``), and the bytes that fix the layout (sequence
-counts, string lengths).  ``columns`` checks that every payload has those bytes and
-reads the leaves.  The caller compares a few messages with the official decoder.
+counts, string lengths).  The reader checks that every payload has those bytes
+while it gathers the leaves' bytes; ``columns`` reads the leaves from them.  The
+caller compares a few messages with the official decoder.
 """
 import re
 from dataclasses import dataclass
@@ -78,43 +79,33 @@ class Layout:
         return layout
 
     def narrowed(self, paths, fill=0):
-        """(byte positions (K,), the Layout of payloads cut to them): the leaves ``paths``
-        and every fixed byte, so that ``columns`` still checks the whole layout; gaps of
-        at most ``fill`` bytes between them are kept too (fewer, longer runs to copy)."""
-        spans = [(offset, len(expected)) for offset, expected in self.fixed]
-        spans += [(self.leaves[p][0], np.dtype(self.leaves[p][1]).itemsize) for p in paths]
-        positions = np.unique(np.concatenate([np.arange(o, o + size) for o, size in spans]))
+        """(byte positions to gather (K,), the byte positions that fix the layout (F,),
+        the Layout of payloads cut to the K bytes): the leaves ``paths``, with gaps of
+        at most ``fill`` bytes between them kept too (fewer, longer runs to copy).  The
+        reader checks the F bytes in every payload as it gathers (``traces.chunks``)."""
+        spans = [(self.leaves[p][0], np.dtype(self.leaves[p][1]).itemsize) for p in paths]
+        positions = _spanned(spans)
         gaps = np.flatnonzero((np.diff(positions) > 1) & (np.diff(positions) <= fill + 1))
         positions = np.union1d(positions, np.concatenate(
             [np.arange(positions[i] + 1, positions[i + 1]) for i in gaps] or [[]]).astype(int))
         at = {int(p): i for i, p in enumerate(positions)}  # kept in payload order
-        return positions, Layout(self.order, {p: (at[self.leaves[p][0]], self.leaves[p][1])
-                                              for p in paths},
-                                 [(at[offset], expected) for offset, expected in self.fixed])
+        fixed = _spanned([(offset, len(expected)) for offset, expected in self.fixed])
+        return positions, fixed, Layout(self.order, {p: (at[self.leaves[p][0]], self.leaves[p][1])
+                                                     for p in paths}, [])
 
     def columns(self, payloads):
-        """{path: values (N,)} of (N, L) uint8 payloads of this layout."""
+        """{path: values (N,)} of (N, L) uint8 payloads of this layout, whose fixed bytes
+        the caller has checked."""
         payloads = np.ascontiguousarray(payloads)
-        self._check_fixed(payloads)
         rows, width = payloads.shape
         # each leaf is a strided view into the payloads: no copy per field
         return {path: np.ndarray((rows,), self.order + kind, payloads, offset, (width,))
                 for path, (offset, kind) in self.leaves.items()}
 
 
-    def _check_fixed(self, payloads, rows=1 << 15):
-        """Every payload holds the fixed bytes: compared whole rows at a time against a
-        template under a mask, ``rows`` payloads per pass (they stay in the cache)."""
-        template = np.zeros(payloads.shape[1], np.uint8)
-        fixed = np.zeros(payloads.shape[1], bool)
-        for offset, expected in self.fixed:
-            template[offset:offset + len(expected)] = np.frombuffer(expected, np.uint8)
-            fixed[offset:offset + len(expected)] = True
-        for start in range(0, len(payloads), rows):
-            differ = (payloads[start:start + rows] != template) & fixed
-            if differ.any():
-                raise LayoutError(f"the messages differ in their layout at byte "
-                                  f"{int(np.argmax(differ.any(axis=0)))}")
+def _spanned(spans):
+    """The byte positions (rising, int) of (offset, length) spans."""
+    return np.unique(np.concatenate([np.arange(o, o + n) for o, n in spans] or [[]])).astype(int)
 
 
 class _Walker:

@@ -1,8 +1,11 @@
-"""Messages gathered with numpy through the MCAP message indexes, checked against the
-chunks' records: the fast path of ``traces.reader`` and ``traces.recording``.
+"""Messages gathered through the MCAP message indexes, checked against the chunks'
+records: the fast path of ``traces.reader`` and ``traces.recording``.
 
 Each channel's messages must have one size; the indexed messages must tile every
-chunk.  Otherwise ``NotIndexed`` says to read record by record instead.
+chunk.  Otherwise ``NotIndexed`` says to read record by record instead.  The
+message indexes are read first: they give each channel's number of messages, so its
+columns are allocated once and every chunk's rows are written in place, by
+``WORKERS`` threads, with the per-message work in ``traces.scan``.
 """
 import os
 import struct
@@ -13,20 +16,17 @@ from typing import NamedTuple
 import numpy as np
 from mcap.opcode import Opcode
 
-from .integrity import (TraceError, at_offsets, check_message_index, chunk_records, even_step,
-                        read_chunk)
+from . import scan
+from .integrity import TraceError, chunk_records, read_chunk
+from .scan import PAYLOAD_START, NotIndexed
 
-#: Bytes of a Message record before its payload: opcode, length, channel, sequence,
-#: log and publish time.
-PAYLOAD_START = 1 + 8 + 2 + 4 + 8 + 8
 #: Threads that decompress, check and gather chunks while the caller reads the next
-#: ones; zstd, lz4, the CRC and numpy's copies release the GIL.
+#: ones; zstd, lz4, the CRC and the scan release the GIL.
 WORKERS = min(4, os.cpu_count() or 1)
-
-
-class NotIndexed(Exception):
-    """The chunks hold more than messages of one size per channel, each in a message
-    index; read them message by message."""
+#: [bytes] a caller keeping bytes closer than this had better keep those between too
+#: (``cdr_columns.Layout.narrowed``'s fill): each run of kept bytes is one more copy
+#: per message (a memcpy in C, a whole pass over the chunk in numpy).
+ROW_GAP = 32
 
 
 class ChannelPayloads(NamedTuple):
@@ -36,6 +36,14 @@ class ChannelPayloads(NamedTuple):
     rows: np.ndarray     # (N, L) uint8: the whole payloads, or the bytes ``select`` kept
     first: bytes         # the whole payload of the first message in time (b"" if none)
     last: bytes          # and of the last
+    differing: int       # messages whose ``Selection.fixed`` bytes differ from the others'
+
+
+class Selection(NamedTuple):
+    """What ``select`` keeps of a channel's payloads, from one of them."""
+
+    keep: np.ndarray   # (K,) int, rising: the byte positions gathered into the rows
+    fixed: np.ndarray  # (F,) int, rising: positions whose bytes every payload must repeat
 
 
 def payload_columns(path, f, summary, channel_ids, select=None, progress=None):
@@ -44,87 +52,101 @@ def payload_columns(path, f, summary, channel_ids, select=None, progress=None):
     Parameters
     ----------
     select : callable, optional
-        ``select(channel_id, payload) -> positions (K,) int``: keep only these bytes of
-        each payload (the fields a caller reads), not the whole payload.  Called once
-        per channel, with one of its payloads.
+        ``select(channel_id, payload) -> Selection``: keep only some bytes of each
+        payload (the fields a caller reads), not the whole payload, and count the
+        messages that do not repeat the bytes that fix the layout.  Called once per
+        channel, with one of its payloads.
     progress : callable(done, total), optional
         Called after each chunk with the bytes of the file read so far and in all.
     """
-    gathered = {channel_id: _Gathered(channel_id, select) for channel_id in channel_ids}
+    indexes = sorted(summary.chunk_indexes, key=lambda c: c.message_start_time)
+    pairs = [_message_indexes(path, f, index) for index in indexes]
+    counts = {c: sum(len(p.get(c, ())) for p in pairs) for c in channel_ids}
+    columns = {c: _Columns(c, counts[c], select) for c in channel_ids}
     total = os.fstat(f.fileno()).st_size
-    for index, parts in _chunk_parts(path, f, summary, gathered):
-        for channel_id, part in parts.items():
-            gathered[channel_id].add(part)
+    for index, ends in _scanned(path, f, indexes, pairs, columns):
+        for channel_id, (first, last, differing) in ends.items():
+            columns[channel_id].saw(first, last, differing)
         if progress is not None:
             progress(min(index.chunk_start_offset + index.chunk_length
                          + index.message_index_length, total), total)
     if progress is not None:
         progress(total, total)  # the summary after the chunks was read first
-    return {channel_id: g.result() for channel_id, g in gathered.items()}
+    return {channel_id: c.result() for channel_id, c in columns.items()}
 
 
-class _Part(NamedTuple):
-    """One channel's messages in one chunk."""
+class _Columns:
+    """One channel's log times and rows, allocated once its payloads' size is known."""
 
-    size: int            # [bytes] of each payload
-    log_time: np.ndarray  # (n,) uint64 [ns]
-    rows: np.ndarray     # (n, size) uint8 whole payloads, or (n, K) the kept bytes
-    narrowed: bool       # whether ``rows`` holds only the kept bytes
-    first: tuple         # (log time, whole payload) of the first message in time
-    last: tuple          # and of the last
-
-
-class _Gathered:
-    """One channel's rows, chunk by chunk, on the caller's thread."""
-
-    def __init__(self, channel_id, select):
-        self.channel_id, self.select = channel_id, select
-        self.times, self.rows, self.size, self.keep, self.runs = [], [], None, None, None
+    def __init__(self, channel_id, count, select):
+        self.channel_id, self.count, self.select = channel_id, count, select
+        self.size = self.runs = self.rows = self.times = None
+        self.fixed_runs, self.template, self.differing = [], b"", 0
         self.first = self.last = (None, b"")
 
-    def add(self, part):
-        if self.size not in (None, part.size):
-            raise NotIndexed()
-        if self.size is None:
-            self.size = part.size
-            if self.select is not None:
-                self.keep = np.asarray(self.select(self.channel_id, part.first[1]))
-                self.runs = _runs(self.keep)
-        # chunks sent to the workers before ``keep`` was known come back whole
-        narrow = self.keep is not None and not part.narrowed
-        self.rows.append(part.rows[:, self.keep] if narrow else part.rows)
-        self.times.append(part.log_time)
-        if self.first[0] is None or part.first[0] < self.first[0]:
-            self.first = part.first
-        if self.last[0] is None or part.last[0] >= self.last[0]:
-            self.last = part.last
+    def open(self, payload):
+        """Size the rows from one payload (on the caller's thread: ``select`` is its)."""
+        self.size = len(payload)
+        selection = (Selection(np.arange(self.size), ()) if self.select is None
+                     else self.select(self.channel_id, payload))
+        keep, fixed = (self._positions(p) for p in selection)
+        self.runs = scan.runs(keep)
+        # a fixed run's column is where it starts in the template: the whole payload
+        self.fixed_runs = [(first, first, length) for _, first, length in scan.runs(fixed)]
+        self.template = payload
+        self.rows = np.empty((self.count, keep.size), np.uint8)
+        self.times = np.empty(self.count, np.int64)
+
+    def _positions(self, positions):
+        positions = np.asarray(positions, dtype=np.int64)
+        if positions.size and (positions.min() < 0 or positions.max() >= self.size
+                               or np.any(np.diff(positions) <= 0)):
+            raise ValueError(f"select chose bytes {positions.tolist()} of a {self.size}-byte "
+                             f"payload of channel {self.channel_id}: they must rise within it")
+        return positions
+
+    def saw(self, first, last, differing):
+        """Take a chunk's first and last (log time, whole payload), and its number of
+        messages that differ in their fixed bytes."""
+        if self.first[0] is None or first[0] < self.first[0]:
+            self.first = first
+        if self.last[0] is None or last[0] >= self.last[0]:
+            self.last = last
+        self.differing += differing
 
     def result(self):
-        if not self.times:
-            return ChannelPayloads(np.zeros(0, np.int64), np.zeros((0, 0), np.uint8), b"", b"")
-        time_ns, rows = np.concatenate(self.times).astype(np.int64), np.concatenate(self.rows)
+        if self.rows is None:
+            return ChannelPayloads(np.zeros(0, np.int64), np.zeros((0, 0), np.uint8), b"", b"",
+                                   0)
+        time_ns, rows = self.times, self.rows
         if np.any(np.diff(time_ns) < 0):  # the indexes need not list messages in time order
             order = np.argsort(time_ns, kind="stable")
             time_ns, rows = time_ns[order], rows[order]
-        return ChannelPayloads(time_ns, rows, self.first[1], self.last[1])
+        return ChannelPayloads(time_ns, rows, self.first[1], self.last[1], self.differing)
 
 
-def _chunk_parts(path, f, summary, gathered):
-    """(chunk index, {channel id: _Part} of the ``gathered`` channels) of every chunk, in
-    time order.
+def _scanned(path, f, indexes, pairs, columns):
+    """(chunk index, {channel id: (first, last, differing)}) of every chunk, in time
+    order, once its rows are in ``columns`` (``_scan``).
 
     Each chunk is decompressed, CRC-checked, checked against its message indexes and
     gathered on one of ``WORKERS`` threads, a few chunks ahead; the file is read on
-    the caller's thread, in order.
+    the caller's thread, in order.  A chunk that holds a channel whose rows are not
+    sized yet is done on the caller's thread, which sizes them.
     """
-    indexes = sorted(summary.chunk_indexes, key=lambda c: c.message_start_time)
+    row = dict.fromkeys(columns, 0)
     with ThreadPoolExecutor(WORKERS) as pool:
         ahead = deque()
-        for index in indexes:
-            record, message_indexes = read_chunk(path, f, index), _message_indexes(path, f, index)
-            runs = {channel_id: g.runs for channel_id, g in gathered.items()}
-            ahead.append((index, pool.submit(_parts, path, index, record, message_indexes,
-                                             runs)))
+        for index, chunk_pairs in zip(indexes, pairs):
+            record = read_chunk(path, f, index)
+            targets = {c: (columns[c], row[c]) for c in columns if len(chunk_pairs.get(c, ()))}
+            for c in targets:
+                row[c] += len(chunk_pairs[c])
+            if all(column.rows is not None for column, _ in targets.values()):
+                ahead.append((index, pool.submit(_scan, path, index, record, chunk_pairs,
+                                                 targets)))
+            else:
+                ahead.append((index, _Done(_scan(path, index, record, chunk_pairs, targets))))
             if len(ahead) > 2 * WORKERS:
                 index, job = ahead.popleft()
                 yield index, job.result()
@@ -133,50 +155,42 @@ def _chunk_parts(path, f, summary, gathered):
             yield index, job.result()
 
 
-def _parts(path, index, record, message_indexes, runs):
-    """{channel id: _Part} of the channels in ``runs`` (their kept bytes' runs, or None
-    for whole payloads) in one chunk, after checking it; on a worker thread."""
+class _Done(NamedTuple):
+    """A chunk done on the caller's thread, answering as a pool's job does."""
+
+    value: dict
+
+    def result(self):
+        return self.value
+
+
+def _scan(path, index, record, pairs, targets):
+    """{channel id: (first, last, differing)} of the chunk ``record`` for the ``targets``
+    ({channel id: (its _Columns, its first row in this chunk)}), after checking the
+    chunk and writing their rows."""
     records = chunk_records(path, index, record)
-    steps = {c: even_step(offsets) for c, (_, offsets) in message_indexes.items()}
-    lengths = {c: check_message_index(path, index, c, records, *pairs, steps[c])["length"]
-               for c, pairs in message_indexes.items()}
-    _check_covered(records, [pairs[1] for pairs in message_indexes.values()],
-                   [pairs[1] + 9 + lengths[c].astype(np.int64)
-                    for c, pairs in message_indexes.items()])
-    return {c: _part(records, *message_indexes[c], steps[c], lengths[c], runs[c])
-            for c in runs if c in message_indexes and message_indexes[c][1].size}
+    lengths = scan.check(path, index, records, pairs)
+    ends = {}
+    for c, (column, row) in targets.items():
+        size = lengths[c] - (PAYLOAD_START - 9)
+        if lengths[c] < 0 or size < 0:  # sizes differ, or too short for a Message record
+            raise NotIndexed()
+        starts = pairs[c][:, 1].astype(np.int64) + PAYLOAD_START
+        if column.rows is None:
+            column.open(records[starts[0]:starts[0] + size].tobytes())
+        if size != column.size:
+            raise NotIndexed()
+        n = len(pairs[c])
+        differing = scan.gather(records, pairs[c], column.runs, column.rows[row:row + n],
+                                column.times[row:row + n], column.fixed_runs, column.template)
+        ends[c] = _ends(records, pairs[c][:, 0], starts, size) + (differing,)
+    return ends
 
 
-def _part(records, log_time, offsets, step, lengths, runs):
-    size = int(lengths[0]) - (PAYLOAD_START - 9)
-    if size < 0 or np.any(lengths != lengths[0]):  # too short for a Message record, or sizes
-        raise NotIndexed()
-    starts = offsets + PAYLOAD_START
-    if runs is None:  # a copy: ``records`` is let go
-        rows = at_offsets(records, starts, size, step).copy().view(np.uint8)
-        rows = rows.reshape(len(starts), size)
-    else:
-        rows = np.empty((len(starts), sum(span for _, _, span in runs)), np.uint8)
-        for at, first, span in runs:  # one copy of a span of bytes per run and message
-            rows[:, at:at + span].view((np.void, span))[:, 0] = \
-                at_offsets(records, starts + first, span, step)
+def _ends(records, log_time, starts, size):
+    """(log time, whole payload) of the first and the last message in time."""
     i, j = int(np.argmin(log_time)), len(log_time) - 1 - int(np.argmax(log_time[::-1]))
-    whole = (lambda k: records[starts[k]:starts[k] + size].tobytes())
-    return _Part(size, log_time, rows, runs is not None, (log_time[i], whole(i)),
-                 (log_time[j], whole(j)))
-
-
-#: [bytes] a caller keeping bytes closer than this had better keep those between too
-#: (``cdr_columns.Layout.narrowed``'s fill): one copy per run of kept bytes costs more.
-ROW_GAP = 32
-
-
-def _runs(keep):
-    """(column, first byte, length) of each run of consecutive byte positions in ``keep``."""
-    breaks = np.flatnonzero(np.diff(keep) != 1) + 1
-    starts = np.concatenate([[0], breaks])
-    lengths = np.diff(np.concatenate([starts, [keep.size]]))
-    return [(int(a), int(keep[a]), int(n)) for a, n in zip(starts, lengths)]
+    return tuple((log_time[k], records[starts[k]:starts[k] + size].tobytes()) for k in (i, j))
 
 
 #: A MessageIndex record's head: opcode, record length, channel, the pairs' byte length.
@@ -184,7 +198,7 @@ _INDEX_HEAD = struct.Struct("<BQHI")
 
 
 def _message_indexes(path, f, index):
-    """{channel id: (log times (n,) uint64 [ns], offsets (n,) int64 [bytes])} of a chunk's
+    """{channel id: (n, 2) uint64 pairs (log time [ns], offset [bytes])} of a chunk's
     message indexes, read in one piece from after the chunk, where they lie."""
     offsets = index.message_index_offsets
     if not offsets:
@@ -211,31 +225,5 @@ def _pairs(path, f, record, offset, index):
         raise TraceError(f"{path}: the message index at byte {offset} of the chunk at byte "
                          f"{index.chunk_start_offset} is damaged; `cosim trace recover {path} "
                          f"recovered.mcap` rebuilds the indexes.")
-    pairs = np.frombuffer(data, dtype="<u8").reshape(-1, 2)
-    return pairs[:, 0], pairs[:, 1].astype(np.int64)
+    return np.frombuffer(data, dtype="<u8").reshape(-1, 2)
 
-
-def _check_covered(records, starts, ends):
-    """The indexed messages and other records (schemas and channels, which other writers
-    put in chunks) must tile the chunk: a message no index lists is only seen by a
-    record-by-record read."""
-    # sorted apart: where no two messages overlap, both orders agree, and an overlap
-    # shows as an end past the next start
-    start = np.sort(np.concatenate(starts)) if starts else np.zeros(0, np.int64)
-    end = np.sort(np.concatenate(ends)) if ends else np.zeros(0, np.int64)
-    gap_start, gap_end = np.concatenate([[0], end]), np.concatenate([start, [records.size]])
-    if np.any(gap_end < gap_start):  # overlapping messages
-        raise NotIndexed()
-    for i in np.flatnonzero(gap_end > gap_start):  # messages are mostly back to back
-        if not _other_records(records, int(gap_start[i]), int(gap_end[i])):
-            raise NotIndexed()
-
-
-def _other_records(records, position, stop):
-    """Whether bytes position..stop of a chunk are whole records, none a Message."""
-    while position < stop:
-        if position + 9 > stop or records[position] == Opcode.MESSAGE:
-            return False
-        length = int(records[position + 1:position + 9].copy().view("<u8")[0])
-        position += 9 + length
-    return position == stop

@@ -180,9 +180,14 @@ def check_message_index(path, index, channel_id, records, log_time, offsets, ste
         ok = bool(np.all(head["opcode"] == Opcode.MESSAGE) and np.all(head["channel"] == channel_id)
                   and np.array_equal(head["log_time"], log_time))
     if not ok:
-        raise TraceError(f"{path}: the message index of channel {channel_id} for the chunk at "
-                         f"byte {index.chunk_start_offset} (t = "
-                         f"{index.message_start_time * 1e-9:.6g} s on) does not match the "
-                         f"chunk's records; `cosim trace recover {path} recovered.mcap` "
-                         f"rebuilds the indexes from the records.")
+        raise index_mismatch(path, index, channel_id)
     return head
+
+
+def index_mismatch(path, index, channel_id):
+    """The TraceError for a message index of ``channel_id`` that does not match its chunk."""
+    return TraceError(f"{path}: the message index of channel {channel_id} for the chunk at "
+                      f"byte {index.chunk_start_offset} (t = "
+                      f"{index.message_start_time * 1e-9:.6g} s on) does not match the "
+                      f"chunk's records; `cosim trace recover {path} recovered.mcap` "
+                      f"rebuilds the indexes from the records.")

@@ -224,7 +224,7 @@ _CDR_BYTE_ORDER = {0x0000: ">f8", 0x0001: "<f8"}
 
 def _from_indexes(path, f, summary, wanted):
     """{topic: (time_ns (N,), values (N, fields))} of channels of plain float64 messages,
-    gathered with numpy through the message indexes (``traces.chunks``)."""
+    gathered through the message indexes (``traces.chunks``)."""
     payloads = payload_columns(path, f, summary, [channel_id for channel_id, _ in wanted.values()])
     out = {}
     for topic, (channel_id, n_fields) in wanted.items():

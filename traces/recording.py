@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .cdr_columns import Layout, LayoutError
-from .chunks import ROW_GAP, NotIndexed, payload_columns
+from .chunks import ROW_GAP, NotIndexed, Selection, payload_columns
 from .integrity import TraceError
 
 _PATH = re.compile(r"^[A-Za-z_]\w*(\[\d+\])*(\.[A-Za-z_]\w*(\[\d+\])*)*$")
@@ -93,18 +93,24 @@ _STAMP = ("header.stamp.sec", "header.stamp.nanosec")
 def columns(path, topics, keep=None, progress=None):
     """{topic: (log time (N,) int64 [ns], {leaf path: values (N,)})} of whole channels.
 
-    A channel whose messages share one CDR layout is read with numpy through the
-    message indexes (``traces.cdr_columns``), and its first and last messages are
+    A channel whose messages share one CDR layout is read in whole columns through
+    the message indexes (``traces.chunks``, ``traces.cdr_columns``), and its first and last messages are
     checked against the official decoder; any other goes through the official decoder
     message by message (``decoded_channels``).  ``keep`` ({topic: leaf paths}, optional)
     reads only those leaves of a channel and its header stamp: the fast path then
     gathers only their bytes.  A path that is not in the messages is left out.
     ``progress(done, total)`` (optional) receives the bytes of the file read, for
-    each pass over it.
+    each pass over it.  A topic the file's summary does not list is a TraceError
+    that names the topics it does.
     """
     from mcap.reader import make_reader
     with open(path, "rb") as f:
         summary = make_reader(f).get_summary()
+        present = sorted({c.topic for c in summary.channels.values()}) if summary else None
+        missing = [t for t in topics if present is not None and t not in present]
+        if missing:
+            raise TraceError(f"{path}: no topic {', '.join(missing)}; its topics: "
+                             f"{', '.join(present)}.")
         indexed = summary is not None and summary.chunk_indexes
         out = (_indexed_columns(path, f, summary, topics, keep or {}, progress) if indexed
                else {})
@@ -136,8 +142,8 @@ def _indexed_columns(path, f, summary, topics, keep, progress):
     factory, out = DecoderFactory(), {}
     for channel_id, topic in wanted.items():
         got = payloads[channel_id]
-        if not len(got.time_ns) or layouts[channel_id][1] is None:
-            continue
+        if not len(got.time_ns) or layouts[channel_id][1] is None or got.differing:
+            continue  # no messages, no layout, or not one layout: message by message
         try:
             out[topic] = _layout_columns(layouts[channel_id][1], got,
                                          factory.decoder_for("cdr", schemas[channel_id]))
@@ -147,15 +153,17 @@ def _indexed_columns(path, f, summary, topics, keep, progress):
 
 
 def _narrowed(schema, payload, paths):
-    """(byte positions to gather, Layout of those bytes) of a channel's payloads, for its
-    leaves ``paths`` (all when None) and stamp; (all positions, None) if the messages
-    have no layout ``traces.cdr_columns`` reads."""
+    """(Selection of the bytes to gather and those that fix the layout, Layout of the
+    gathered bytes) of a channel's payloads, for its leaves ``paths`` (all when None)
+    and stamp; (all positions, None) if the messages have no layout
+    ``traces.cdr_columns`` reads."""
     try:
         layout = Layout.of(schema.data.decode(), schema.name.split("/")[0], payload)
     except LayoutError:
-        return np.arange(len(payload)), None
+        return Selection(np.arange(len(payload)), ()), None
     kept = [p for p in layout.leaves if paths is None or p in paths or p in _STAMP]
-    return layout.narrowed(kept, fill=ROW_GAP)
+    keep, fixed, narrowed = layout.narrowed(kept, fill=ROW_GAP)
+    return Selection(keep, fixed), narrowed
 
 
 def _layout_columns(layout, payloads, decode):
@@ -183,17 +191,9 @@ def read_fields(path, fields, progress=None):
         topics that are), a path that does not exist in its messages (with the
         message's fields), a path to a message rather than a number.
     """
-    from mcap.reader import make_reader
     path = Path(path)
     parsed = [FieldPath.parse(f) for f in fields]
     topics = sorted({p.topic for p in parsed})
-    with open(path, "rb") as f:
-        summary = make_reader(f).get_summary()
-    present = sorted({c.topic for c in summary.channels.values()}) if summary else None
-    missing = [t for t in topics if present is not None and t not in present]
-    if missing:
-        raise TraceError(f"{path}: no topic {', '.join(missing)}; its topics: "
-                         f"{', '.join(present)}.")
     channels = columns(path, topics, keep={t: {p.text.partition(":")[2] for p in parsed
                                                if p.topic == t} for t in topics},
                        progress=progress)

@@ -1,0 +1,124 @@
+"""traces.scan: the checks of a chunk against its message indexes and the gather of
+the kept bytes, in C (native/scan.c) and in numpy (the ``implementation`` fixture of
+conftest.py runs each test on both).  Each case is a chunk built here byte by byte,
+so its answer is known."""
+import struct
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from traces import scan
+from traces.integrity import TraceError
+
+INDEX = SimpleNamespace(chunk_start_offset=1234, message_start_time=0)
+
+
+def _message(channel, log_time, payload):
+    body = struct.pack("<HIQQ", channel, 7, log_time, log_time) + payload
+    return struct.pack("<BQ", 0x05, len(body)) + body
+
+
+def _other(opcode=0x03, body=b"\x01\x00schema"):
+    return struct.pack("<BQ", opcode, len(body)) + body
+
+
+def _chunk(records):
+    """(records uint8 array, {channel: pairs (n, 2) uint64}) of records back to back;
+    each message is (channel, log time, payload), anything else raw bytes."""
+    data, pairs = b"", {}
+    for r in records:
+        if isinstance(r, tuple):
+            pairs.setdefault(r[0], []).append((r[1], len(data)))
+            r = _message(*r)
+        data += r
+    return (np.frombuffer(data, np.uint8),
+            {c: np.array(p, dtype=np.uint64).reshape(-1, 2) for c, p in pairs.items()})
+
+
+def _interleaved(n=50):
+    """Two channels interleaved (6- and 40-byte payloads), a schema record first and a
+    channel record between them, as other writers put them in chunks."""
+    rng = np.random.default_rng(4)
+    records = [_other()]
+    for k in range(n):
+        records.append((1, 10 * k, rng.bytes(6)))
+        records.append((2, 10 * k + 5, rng.bytes(40)))
+        if k == n // 2:
+            records.append(_other(0x04, b"\x02\x00chan"))
+    return _chunk(records)
+
+
+def test_a_well_formed_chunk_gives_each_channels_record_length(implementation):
+    records, pairs = _interleaved()
+    assert scan.check("f.mcap", INDEX, records, pairs) == {1: 22 + 6, 2: 22 + 40}
+
+
+def test_an_index_listed_out_of_order_is_still_checked_whole(implementation):
+    records, pairs = _interleaved()
+    pairs = {c: p[::-1].copy() for c, p in pairs.items()}
+    assert scan.check("f.mcap", INDEX, records, pairs) == {1: 28, 2: 62}
+
+
+def test_messages_of_two_sizes_in_a_channel_give_no_length(implementation):
+    records, pairs = _chunk([(1, 0, b"ab"), (1, 1, b"abc"), (2, 2, b"xy")])
+    assert scan.check("f.mcap", INDEX, records, pairs) == {1: -1, 2: 24}
+
+
+@pytest.mark.parametrize("field, change", [("offset", 1), ("log_time", 1), ("channel", 0),
+                                           ("offset", 10**6)])
+def test_an_entry_that_misses_its_message_names_the_index(implementation, field, change):
+    records, pairs = _interleaved()
+    pairs = {c: p.copy() for c, p in pairs.items()}
+    if field == "channel":  # channel 2's index lists one of channel 1's messages
+        pairs[2][3] = pairs[1][3]
+    else:
+        pairs[2][3, 1 if field == "offset" else 0] += change
+    with pytest.raises(TraceError, match=r"f.mcap: the message index of channel 2 for the "
+                                         r"chunk at byte 1234"):
+        scan.check("f.mcap", INDEX, records, pairs)
+
+
+@pytest.mark.parametrize("case", ["unindexed message", "overlap", "past the end",
+                                  "cut record between", "trailing bytes"])
+def test_a_chunk_its_indexes_do_not_tile_is_not_indexed(implementation, case):
+    records, pairs = _interleaved()
+    data = records.tobytes()
+    if case == "unindexed message":  # the middle channel record replaced by a message
+        records, pairs = _chunk([(1, 0, b"ab"), _message(1, 1, b"cd"), (1, 2, b"ef")])
+    elif case == "overlap":  # a second entry for the same message
+        pairs = {**pairs, 1: np.vstack([pairs[1], pairs[1][-1:]])}
+    elif case == "past the end":  # the last message's length runs past the chunk
+        last = int(pairs[2][-1, 1])
+        data = data[:last + 1] + struct.pack("<Q", len(data)) + data[last + 9:]
+    elif case == "cut record between":  # the schema record's length one byte short
+        data = data[:1] + struct.pack("<Q", 7) + data[9:]
+    else:
+        data += b"\x00" * 5
+    if case in ("past the end", "cut record between", "trailing bytes"):
+        records = np.frombuffer(data, np.uint8)
+    with pytest.raises(scan.NotIndexed):
+        scan.check("f.mcap", INDEX, records, pairs)
+
+
+def test_gather_copies_the_kept_runs_and_the_times_and_counts_changed_fixed_bytes(
+        implementation):
+    records, pairs = _interleaved()
+    keep = [0, 1, 2, 7, 8, 39]
+    rows = np.full((len(pairs[2]), len(keep)), 0xAA, np.uint8)
+    times = np.zeros(len(pairs[2]), np.int64)
+    starts = pairs[2][:, 1].astype(np.int64) + scan.PAYLOAD_START
+    payloads = records[starts[:, None] + np.arange(40)]
+    template = payloads[7].tobytes()  # as the reader takes it: one of the payloads
+    fixed = [(3, 3, 2), (30, 30, 1)]  # (where in the template, where in the payload, length)
+    differing = scan.gather(records, pairs[2], scan.runs(keep), rows, times, fixed, template)
+    np.testing.assert_array_equal(rows, payloads[:, keep])
+    np.testing.assert_array_equal(times, 10 * np.arange(len(times)) + 5)
+    same = np.all(payloads[:, [3, 4, 30]] == payloads[7, [3, 4, 30]], axis=1)
+    assert differing == np.count_nonzero(~same) == len(same) - 1  # random bytes: all but one
+    assert scan.gather(records, pairs[2], [], rows[:, :0], times) == 0
+
+
+def test_runs_of_kept_positions():
+    assert scan.runs([0, 1, 2, 7, 8, 39]) == [(0, 0, 3), (3, 7, 2), (5, 39, 1)]
+    assert scan.runs([]) == []
