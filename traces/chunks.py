@@ -60,7 +60,8 @@ def payload_columns(path, f, summary, channel_ids, select=None, progress=None):
         Called after each chunk with the bytes of the file read so far and in all.
     """
     indexes = sorted(summary.chunk_indexes, key=lambda c: c.message_start_time)
-    pairs = [_message_indexes(path, f, index) for index in indexes]
+    pairs = [_message_indexes(path, f, index, block) for index, block in
+             zip(indexes, _index_blocks(indexes))]
     counts = {c: sum(len(p.get(c, ())) for p in pairs) for c in channel_ids}
     columns = {c: _Columns(c, counts[c], select) for c in channel_ids}
     total = os.fstat(f.fileno()).st_size
@@ -135,10 +136,13 @@ def _scanned(path, f, indexes, pairs, columns):
     sized yet is done on the caller's thread, which sizes them.
     """
     row = dict.fromkeys(columns, 0)
+    # chunk k is read into buffer k % len(buffers): chunk k - len(buffers) is done by then
+    longest = max((index.chunk_length for index in indexes), default=0)
+    buffers = [np.empty(longest, np.uint8) for _ in range(2 * WORKERS + 1)]
     with ThreadPoolExecutor(WORKERS) as pool:
         ahead = deque()
-        for index, chunk_pairs in zip(indexes, pairs):
-            record = read_chunk(path, f, index)
+        for k, (index, chunk_pairs) in enumerate(zip(indexes, pairs)):
+            record = read_chunk(path, f, index, buffers[k % len(buffers)])
             targets = {c: (columns[c], row[c]) for c in columns if len(chunk_pairs.get(c, ()))}
             for c in targets:
                 row[c] += len(chunk_pairs[c])
@@ -175,37 +179,46 @@ def _scan(path, index, record, pairs, targets):
         size = lengths[c] - (PAYLOAD_START - 9)
         if lengths[c] < 0 or size < 0:  # sizes differ, or too short for a Message record
             raise NotIndexed()
-        starts = pairs[c][:, 1].astype(np.int64) + PAYLOAD_START
+        payload = (lambda k: records[int(pairs[c][k, 1]) + PAYLOAD_START:][:size].tobytes())
         if column.rows is None:
-            column.open(records[starts[0]:starts[0] + size].tobytes())
+            column.open(payload(0))
         if size != column.size:
             raise NotIndexed()
         n = len(pairs[c])
         differing = scan.gather(records, pairs[c], column.runs, column.rows[row:row + n],
                                 column.times[row:row + n], column.fixed_runs, column.template)
-        ends[c] = _ends(records, pairs[c][:, 0], starts, size) + (differing,)
+        log_time = pairs[c][:, 0]  # the first and the last message in time:
+        i, j = int(np.argmin(log_time)), n - 1 - int(np.argmax(log_time[::-1]))
+        ends[c] = ((log_time[i], payload(i)), (log_time[j], payload(j)), differing)
     return ends
-
-
-def _ends(records, log_time, starts, size):
-    """(log time, whole payload) of the first and the last message in time."""
-    i, j = int(np.argmin(log_time)), len(log_time) - 1 - int(np.argmax(log_time[::-1]))
-    return tuple((log_time[k], records[starts[k]:starts[k] + size].tobytes()) for k in (i, j))
 
 
 #: A MessageIndex record's head: opcode, record length, channel, the pairs' byte length.
 _INDEX_HEAD = struct.Struct("<BQHI")
 
 
-def _message_indexes(path, f, index):
+def _index_blocks(indexes):
+    """A buffer for each chunk's message indexes (``message_index_length`` bytes), all
+    in one array: they are kept to the end, and one allocation is one set of pages."""
+    lengths = np.array([index.message_index_length for index in indexes], dtype=np.int64)
+    whole = memoryview(np.empty(int(lengths.sum()), np.uint8)).cast("B")
+    starts = np.concatenate([[0], np.cumsum(lengths)])
+    return [whole[int(a):int(b)] for a, b in zip(starts[:-1], starts[1:])]
+
+
+def _message_indexes(path, f, index, block=None):
     """{channel id: (n, 2) uint64 pairs (log time [ns], offset [bytes])} of a chunk's
-    message indexes, read in one piece from after the chunk, where they lie."""
+    message indexes, read in one piece from after the chunk, where they lie (into
+    ``block`` when given, see ``_index_blocks``)."""
     offsets = index.message_index_offsets
     if not offsets:
         return {}
     first = min(offsets.values())
     f.seek(first)
-    block = memoryview(f.read(index.message_index_length))
+    if block is None:
+        block = memoryview(f.read(index.message_index_length))
+    else:
+        block = block[:f.readinto(block)]
     return {channel_id: _pairs(path, f, block[offset - first:], offset, index)
             for channel_id, offset in offsets.items()}
 

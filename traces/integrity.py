@@ -76,10 +76,16 @@ def check_data_section(path, f, summary_start):
                          f"chunk CRC may still hold, so {_recover_hint(path)}.")
 
 
-def read_chunk(path, f, index):
-    """The whole Chunk record (bytes) ``index`` points at, its head checked against the index."""
+def read_chunk(path, f, index, into=None):
+    """The whole Chunk record ``index`` points at, its head checked against the index:
+    bytes, or a memoryview of ``into`` (a writable buffer of at least its length) when
+    given.  A reader reusing buffers saves the kernel a page fault per 4 KiB read."""
     f.seek(index.chunk_start_offset)
-    record = f.read(index.chunk_length)
+    if into is None:
+        record = f.read(index.chunk_length)
+    else:
+        into = memoryview(into).cast("B")[:index.chunk_length]
+        record = into[:f.readinto(into)]
     if len(record) < _CHUNK_HEAD.size:
         raise TraceError(f"{path}: the {_where(index)} lies past the end of the file.")
     opcode, length, start, end, size = _CHUNK_HEAD.unpack_from(record)[:5]
@@ -109,10 +115,9 @@ def unpack_chunk(record):
     TraceError says what is wrong (the reader and ``recover`` both use this)."""
     _, _, _, _, size, crc, name_length = _CHUNK_HEAD.unpack_from(record)
     at = _CHUNK_HEAD.size
-    compression = record[at:at + name_length].decode("utf-8", "replace")
+    compression = bytes(record[at:at + name_length]).decode("utf-8", "replace")
     (stored,) = struct.unpack_from("<Q", record, at + name_length)
-    records = decompress(compression, record[at + name_length + 8:at + name_length + 8 + stored],
-                         size)
+    records = decompress(compression, memoryview(record)[at + name_length + 8:][:stored], size)
     if len(records) != size or (crc and crc32(records) != crc):
         raise TraceError("its data fails its CRC (it is damaged)")
     return records

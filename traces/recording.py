@@ -223,8 +223,10 @@ def read_fields(path, fields, progress=None):
 def _stamps(log_time_ns, leaves):
     """The messages' times [ns]: header.stamp (sec, nanosec) when they have one."""
     if "header.stamp.sec" in leaves and "header.stamp.nanosec" in leaves:
-        return (leaves["header.stamp.sec"].astype(np.int64) * 1_000_000_000
-                + leaves["header.stamp.nanosec"].astype(np.int64))
+        stamp = leaves["header.stamp.sec"].astype(np.int64)
+        stamp *= 1_000_000_000  # in place: a 10 kHz bag's columns are 8 MB each
+        stamp += leaves["header.stamp.nanosec"].astype(np.int64)
+        return stamp
     return log_time_ns
 
 
