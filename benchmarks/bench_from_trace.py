@@ -12,9 +12,9 @@ layout, checked against the official decoder).  The floor of reading is printed 
 the chunks' decompression and CRC alone, on the same threads.  For comparison: the
 official decoder message by message (``iter_decoded_messages``) on a tenth of the
 messages.  The N4SID is ``identify_experiment`` on the aligned record, with the
-command's defaults.  The parts are timed in ``--repeat`` rounds, interleaved, and
-the best of each counts (every round is printed); the first round also pays the
-imports.  Target: reading and decoding together take less time than the N4SID.
+command's defaults.  The parts are timed in ``--repeat`` rounds, interleaved, each
+after the same short rest (``SETTLE``), and the best of each counts (every round is
+printed); the first round also pays the imports.  Target: reading and decoding together take less time than the N4SID.
 
     python benchmarks/bench_from_trace.py [--duration 100] [--repeat 3]
 """
@@ -90,8 +90,16 @@ def main():
           f"{'met' if ratio < 1 else 'NOT met'})")
 
 
+#: [s] of rest before each timed part: OpenBLAS's threads spin for a while after a
+#: BLAS call (the previous round's N4SID), taking a core from whatever runs next
+#: (0.07 s more for read_fields right after BLAS work, measured); the command reads
+#: before any N4SID.
+SETTLE = 0.5
+
+
 def _timed(seconds, function, *args):
     """``function(*args)``, its wall time appended to ``seconds``."""
+    time.sleep(SETTLE)
     start = time.perf_counter()
     result = function(*args)
     seconds.append(time.perf_counter() - start)
@@ -119,6 +127,7 @@ def _decompressing(path):
     with open(path, "rb") as f:
         indexes = make_reader(f).get_summary().chunk_indexes
         records = [read_chunk(path, f, index) for index in indexes]
+    time.sleep(SETTLE)
     start = time.perf_counter()
     with ThreadPoolExecutor(WORKERS) as pool:  # each chunk let go at once, as the reader does
         for _ in pool.map(chunk_records, [path] * len(indexes), indexes, records):
