@@ -122,3 +122,50 @@ def test_gather_copies_the_kept_runs_and_the_times_and_counts_changed_fixed_byte
 def test_runs_of_kept_positions():
     assert scan.runs([0, 1, 2, 7, 8, 39]) == [(0, 0, 3), (3, 7, 2), (5, 39, 1)]
     assert scan.runs([]) == []
+
+
+def _outcome(records, pairs):
+    """What check answers: the lengths, or the kind of error and its message."""
+    try:
+        return scan.check("f.mcap", INDEX, records, pairs)
+    except (TraceError, scan.NotIndexed) as e:
+        return type(e).__name__, str(e)
+
+
+def test_c_and_numpy_agree_on_damaged_chunks(monkeypatch):
+    """Property over 600 seeds: a well-formed chunk with a byte of its records or of
+    an index entry changed.  Both implementations give the same answer (the C one
+    reads only inside the chunk: a read past it would differ or crash), and where
+    the chunk passes, both gather the same bytes."""
+    native = scan.NATIVE
+    if native is None:
+        pytest.skip("no scan library here (see the implementation fixture)")
+    rng = np.random.default_rng(21)
+    clean, clean_pairs = _interleaved(30)
+    passed = 0
+    for _ in range(600):
+        data, pairs = bytearray(clean.tobytes()), {c: p.copy() for c, p in clean_pairs.items()}
+        if rng.random() < 0.7:
+            data[int(rng.integers(len(data)))] ^= int(rng.integers(1, 256))
+        else:
+            channel = int(rng.choice(list(pairs)))
+            entry = pairs[channel][int(rng.integers(len(pairs[channel])))]
+            entry[int(rng.integers(2))] ^= np.uint64(1) << np.uint64(rng.integers(64))
+        records = np.frombuffer(bytes(data), np.uint8)
+        answers = []
+        for implementation in (native, None):
+            monkeypatch.setattr(scan, "NATIVE", implementation)
+            answers.append(_outcome(records, pairs))
+        assert answers[0] == answers[1]
+        if isinstance(answers[0], dict) and answers[0][2] == 62:
+            passed += 1
+            rows = []
+            for implementation in (native, None):
+                monkeypatch.setattr(scan, "NATIVE", implementation)
+                out, times = np.zeros((len(pairs[2]), 7), np.uint8), np.zeros(len(pairs[2]), np.int64)
+                rows.append((scan.gather(records, pairs[2], [(0, 0, 3), (3, 36, 4)], out, times,
+                                         [(5, 5, 2)], bytes(40)), out, times))
+            assert rows[0][0] == rows[1][0]
+            np.testing.assert_array_equal(rows[0][1], rows[1][1])
+            np.testing.assert_array_equal(rows[0][2], rows[1][2])
+    assert 50 < passed < 550  # both kinds of outcome were exercised

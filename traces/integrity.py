@@ -142,7 +142,7 @@ def even_step(offsets):
     or channels interleaved at one rate, are), or 0."""
     if offsets.size < 2 or offsets[1] <= offsets[0]:
         return 0
-    step = int(offsets[1] - offsets[0])
+    step = int(offsets[1]) - int(offsets[0])  # Python ints: a damaged offset may be huge
     return step if np.all(np.diff(offsets) == step) else 0
 
 

@@ -144,11 +144,12 @@ def _check_numpy(path, index, records, pairs):
     for c, p in pairs.items():
         offsets = p[:, 1].astype(np.int64)
         length = check_message_index(path, index, c, records, p[:, 0], offsets,
-                                     even_step(offsets))["length"].astype(np.int64)
-        lengths[c] = int(length[0]) if length.size and np.all(length == length[0]) else \
-            (0 if not length.size else -1)
+                                     even_step(offsets))["length"]
+        lengths[c] = int(length[0].astype(np.int64)) if length.size and \
+            np.all(length == length[0]) else (0 if not length.size else -1)
         starts.append(offsets)
-        ends.append(offsets + 9 + length)
+        # a length past the chunk's end ends the message past it (untiled), as in C
+        ends.append(offsets + 9 + np.minimum(length, records.size).astype(np.int64))
     _check_tiled(records, starts, ends)
     return lengths
 
