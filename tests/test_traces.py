@@ -327,17 +327,21 @@ def test_evenly_spaced_offsets_read_the_bytes_the_gather_reads():
             at_offsets(records, past, 23, step)
 
 
-def test_gathered_payloads_equal_the_official_readers_messages(tmp_path, implementation):
+@pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
+def test_gathered_payloads_equal_the_official_readers_messages(tmp_path, implementation,
+                                                               compression):
     """payload_columns against the mcap library's reader, on a file the mcap writer wrote:
     channels of empty, short and long payloads, sent in a random order (offsets that are
     not evenly spaced) and one channel alone in the last chunks (evenly spaced), whole
-    and with a byte selection, whose fixed bytes count the payloads that change them."""
-    from mcap.writer import Writer
+    and with a byte selection, whose fixed bytes count the payloads that change them;
+    in each of MCAP's compressions (uncompressed records are read in place, in the
+    buffers the reader reuses)."""
+    from mcap.writer import CompressionType, Writer
     from traces.chunks import Selection, payload_columns
     rng, path = np.random.default_rng(8), tmp_path / "mixed.mcap"
     sizes = {"empty": 0, "short": 5, "long": 300}
     with open(path, "wb") as f:
-        writer = Writer(f, chunk_size=4096)
+        writer = Writer(f, chunk_size=4096, compression=CompressionType[compression.upper()])
         writer.start()
         schema = writer.register_schema("raw", "none", b"")
         ids = {t: writer.register_channel(t, "raw", schema) for t in sizes}

@@ -23,6 +23,8 @@ from .scan import PAYLOAD_START, NotIndexed
 #: Threads that decompress, check and gather chunks while the caller reads the next
 #: ones; zstd, lz4, the CRC and the scan release the GIL.
 WORKERS = min(4, os.cpu_count() or 1)
+#: Chunks read and handed to the workers ahead of the one the caller waits for.
+AHEAD = 2 * WORKERS
 #: [bytes] a caller keeping bytes closer than this had better keep those between too
 #: (``cdr_columns.Layout.narrowed``'s fill): each run of kept bytes is one more copy
 #: per message (a memcpy in C, a whole pass over the chunk in numpy).
@@ -136,9 +138,9 @@ def _scanned(path, f, indexes, pairs, columns):
     sized yet is done on the caller's thread, which sizes them.
     """
     row = dict.fromkeys(columns, 0)
-    # chunk k is read into buffer k % len(buffers): chunk k - len(buffers) is done by then
+    # chunk k is read into buffer k % (AHEAD + 1): chunk k - AHEAD - 1 is done by then
     longest = max((index.chunk_length for index in indexes), default=0)
-    buffers = [np.empty(longest, np.uint8) for _ in range(2 * WORKERS + 1)]
+    buffers = [np.empty(longest, np.uint8) for _ in range(AHEAD + 1)]
     with ThreadPoolExecutor(WORKERS) as pool:
         ahead = deque()
         for k, (index, chunk_pairs) in enumerate(zip(indexes, pairs)):
@@ -151,7 +153,7 @@ def _scanned(path, f, indexes, pairs, columns):
                                                  targets)))
             else:
                 ahead.append((index, _Done(_scan(path, index, record, chunk_pairs, targets))))
-            if len(ahead) > 2 * WORKERS:
+            if len(ahead) > AHEAD:
                 index, job = ahead.popleft()
                 yield index, job.result()
         while ahead:
