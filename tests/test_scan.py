@@ -1,5 +1,5 @@
 """traces.scan: the checks of a chunk against its message indexes and the gather of
-the kept bytes, in C (native/scan.c) and in numpy (the ``implementation`` fixture of
+the kept bytes, in one walk in C (native/scan.c) and in numpy (the ``implementation`` fixture of
 conftest.py runs each test on both).  Each case is a chunk built here byte by byte,
 so its answer is known."""
 import struct
@@ -49,20 +49,25 @@ def _interleaved(n=50):
     return _chunk(records)
 
 
+def _lengths(records, pairs):
+    """{channel: common record length} that scan finds, gathering nothing."""
+    return {c: found.length for c, found in scan.scan("f.mcap", INDEX, records, pairs, {}).items()}
+
+
 def test_a_well_formed_chunk_gives_each_channels_record_length(implementation):
     records, pairs = _interleaved()
-    assert scan.check("f.mcap", INDEX, records, pairs) == {1: 22 + 6, 2: 22 + 40}
+    assert _lengths(records, pairs) == {1: 22 + 6, 2: 22 + 40}
 
 
 def test_an_index_listed_out_of_order_is_still_checked_whole(implementation):
     records, pairs = _interleaved()
     pairs = {c: p[::-1].copy() for c, p in pairs.items()}
-    assert scan.check("f.mcap", INDEX, records, pairs) == {1: 28, 2: 62}
+    assert _lengths(records, pairs) == {1: 28, 2: 62}
 
 
 def test_messages_of_two_sizes_in_a_channel_give_no_length(implementation):
     records, pairs = _chunk([(1, 0, b"ab"), (1, 1, b"abc"), (2, 2, b"xy")])
-    assert scan.check("f.mcap", INDEX, records, pairs) == {1: -1, 2: 24}
+    assert _lengths(records, pairs) == {1: -1, 2: 24}
 
 
 @pytest.mark.parametrize("field, change", [("offset", 1), ("log_time", 1), ("channel", 0),
@@ -76,7 +81,7 @@ def test_an_entry_that_misses_its_message_names_the_index(implementation, field,
         pairs[2][3, 1 if field == "offset" else 0] += change
     with pytest.raises(TraceError, match=r"f.mcap: the message index of channel 2 for the "
                                          r"chunk at byte 1234"):
-        scan.check("f.mcap", INDEX, records, pairs)
+        _lengths(records, pairs)
 
 
 @pytest.mark.parametrize("case", ["unindexed message", "overlap", "past the end",
@@ -98,25 +103,56 @@ def test_a_chunk_its_indexes_do_not_tile_is_not_indexed(implementation, case):
     if case in ("past the end", "cut record between", "trailing bytes"):
         records = np.frombuffer(data, np.uint8)
     with pytest.raises(scan.NotIndexed):
-        scan.check("f.mcap", INDEX, records, pairs)
+        _lengths(records, pairs)
 
 
-def test_gather_copies_the_kept_runs_and_the_times_and_counts_changed_fixed_bytes(
+def _payloads(records, pairs, size):
+    starts = pairs[:, 1].astype(np.int64) + scan.PAYLOAD_START
+    return records[starts[:, None] + np.arange(size)]
+
+
+def test_the_walk_gathers_the_kept_bytes_and_times_and_counts_changed_fixed_bytes(
         implementation):
     records, pairs = _interleaved()
-    keep = [0, 1, 2, 7, 8, 39]
-    rows = np.full((len(pairs[2]), len(keep)), 0xAA, np.uint8)
-    times = np.zeros(len(pairs[2]), np.int64)
-    starts = pairs[2][:, 1].astype(np.int64) + scan.PAYLOAD_START
-    payloads = records[starts[:, None] + np.arange(40)]
-    template = payloads[7].tobytes()  # as the reader takes it: one of the payloads
-    fixed = [(3, 3, 2), (30, 30, 1)]  # (where in the template, where in the payload, length)
-    differing = scan.gather(records, pairs[2], scan.runs(keep), rows, times, fixed, template)
-    np.testing.assert_array_equal(rows, payloads[:, keep])
-    np.testing.assert_array_equal(times, 10 * np.arange(len(times)) + 5)
-    same = np.all(payloads[:, [3, 4, 30]] == payloads[7, [3, 4, 30]], axis=1)
-    assert differing == np.count_nonzero(~same) == len(same) - 1  # random bytes: all but one
-    assert scan.gather(records, pairs[2], [], rows[:, :0], times) == 0
+    n, keep, fixed = len(pairs[2]), [0, 1, 2, 7, 8, 39], [3, 4, 30]
+    payloads = _payloads(records, pairs[2], 40)
+    # as the reader takes it, the template is one of the payloads
+    destination = scan.Destination(payloads[7].tobytes(), keep, fixed, n + 3)
+    destination.rows[:], destination.times[:] = 0xAA, -1
+    found = scan.scan("f.mcap", INDEX, records, pairs, {2: (destination, 3)})
+    np.testing.assert_array_equal(destination.rows[3:], payloads[:, keep])
+    np.testing.assert_array_equal(destination.times[3:], 10 * np.arange(n) + 5)
+    assert np.all(destination.rows[:3] == 0xAA) and np.all(destination.times[:3] == -1)
+    same = np.all(payloads[:, fixed] == payloads[7, fixed], axis=1)
+    assert found[2].differing == np.count_nonzero(~same) == n - 1  # random bytes: all but one
+    assert found[1].differing == 0 and found[2].length == 62  # channel 1 is only checked
+
+
+def test_a_fixed_byte_changed_anywhere_in_its_span_is_counted(implementation):
+    """The C walk compares the fixed bytes a word at a time under a mask: a change in
+    each of them counts, in whole words and in the tail, and one outside them not."""
+    base = bytes(range(40))
+    fixed = [2, 9, 10, 11, 20, 29]  # a 28-byte span: three words and four bytes
+    records, pairs = _chunk([(1, t, bytes(b ^ (k == t) for k, b in enumerate(base)))
+                             for t in range(40)])  # message t changes byte t
+    destination = scan.Destination(base, [0], fixed, 40)
+    found = scan.scan("f.mcap", INDEX, records, pairs, {1: (destination, 0)})
+    assert found[1].differing == len(fixed)
+
+
+def test_first_and_last_are_the_entries_of_the_earliest_and_latest_time(implementation):
+    records, pairs = _chunk([(1, 5, b"a"), (1, 2, b"b"), (1, 9, b"c"), (1, 2, b"d"),
+                             (1, 9, b"e")])
+    found = scan.scan("f.mcap", INDEX, records, pairs, {})[1]
+    assert (found.first, found.last) == (1, 4)  # the first of the earliest, the last of the latest
+
+
+@pytest.mark.parametrize("size", [39, 41])
+def test_a_destination_of_another_size_is_not_indexed(implementation, size):
+    records, pairs = _interleaved()
+    destination = scan.Destination(bytes(size), [0], [], len(pairs[2]))
+    with pytest.raises(scan.NotIndexed):
+        scan.scan("f.mcap", INDEX, records, pairs, {2: (destination, 0)})
 
 
 def test_runs_of_kept_positions():
@@ -124,10 +160,11 @@ def test_runs_of_kept_positions():
     assert scan.runs([]) == []
 
 
-def _outcome(records, pairs):
-    """What check answers: the lengths, or the kind of error and its message."""
+def _outcome(records, pairs, destination=None):
+    """What scan answers: what it found, or the kind of error and its message."""
+    into = {} if destination is None else {2: (destination, 0)}
     try:
-        return scan.check("f.mcap", INDEX, records, pairs)
+        return scan.scan("f.mcap", INDEX, records, pairs, into)
     except (TraceError, scan.NotIndexed) as e:
         return type(e).__name__, str(e)
 
@@ -155,17 +192,13 @@ def test_c_and_numpy_agree_on_damaged_chunks(monkeypatch):
         answers = []
         for implementation in (native, None):
             monkeypatch.setattr(scan, "NATIVE", implementation)
-            answers.append(_outcome(records, pairs))
-        assert answers[0] == answers[1]
-        if isinstance(answers[0], dict) and answers[0][2] == 62:
+            destination = scan.Destination(bytes(40), [0, 1, 2, 36, 37, 38, 39], [5, 6],
+                                           len(pairs[2]))
+            answers.append((_outcome(records, pairs, destination), destination))
+        (first, into_c), (second, into_numpy) = answers
+        assert first == second
+        if isinstance(first, dict):
             passed += 1
-            rows = []
-            for implementation in (native, None):
-                monkeypatch.setattr(scan, "NATIVE", implementation)
-                out, times = np.zeros((len(pairs[2]), 7), np.uint8), np.zeros(len(pairs[2]), np.int64)
-                rows.append((scan.gather(records, pairs[2], [(0, 0, 3), (3, 36, 4)], out, times,
-                                         [(5, 5, 2)], bytes(40)), out, times))
-            assert rows[0][0] == rows[1][0]
-            np.testing.assert_array_equal(rows[0][1], rows[1][1])
-            np.testing.assert_array_equal(rows[0][2], rows[1][2])
+            np.testing.assert_array_equal(into_c.rows, into_numpy.rows)
+            np.testing.assert_array_equal(into_c.times, into_numpy.times)
     assert 50 < passed < 550  # both kinds of outcome were exercised

@@ -27,7 +27,7 @@ WORKERS = min(4, os.cpu_count() or 1)
 AHEAD = 2 * WORKERS
 #: [bytes] a caller keeping bytes closer than this had better keep those between too
 #: (``cdr_columns.Layout.narrowed``'s fill): each run of kept bytes is one more copy
-#: per message (a memcpy in C, a whole pass over the chunk in numpy).
+#: per message (a loop in C, a whole pass over the chunk in numpy).
 ROW_GAP = 32
 
 
@@ -83,28 +83,21 @@ class _Columns:
 
     def __init__(self, channel_id, count, select):
         self.channel_id, self.count, self.select = channel_id, count, select
-        self.size = self.runs = self.rows = self.times = None
-        self.fixed_runs, self.template, self.differing = [], b"", 0
+        self.destination, self.differing = None, 0
         self.first = self.last = (None, b"")
 
     def open(self, payload):
         """Size the rows from one payload (on the caller's thread: ``select`` is its)."""
-        self.size = len(payload)
-        selection = (Selection(np.arange(self.size), ()) if self.select is None
+        selection = (Selection(np.arange(len(payload)), ()) if self.select is None
                      else self.select(self.channel_id, payload))
-        keep, fixed = (self._positions(p) for p in selection)
-        self.runs = scan.runs(keep)
-        # a fixed run's column is where it starts in the template: the whole payload
-        self.fixed_runs = [(first, first, length) for _, first, length in scan.runs(fixed)]
-        self.template = payload
-        self.rows = np.empty((self.count, keep.size), np.uint8)
-        self.times = np.empty(self.count, np.int64)
+        keep, fixed = (self._positions(p, len(payload)) for p in selection)
+        self.destination = scan.Destination(payload, keep, fixed, self.count)
 
-    def _positions(self, positions):
+    def _positions(self, positions, size):
         positions = np.asarray(positions, dtype=np.int64)
-        if positions.size and (positions.min() < 0 or positions.max() >= self.size
+        if positions.size and (positions.min() < 0 or positions.max() >= size
                                or np.any(np.diff(positions) <= 0)):
-            raise ValueError(f"select chose bytes {positions.tolist()} of a {self.size}-byte "
+            raise ValueError(f"select chose bytes {positions.tolist()} of a {size}-byte "
                              f"payload of channel {self.channel_id}: they must rise within it")
         return positions
 
@@ -118,10 +111,10 @@ class _Columns:
         self.differing += differing
 
     def result(self):
-        if self.rows is None:
+        if self.destination is None:
             return ChannelPayloads(np.zeros(0, np.int64), np.zeros((0, 0), np.uint8), b"", b"",
                                    0)
-        time_ns, rows = self.times, self.rows
+        time_ns, rows = self.destination.times, self.destination.rows
         if np.any(np.diff(time_ns) < 0):  # the indexes need not list messages in time order
             order = np.argsort(time_ns, kind="stable")
             time_ns, rows = time_ns[order], rows[order]
@@ -148,7 +141,7 @@ def _scanned(path, f, indexes, pairs, columns):
             targets = {c: (columns[c], row[c]) for c in columns if len(chunk_pairs.get(c, ()))}
             for c in targets:
                 row[c] += len(chunk_pairs[c])
-            if all(column.rows is not None for column, _ in targets.values()):
+            if all(column.destination is not None for column, _ in targets.values()):
                 ahead.append((index, pool.submit(_scan, path, index, record, chunk_pairs,
                                                  targets)))
             else:
@@ -175,24 +168,27 @@ def _scan(path, index, record, pairs, targets):
     ({channel id: (its _Columns, its first row in this chunk)}), after checking the
     chunk and writing their rows."""
     records = chunk_records(path, index, record)
-    lengths = scan.check(path, index, records, pairs)
+    closed = [c for c, (column, _) in targets.items() if column.destination is None]
+    if closed:  # the channels' first chunk: it sizes their rows
+        found = scan.scan(path, index, records, pairs, {})
+        for c in closed:
+            size = found[c].length - (PAYLOAD_START - 9)
+            if found[c].length < 0 or size < 0:  # sizes differ, or too short for a Message
+                raise NotIndexed()
+            targets[c][0].open(_payload(records, pairs[c], 0, size))
+    found = scan.scan(path, index, records, pairs,
+                      {c: (column.destination, row) for c, (column, row) in targets.items()})
     ends = {}
-    for c, (column, row) in targets.items():
-        size = lengths[c] - (PAYLOAD_START - 9)
-        if lengths[c] < 0 or size < 0:  # sizes differ, or too short for a Message record
-            raise NotIndexed()
-        payload = (lambda k: records[int(pairs[c][k, 1]) + PAYLOAD_START:][:size].tobytes())
-        if column.rows is None:
-            column.open(payload(0))
-        if size != column.size:
-            raise NotIndexed()
-        n = len(pairs[c])
-        differing = scan.gather(records, pairs[c], column.runs, column.rows[row:row + n],
-                                column.times[row:row + n], column.fixed_runs, column.template)
-        log_time = pairs[c][:, 0]  # the first and the last message in time:
-        i, j = int(np.argmin(log_time)), n - 1 - int(np.argmax(log_time[::-1]))
-        ends[c] = ((log_time[i], payload(i)), (log_time[j], payload(j)), differing)
+    for c, (column, _) in targets.items():
+        first, last = ((pairs[c][k, 0], _payload(records, pairs[c], k, column.destination.size))
+                       for k in (found[c].first, found[c].last))
+        ends[c] = (first, last, found[c].differing)
     return ends
+
+
+def _payload(records, pairs, k, size):
+    """The whole payload (bytes) of message ``k`` of a channel's index ``pairs``."""
+    return records[int(pairs[k, 1]) + PAYLOAD_START:][:size].tobytes()
 
 
 #: A MessageIndex record's head: opcode, record length, channel, the pairs' byte length.

@@ -15,6 +15,7 @@ import ctypes
 import os
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from mcap.opcode import Opcode
@@ -32,11 +33,58 @@ class NotIndexed(Exception):
     index; read them message by message."""
 
 
-class _Index(ctypes.Structure):
-    """``Index`` of scan.c: one channel's message index in a chunk."""
+class Destination:
+    """Where one channel's messages go, in every chunk: the ``keep`` bytes of each
+    payload into a row of ``rows`` (count, K) uint8, its log time into ``times``
+    (count,) int64 [ns].  The ``fixed`` bytes of each payload (rising positions) are
+    compared with ``template``'s, one of the payloads: ``Scanned.differing`` counts
+    the messages that do not repeat them."""
 
-    _fields_ = [("pairs", ctypes.c_void_p), ("n", ctypes.c_int64), ("channel", ctypes.c_int64),
-                ("length", ctypes.c_int64)]
+    def __init__(self, template, keep, fixed, count):
+        self.template, self.size = bytes(template), len(template)
+        self.kept_runs = runs(keep)
+        self.fixed = np.asarray(fixed, dtype=np.int64)
+        self.rows = np.empty((count, len(keep)), np.uint8)
+        self.times = np.empty(count, np.int64)
+        self._native = self._keep_alive = None  # scan.c's Gather, and what it points at
+
+    def native(self):
+        """A pointer to this destination as scan.c's ``Gather``."""
+        if self._native is None:
+            start = int(self.fixed[0]) if self.fixed.size else 0
+            span = int(self.fixed[-1]) + 1 - start if self.fixed.size else 0
+            mask = np.zeros(span, np.uint8)
+            mask[self.fixed - start] = 0xFF
+            kept = (_Run * len(self.kept_runs))(*self.kept_runs)
+            self._keep_alive = (kept, self.template[start:start + span], mask.tobytes())
+            self._native = ctypes.pointer(_Gather(
+                self.size, kept, len(self.kept_runs), self.rows.ctypes.data, self.rows.shape[1],
+                self.times.ctypes.data, start, span, *self._keep_alive[1:]))
+        return self._native
+
+
+class Scanned(NamedTuple):
+    """What ``scan`` found of one channel's messages in a chunk."""
+
+    length: int     # [bytes] their common record length, or -1 where they differ
+    first: int      # the entry of the index with the earliest log time (the first such)
+    last: int       # and the entry with the latest (the last such)
+    differing: int  # messages gathered whose fixed bytes differ from the template's
+
+
+def scan(path, index, records, pairs, into):
+    """{channel id: Scanned} of a chunk's ``records`` (uint8 array), after checking every
+    entry of its message indexes ``pairs`` ({channel id: (n, 2) uint64 (log time [ns],
+    offset [bytes])}) and that the messages tile the chunk; the messages of the
+    channels in ``into`` ({channel id: (Destination, the row of the chunk's first
+    message)}) are gathered.
+
+    Raises TraceError where an index does not match the records (``index`` is the
+    chunk's index, named in the message), NotIndexed where the messages do not tile
+    the chunk or a gathered message's payload is not the destination's size.
+    """
+    return (_scan_native if NATIVE is not None else _scan_numpy)(path, index, records, pairs,
+                                                                 into)
 
 
 class _Run(ctypes.Structure):
@@ -45,8 +93,27 @@ class _Run(ctypes.Structure):
     _fields_ = [("column", ctypes.c_int64), ("first", ctypes.c_int64), ("length", ctypes.c_int64)]
 
 
-#: scan_check's answers, as scan.c numbers them.
-_OK, _INDEX_MISMATCH, _NOT_TILED, _NO_MEMORY = range(4)
+class _Gather(ctypes.Structure):
+    """``Gather`` of scan.c: a Destination."""
+
+    _fields_ = [("size", ctypes.c_int64), ("runs", ctypes.POINTER(_Run)),
+                ("run_count", ctypes.c_int64), ("rows", ctypes.c_void_p),
+                ("width", ctypes.c_int64), ("times", ctypes.c_void_p),
+                ("fixed_start", ctypes.c_int64), ("fixed_span", ctypes.c_int64),
+                ("template", ctypes.c_char_p), ("mask", ctypes.c_char_p)]
+
+
+class _Index(ctypes.Structure):
+    """``Index`` of scan.c: one channel's message index in a chunk."""
+
+    _fields_ = [("pairs", ctypes.c_void_p), ("n", ctypes.c_int64), ("channel", ctypes.c_int64),
+                ("gather", ctypes.POINTER(_Gather)), ("row", ctypes.c_int64),
+                ("length", ctypes.c_int64), ("first", ctypes.c_int64), ("last", ctypes.c_int64),
+                ("differing", ctypes.c_int64)]
+
+
+#: scan_chunk's answers, as scan.c numbers them.
+_OK, _INDEX_MISMATCH, _NOT_TILED, _OTHER_SIZE, _NO_MEMORY = range(5)
 
 
 def _load():
@@ -58,14 +125,9 @@ def _load():
     if path is None or sys.byteorder != "little":  # scan.c reads MCAP's little endian natively
         return None
     lib = ctypes.CDLL(str(path))
-    lib.scan_check.argtypes = [ctypes.c_void_p, ctypes.c_uint64, ctypes.POINTER(_Index),
+    lib.scan_chunk.argtypes = [ctypes.c_void_p, ctypes.c_uint64, ctypes.POINTER(_Index),
                                ctypes.c_int64, ctypes.POINTER(ctypes.c_int64)]
-    lib.scan_check.restype = ctypes.c_int
-    lib.scan_gather.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64,
-                                ctypes.POINTER(_Run), ctypes.c_int64, ctypes.c_void_p,
-                                ctypes.c_int64, ctypes.c_void_p, ctypes.POINTER(_Run),
-                                ctypes.c_int64, ctypes.c_char_p]
-    lib.scan_gather.restype = ctypes.c_int64
+    lib.scan_chunk.restype = ctypes.c_int
     return lib
 
 
@@ -83,60 +145,55 @@ def runs(keep):
     return [(int(a), int(keep[a]), int(n)) for a, n in zip(starts, lengths)]
 
 
-def check(path, index, records, pairs):
-    """{channel id: the common record length [bytes] of its messages, or -1 where they
-    differ} of a chunk's ``records`` (uint8 array), after checking every entry of its
-    message indexes ``pairs`` ({channel id: (n, 2) uint64 (log time [ns], offset)})
-    and that the messages tile the chunk.
-
-    Raises TraceError where an index does not match the records (``index`` is the
-    chunk's index, named in the message), NotIndexed where the messages do not tile
-    the chunk.
-    """
-    return (_check_native if NATIVE is not None else _check_numpy)(path, index, records, pairs)
-
-
-def gather(records, pairs, kept_runs, rows, times, fixed_runs=(), template=b""):
-    """Row i of ``rows`` (n, K) uint8 gets the ``kept_runs`` of message i's payload
-    (``runs``, each inside the payloads), and ``times`` (n,) int64 its log time [ns];
-    ``pairs`` (n, 2) uint64 is the channel's message index, already ``check``-ed.
-
-    Returns the number of messages whose ``fixed_runs`` (column: where the run starts
-    in ``template``) do not repeat ``template``'s bytes.
-    """
-    if NATIVE is not None:
-        kept, fixed = (_Run * len(kept_runs))(*kept_runs), (_Run * len(fixed_runs))(*fixed_runs)
-        return NATIVE.scan_gather(records.ctypes.data, pairs.ctypes.data, len(pairs), kept,
-                                  len(kept_runs), rows.ctypes.data, rows.shape[1],
-                                  times.ctypes.data, fixed, len(fixed_runs), template)
-    starts, step = pairs[:, 1].astype(np.int64) + PAYLOAD_START, even_step(pairs[:, 1])
-    for column, first, length in kept_runs:  # one copy of a run of bytes per message
-        rows[:, column:column + length].view((np.void, length))[:, 0] = \
-            at_offsets(records, starts + first, length, step)
-    times[:] = pairs[:, 0]
-    differ = np.zeros(len(pairs), bool)
-    for column, first, length in fixed_runs:
-        got = np.ascontiguousarray(at_offsets(records, starts + first, length, step))
-        differ |= np.any(got.view(np.uint8).reshape(-1, length)
-                         != np.frombuffer(template, np.uint8, length, column), axis=1)
-    return int(np.count_nonzero(differ))
-
-
-def _check_native(path, index, records, pairs):
+def _scan_native(path, index, records, pairs, into):
     channels = list(pairs)
-    table = (_Index * len(channels))(*[(pairs[c].ctypes.data, len(pairs[c]), c, 0)
-                                       for c in channels])
+    table = (_Index * len(channels))(*[
+        (pairs[c].ctypes.data, len(pairs[c]), c) + ((into[c][0].native(), into[c][1])
+                                                    if c in into else (None, 0))
+        for c in channels])
     bad = ctypes.c_int64(0)
-    status = NATIVE.scan_check(records.ctypes.data, records.size, table, len(channels),
+    status = NATIVE.scan_chunk(records.ctypes.data, records.size, table, len(channels),
                                ctypes.byref(bad))
     if status == _INDEX_MISMATCH:
         raise index_mismatch(path, index, channels[bad.value])
-    if status == _NOT_TILED:
+    if status in (_NOT_TILED, _OTHER_SIZE):
         raise NotIndexed()
     if status != _OK:
         raise MemoryError(f"{path}: no memory to check the chunk at byte "
                           f"{index.chunk_start_offset}")
-    return {c: entry.length for c, entry in zip(channels, table)}
+    return {c: Scanned(e.length, e.first, e.last, e.differing) for c, e in zip(channels, table)}
+
+
+def _scan_numpy(path, index, records, pairs, into):
+    lengths, found = _check_numpy(path, index, records, pairs), {}
+    for c, p in pairs.items():
+        log_time, differing = p[:, 0], 0
+        if c in into and len(p):
+            destination, row = into[c]
+            if lengths[c] != destination.size + PAYLOAD_START - 9:
+                raise NotIndexed()
+            differing = _gather_numpy(records, p, destination, row)
+        first, last = ((int(np.argmin(log_time)), len(p) - 1 - int(np.argmax(log_time[::-1])))
+                       if len(p) else (0, 0))
+        found[c] = Scanned(lengths[c], first, last, differing)
+    return found
+
+
+def _gather_numpy(records, pairs, destination, row):
+    """The number of the messages whose fixed bytes differ, after writing their kept
+    bytes and log times into ``destination`` from ``row`` on."""
+    rows, template = destination.rows[row:row + len(pairs)], destination.template
+    starts, step = pairs[:, 1].astype(np.int64) + PAYLOAD_START, even_step(pairs[:, 1])
+    for column, first, length in destination.kept_runs:  # a copy of a run per message
+        rows[:, column:column + length].view((np.void, length))[:, 0] = \
+            at_offsets(records, starts + first, length, step)
+    destination.times[row:row + len(pairs)] = pairs[:, 0]
+    differ = np.zeros(len(pairs), bool)
+    for _, first, length in runs(destination.fixed):
+        got = np.ascontiguousarray(at_offsets(records, starts + first, length, step))
+        differ |= np.any(got.view(np.uint8).reshape(-1, length)
+                         != np.frombuffer(template, np.uint8, length, first), axis=1)
+    return int(np.count_nonzero(differ))
 
 
 def _check_numpy(path, index, records, pairs):
