@@ -140,6 +140,12 @@ def test_a_fixed_byte_changed_anywhere_in_its_span_is_counted(implementation):
     assert found[1].differing == len(fixed)
 
 
+@pytest.mark.parametrize("keep, fixed", [([0, 40], []), ([0], [-1]), ([3, 2], []), ([0], [5, 5])])
+def test_a_destination_takes_only_rising_bytes_inside_the_payload(keep, fixed):
+    with pytest.raises(ValueError, match="a 40-byte payload .* must rise within it"):
+        scan.Destination(bytes(40), keep, fixed, 1)
+
+
 def test_first_and_last_are_the_entries_of_the_earliest_and_latest_time(implementation):
     records, pairs = _chunk([(1, 5, b"a"), (1, 2, b"b"), (1, 9, b"c"), (1, 2, b"d"),
                              (1, 9, b"e")])

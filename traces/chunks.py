@@ -90,16 +90,7 @@ class _Columns:
         """Size the rows from one payload (on the caller's thread: ``select`` is its)."""
         selection = (Selection(np.arange(len(payload)), ()) if self.select is None
                      else self.select(self.channel_id, payload))
-        keep, fixed = (self._positions(p, len(payload)) for p in selection)
-        self.destination = scan.Destination(payload, keep, fixed, self.count)
-
-    def _positions(self, positions, size):
-        positions = np.asarray(positions, dtype=np.int64)
-        if positions.size and (positions.min() < 0 or positions.max() >= size
-                               or np.any(np.diff(positions) <= 0)):
-            raise ValueError(f"select chose bytes {positions.tolist()} of a {size}-byte "
-                             f"payload of channel {self.channel_id}: they must rise within it")
-        return positions
+        self.destination = scan.Destination(payload, *selection, self.count)
 
     def saw(self, first, last, differing):
         """Take a chunk's first and last (log time, whole payload), and its number of

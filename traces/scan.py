@@ -42,11 +42,20 @@ class Destination:
 
     def __init__(self, template, keep, fixed, count):
         self.template, self.size = bytes(template), len(template)
+        keep, self.fixed = (self._positions(p) for p in (keep, fixed))
         self.kept_runs = runs(keep)
-        self.fixed = np.asarray(fixed, dtype=np.int64)
         self.rows = np.empty((count, len(keep)), np.uint8)
         self.times = np.empty(count, np.int64)
         self._native = self._keep_alive = None  # scan.c's Gather, and what it points at
+
+    def _positions(self, positions):
+        """The byte positions as an array, checked: the C walk reads the payloads there."""
+        positions = np.asarray(positions, dtype=np.int64)
+        if positions.size and (positions.min() < 0 or positions.max() >= self.size
+                               or np.any(np.diff(positions) <= 0)):
+            raise ValueError(f"bytes {positions.tolist()} of a {self.size}-byte payload were "
+                             f"chosen to gather or compare: they must rise within it")
+        return positions
 
     def native(self):
         """A pointer to this destination as scan.c's ``Gather``."""
