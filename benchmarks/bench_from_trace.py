@@ -19,6 +19,7 @@ printed); the first round also pays the imports.  Target: reading and decoding t
     python benchmarks/bench_from_trace.py [--duration 100] [--repeat 3]
 """
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -51,6 +52,7 @@ def main():
     fields = [f for f in rig.FIELDS if not f.startswith("--")]
     groups = [fields[0:2], fields[2:4], [], fields[4:6]]
     times = {part: [] for part in ("read_fields", "reading", "floor", "aligning", "n4sid")}
+    cpu = {part: [] for part in ("read_fields", "n4sid")}  # [s] of the process, all threads
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "rig.mcap"
         start = time.perf_counter()
@@ -58,12 +60,12 @@ def main():
         written = time.perf_counter() - start
         size = path.stat().st_size
         for _ in range(args.repeat):  # round by round, so a burst of load hits every part
-            series = _timed(times["read_fields"], read_fields, path, fields)
-            messages = _timed(times["reading"], _reading, path, fields)
+            series = _timed(times["read_fields"], cpu["read_fields"], read_fields, path, fields)
+            messages = _timed(times["reading"], [], _reading, path, fields)
             times["floor"].append(_decompressing(path))
-            experiment = _timed(times["aligning"], experiment_from_samples,
+            experiment = _timed(times["aligning"], [], experiment_from_samples,
                                 *({f: series[f] for f in g} for g in groups))
-            _timed(times["n4sid"], ident.identify_experiment, experiment)
+            _timed(times["n4sid"], cpu["n4sid"], ident.identify_experiment, experiment)
         start = time.perf_counter()
         with open(path, "rb") as f:
             for i, _ in enumerate(make_reader(f, decoder_factories=[DecoderFactory()])
@@ -85,6 +87,9 @@ def main():
     print(f"  read_fields, all of it     {best['read_fields']:8.2f} s")
     print(f"  aligning                   {best['aligning']:8.2f} s")
     print(f"  N4SID and model            {best['n4sid']:8.2f} s")
+    print("CPU time of the process, all threads (every round): "
+          + "; ".join(f"{part} {' '.join(f'{s:.2f}' for s in seconds)} s"
+                      for part, seconds in cpu.items()))
     ratio = best["read_fields"] / best["n4sid"]
     print(f"(reading + decoding) / N4SID = {ratio:.2f}  (target < 1: "
           f"{'met' if ratio < 1 else 'NOT met'})")
@@ -97,13 +102,20 @@ def main():
 SETTLE = 0.5
 
 
-def _timed(seconds, function, *args):
-    """``function(*args)``, its wall time appended to ``seconds``."""
+def _timed(seconds, cpu_seconds, function, *args):
+    """``function(*args)``, its wall time appended to ``seconds`` and the process's CPU
+    time over it (user and system, every thread) to ``cpu_seconds``."""
     time.sleep(SETTLE)
-    start = time.perf_counter()
+    start, used = time.perf_counter(), _cpu()
     result = function(*args)
     seconds.append(time.perf_counter() - start)
+    cpu_seconds.append(_cpu() - used)
     return result
+
+
+def _cpu():
+    times = os.times()
+    return times.user + times.system
 
 
 def _reading(path, fields):
