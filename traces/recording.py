@@ -94,9 +94,9 @@ def columns(path, topics, keep=None, progress=None):
     """{topic: (log time (N,) int64 [ns], {leaf path: values (N,)})} of whole channels.
 
     A channel whose messages share one CDR layout is read in whole columns through
-    the message indexes (``traces.chunks``, ``traces.cdr_columns``), and its first and last messages are
-    checked against the official decoder; any other goes through the official decoder
-    message by message (``decoded_channels``).  ``keep`` ({topic: leaf paths}, optional)
+    the message indexes (``traces.chunks``, ``traces.cdr_columns``), and its first and
+    last messages are checked against the official decoder; any other goes through the
+    official decoder message by message (``decoded_channels``).  ``keep`` ({topic: leaf paths}, optional)
     reads only those leaves of a channel and its header stamp: the fast path then
     gathers only their bytes.  A path that is not in the messages is left out.
     ``progress(done, total)`` (optional) receives the bytes of the file read, for
