@@ -84,8 +84,30 @@ def test_an_entry_that_misses_its_message_names_the_index(implementation, field,
         _lengths(records, pairs)
 
 
+def _evenly_spaced(n=5):
+    """One channel alone: its messages evenly spaced, as numpy takes them in one view."""
+    return _chunk([(1, k, bytes(range(16))) for k in range(n)])
+
+
+@pytest.mark.parametrize("offsets", [
+    [0, 2**62, 2**63, 3 * 2**62, 0],              # evenly spaced mod 2**64, back to the first
+    [0, 2**63 - 23, 2 * (2**63 - 23), 0, 0],      # steps that wrap a signed sum
+    [2**63 - 23, 2**63 - 1, 2**63, 2**64 - 9, 2**64 - 1],
+    "reversed, one entry moved"])
+def test_offsets_that_wrap_or_lie_far_past_the_chunk_name_the_index(implementation, offsets):
+    records, pairs = _evenly_spaced()
+    pairs = {1: pairs[1][::-1].copy() if isinstance(offsets, str) else pairs[1].copy()}
+    if isinstance(offsets, str):  # the reversed index is checked entry by entry too
+        pairs[1][2, 1] += 1
+    else:
+        pairs[1][:, 1] = np.array(offsets, dtype=np.uint64) + pairs[1][0, 1]
+    with pytest.raises(TraceError, match="the message index of channel 1"):
+        _lengths(records, pairs)
+
+
 @pytest.mark.parametrize("case", ["unindexed message", "overlap", "past the end",
-                                  "cut record between", "trailing bytes"])
+                                  "length near 2**64", "cut record between",
+                                  "trailing bytes"])
 def test_a_chunk_its_indexes_do_not_tile_is_not_indexed(implementation, case):
     records, pairs = _interleaved()
     data = records.tobytes()
@@ -93,14 +115,15 @@ def test_a_chunk_its_indexes_do_not_tile_is_not_indexed(implementation, case):
         records, pairs = _chunk([(1, 0, b"ab"), _message(1, 1, b"cd"), (1, 2, b"ef")])
     elif case == "overlap":  # a second entry for the same message
         pairs = {**pairs, 1: np.vstack([pairs[1], pairs[1][-1:]])}
-    elif case == "past the end":  # the last message's length runs past the chunk
+    elif case in ("past the end", "length near 2**64"):  # the last message runs past
         last = int(pairs[2][-1, 1])
-        data = data[:last + 1] + struct.pack("<Q", len(data)) + data[last + 9:]
+        length = len(data) if case == "past the end" else 2**64 - 1
+        data = data[:last + 1] + struct.pack("<Q", length) + data[last + 9:]
     elif case == "cut record between":  # the schema record's length one byte short
         data = data[:1] + struct.pack("<Q", 7) + data[9:]
     else:
         data += b"\x00" * 5
-    if case in ("past the end", "cut record between", "trailing bytes"):
+    if case in ("past the end", "length near 2**64", "cut record between", "trailing bytes"):
         records = np.frombuffer(data, np.uint8)
     with pytest.raises(scan.NotIndexed):
         _lengths(records, pairs)

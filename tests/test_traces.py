@@ -315,16 +315,18 @@ def test_evenly_spaced_offsets_read_the_bytes_the_gather_reads():
     records = np.random.default_rng(3).integers(0, 256, 10_000).astype(np.uint8)
     even = 17 + 478 * np.arange(20)
     assert even_step(even) == 478
-    for uneven in (even + (np.arange(20) == 7), even[::-1], even[:1]):
+    wrapped = np.array([(17 + k * 2**62) % 2**64 for k in range(5)], np.uint64)  # last = first
+    for uneven in (even + (np.arange(20) == 7), even[::-1], even[:1], wrapped,
+                   wrapped.astype(np.int64)):
         assert even_step(uneven) == 0
     for width in (1, 23, 300):
         got, gathered = at_offsets(records, even, width, 478), at_offsets(records, even, width, 0)
         assert got.shape == gathered.shape == (20,) and got.tobytes() == gathered.tobytes()
         assert got[5].tobytes() == records[17 + 5 * 478:][:width].tobytes()
-    past = np.array([9000, 9990])
-    for step in (990, 0):
+    for past, step in (([9000, 9990], 990), ([9000, 9990], 0), ([0, 2**62], 2**62),
+                       ([0, 2**63 - 1], 2**63 - 1)):
         with pytest.raises((ValueError, IndexError)):
-            at_offsets(records, past, 23, step)
+            at_offsets(records, np.array(past), 23, step)
 
 
 @pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])

@@ -138,12 +138,16 @@ def decompress(compression, data, size):
 
 
 def even_step(offsets):
-    """[bytes] the spacing of evenly spaced ``offsets`` (a channel alone in its chunks,
-    or channels interleaved at one rate, are), or 0."""
+    """[bytes] the spacing of evenly spaced, rising ``offsets`` (a channel alone in its
+    chunks, or channels interleaved at one rate, are), or 0."""
     if offsets.size < 2 or offsets[1] <= offsets[0]:
         return 0
-    step = int(offsets[1]) - int(offsets[0])  # Python ints: a damaged offset may be huge
-    return step if np.all(np.diff(offsets) == step) else 0
+    # in Python ints: a damaged offset may be huge, and numpy's differences wrap around
+    # 2**64 (offsets k * 2**62 apart look evenly spaced to them, yet the last is the
+    # first); with the first-to-last distance exact, no step wrapped
+    step = int(offsets[1]) - int(offsets[0])
+    exact = int(offsets[-1]) - int(offsets[0]) == step * (offsets.size - 1)
+    return step if exact and np.all(np.diff(offsets) == step) else 0
 
 
 def at_offsets(records, offsets, width, step):
@@ -154,7 +158,10 @@ def at_offsets(records, offsets, width, step):
     ``records`` raises ValueError or IndexError.
     """
     item = np.dtype((np.void, width))
-    if step:
+    if step:  # bounded here: numpy's own check of a view's extent can overflow
+        if int(offsets[0]) < 0 or int(offsets[-1]) > records.size - width:
+            raise ValueError(f"items at bytes {int(offsets[0])} to {int(offsets[-1])} lie "
+                             f"outside the {records.size} bytes")
         return np.ndarray(offsets.shape, item, records, int(offsets[0]), (step,))
     # row i of this view is records[i:i + width] (numpy's sliding_window_view gives the
     # same view at 30 times the cost of a call, which counts once per channel and chunk)
@@ -178,7 +185,8 @@ def check_message_index(path, index, channel_id, records, log_time, offsets, ste
         The records' heads, for the caller.
     """
     ends = offsets[[0, -1]] if step else offsets  # evenly spaced: the first and last bound all
-    ok = bool(np.all((ends >= 0) & (ends + MESSAGE_HEAD.itemsize <= records.size)))
+    # compared without adding to the offsets, which may be near 2**63 and wrap
+    ok = bool(np.all((ends >= 0) & (ends <= records.size - MESSAGE_HEAD.itemsize)))
     head = np.zeros(0, MESSAGE_HEAD)
     if ok and offsets.size:
         head = at_offsets(records, offsets, MESSAGE_HEAD.itemsize, step).view(MESSAGE_HEAD)
