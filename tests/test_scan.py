@@ -129,6 +129,31 @@ def test_a_chunk_its_indexes_do_not_tile_is_not_indexed(implementation, case):
         _lengths(records, pairs)
 
 
+@pytest.mark.parametrize("case", ["tiled", "overlap", "unindexed message"])
+def test_a_chunk_of_many_channels_is_checked_as_one_of_few(implementation, case):
+    """Past scan.c's MERGED_AT_MOST (8) indexes the spans are sorted together rather
+    than merged: the same answers."""
+    records = [(c, 10 * k + c, bytes(c + 1)) for k in range(5) for c in range(1, 13)]
+    if case == "unindexed message":
+        records[30] = _message(*records[30])
+    chunk, pairs = _chunk(records)
+    if case == "overlap":
+        pairs[12] = np.vstack([pairs[12], pairs[12][-1:]])
+    if case == "tiled":
+        assert _lengths(chunk, pairs) == {c: 22 + c + 1 for c in range(1, 13)}
+    else:
+        with pytest.raises(scan.NotIndexed):
+            _lengths(chunk, pairs)
+
+
+def test_rows_past_the_destination_are_refused_before_any_copy(implementation):
+    records, pairs = _interleaved()
+    destination = scan.Destination(bytes(40), [0], [], len(pairs[2]) + 1)
+    for row in (-1, 2):
+        with pytest.raises(ValueError, match="the destination has 51"):
+            scan.scan("f.mcap", INDEX, records, pairs, {2: (destination, row)})
+
+
 def _payloads(records, pairs, size):
     starts = pairs[:, 1].astype(np.int64) + scan.PAYLOAD_START
     return records[starts[:, None] + np.arange(size)]
@@ -189,41 +214,50 @@ def test_runs_of_kept_positions():
     assert scan.runs([]) == []
 
 
-def _outcome(records, pairs, destination=None):
+def _outcome(records, pairs, channel, destination):
     """What scan answers: what it found, or the kind of error and its message."""
-    into = {} if destination is None else {2: (destination, 0)}
     try:
-        return scan.scan("f.mcap", INDEX, records, pairs, into)
+        return scan.scan("f.mcap", INDEX, records, pairs, {channel: (destination, 0)})
     except (TraceError, scan.NotIndexed) as e:
         return type(e).__name__, str(e)
 
 
-def test_c_and_numpy_agree_on_damaged_chunks(monkeypatch):
+#: Values a damaged or crafted index entry may hold, past what a flipped bit gives.
+_HOSTILE = [0, 2**62, 2**63 - 23, 2**63 - 1, 2**63, 2**64 - 9, 2**64 - 1]
+
+
+@pytest.mark.parametrize("clean, channel, size", [(_interleaved(30), 2, 40),
+                                                  (_evenly_spaced(30), 1, 16)],
+                         ids=["interleaved", "evenly spaced"])
+def test_c_and_numpy_agree_on_damaged_chunks(monkeypatch, clean, channel, size):
     """Property over 600 seeds: a well-formed chunk with a byte of its records or of
-    an index entry changed.  Both implementations give the same answer (the C one
-    reads only inside the chunk: a read past it would differ or crash), and where
-    the chunk passes, both gather the same bytes."""
+    an index entry changed, or an entry set to a hostile value.  Both implementations
+    give the same answer, and where the chunk passes, both gather the same bytes.
+    (Interleaved channels take numpy's gather of any offsets, a channel alone its
+    strided view.)"""
     native = scan.NATIVE
     if native is None:
         pytest.skip("no scan library here (see the implementation fixture)")
     rng = np.random.default_rng(21)
-    clean, clean_pairs = _interleaved(30)
+    clean, clean_pairs = clean
     passed = 0
     for _ in range(600):
         data, pairs = bytearray(clean.tobytes()), {c: p.copy() for c, p in clean_pairs.items()}
-        if rng.random() < 0.7:
+        entry = pairs[channel][int(rng.integers(len(pairs[channel])))]
+        kind = rng.random()
+        if kind < 0.6:
             data[int(rng.integers(len(data)))] ^= int(rng.integers(1, 256))
-        else:
-            channel = int(rng.choice(list(pairs)))
-            entry = pairs[channel][int(rng.integers(len(pairs[channel])))]
+        elif kind < 0.85:
             entry[int(rng.integers(2))] ^= np.uint64(1) << np.uint64(rng.integers(64))
+        else:
+            entry[int(rng.integers(2))] = np.uint64(_HOSTILE[int(rng.integers(len(_HOSTILE)))])
         records = np.frombuffer(bytes(data), np.uint8)
         answers = []
         for implementation in (native, None):
             monkeypatch.setattr(scan, "NATIVE", implementation)
-            destination = scan.Destination(bytes(40), [0, 1, 2, 36, 37, 38, 39], [5, 6],
-                                           len(pairs[2]))
-            answers.append((_outcome(records, pairs, destination), destination))
+            destination = scan.Destination(bytes(size), [0, 1, 2, size - 4, size - 3, size - 2,
+                                                         size - 1], [5, 6], len(pairs[channel]))
+            answers.append((_outcome(records, pairs, channel, destination), destination))
         (first, into_c), (second, into_numpy) = answers
         assert first == second
         if isinstance(first, dict):

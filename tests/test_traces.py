@@ -378,6 +378,18 @@ def test_gathered_payloads_equal_the_official_readers_messages(tmp_path, impleme
     assert got.differing == sum(data[5:7] != seen[0][5:7] for _, data in expected[ids["long"]]) > 0
 
 
+def test_chunk_indexes_giving_more_message_index_bytes_than_the_file_are_refused():
+    """The buffers for the message indexes are sized from the summary: a summary that
+    gives more bytes than the file holds is named, before anything is allocated."""
+    from types import SimpleNamespace
+    from traces.chunks import _index_blocks
+    indexes = [SimpleNamespace(message_index_length=n) for n in (100, 2**40)]
+    with pytest.raises(TraceError, match=r"r.mcap: its chunk indexes give 1099511627876 "
+                                         r"bytes of message indexes, more than the file's 5000"):
+        _index_blocks("r.mcap", indexes, 5000)
+    assert [len(b) for b in _index_blocks("r.mcap", indexes[:1], 5000)] == [100]
+
+
 def test_message_indexes_outside_the_length_the_chunk_index_gives_are_read_where_they_are(
         recorded):
     """A chunk's message indexes are read in one piece of the length its chunk index
@@ -390,7 +402,8 @@ def test_message_indexes_outside_the_length_the_chunk_index_gives_are_read_where
         index = make_reader(f).get_summary().chunk_indexes[0]
         short = SimpleNamespace(message_index_offsets=index.message_index_offsets,
                                 message_index_length=20, chunk_start_offset=0)
-        whole, cut = _message_indexes(path, f, index), _message_indexes(path, f, short)
+        whole, cut = (_message_indexes(path, f, i, memoryview(bytearray(i.message_index_length)))
+                      for i in (index, short))
     assert len(whole) == len(index.message_index_offsets) > 1
     for channel_id, pairs in whole.items():
         assert pairs.shape[0] > 0 and pairs.shape[1] == 2

@@ -18,10 +18,10 @@ from mcap.opcode import Opcode
 
 from . import scan
 from .integrity import TraceError, chunk_records, read_chunk
-from .scan import PAYLOAD_START, NotIndexed
+from .scan import PAYLOAD_START, RECORD_HEAD, NotIndexed
 
 #: Threads that decompress, check and gather chunks while the caller reads the next
-#: ones; zstd, lz4, the CRC and the scan release the GIL.
+#: ones; zstd, lz4, the CRC and the C scan release the GIL.
 WORKERS = min(4, os.cpu_count() or 1)
 #: Chunks read and handed to the workers ahead of the one the caller waits for.
 AHEAD = 2 * WORKERS
@@ -38,14 +38,16 @@ class ChannelPayloads(NamedTuple):
     rows: np.ndarray     # (N, L) uint8: the whole payloads, or the bytes ``select`` kept
     first: bytes         # the whole payload of the first message in time (b"" if none)
     last: bytes          # and of the last
-    differing: int       # messages whose ``Selection.fixed`` bytes differ from the others'
+    differing: int       # messages whose ``Selection.fixed`` bytes differ from the
+                         # channel's first indexed payload's (0: they all repeat them)
 
 
 class Selection(NamedTuple):
     """What ``select`` keeps of a channel's payloads, from one of them."""
 
     keep: np.ndarray   # (K,) int, rising: the byte positions gathered into the rows
-    fixed: np.ndarray  # (F,) int, rising: positions whose bytes every payload must repeat
+    fixed: np.ndarray  # (F,) int, rising: positions compared in every payload
+                       # (``ChannelPayloads.differing``)
 
 
 def payload_columns(path, f, summary, channel_ids, select=None, progress=None):
@@ -62,12 +64,12 @@ def payload_columns(path, f, summary, channel_ids, select=None, progress=None):
         Called after each chunk with the bytes of the file read so far and in all.
     """
     indexes = sorted(summary.chunk_indexes, key=lambda c: c.message_start_time)
+    total = os.fstat(f.fileno()).st_size
     pairs = [_message_indexes(path, f, index, block) for index, block in
-             zip(indexes, _index_blocks(indexes))]
+             zip(indexes, _index_blocks(path, indexes, total))]
     counts = {c: sum(len(p.get(c, ())) for p in pairs) for c in channel_ids}
     columns = {c: _Columns(c, counts[c], select) for c in channel_ids}
-    total = os.fstat(f.fileno()).st_size
-    for index, ends in _scanned(path, f, indexes, pairs, columns):
+    for index, ends in _scanned(path, f, indexes, pairs, columns, total):
         for channel_id, (first, last, differing) in ends.items():
             columns[channel_id].saw(first, last, differing)
         if progress is not None:
@@ -112,7 +114,7 @@ class _Columns:
         return ChannelPayloads(time_ns, rows, self.first[1], self.last[1], self.differing)
 
 
-def _scanned(path, f, indexes, pairs, columns):
+def _scanned(path, f, indexes, pairs, columns, size):
     """(chunk index, {channel id: (first, last, differing)}) of every chunk, in time
     order, once its rows are in ``columns`` (``_scan``).
 
@@ -122,8 +124,9 @@ def _scanned(path, f, indexes, pairs, columns):
     sized yet is done on the caller's thread, which sizes them.
     """
     row = dict.fromkeys(columns, 0)
-    # chunk k is read into buffer k % (AHEAD + 1): chunk k - AHEAD - 1 is done by then
-    longest = max((index.chunk_length for index in indexes), default=0)
+    # chunk k is read into buffer k % (AHEAD + 1): chunk k - AHEAD - 1 is done by then;
+    # no longer than the file (``size`` bytes), whatever a damaged summary says
+    longest = max((min(index.chunk_length, size) for index in indexes), default=0)
     buffers = [np.empty(longest, np.uint8) for _ in range(AHEAD + 1)]
     with ThreadPoolExecutor(WORKERS) as pool:
         ahead = deque()
@@ -163,7 +166,7 @@ def _scan(path, index, record, pairs, targets):
     if closed:  # the channels' first chunk: it sizes their rows
         found = scan.scan(path, index, records, pairs, {})
         for c in closed:
-            size = found[c].length - (PAYLOAD_START - 9)
+            size = found[c].length - (PAYLOAD_START - RECORD_HEAD)
             if found[c].length < 0 or size < 0:  # sizes differ, or too short for a Message
                 raise NotIndexed()
             targets[c][0].open(_payload(records, pairs[c], 0, size))
@@ -186,28 +189,31 @@ def _payload(records, pairs, k, size):
 _INDEX_HEAD = struct.Struct("<BQHI")
 
 
-def _index_blocks(indexes):
+def _index_blocks(path, indexes, size):
     """A buffer for each chunk's message indexes (``message_index_length`` bytes), all
-    in one array: they are kept to the end, and one allocation is one set of pages."""
+    in one array: they are kept to the end, and one allocation is one set of pages.
+    They lie apart in the file, so all of them fit in its ``size`` bytes."""
+    total = sum(index.message_index_length for index in indexes)
+    if total > size:
+        raise TraceError(f"{path}: its chunk indexes give {total} bytes of message indexes, "
+                         f"more than the file's {size}; `cosim trace recover {path} "
+                         f"recovered.mcap` rebuilds the indexes.")
     lengths = np.array([index.message_index_length for index in indexes], dtype=np.int64)
     whole = memoryview(np.empty(int(lengths.sum()), np.uint8)).cast("B")
     starts = np.concatenate([[0], np.cumsum(lengths)])
     return [whole[int(a):int(b)] for a, b in zip(starts[:-1], starts[1:])]
 
 
-def _message_indexes(path, f, index, block=None):
+def _message_indexes(path, f, index, block):
     """{channel id: (n, 2) uint64 pairs (log time [ns], offset [bytes])} of a chunk's
-    message indexes, read in one piece from after the chunk, where they lie (into
-    ``block`` when given, see ``_index_blocks``)."""
+    message indexes, read in one piece from after the chunk, where they lie, into the
+    writable ``block`` of ``message_index_length`` bytes (``_index_blocks``)."""
     offsets = index.message_index_offsets
     if not offsets:
         return {}
     first = min(offsets.values())
     f.seek(first)
-    if block is None:
-        block = memoryview(f.read(index.message_index_length))
-    else:
-        block = block[:f.readinto(block)]
+    block = block[:f.readinto(block)]
     return {channel_id: _pairs(path, f, block[offset - first:], offset, index)
             for channel_id, offset in offsets.items()}
 

@@ -23,9 +23,11 @@ from mcap.opcode import Opcode
 from .integrity import at_offsets, check_message_index, even_step, index_mismatch
 
 LIBRARY_ENV = "LINKAGE_COSIM_TRACES_LIB"
-#: Bytes of a Message record before its payload: opcode, length, channel, sequence,
-#: log and publish time.
-PAYLOAD_START = 1 + 8 + 2 + 4 + 8 + 8
+#: Bytes of a record before its body: opcode, length (which counts the body).
+RECORD_HEAD = 1 + 8
+#: Bytes of a Message record before its payload: the record's head, channel,
+#: sequence, log and publish time.
+PAYLOAD_START = RECORD_HEAD + 2 + 4 + 8 + 8
 
 
 class NotIndexed(Exception):
@@ -43,7 +45,7 @@ class Destination:
     def __init__(self, template, keep, fixed, count):
         self.template, self.size = bytes(template), len(template)
         keep, self.fixed = (self._positions(p) for p in (keep, fixed))
-        self.kept_runs = runs(keep)
+        self.kept_runs, self.fixed_runs = runs(keep), runs(self.fixed)
         self.rows = np.empty((count, len(keep)), np.uint8)
         self.times = np.empty(count, np.int64)
         self._native = self._keep_alive = None  # scan.c's Gather, and what it points at
@@ -92,6 +94,12 @@ def scan(path, index, records, pairs, into):
     chunk's index, named in the message), NotIndexed where the messages do not tile
     the chunk or a gathered message's payload is not the destination's size.
     """
+    records = np.ascontiguousarray(records, dtype=np.uint8)  # as the C walk reads them
+    pairs = {c: np.ascontiguousarray(p, dtype="<u8").reshape(-1, 2) for c, p in pairs.items()}
+    for c, (destination, row) in into.items():
+        if not 0 <= row <= len(destination.rows) - len(pairs.get(c, ())):
+            raise ValueError(f"rows {row} on for the {len(pairs.get(c, ()))} messages of "
+                             f"channel {c}: the destination has {len(destination.rows)}")
     return (_scan_native if NATIVE is not None else _scan_numpy)(path, index, records, pairs,
                                                                  into)
 
@@ -134,6 +142,12 @@ def _load():
     if path is None or sys.byteorder != "little":  # scan.c reads MCAP's little endian natively
         return None
     lib = ctypes.CDLL(str(path))
+    sizes = (ctypes.c_int64 * 3)()
+    lib.scan_sizes(sizes)
+    if list(sizes) != [ctypes.sizeof(s) for s in (_Run, _Gather, _Index)]:
+        raise RuntimeError(f"{path}: its Run, Gather and Index have {list(sizes)} bytes, this "
+                           f"module's {[ctypes.sizeof(s) for s in (_Run, _Gather, _Index)]}; "
+                           f"rebuild the library (pip install .).")
     lib.scan_chunk.argtypes = [ctypes.c_void_p, ctypes.c_uint64, ctypes.POINTER(_Index),
                                ctypes.c_int64, ctypes.POINTER(ctypes.c_int64)]
     lib.scan_chunk.restype = ctypes.c_int
@@ -179,7 +193,7 @@ def _scan_numpy(path, index, records, pairs, into):
         log_time, differing = p[:, 0], 0
         if c in into and len(p):
             destination, row = into[c]
-            if lengths[c] != destination.size + PAYLOAD_START - 9:
+            if lengths[c] != destination.size + PAYLOAD_START - RECORD_HEAD:
                 raise NotIndexed()
             differing = _gather_numpy(records, p, destination, row)
         first, last = ((int(np.argmin(log_time)), len(p) - 1 - int(np.argmax(log_time[::-1])))
@@ -198,7 +212,7 @@ def _gather_numpy(records, pairs, destination, row):
             at_offsets(records, starts + first, length, step)
     destination.times[row:row + len(pairs)] = pairs[:, 0]
     differ = np.zeros(len(pairs), bool)
-    for _, first, length in runs(destination.fixed):
+    for _, first, length in destination.fixed_runs:
         got = np.ascontiguousarray(at_offsets(records, starts + first, length, step))
         differ |= np.any(got.view(np.uint8).reshape(-1, length)
                          != np.frombuffer(template, np.uint8, length, first), axis=1)
@@ -211,11 +225,12 @@ def _check_numpy(path, index, records, pairs):
         offsets = p[:, 1].astype(np.int64)
         length = check_message_index(path, index, c, records, p[:, 0], offsets,
                                      even_step(offsets))["length"]
-        lengths[c] = int(length[0].astype(np.int64)) if length.size and \
-            np.all(length == length[0]) else (0 if not length.size else -1)
+        same = not length.size or np.all(length == length[0])
+        # read as C's int64 reads it: a length field past 2**63 is negative there too
+        lengths[c] = -1 if not same else int(length[0].astype(np.int64)) if length.size else 0
         starts.append(offsets)
         # a length past the chunk's end ends the message past it (untiled), as in C
-        ends.append(offsets + 9 + np.minimum(length, records.size).astype(np.int64))
+        ends.append(offsets + RECORD_HEAD + np.minimum(length, records.size).astype(np.int64))
     _check_tiled(records, starts, ends)
     return lengths
 
@@ -239,9 +254,9 @@ def _check_tiled(records, starts, ends):
 def _other_records(records, position, stop):
     """Whether bytes position..stop of a chunk are whole records, none a Message."""
     while position < stop:
-        if position + 9 > stop or records[position] == Opcode.MESSAGE:
+        if position + RECORD_HEAD > stop or records[position] == Opcode.MESSAGE:
             return False
-        length = int(records[position + 1:position + 9].copy().view("<u8")[0])
-        position += 9 + length
+        length = int(records[position + 1:position + RECORD_HEAD].copy().view("<u8")[0])
+        position += RECORD_HEAD + length
     return position == stop
 

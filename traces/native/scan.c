@@ -205,6 +205,18 @@ static int walk_index(const uint8_t *records, uint64_t size, Index *index, Span 
     return OK;
 }
 
+/* More message indexes than this in a chunk are not merged (a walk over them all per
+ * message) but sorted together (N log N), as a chunk of many channels needs. */
+enum { MERGED_AT_MOST = 8 };
+
+/* The sizes of Run, Gather and Index [bytes], which traces/scan.py compares with its
+ * own before the first call: a stale library would read other fields. */
+EXPORT void scan_sizes(int64_t sizes[3]) {
+    sizes[0] = (int64_t)sizeof(Run);
+    sizes[1] = (int64_t)sizeof(Gather);
+    sizes[2] = (int64_t)sizeof(Index);
+}
+
 /* Checks a chunk's ``records`` (``size`` bytes) against its ``count`` message
  * indexes, sets each index's common record length and its earliest and latest
  * entries, and gathers the messages of the indexes that have a Gather.  Returns OK;
@@ -227,8 +239,13 @@ EXPORT int scan_chunk(const uint8_t *records, uint64_t size, Index *indexes, int
         stop[j] = at + indexes[j].n;
         *bad = j;
     }
+    if (status == OK && count > MERGED_AT_MOST) {
+        qsort(spans, (size_t)total, sizeof(Span), by_start);
+        next[0] = 0, stop[0] = total;
+    }
     if (status == OK)
-        status = check_tiled(records, size, spans, next, stop, count);
+        status = check_tiled(records, size, spans, next, stop,
+                             count > MERGED_AT_MOST ? 1 : count);
     if (status == OK && other_size)
         status = OTHER_SIZE;
     free(spans);
