@@ -133,6 +133,7 @@ def _reading(path, fields):
         payloads = payload_columns(path, f, summary, list(channels), select)
     return sum(len(p.time_ns) for p in payloads.values())
 
+
 def _decompressing(path):
     """[s] of only decompressing and CRC-checking every chunk (read beforehand), on
     ``WORKERS`` threads."""
