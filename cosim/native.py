@@ -31,11 +31,10 @@ round trip into Python (``_Callback``).
 """
 import ctypes
 import functools
-import os
-from pathlib import Path
 
 import numpy as np
 
+from traces import libraries
 
 LIBRARY_ENV = "LINKAGE_COSIM_NATIVE_LIB"
 
@@ -61,7 +60,7 @@ class _Unsupported(Exception):
 @functools.cache
 def library():
     """The loaded stepping library (``ctypes.CDLL``), or None where it is not installed."""
-    path = os.environ.get(LIBRARY_ENV) or _packaged_library()
+    path = libraries.find(LIBRARY_ENV, __file__, "cosim_native")
     if path is None:
         return None
     lib = ctypes.CDLL(str(path))
@@ -85,12 +84,6 @@ def op_kinds():
 def op_kind(name):
     """The number of op kind ``name``, as loop.c lists them."""
     return op_kinds().index(name)
-
-
-def _packaged_library():
-    here = Path(__file__).resolve().parent
-    return next((p for p in (here / f"cosim_native{s}" for s in (".so", ".dylib", ".dll"))
-                 if p.is_file()), None)
 
 
 @functools.cache

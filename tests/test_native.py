@@ -263,3 +263,14 @@ def test_stepper_keeps_to_the_run(two_mass):
     finally:
         for b in diagram.order:
             b.close()
+
+
+def test_a_library_is_found_by_its_variable_else_beside_its_module(tmp_path, monkeypatch):
+    from traces import libraries
+    module = tmp_path / "scan.py"
+    monkeypatch.delenv("SOME_LIB", raising=False)
+    assert libraries.find("SOME_LIB", module, "thing_native") is None
+    (tmp_path / "thing_native.dylib").write_bytes(b"")
+    assert libraries.find("SOME_LIB", module, "thing_native") == tmp_path / "thing_native.dylib"
+    monkeypatch.setenv("SOME_LIB", "/elsewhere/built_by_hand.so")
+    assert libraries.find("SOME_LIB", module, "thing_native") == "/elsewhere/built_by_hand.so"

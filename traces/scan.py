@@ -12,14 +12,13 @@ e.g. one built by hand::
     export LINKAGE_COSIM_TRACES_LIB=/tmp/traces_native.so
 """
 import ctypes
-import os
 import sys
-from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 from mcap.opcode import Opcode
 
+from . import libraries
 from .integrity import at_offsets, check_message_index, even_step, index_mismatch
 
 LIBRARY_ENV = "LINKAGE_COSIM_TRACES_LIB"
@@ -135,10 +134,7 @@ _OK, _INDEX_MISMATCH, _NOT_TILED, _OTHER_SIZE, _NO_MEMORY = range(5)
 
 def _load():
     """The scan library (``ctypes.CDLL``), or None where it is not built."""
-    here = Path(__file__).resolve().parent
-    path = os.environ.get(LIBRARY_ENV) or next(
-        (p for p in (here / f"traces_native{s}" for s in (".so", ".dylib", ".dll")) if p.is_file()),
-        None)
+    path = libraries.find(LIBRARY_ENV, __file__, "traces_native")
     if path is None or sys.byteorder != "little":  # scan.c reads MCAP's little endian natively
         return None
     lib = ctypes.CDLL(str(path))
