@@ -111,6 +111,12 @@ def rest_reading(experiment):
     return cartesian_accelerations(experiment)[:experiment.rest_steps].mean(axis=0)
 
 
+def rest_noise(experiment):
+    """The accelerometers' noise [m/s^2 per sample], per Cartesian acceleration: the
+    standard deviation of the lead-in at rest."""
+    return cartesian_accelerations(experiment)[:experiment.rest_steps].std(axis=0, ddof=1)
+
+
 def preprocess(experiment, noise=0.0, noise_seed=None, decimation="sample"):
     """Identification data from an experiment: (u (M, m), y_acc (M, p), ts [s]).
 

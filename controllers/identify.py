@@ -151,7 +151,7 @@ def output_map_from_average(A, B, C_avg, D_avg, hold):
 def identify_experiment(record, noise=0.0, order=None, horizon=40, weighting="N4SID",
                         compliance="exact", enforce_stability=True, decimation="average",
                         say=None, ts=None):
-    """Identify the inertance and compliance from an experiment's record.
+    """Identify the inertance and compliance from a white-noise experiment's record by N4SID.
 
     Parameters
     ----------
@@ -247,6 +247,8 @@ class ResponseErrors:
     hinf_relative: float  # max_f sigma_max(G_id - G_true) / max_f sigma_max(G_true)
     band_relative: float  # the same with f in BAND
     at: dict              # {"3.18 Hz": sigma_max(dG) / sigma_max(G_true) there}
+    #: max over f in uncertainty.BAND (0.5-10 Hz) of the pointwise ratio, as ``at``
+    pointwise_max: float = float("nan")
 
 
 @dataclass
@@ -284,15 +286,19 @@ def response_errors(G_id, G_true, freqs, at=()):
     not used there: the inertance, and the linkage's compliance with its
     integral action, vanish at DC);
     ``at`` = the pointwise sigma_max(dG)/sigma_max(G_true) at the frequencies ``at`` [Hz]
-    (the nearest grid point), keyed "3.18 Hz".
+    (the nearest grid point), keyed "3.18 Hz"; ``pointwise_max``, its largest value over
+    ``controllers.uncertainty.BAND``.
     """
+    from .uncertainty import BAND as POINTWISE
     err, ref = _sigma_max(G_id - G_true), _sigma_max(G_true)
     freqs = np.asarray(freqs)
     band = (freqs >= BAND[0]) & (freqs <= BAND[1])
+    inner = (freqs >= POINTWISE[0]) & (freqs <= POINTWISE[1])
     pointwise = err / ref
     return ResponseErrors(float(err.max() / ref.max()), float(err[band].max() / ref[band].max()),
                           {f"{f:g} Hz": float(pointwise[np.argmin(np.abs(freqs - f))])
-                           for f in sorted(at)})
+                           for f in sorted(at)},
+                          float(pointwise[inner].max()) if inner.any() else float("nan"))
 
 
 def continuous_modes(A, ts):

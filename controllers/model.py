@@ -18,6 +18,10 @@ experiment measures it; a design copies it into the controller's
 ``input_offset``, which the controller subtracts from its inputs.  A file
 without it (an older one, or a true model) means "unknown", not zero:
 ``None`` here.
+
+``noise`` [m/s^2 per sample at ts], one value per acceleration, is the standard
+deviation of the accelerometers' white noise the experiment measured; a design
+takes it as the sensor noise of its Kalman filter.  ``None``: unknown.
 """
 from dataclasses import dataclass, field
 
@@ -51,6 +55,8 @@ class Model:
     #: [m/s^2] the accelerometers' rest reading, one per acceleration, or None (unknown)
     acc_offset: list = None
     provenance: dict = field(default_factory=dict)
+    #: [m/s^2 per sample] the accelerometers' noise std, one per acceleration, or None
+    noise: list = None
 
     def __post_init__(self):
         checked = matrix_file.state_space("model", {k: getattr(self, k) for k in _MATRICES},
@@ -62,6 +68,12 @@ class Model:
         if self.acc_offset is not None:
             self.acc_offset = matrix_file.vector("model: acc_offset", self.acc_offset,
                                                  self.outputs, "accelerations").tolist()
+        if self.noise is not None:
+            noise = matrix_file.vector("model: noise", self.noise, self.outputs, "accelerations")
+            if np.any(noise < 0):
+                raise ValueError(f"model: noise = {noise.tolist()}; the accelerometers' noise "
+                                 f"standard deviations [m/s^2] cannot be negative.")
+            self.noise = noise.tolist()
 
     def _check(self):
         m, p, q = self.B.shape[1], self.C_acc.shape[0], self.C_pos.shape[0]
@@ -92,6 +104,8 @@ class Model:
         d.update(inputs=self.inputs, outputs=self.outputs, positions=self.positions)
         if self.acc_offset is not None:
             d["acc_offset"] = self.acc_offset
+        if self.noise is not None:
+            d["noise"] = self.noise
         d["provenance"] = self.provenance
         return d
 
@@ -102,5 +116,5 @@ class Model:
 def load(path):
     """Read a model file; errors name the file and the missing or bad entry."""
     return matrix_file.read(path, ("ts", *_MATRICES),
-                            ("inputs", "outputs", "positions", "acc_offset", "provenance"), Model,
-                            "model")
+                            ("inputs", "outputs", "positions", "acc_offset", "provenance",
+                             "noise"), Model, "model")

@@ -46,3 +46,18 @@ def d2c(A, B, ts, nyquist_margin=0.05):
     if np.iscomplexobj(L):
         raise ValueError("d2c: the matrix logarithm is complex; A has a real negative eigenvalue.")
     return L[:n, :n], L[:n, n:]
+
+
+def resolvent(A, ts, z_minus_1):
+    """((z - 1) I - A Gamma)^-1 (K, n, n) at the points z = 1 + ``z_minus_1`` (K,), and Gamma
+    = int_0^ts exp(A s) ds (n, n), for a continuous A (n, n) and ts [s].
+
+    This is (z I - A_d)^-1 of the ZOH model, A_d = exp(A ts) = I + A Gamma, without
+    forming z I - A_d: at ts = 1e-4 s the lines below 15 Hz and the eigenvalues of A_d all
+    lie within 1e-2 of 1, and the difference would lose three of its sixteen digits.
+    Give z - 1 as ``numpy.expm1(1j * omega * ts)``.
+    """
+    n = A.shape[0]
+    _, Gamma = c2d(A, np.eye(n), ts)
+    shifted = z_minus_1[:, None, None] * np.eye(n) - A @ Gamma
+    return np.linalg.solve(shifted, np.broadcast_to(np.eye(n), shifted.shape)), Gamma

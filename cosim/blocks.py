@@ -19,10 +19,11 @@ otherwise.  The diagram sets ``inputs_early`` to say which, and a block that
 reads ``u`` in both pieces of work looks at it.
 """
 import ctypes
+import functools
 
 import numpy as np
 
-from controllers import matrix_file, rotation
+from controllers import excitation, matrix_file, rotation
 
 from .fmi import FmuError, Instance, variable
 
@@ -206,13 +207,22 @@ class SignalBlock(Block):
 
         - ``"sines"``: ``amplitudes``, ``frequencies`` [Hz], optional ``phases`` [rad]
         - ``"white"``: ``std``, ``seed``, optional ``hold`` (samples held, default 1)
-        - ``"prbs"``: ``amplitude``, ``seed``, optional ``hold``
+        - ``"prbs"``: ``amplitude``, ``seed``, optional ``hold``; with ``bits``, the
+          periodic maximum-length sequence of that register length (period
+          (2^bits - 1) hold steps), optional ``channel`` of ``channels`` (shifted by
+          channel / channels of a period)
+        - ``"multisine"``: ``band`` [Hz, Hz], ``lines``, ``period`` [s], ``rms``; optional
+          ``spacing`` ("log", "linear"), ``phases`` ("random", "schroeder"), ``seed``,
+          ``channel`` of ``channels`` (the inputs' lines interleave;
+          ``controllers.excitation.multisine``)
         - ``"step"``: ``time`` [s], ``amplitude``, optional ``offset``
         - ``"chirp"``: ``amplitude``, ``f0``, ``f1`` [Hz], ``duration`` [s] (linear sweep)
         - ``"constant"``: ``value``
         - ``"samples"``: ``values``, one per step from k = 0 (e.g. a recorded signal)
 
-        Any spec may give a ``unit`` (e.g. ``"m"``), which the trace records.
+        Any spec may give a ``unit`` (e.g. ``"m"``), which the trace records.  The noise
+        and periodic kinds take ``start`` [s]: zero before it, and the signal's own time
+        (its period, its first held value) begins at the first step at or after it.
 
     Values are computed a chunk at a time (``prepare``), from the integer step
     index, so they never drift, memory does not grow with the run, and the
@@ -233,7 +243,8 @@ class SignalBlock(Block):
     def initialize(self, h, n_steps):
         self._h = h
         self._table = np.zeros((min(n_steps + 1, chunk_rows(h)), len(self.outputs)))
-        self._sources = [_source(spec, n_steps) for spec in self.specs]  # fresh noise streams
+        self._sources = [_source(spec, n_steps, h, f"{self.name}.{out}")  # fresh noise streams
+                         for out, spec in zip(self.outputs, self.specs)]
 
     def values(self, k0, k1):
         """The signals at steps k0 <= k < k1, shape (k1 - k0, outputs); calls must go forward."""
@@ -251,8 +262,10 @@ class SignalBlock(Block):
 #: Per signal kind: (required keys, optional keys); every kind may have a "unit".
 _KEYS = {
     "sines": ({"amplitudes", "frequencies"}, {"phases"}),
-    "white": ({"std"}, {"seed", "hold"}),
-    "prbs": ({"amplitude"}, {"seed", "hold"}),
+    "white": ({"std"}, {"seed", "hold", "start"}),
+    "prbs": ({"amplitude"}, {"seed", "hold", "bits", "channel", "channels", "start"}),
+    "multisine": ({"band", "lines", "period", "rms"},
+                  {"spacing", "phases", "seed", "channel", "channels", "start"}),
     "step": ({"time", "amplitude"}, {"offset"}),
     "chirp": ({"amplitude", "f0", "f1", "duration"}, set()),
     "constant": ({"value"}, set()),
@@ -282,6 +295,13 @@ def _check_spec(block, out, spec):
     for key, rule in _RULES.items():
         if key in spec:
             rule(f"{where}: {key}", spec[key])
+    if spec.get("channel", 0) >= spec.get("channels", 1):
+        raise ValueError(f"{where}: channel = {spec['channel']} of channels = "
+                         f"{spec.get('channels', 1)}; channels count from 0.")
+    if (kind == "sines") == isinstance(spec.get("phases", [] if kind == "sines" else ""), str):
+        raise ValueError(f"{where}: phases = {spec['phases']!r}; a 'sines' signal takes a list "
+                         f"of phases [rad], a 'multisine' one of "
+                         f"{', '.join(excitation.PHASES)}.")
     if kind == "sines":
         lengths = {k: len(spec[k]) for k in ("amplitudes", "frequencies", "phases") if k in spec}
         if len(set(lengths.values())) > 1:
@@ -314,9 +334,32 @@ def _numbers(where, values, minimum=-np.inf):
         raise ValueError(f"{where}[{i}] = {array[i].item()!r}; give finite numbers{bound}.")
 
 
+def _band(where, value):
+    if not (isinstance(value, (list, tuple)) and len(value) == 2
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+            and 0 < value[0] < value[1] < np.inf):
+        raise ValueError(f"{where} = {value!r}; give [low, high] in Hz, 0 < low < high.")
+
+
+def _choice(valid):
+    def check(where, value):
+        if value not in valid:
+            raise ValueError(f"{where} = {value!r}; choose one of "
+                             f"{', '.join(str(v) for v in valid)}.")
+    return check
+
+
+def _phases(where, value):
+    """A multisine's phase rule, or a sines signal's list of phases [rad]."""
+    if isinstance(value, str):
+        _choice(excitation.PHASES)(where, value)
+    else:
+        _numbers(where, value)
+
+
 #: How each key's value is checked: finite numbers, with the bounds that make sense.
 _RULES = {
-    "amplitudes": _numbers, "phases": _numbers,
+    "amplitudes": _numbers, "phases": _phases,
     "frequencies": lambda w, v: _numbers(w, v, 0.0),
     "std": lambda w, v: _number(w, v, 0.0),
     "amplitude": _number, "offset": _number, "value": _number, "time": _number,
@@ -324,6 +367,12 @@ _RULES = {
     "duration": lambda w, v: _number(w, v, 0.0, above=True),
     "seed": lambda w, v: _whole(w, v, 0), "hold": lambda w, v: _whole(w, v, 1),
     "values": _numbers,
+    "band": _band, "lines": lambda w, v: _whole(w, v, 1),
+    "period": lambda w, v: _number(w, v, 0.0, above=True),
+    "rms": lambda w, v: _number(w, v, 0.0, above=True),
+    "spacing": _choice(excitation.SPACINGS), "bits": _choice(list(excitation.MLS_TAPS)),
+    "channel": lambda w, v: _whole(w, v, 0), "channels": lambda w, v: _whole(w, v, 1),
+    "start": lambda w, v: _number(w, v, 0.0),
 }
 
 
@@ -345,17 +394,61 @@ class _HeldNoise:
         return held[k0 - j0 * self.hold:k1 - j0 * self.hold]
 
 
-def _source(spec, n_steps):
-    """f(k0, k1, t) -> the values of ``spec`` at steps k0..k1-1 (times t [s])."""
+def _source(spec, n_steps, h, where):
+    """f(k0, k1, t) -> the values of ``spec`` at steps k0..k1-1 (times t [s]), step h [s]."""
     kind = spec["kind"]
+    if kind == "multisine" or (kind == "prbs" and "bits" in spec):
+        steps = _started(_periodic(_period(spec, h, where)), _start_step(spec, h))
+        return lambda k0, k1, t: steps(k0, k1)
     if kind in ("white", "prbs"):
-        noise = _HeldNoise(spec, _DRAWS[kind])
+        noise = _started(_HeldNoise(spec, _DRAWS[kind]), _start_step(spec, h))
         scale = spec["std"] if kind == "white" else spec["amplitude"]
         return lambda k0, k1, t: scale * noise(k0, k1)
     if kind == "samples":
         values = _samples(spec["values"], n_steps + 1)
         return lambda k0, k1, t: values[k0:k1]
     return lambda k0, k1, t: np.broadcast_to(_FUNCTIONS[kind](spec, t), t.shape).astype(float)
+
+
+def _start_step(spec, h):
+    """The first step at or after the spec's ``start`` [s] (0 without one)."""
+    return int(np.ceil(spec.get("start", 0.0) / h - 1e-9))
+
+
+def _started(function, first):
+    """f(k0, k1) of a signal whose own steps count from ``first``: zero before it."""
+    def values(k0, k1):
+        out = np.zeros(k1 - k0)
+        if k1 > first:
+            lo = max(k0, first)
+            out[lo - k0:] = function(lo - first, k1 - first)
+        return out
+    return values
+
+
+def _periodic(period):
+    """f(k0, k1) repeating the array ``period`` from step 0."""
+    return lambda k0, k1: period[np.arange(k0, k1) % period.size]
+
+
+def _period(spec, h, where):
+    """One period of a multisine or a periodic PRBS at step h [s], shape (steps,)."""
+    channel, channels = spec.get("channel", 0), spec.get("channels", 1)
+    if spec["kind"] == "prbs":
+        return excitation.periodic_prbs(spec["bits"], int(spec.get("hold", 1)),
+                                        spec["amplitude"], channel, channels, where)
+    design = _multisine(tuple(spec["band"]), spec["lines"], float(spec["period"]), float(h),
+                        float(spec["rms"]), channels, spec.get("spacing", "log"),
+                        spec.get("phases", "random"), spec.get("seed", 0),
+                        where.rpartition(".")[0])
+    return design.samples[:, channel]
+
+
+@functools.lru_cache(maxsize=8)
+def _multisine(band, lines, period, h, rms, channels, spacing, phases, seed, where):
+    """The design, shared by the outputs of one block (each takes its own channel)."""
+    return excitation.multisine(band, lines, period, h, rms, channels, spacing, phases, seed,
+                                where=where)
 
 
 _DRAWS = {"white": lambda rng, m: rng.standard_normal(m),

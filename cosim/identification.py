@@ -1,66 +1,154 @@
-"""Acceleration-based identification of a bundled plant FMU (Sec. IV), end to end: the
-excitation experiment through the master (``cosim.experiment``), N4SID and the
-compliance on its record (``controllers.identify``), and the validation against the
-FMU's own linearization (``cosim.linearize.true_model``).
+"""Acceleration-based identification end to end (Sec. IV): the excitation experiment an
+[identification] table describes, run through the master (``cosim.experiment``), the
+estimator it calls for on its record (``controllers.identify.identify``: frequency-domain
+ML for a periodic excitation, N4SID for white noise), a validation experiment with
+another seed, and the comparison with the plant FMU's own linearization
+(``cosim.linearize.true_model``), with the Cramer-Rao bound of the experiment where that
+linearization exists.
+
+A bundled plant (``cosim identify TwoBarLinkage``) is identified through its study's
+experiment system file, with the parameters and step asked for.
 """
+import copy
 import time
 
 from controllers import identify as ident
+from controllers import identify_periodic, uncertainty
+from controllers import frequency_ml
 from controllers.progress import quarters
 
 from . import study as studies
-from .experiment import SYSTEM_DEFAULTS, run_excitation, run_system_excitation
+from .excitations import PERIODIC
+from .experiment import run_system_excitation
 from .linearize import NoLinearization, true_model
 
+#: The N4SID path's options and their defaults, and the periodic path's (a periodic
+#: experiment refuses the N4SID's options, and the other way round).
+N4SID_OPTIONS = {"noise": 0.0, "horizon": 40, "weighting": "N4SID", "compliance": "exact",
+                 "enforce_stability": True, "decimation": "average"}
+PERIODIC_OPTIONS = {"integral": False, "pickup": "auto", "frequencies": ()}
 
-def identify(plant, duration=None, hold=None, amplitude=None, seed=1, ts=None,
-             start_values=None, trace=None, say=None, **options):
-    """Run the excitation experiment on ``plant`` and identify its inertance and compliance.
 
-    Parameters
-    ----------
-    plant : str
-        A bundled plant (``cosim.study.for_plant``).
-    duration : float, optional
-        Length of the excitation [s].
-    hold : int, optional
-        Steps each white-noise value is held; 1 is the paper's path, > 1 the multi-rate path.
-    amplitude : float, optional
-        Excitation std, in the plant inputs' units.
-    seed : int
-    ts : float, optional
-        The master step and the model's sample time [s].  ``duration``, ``hold``,
-        ``amplitude`` and ``ts`` default to the plant's study file (its experiment's
-        settings and step_size; ``cosim.experiment.SYSTEM_DEFAULTS`` where it gives none).
-    start_values : dict, optional
-        FMU parameters for the experiment.
-    trace : str or Path, optional
-        MCAP file for the experiment.
-    say : callable(str), optional
-        Receives a line per stage, and at each quarter of the simulation and of the QR.
-    **options
-        Passed to ``controllers.identify.identify_experiment``.
+def estimate(record, order=None, ts=None, say=None, **options):
+    """The inertance and compliance of an experiment's record, by the estimator its
+    excitation calls for: frequency-domain ML on a periodic one
+    (``controllers.identify_periodic.identify_record``), N4SID on white noise
+    (``controllers.identify.identify_experiment``).  ``options`` are that estimator's
+    (``PERIODIC_OPTIONS``, ``N4SID_OPTIONS``); the other's are refused by name.
 
     Returns
     -------
-    (Model, N4sidResult)
+    (Model, result)
+        The model, and the estimator's result (``identify_periodic.PeriodicResult`` or
+        ``controllers.n4sid.N4sidResult``).
+    """
+    periodic = "period_steps" in record.settings
+    valid = PERIODIC_OPTIONS if periodic else N4SID_OPTIONS
+    wrong = sorted(k for k, v in options.items() if k not in valid and v is not None)
+    if wrong:
+        kind = record.settings.get("excitation", {}).get("kind", "white")
+        raise ValueError(f"identify: {', '.join(wrong)} do(es) not apply to a {kind} "
+                         f"experiment; its estimator takes {', '.join(['order', *valid])}.")
+    given = {k: v for k, v in options.items() if v is not None and k in valid}
+    if periodic:
+        model, result, _ = identify_periodic.identify_record(record, order=order, ts=ts,
+                                                             say=say, **given)
+        return model, result
+    return ident.identify_experiment(record, order=order, ts=ts, say=say, **given)
+
+
+#: The experiment's settings a caller may override (``cosim.experiment.run_system_excitation``),
+#: and the estimator's, which an [identification] table may also give.
+EXPERIMENT_OPTIONS = ("excitation", "amplitude", "hold", "duration", "periods", "seed", "rest")
+ESTIMATOR_OPTIONS = ("order", *N4SID_OPTIONS, *PERIODIC_OPTIONS)
+#: The validation experiment: a fraction of a white-noise identification's length; one
+#: period of a periodic one (its transient fitted, so none to settle).
+HOLDOUT_FRACTION = 0.2
+
+
+def plant_system(plant, ts=None, parameters=None):
+    """The experiment system of bundled ``plant``'s study, with the plant block's
+    ``parameters`` merged in and the step ``ts`` [s] (default the file's)."""
+    study = studies.for_plant(plant)
+    system = copy.deepcopy(study.experiment)
+    block = system.blocks[study.plant_block]
+    block["parameters"] = {**block.get("parameters", {}), **(parameters or {})}
+    if ts is not None:
+        system.step_size = float(ts)
+    return system
+
+
+def identify_experiment_of(system, trace=None, say=None, **options):
+    """The experiment a system file's [identification] table describes, and the estimator
+    on its record.
+
+    ``options`` override the table's settings: the experiment's (``EXPERIMENT_OPTIONS``;
+    ``excitation`` is the kind) and the estimator's (``ESTIMATOR_OPTIONS``).  ``say``
+    (callable(str), optional) receives a line per stage.
+
+    Returns
+    -------
+    (Model, result, controllers.experiment.Experiment)
+        ``result``: an ``identify_periodic.PeriodicResult`` or an ``n4sid.N4sidResult``.
     """
     say = say or (lambda text: None)
-    experiment = studies.for_plant(plant).experiment
-    table = {**SYSTEM_DEFAULTS, **experiment.identification}
-    duration, hold, amplitude = (table[k] if v is None else v for k, v in (
-        ("duration", duration), ("hold", hold), ("amplitude", amplitude)))
-    ts = experiment.step_size if ts is None else ts
+    table = system.identification or {}
+    unknown = sorted(set(options) - set(EXPERIMENT_OPTIONS) - set(ESTIMATOR_OPTIONS))
+    if unknown:
+        raise TypeError(f"identify: unknown option(s) {', '.join(unknown)}.")
+    experiment = {("kind" if k == "excitation" else k): options.get(k)
+                  for k in EXPERIMENT_OPTIONS}
+    estimator = {k: options.get(k, table.get(k)) for k in ESTIMATOR_OPTIONS}
+    if not estimator.get("frequencies"):
+        estimator["frequencies"] = studies.command_frequencies(system)
     start = time.perf_counter()
-    say(f"simulating {duration:g} s of {plant} at ts = {ts:g} s, white excitation std "
-        f"{amplitude:g}, hold {hold} ...")
-    record = run_excitation(plant, duration, amplitude, seed=seed, hold=hold, ts=ts,
-                            start_values=start_values, trace=trace,
-                            progress=_simulated(say, ts))
+    say(f"simulating the experiment of {system.path.name} ...")
+    record = run_system_excitation(system, trace=trace, progress=_simulated(say, system.step_size),
+                                   **experiment)
     elapsed = time.perf_counter() - start
-    say(f"  done in {elapsed:.1f} s; preprocessing and N4SID ...")
-    model, result = ident.identify_experiment(record, say=say, **options)
+    kind = record.settings["excitation"]["kind"]
+    say(f"  done in {elapsed:.1f} s; the {kind} excitation's estimator ...")
+    if kind not in PERIODIC:  # the periodic estimator's options mean nothing here
+        estimator = {k: v for k, v in estimator.items() if k not in PERIODIC_OPTIONS}
+    model, result = estimate(record, say=say, **estimator)
     model.provenance["runtime_s"]["simulation"] = elapsed
+    return model, result, record
+
+
+def identify_system(system, trace=None, say=None, **options):
+    """Identify what a system file's [identification] table describes, and validate it on
+    a held-back experiment with another seed (no Model Exchange needed), and against the
+    plant's linearization where its FMU has one.
+
+    ``options`` as ``identify_experiment_of``.
+
+    Returns
+    -------
+    (Model, result, controllers.identify.HoldoutFit)
+    """
+    say = say or (lambda text: None)
+    model, result, record = identify_experiment_of(system, trace, say, **options)
+    holdout = _holdout_settings(record)
+    say(f"validation experiment (seed {holdout['seed']}, {_length(record, holdout):g} s) ...")
+    validation = run_system_excitation(system, **holdout)
+    fit = (identify_periodic.holdout(model, validation) if "period_steps" in record.settings
+           else ident.holdout_fit(model, validation))
+    model.provenance["validation"] = {"holdout": fit.summary(),
+                                      **linearization_check(model, system, result)}
+    return model, result, fit
+
+
+def identify(plant, ts=None, start_values=None, trace=None, say=None, **options):
+    """``identify_experiment_of`` a bundled ``plant``'s study experiment (``plant_system``)
+    with FMU ``start_values`` and step ``ts`` [s].
+
+    Returns
+    -------
+    (Model, result)
+    """
+    model, result, _ = identify_experiment_of(plant_system(plant, ts, start_values), trace,
+                                              say, **options)
+    model.provenance["experiment"]["start_values"] = dict(start_values or {})
     return model, result
 
 
@@ -79,81 +167,38 @@ def validate(model, plant, parameters=None):
                           studies.for_plant(plant).commands["frequencies"])
 
 
-#: The validation experiment is this fraction of the identification's length, with
-#: another seed (cosim.identification.identify_system).
-HOLDOUT_FRACTION = 0.2
-
-
-def identify_system(system, trace=None, say=None, **options):
-    """Identify what a system file's [identification] table describes, and validate it on
-    a held-back experiment with another seed (no Model Exchange needed).
-
-    ``options`` override the table's settings (experiment: duration, hold, amplitude,
-    seed, rest; identification: noise, order, horizon, weighting, decimation, compliance,
-    enforce_stability).  ``say`` (callable(str), optional) receives a line per stage.
-
-    Returns
-    -------
-    (Model, N4sidResult, controllers.identify.HoldoutFit)
-        The model, the N4SID result and the hold-out fit (``identify.holdout_fit``).
-    """
-    say = say or (lambda text: None)
-    model, result, record = identify_experiment_of(system, trace, say, **options)
-    experiment = {k: record.settings.get(k) for k in _EXPERIMENT}
-    holdout = {**experiment, "seed": record.settings["seed"] + 1,
-               "duration": _holdout_duration(record)}
-    say(f"validation experiment (seed {holdout['seed']}, {holdout['duration']:g} s) ...")
-    fit = ident.holdout_fit(model, run_system_excitation(system, **holdout))
-    model.provenance["validation"] = {"holdout": fit.summary(),
-                                      **linearization_check(model, system)}
-    return model, result, fit
-
-
-def linearization_check(model, system):
+def linearization_check(model, system, result=None):
     """{"linearization": the ``ValidationReport.summary()`` of ``model`` against the
-    system's exact linear model (``cosim.linearize.true_model``)} when its plant FMU offers
-    Model Exchange, else {"linearization_skipped": why not}."""
+    system's exact linear model (``cosim.linearize.true_model``), and, for a periodic
+    experiment's ``result``, "cramer_rao": the bound of that experiment at the exact
+    model (``controllers.uncertainty.cramer_rao``)} when the plant FMU offers Model
+    Exchange, else {"linearization_skipped": why not}."""
     try:
         truth = true_model(system, model.ts)
     except NoLinearization as e:
         return {"linearization_skipped": str(e)}
-    return {"linearization": ident.validate(model, truth, truth.provenance["source"]).summary()}
+    frequencies = studies.command_frequencies(system)
+    check = {"linearization": ident.validate(model, truth, truth.provenance["source"],
+                                             frequencies).summary()}
+    if isinstance(result, identify_periodic.PeriodicResult):
+        problem = frequency_ml.Problem.of(result.data)
+        check["cramer_rao"] = uncertainty.cramer_rao(truth, result.best, problem, frequencies)
+    return check
 
 
-#: The experiment's settings of an [identification] table; the rest are N4SID's.
-_EXPERIMENT = ("duration", "hold", "amplitude", "seed", "rest")
-_N4SID = ("noise", "order", "horizon", "weighting", "decimation", "compliance",
-          "enforce_stability")
-
-
-def identify_experiment_of(system, trace=None, say=None, **options):
-    """The experiment a system file's [identification] table describes, and N4SID on it.
-
-    ``options`` override the table's settings (see ``identify_system``); ``say``
-    (callable(str), optional) receives a line per stage.
-
-    Returns
-    -------
-    (Model, N4sidResult, controllers.experiment.Experiment)
-    """
-    say = say or (lambda text: None)
-    table = {**(system.identification or {}), **{k: v for k, v in options.items()
-                                                 if v is not None}}
-    start = time.perf_counter()
-    say(f"simulating the experiment of {system.path.name} ...")
-    record = run_system_excitation(system, trace=trace,
-                                   progress=_simulated(say, system.step_size),
-                                   **{k: table.get(k) for k in _EXPERIMENT})
-    elapsed = time.perf_counter() - start
-    say(f"  done in {elapsed:.1f} s; preprocessing and N4SID ...")
-    model, result = ident.identify_experiment(record, say=say,
-                                              **{k: table[k] for k in _N4SID if k in table})
-    model.provenance["runtime_s"]["simulation"] = elapsed
-    return model, result, record
-
-
-def _holdout_duration(record):
-    """HOLDOUT_FRACTION of the experiment, in whole hold intervals (at least 100)."""
+def _holdout_settings(record):
+    """The validation experiment's overrides: the next seed; one period of a periodic
+    excitation, HOLDOUT_FRACTION of a white one in whole hold intervals (at least 100)."""
+    settings = {"seed": record.settings["seed"] + 1, "rest": record.settings["rest"]}
+    if "period_steps" in record.settings:
+        return {**settings, "periods": 1, "settle": 0}
     interval = record.ts * record.hold
     intervals = max(100, int(HOLDOUT_FRACTION * record.settings["duration"] / interval))
-    return intervals * interval
+    return {**settings, "duration": intervals * interval}
+
+
+def _length(record, holdout):
+    """The validation experiment's excitation [s]."""
+    if "periods" in holdout:
+        return holdout["periods"] * record.settings["period_steps"] * record.ts
+    return holdout["duration"]

@@ -32,15 +32,18 @@ from .linearize import linearize
 
 @dataclass
 class Preset:
-    """How long each part runs; ``tracking_s`` is the co-simulated time of each closed loop,
-    the last second of which gives the tracking error."""
+    """How long each part runs: the identification experiment's periods (a periodic
+    excitation; None: the study's) or seconds (white noise), and ``tracking_s``, the
+    co-simulated time of each closed loop, the last second of which gives the tracking
+    error."""
 
+    identification_periods: object
     identification_s: float
     tracking_s: float
 
 
-PRESETS = {"full": Preset(identification_s=50.0, tracking_s=10.0),
-           "quick": Preset(identification_s=20.0, tracking_s=4.0)}
+PRESETS = {"full": Preset(identification_periods=None, identification_s=50.0, tracking_s=10.0),
+           "quick": Preset(identification_periods=3, identification_s=20.0, tracking_s=4.0)}
 
 #: The accelerometer gain errors a delayed-timing design must survive under both couplings
 #: (issue "controllers that survive deployment")

@@ -26,7 +26,9 @@ def figures(study, truth, results, runs, out):
     ``truth`` is the true model, ``results`` the study's results so far, ``runs`` the
     co-simulated signals per design.
     """
-    files = {"singular_values": f"{study.key}_singular_values.png",
+    estimator = ("estimator" if (out / f"{study.key}_estimator.png").exists()
+                 else "singular_values")  # the periodic ML's figure, or N4SID's
+    files = {estimator: f"{study.key}_{estimator}.png",
              "identification": f"{study.key}_identification.png"}
     for name in study.figures:
         file = FIGURES[name](study, truth, results, runs, out)

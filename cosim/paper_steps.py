@@ -53,20 +53,27 @@ def check(study):
 
 
 def identification_study(study, preset, seed, out, say):
-    """The study's experiment, N4SID, compliance and validation against the FMU's
+    """The study's experiment, its estimator, and the validation against the FMU's
     linearization; the model file and figures go to ``out``."""
     from controllers import identify as ident
+    from controllers import periodic_plots
+    from .excitations import PERIODIC, excitation_of
     from .identification import identify_experiment_of
     from .linearize import true_model
     started = time.perf_counter()
     plant, key = study.plant, study.key
+    periodic = excitation_of(study.experiment.identification, study.path)["kind"] in PERIODIC
+    length = ({"periods": preset.identification_periods} if periodic
+              else {"duration": preset.identification_s})
     model, result, _ = identify_experiment_of(
-        study.experiment, trace=out / f"{key}_experiment.mcap", say=say,
-        duration=preset.identification_s, seed=seed)
+        study.experiment, trace=out / f"{key}_experiment.mcap", say=say, seed=seed, **length)
     model.save(out / f"{key}_model.json")
     truth = true_model(study, model.ts)
     report = ident.validate(model, truth, plant, study.commands["frequencies"])
-    ident.plot_singular_values(result, out / f"{key}_singular_values.png")
+    if periodic:
+        periodic_plots.plot(result, model, out / f"{key}_estimator.png")
+    else:
+        ident.plot_singular_values(result, out / f"{key}_singular_values.png")
     ident.plot_bode(report, out / f"{key}_identification.png")
     say(f"{plant}: identified order {model.n_states} (true {report.order_true}), inertance "
         f"error {report.inertance.hinf_relative:.2e}, compliance error "

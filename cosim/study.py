@@ -14,8 +14,8 @@ bundled studies are ``cosim/examples/studies/*.toml``, one per plant.  Example::
     excite = ["plant.u1", "plant.u2"]    # the inputs it drives, their sources replaced
     accelerations = ["plant.acc1", "plant.acc2"]   # the measured Cartesian accelerations
     positions = ["plant.x1", "plant.x2"] # their positions: evaluation, tracking, the truth
-    amplitude = 1.0               # std of the held white excitation, in the excited ports' units
-    hold = 100                    # and any other key of a system file's [identification]
+    excitation = { kind = "multisine", rms = 1.0 }   # its RMS in the excited ports' units,
+                                  # and any other key of a system file's [identification]
 
     [closed_loop]
     system = "../two_mass_closed_loop.toml" # the wiring: plant, [rotation,] controller, commands
@@ -50,6 +50,7 @@ from pathlib import Path
 from traces.naming import split_port
 
 from . import system as systems
+from .excitations import excitation_of
 from .system import SystemFileError
 
 #: The bundled system files, and the study files, one per plant, that name them.
@@ -91,11 +92,6 @@ class Study:
     @property
     def accelerations(self):
         return list(self.experiment.identification["accelerations"])
-
-    @property
-    def amplitude(self):
-        """The excitation's std, in the excited ports' units."""
-        return self.experiment.identification["amplitude"]
 
     @property
     def plant_block(self):
@@ -147,6 +143,8 @@ def load(path):
                 for k in ("amplitudes", "frequencies")}
     bounds = [_number(path, "[closed_loop]", loop, k) for k in ("tracking_bound",
                                                                 "linear_agreement")]
+    # the compliance is reported at the commands, unless the experiment names frequencies
+    experiment.identification.setdefault("frequencies", list(commands["frequencies"]))
     study = Study(path, key, order, designs, figures, experiment, closed_loop, commands, *bounds,
                   _jacobian(path, data.get("jacobian", {}), len(positions)), controller,
                   references)
@@ -174,6 +172,13 @@ def for_plant(name):
             return study
     raise ValueError(f"unknown plant {name!r}; known plants: "
                      f"{', '.join(s.plant for s in studies)} ({STUDIES}).")
+
+
+def command_frequencies(system):
+    """[Hz] where the compliance of ``system``'s identification is reported: its
+    [identification] table's ``frequencies`` (a study's experiment inherits its commands'),
+    or none."""
+    return list((system.identification or {}).get("frequencies", []))
 
 
 def port_names(names):
@@ -300,9 +305,10 @@ def _experiment(path, table):
               **{k: v for k, v in table.items() if k != "system"}}
     merged = systems.identification_table(path, merged, system.blocks, "[experiment]")
     where = f"{path}: [experiment] (with {system.path.name}'s [identification])"
-    if "amplitude" not in merged:
-        raise SystemFileError(f"{where} has no amplitude; give the std of the excitation in the "
-                              f"excited ports' units, e.g. amplitude = 0.1.")
+    try:
+        excitation_of(merged, where)
+    except ValueError as e:
+        raise SystemFileError(str(e)) from None
     positions = merged.get("positions", [])
     if len(positions) != len(merged["accelerations"]):
         raise SystemFileError(f"{where}: positions = {positions!r}; give one position per "

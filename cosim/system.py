@@ -56,9 +56,12 @@ from .fmu3 import Fmu3Block
 _TOP_KEYS = {"step_size", "stop_time", "coupling", "connections", "blocks", "trace",
              "identification"}
 #: The [identification] table: the ports the experiment drives and measures (lists of
-#: "block.port"), and the experiment's and N4SID's settings (cosim.identification).
-IDENTIFICATION_KEYS = {"excite", "accelerations", "positions", "amplitude", "hold", "duration",
-                       "rest", "seed", "noise", "order", "horizon", "weighting", "decimation"}
+#: "block.port"), the excitation (cosim.excitations), the experiment's and the
+#: estimators' settings (cosim.identification), and the frequencies [Hz] the compliance
+#: is reported at.
+IDENTIFICATION_KEYS = {"excite", "accelerations", "positions", "excitation", "amplitude", "hold",
+                       "duration", "rest", "seed", "noise", "order", "horizon", "weighting",
+                       "decimation", "compliance", "integral", "pickup", "frequencies"}
 
 
 class SystemFileError(ValueError):

@@ -65,8 +65,8 @@ def test_two_mass_one_percent_noise_breaks_the_raw_path(two_mass_raw):
 
 
 def test_two_mass_one_percent_noise_held_path_gets_the_compliance():
-    model, result = identify("TwoMass", duration=50.0, hold=100, horizon=40, noise=0.01,
-                             decimation="sample")
+    model, result = identify("TwoMass", excitation="white", duration=50.0, hold=100, horizon=40,
+                             noise=0.01, decimation="sample")
     report = validate(model, "TwoMass")
     assert result.order == 4, result.order_reason
     assert report.compliance.hinf_relative <= 0.05
@@ -194,7 +194,8 @@ def test_exact_compliance_refuses_an_integrator():
 def test_cli_writes_model_plots_and_json(tmp_path, capsys):
     from cosim.cli import main
     out, sv, bode = tmp_path / "m.json", tmp_path / "sv.png", tmp_path / "bode.png"
-    code = main(["identify", "TwoMass", "--hold", "100", "--duration", "20", "--horizon", "20",
+    code = main(["identify", "TwoMass", "--excitation", "white", "--hold", "100", "--duration",
+                 "20", "--horizon", "20",
                  "-o", str(out), "--plot", str(sv), "--bode", str(bode), "--json"])
     assert code == 0
     report = json.loads(capsys.readouterr().out)
@@ -217,8 +218,8 @@ def test_cli_takes_plant_and_parameters_from_a_system_file(tmp_path, capsys):
     system.write_text('step_size = 1e-4\nconnections = []\n\n[blocks.plant]\n'
                       'file = "TwoMass.fmu"\nparameters = { m2 = 3.0 }\n')
     out = tmp_path / "m.json"
-    assert main(["identify", str(system), "--hold", "100", "--duration", "20", "--horizon", "20",
-                 "-o", str(out), "--json"]) == 0
+    assert main(["identify", str(system), "--excitation", "white", "--hold", "100", "--duration",
+                 "20", "--horizon", "20", "-o", str(out), "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     # Validated against the linearization with m2 = 3 kg: its modes moved, and match.
     assert report["inertance"]["hinf_relative"] < 1e-3

@@ -54,7 +54,8 @@ def test_the_system_route_equals_the_bundled_route(system):
     np.testing.assert_allclose(cartesian_accelerations(ours), cartesian_accelerations(theirs),
                                rtol=0, atol=4 * np.finfo(float).eps * 10.0)  # |y_acc| < 10
     model, _, fit = identify_system(load(system))
-    reference, _ = identify("TwoBarLinkage", duration=10.0, hold=100, amplitude=0.1, seed=1)
+    reference, _ = identify("TwoBarLinkage", excitation="white", duration=10.0, hold=100,
+                            amplitude=0.1, seed=1)
     for key in ("A", "B", "C_acc", "D_acc", "C_pos"):
         np.testing.assert_allclose(getattr(model, key), getattr(reference, key), rtol=1e-9,
                                    atol=1e-12 * np.abs(getattr(reference, key)).max())
@@ -83,7 +84,8 @@ def test_the_cli_compares_with_the_linearization_where_the_fmu_offers_it(system,
     assert report["linearization"]["plant"] == "linearization of TwoBarLinkage.fmu"
     # the bundled route: the same experiment (test above), its truth from the study file
     from cosim.identification import validate
-    reference, _ = identify("TwoBarLinkage", duration=10.0, hold=100, amplitude=0.1, seed=1)
+    reference, _ = identify("TwoBarLinkage", excitation="white", duration=10.0, hold=100,
+                            amplitude=0.1, seed=1)
     bundled = validate(reference, "TwoBarLinkage")
     for kind in ("inertance", "compliance"):
         for error in ("hinf_relative", "band_relative"):

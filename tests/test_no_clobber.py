@@ -71,7 +71,8 @@ def test_recover_refuses_a_target_that_is_its_source(trace, capsys, how):
 @pytest.mark.parametrize("how", ALIASES)
 def test_design_refuses_to_write_over_its_model(tmp_path, capsys, how):
     model = tmp_path / "model.json"
-    assert main(["identify", "TwoMass", "-o", str(model), "--duration", "6"]) == 0
+    assert main(["identify", "TwoMass", "-o", str(model), "--excitation", "white",
+                 "--duration", "6"]) == 0
     capsys.readouterr()
     _refused(["design", str(model), "-o", str(_alias(model, how))], model, capsys)
 
