@@ -20,7 +20,7 @@ import json
 import sys
 from pathlib import Path
 
-from controllers import analysis, lqg, robustness, robustness_report
+from controllers import analysis, lqg, robustness, robustness_report, sensor_noise
 from controllers import weights as paper
 from controllers.controller_file import load as load_controller
 from controllers.matrix_file import plain
@@ -41,20 +41,48 @@ def model_for(spec, ts):
 
 
 def design_controller(model, source, timing=DEFAULT_TIMING, mixed=False, mixed_robust=False,
-                      R=paper.R_GAIN, D2=paper.D2_GAIN, eps=paper.EPS,
+                      R=paper.R_GAIN, D2=None, eps=paper.EPS,
                       wcs_gain=paper.W_CS_GAIN_WORKING, ws_zero=paper.W_S_ZERO_WORKING,
-                      position_unit="m"):
+                      position_unit="m", commands=None):
     """The controller ``cosim design`` makes with these options (its flags, same names):
     plain LQG, mixed sensitivity with the W_cs gain and W_s zero given, or, with
-    ``mixed_robust``, the settings of ``weights.ROBUST_MIXED`` (which replace R, D2, eps
-    and the weights)."""
-    settings = dict(timing=timing, R=R, D2=D2, eps=eps, position_unit=position_unit,
-                    model_file=source)
+    ``mixed_robust``, the settings of ``weights.ROBUST_MIXED`` (which replace R, eps and
+    the weights).
+
+    The sensor noise: ``D2`` (a number: D_2 = D2 I) if given; else the model's measured
+    noise, with the process noise that goes with it (``controllers.sensor_noise``); else
+    (no noise in the model, or below ``sensor_noise.NOISE_FLOOR``) the fictitious
+    ``weights.D2_GAIN`` I, or ROBUST_MIXED's.  The provenance's "sensor_noise" says which,
+    and, for a model with measured noise, what it costs the loop on the model
+    (``sensor_noise.report``, with the tracking error at ``commands``, (amplitudes [m],
+    frequencies [Hz]), if given).
+    """
+    settings = dict(timing=timing, R=R, eps=eps, position_unit=position_unit, model_file=source)
     if mixed_robust:
         settings.update(paper.robust_mixed(model.ts))
     else:
-        settings.update(W_cs=paper.w_cs(wcs_gain, ts=model.ts), W_s=paper.w_s(model.ts, ws_zero))
-    return lqg.design(model, mixed=mixed or mixed_robust, **settings)
+        settings.update(W_cs=paper.w_cs(wcs_gain, ts=model.ts), W_s=paper.w_s(model.ts, ws_zero),
+                        D2=paper.D2_GAIN)
+    make = lambda **noise: lqg.design(model, mixed=mixed or mixed_robust, **{**settings, **noise})
+    measured = model.noise is not None and max(model.noise) > sensor_noise.NOISE_FLOOR
+    if D2 is not None:
+        controller = make(D2=D2)
+        controller.provenance["sensor_noise"] = {"source": "--d2 (fictitious)", "D2": D2}
+    elif measured:
+        controller, noise = sensor_noise.noise_design(
+            model, lambda d1, d2: make(D1=d1, D2=d2), model.noise)
+        controller.provenance["sensor_noise"] = noise
+    else:
+        controller = make()
+        controller.provenance["sensor_noise"] = {
+            "source": "fictitious: the model carries no measured noise"
+                      + ("" if model.noise is None else f" above {sensor_noise.NOISE_FLOOR:g} "
+                                                         f"m/s^2"),
+            "D2": settings["D2"]}
+    if measured:
+        controller.provenance["sensor_noise"]["effect"] = sensor_noise.report(
+            model, controller, model.noise, commands)
+    return controller
 
 
 def _commands(text):
@@ -71,7 +99,8 @@ def cmd_design(args):
     controller = design_controller(model, source, timing=args.timing, mixed=args.mixed,
                                    mixed_robust=args.mixed_robust, R=args.R, D2=args.d2,
                                    eps=args.eps, wcs_gain=args.wcs_gain, ws_zero=args.ws_zero,
-                                   position_unit=args.position_unit)
+                                   position_unit=args.position_unit,
+                                   commands=_commands(args.commands) if args.commands else None)
     controller.save(args.out)
     rep = robustness_report.of(controller)
     if args.plot:
@@ -92,11 +121,31 @@ def cmd_design(args):
     ric = controller.provenance["riccati"]
     print(f"DARE residuals: regulator {ric['regulator_residual']:.2g}, predictor "
           f"{ric['predictor_residual']:.2g} (tolerance {ric['residual_tol']:g})")
+    _print_noise(controller.provenance["sensor_noise"])
     for line in rep.lines():
         print("  " + line)
     if args.plot:
         print(f"plot: {args.plot}")
     return 0
+
+
+def _print_noise(noise):
+    """The design's sensor noise, and what the measured noise costs the loop."""
+    if "sigma_m_s2" in noise:
+        print(f"sensor noise: measured, D_2 = diag({', '.join(f'{v:.3g}' for v in noise['sigma_m_s2'])})"
+              f" m/s^2 per sample; process noise D_1 = {noise['D1']}: {noise['process_noise']}")
+    else:
+        print(f"sensor noise: D_2 = {noise['D2']} ({noise['source']})")
+    effect = noise.get("effect")
+    if not effect:
+        return
+    for coupling, rms in effect["jitter_m"].items():
+        print(f"  position jitter from the measured noise, {coupling}: "
+              + ", ".join(f"{1e3 * v:.3g} mm" for v in rms) + " RMS")
+    for coupling, t in effect.get("tracking", {}).items():
+        print(f"  predicted tracking error, {coupling}: "
+              + ", ".join(f"{100 * a:.3g} %" for a in t["without_noise"]) + " without noise, "
+              + ", ".join(f"{100 * b:.3g} %" for b in t["with_noise"]) + " with it")
 
 
 def cmd_analyse(args):
@@ -172,7 +221,12 @@ def register(subparsers):
                    help="unit positions are weighted in (default m)")
     d.add_argument("--R", type=POSITIVE, default=paper.R_GAIN, help="R = this times I")
     d.add_argument("--eps", type=POSITIVE, default=paper.EPS, help="noise on the measured reference")
-    d.add_argument("--d2", type=POSITIVE, default=paper.D2_GAIN, help="D_2 = this times I")
+    d.add_argument("--d2", type=POSITIVE, default=None,
+                   help="D_2 = this times I, a fictitious sensor noise [m/s^2] (default: the "
+                        "model's measured noise, with the process noise it allows; else "
+                        f"{paper.D2_GAIN:g})")
+    d.add_argument("--commands", help="sinusoidal commands A1,F1,A2,F2 [m, Hz] for the "
+                                      "predicted tracking error, with the noise's part")
     d.add_argument("--ts", type=POSITIVE, default=paper.TS_PAPER, help="sample time for a plant name [s]")
     d.add_argument("--plot", help="write the Fig. 8 style G_sens magnitude plot (PNG)")
     d.add_argument("--json", action="store_true", help="print the provenance as JSON")
