@@ -24,6 +24,7 @@ import time
 from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
+from scipy import stats
 
 from traces.files import save_figure
 
@@ -376,11 +377,32 @@ class HoldoutFit:
     etf_band_hz: object = None        # [low, high] where it is
     position_fit_percent: list = None  # the compliance against recorded positions, if any
     positions: list = None
+    #: (measured, simulated) accelerations (N, p) scored, for ``significantly_worse``
+    series: tuple = field(default=None, repr=False)
 
     def summary(self):
         """JSON-ready; the positions' entries only when the record has positions."""
-        return {k: v for k, v in asdict(self).items()
-                if v is not None or k not in ("position_fit_percent", "positions")}
+        return {k: v for k, v in asdict(self).items() if k != "series"
+                and (v is not None or k not in ("position_fit_percent", "positions"))}
+
+
+#: The one-sided significance at which a hold-out fit counts as worse than another.
+WORSE_LEVEL = 0.01
+
+
+def significantly_worse(fit, other):
+    """Whether ``fit``'s squared hold-out residual exceeds ``other``'s (the same data) by more
+    than the noise on the difference can explain: with e = y - y_model = n + d, the
+    difference of the two sums of squares is sum (d_a^2 - d_b^2) + 2 n (d_a - d_b), whose
+    noise part has the standard deviation 2 sigma |y_a - y_b| per channel, sigma the
+    noise's (bounded by the smaller residual's RMS).  Returns (worse, z)."""
+    (y, a), (_, b) = fit.series, other.series
+    ea, eb = y - a, y - b
+    sigma = np.sqrt(np.minimum(np.mean(ea ** 2, axis=0), np.mean(eb ** 2, axis=0)))
+    difference = np.sum(ea ** 2 - eb ** 2, axis=0)
+    spread = 2 * sigma * np.linalg.norm(a - b, axis=0)
+    z = float(difference.sum() / max(np.sqrt(np.sum(spread ** 2)), np.finfo(float).tiny))
+    return z > stats.norm.isf(WORSE_LEVEL), z
 
 
 def holdout_fit(model, record, scored_from=0):
@@ -412,7 +434,8 @@ def holdout_fit(model, record, scored_from=0):
     fit = HoldoutFit(_fit(y[scored_from:], y_model[scored_from:]), int(len(y) - scored_from),
                      record.acceleration_names(), record.settings.get("seed"),
                      **etf_error((A_h, B_h, model.C_acc, model.D_acc), u[scored_from:],
-                                 y[scored_from:], model.ts * hold))
+                                 y[scored_from:], model.ts * hold),
+                     series=(y[scored_from:], y_model[scored_from:]))
     measured = _measured_positions(record, len(u))
     if measured is not None:
         # the compliance is derived from the accelerations alone; the recorded positions,

@@ -12,13 +12,15 @@ experiment system file, with the parameters and step asked for.
 import copy
 import time
 
+import numpy as np
+
 from controllers import identify as ident
-from controllers import identify_periodic, uncertainty
+from controllers import identify_periodic, output_error, uncertainty
 from controllers import frequency_ml
 from controllers.progress import quarters
 
 from . import study as studies
-from .excitations import PERIODIC
+from .excitations import EXCITATIONS, PERIODIC
 from .experiment import run_system_excitation
 from .linearize import NoLinearization, true_model
 
@@ -131,23 +133,58 @@ def identify_system(system, trace=None, say=None, **options):
     holdout = _holdout_settings(record)
     say(f"validation experiment (seed {holdout['seed']}, {_length(record, holdout):g} s) ...")
     validation = run_system_excitation(system, **holdout)
-    fit = (identify_periodic.holdout(model, validation) if "period_steps" in record.settings
-           else ident.holdout_fit(model, validation))
+    if "period_steps" in record.settings:
+        fit = identify_periodic.holdout(model, validation)
+    else:
+        integral = options.get("integral")
+        integral = (system.identification or {}).get("integral") if integral is None else integral
+        model, fit = refined(model, record, lambda m: ident.holdout_fit(m, validation),
+                             bool(integral), say)
     model.provenance["validation"] = {"holdout": fit.summary(),
                                       **linearization_check(model, system, result)}
     return model, result, fit
 
 
+def refined(model, record, holdout, integral=False, say=None):
+    """(model, hold-out fit): the output-error refinement of an N4SID ``model`` on its white-
+    noise ``record`` (``controllers.output_error.refine``), kept unless its fit on held-out
+    data, ``holdout(model)`` (a ``controllers.identify.HoldoutFit``), is worse than the
+    N4SID model's by more than the noise explains (``identify.significantly_worse``); the
+    provenance's "refinement" says which was kept and why."""
+    say = say or (lambda text: None)
+    start = holdout(model)
+    say("output-error refinement of the N4SID model ...")
+    try:
+        candidate, report = output_error.refine(model, record, integral)
+    except (ValueError, np.linalg.LinAlgError) as e:
+        model.provenance["refinement"] = {"kept": "N4SID", "why": f"the refinement failed: {e}"}
+        return model, start
+    better = holdout(candidate)
+    worse, z = ident.significantly_worse(better, start)
+    report.update(holdout_n4sid=start.fit_percent, holdout_refined=better.fit_percent,
+                  holdout_z=z, kept="N4SID" if worse else "output error",
+                  why=(f"its hold-out residual is larger than N4SID's beyond the noise (z = "
+                       f"{z:.2f}); the N4SID model stays" if worse else
+                       f"its hold-out residual is no larger than N4SID's beyond the noise "
+                       f"(z = {z:.2f})"))
+    kept, fit = (model, start) if worse else (candidate, better)
+    kept.provenance = {**model.provenance, "refinement": report}
+    say(f"  order {report['order']}: hold-out fit " + ", ".join(
+        f"{a:.1f} -> {b:.1f} %" for a, b in zip(start.fit_percent, better.fit_percent))
+        + f"; kept the {report['kept']} model")
+    return kept, fit
+
+
 def identify(plant, ts=None, start_values=None, trace=None, say=None, **options):
-    """``identify_experiment_of`` a bundled ``plant``'s study experiment (``plant_system``)
-    with FMU ``start_values`` and step ``ts`` [s].
+    """``identify_system`` of a bundled ``plant``'s study experiment (``plant_system``) with
+    FMU ``start_values`` and step ``ts`` [s].
 
     Returns
     -------
     (Model, result)
     """
-    model, result, _ = identify_experiment_of(plant_system(plant, ts, start_values), trace,
-                                              say, **options)
+    model, result, _ = identify_system(plant_system(plant, ts, start_values), trace, say,
+                                       **options)
     model.provenance["experiment"]["start_values"] = dict(start_values or {})
     return model, result
 
@@ -187,9 +224,14 @@ def linearization_check(model, system, result=None):
 
 
 def _holdout_settings(record):
-    """The validation experiment's overrides: the next seed; one period of a periodic
-    excitation, HOLDOUT_FRACTION of a white one in whole hold intervals (at least 100)."""
-    settings = {"seed": record.settings["seed"] + 1, "rest": record.settings["rest"]}
+    """The validation experiment's overrides: the identification's excitation with the next
+    seed; one period of a periodic excitation, HOLDOUT_FRACTION of a white one in whole
+    hold intervals (at least 100)."""
+    spec = dict(record.settings["excitation"])
+    kind = spec.pop("kind")
+    level = spec.pop(EXCITATIONS[kind][0])
+    settings = {**spec, "kind": kind, "amplitude": level, "seed": record.settings["seed"] + 1,
+                "rest": record.settings["rest"]}
     if "period_steps" in record.settings:
         return {**settings, "periods": 1, "settle": 0}
     interval = record.ts * record.hold

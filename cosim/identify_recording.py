@@ -20,6 +20,8 @@ from controllers.progress import quarters
 from controllers.recording import RecordingError, experiment_from_samples
 from traces.recording import read_fields
 
+from .identification import refined
+
 #: The share of the excitation held back for validation.
 HOLDOUT_FRACTION = 0.2
 
@@ -55,7 +57,8 @@ def run(args, say):
     model, result = ident.identify_experiment(identified, say=None if args.json else say,
                                               ts=args.ts, **options)
     scored_from = (len(identified.time) - record.rest_steps) // record.hold
-    fit = ident.holdout_fit(_at_rate(model, record), record, scored_from=scored_from)
+    scored = lambda m: ident.holdout_fit(_at_rate(m, record), record, scored_from=scored_from)
+    model, fit = refined(model, identified, scored, bool(args.integral), say)
     model.provenance["validation"] = {"holdout": fit.summary()}
     model.provenance["runtime_s"]["reading"] = read_s
     model.save(args.out)

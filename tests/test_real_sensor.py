@@ -38,7 +38,7 @@ def identify_design_run(folder, name, parameters, capsys):
     system = system_file(folder, name, parameters)
     model, controller = folder / f"{name}_model.json", folder / f"{name}_controller.json"
     trace = folder / f"{name}.mcap"
-    assert main(["identify", str(system), "-o", str(model), "--duration", "20", "--json"]) == 0
+    assert main(["identify", str(system), "-o", str(model), "--json"]) == 0
     assert main(["design", str(model), "-o", str(controller)]) == 0
     assert main(["run", str(system), "--trace", str(trace)]) == 0
     capsys.readouterr()
