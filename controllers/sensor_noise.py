@@ -39,9 +39,9 @@ STEPS = 6
 #: survive under both couplings, checked on this grid, and the controller stable on its own.
 GAIN_TOLERANCE = (-0.5, 0.1)
 GAIN_GRID = 12
-#: Below this measured noise [m/s^2 per sample] the data are noise-free (a simulation): the
-#: design keeps its fictitious D_2.
-NOISE_FLOOR = 1e-6
+#: Below this measured noise [m/s^2 per sample] the data are noise-free (a simulation's);
+#: the design then takes the fictitious D_2 (cosim.design_cli.design_controller).
+NOISE_FLOOR = 1e-4
 #: The spectra are integrated from this frequency [Hz] to Nyquist on this many log-spaced
 #: points: the stationary variance to within 1e-4 for every mode faster than a day (the
 #: designs' W_r modes, ~1e5 s, see no noise).

@@ -18,6 +18,8 @@ reports the loop under both couplings.
 """
 import json
 import sys
+
+import numpy as np
 from pathlib import Path
 
 from controllers import analysis, lqg, robustness, robustness_report, sensor_noise
@@ -50,9 +52,12 @@ def design_controller(model, source, timing=DEFAULT_TIMING, mixed=False, mixed_r
     the weights).
 
     The sensor noise: ``D2`` (a number: D_2 = D2 I) if given; else the model's measured
-    noise, with the process noise that goes with it (``controllers.sensor_noise``); else
-    (no noise in the model, or below ``sensor_noise.NOISE_FLOOR``) the fictitious
-    ``weights.D2_GAIN`` I, or ROBUST_MIXED's.  The provenance's "sensor_noise" says which,
+    noise, with the process noise that goes with it (``controllers.sensor_noise``; noise
+    below ``sensor_noise.NOISE_FLOOR``, a simulation's noise-free data, is taken as the
+    fictitious ``weights.D2_GAIN``, with the same process noise rule: the predictor depends
+    on D_1 / D_2 alone, and tiny noises would leave the DAREs badly scaled); else (no noise
+    in the model) the fictitious ``weights.D2_GAIN`` I, or ROBUST_MIXED's.  The
+    provenance's "sensor_noise" says which,
     and, for a model with measured noise, what it costs the loop on the model
     (``sensor_noise.report``, with the tracking error at ``commands``, (amplitudes [m],
     frequencies [Hz]), if given).
@@ -64,21 +69,24 @@ def design_controller(model, source, timing=DEFAULT_TIMING, mixed=False, mixed_r
         settings.update(W_cs=paper.w_cs(wcs_gain, ts=model.ts), W_s=paper.w_s(model.ts, ws_zero),
                         D2=paper.D2_GAIN)
     make = lambda **noise: lqg.design(model, mixed=mixed or mixed_robust, **{**settings, **noise})
-    measured = model.noise is not None and max(model.noise) > sensor_noise.NOISE_FLOOR
+    measured = model.noise is not None
     if D2 is not None:
         controller = make(D2=D2)
         controller.provenance["sensor_noise"] = {"source": "--d2 (fictitious)", "D2": D2}
     elif measured:
+        quiet = min(model.noise) < sensor_noise.NOISE_FLOOR
+        sigma = [paper.D2_GAIN] * len(model.noise) if quiet else model.noise
         controller, noise = sensor_noise.noise_design(
-            model, lambda d1, d2: make(D1=d1, D2=d2), model.noise)
+            model, lambda d1, d2: make(D1=d1, D2=d2), sigma)
+        if quiet:
+            noise["source"] += (f"; the measured {max(model.noise):.3g} m/s^2 is below "
+                                f"{sensor_noise.NOISE_FLOOR:g} (noise-free data): taken as the "
+                                f"fictitious {paper.D2_GAIN:g}")
         controller.provenance["sensor_noise"] = noise
     else:
         controller = make()
         controller.provenance["sensor_noise"] = {
-            "source": "fictitious: the model carries no measured noise"
-                      + ("" if model.noise is None else f" above {sensor_noise.NOISE_FLOOR:g} "
-                                                         f"m/s^2"),
-            "D2": settings["D2"]}
+            "source": "fictitious: the model carries no measured noise", "D2": settings["D2"]}
     if measured:
         controller.provenance["sensor_noise"]["effect"] = sensor_noise.report(
             model, controller, model.noise, commands)
@@ -132,8 +140,9 @@ def cmd_design(args):
 def _print_noise(noise):
     """The design's sensor noise, and what the measured noise costs the loop."""
     if "sigma_m_s2" in noise:
-        print(f"sensor noise: measured, D_2 = diag({', '.join(f'{v:.3g}' for v in noise['sigma_m_s2'])})"
-              f" m/s^2 per sample; process noise D_1 = {noise['D1']}: {noise['process_noise']}")
+        print(f"sensor noise: D_2 = diag({', '.join(f'{v:.3g}' for v in noise['sigma_m_s2'])}) "
+              f"m/s^2 per sample ({noise['source']}); process noise D_1 = {noise['D1']}: "
+              f"{noise['process_noise']}")
     else:
         print(f"sensor noise: D_2 = {noise['D2']} ({noise['source']})")
     effect = noise.get("effect")

@@ -91,7 +91,7 @@ def jacobian_facts(study):
 
 def run(args):
     from . import paper_report
-    from .paper_steps import check, closed_loop_study, identification_study
+    from .paper_steps import check, closed_loop_study, identification_study, real_sensor_study
     preset = PRESETS["quick" if args.quick else "full"]
     chosen = [studies.load(p) for p in args.study] if args.study else studies.bundled()
     for study in chosen:
@@ -112,6 +112,9 @@ def run(args):
         started = time.perf_counter()
         identified = identification_study(study, preset, args.seed, out, say)
         results[study.key] = closed_loop_study(study, identified, preset, out, say)
+        if study.real_sensor:
+            results[study.key]["real_sensor"] = real_sensor_study(study, preset, args.seed, out,
+                                                                  say)
         results["runtime_s"][study.key] = time.perf_counter() - started
     results["runtime_s"]["total"] = time.perf_counter() - say.start
     results["checks"] = checks(results, chosen)
@@ -136,6 +139,50 @@ def checks(results, studies):
         for name, d in results[study.key]["designs"].items():
             if "tracking" in d:
                 out.append(_linear_agreement(study.key, name, d["tracking"]))
+    for study in studies:
+        if "real_sensor" in results[study.key]:
+            out += _real_sensor_claims(study, results[study.key]["real_sensor"])
+    return out
+
+
+#: The noise levels [m/s^2 per sample] up to which a real sensor must track within
+#: REAL_SENSOR_AGREEMENT of the noise-free chain (issue 30).
+QUIET_SENSOR = 0.01
+REAL_SENSOR_AGREEMENT = 0.005
+
+
+def _real_sensor_claims(study, real):
+    """The real accelerometer's claims: at every noise level of the table, the compliance
+    error at the commands within ``error_bound`` CRBs of the experiment and the
+    co-simulated tracking within the study's bound; up to QUIET_SENSOR, the tracking within
+    REAL_SENSOR_AGREEMENT of the noise-free chain."""
+    out, key, bound = [], study.key, real["error_bound"]
+    rows = {r["sigma"]: r for r in real["rows"]}
+    for sigma, row in rows.items():
+        tracking = row.get("tracking", {}).get("from_trace")
+        if sigma > 0 and row["crb_at"]:
+            ratios = [row["error_at"][f] / row["crb_at"][f] for f in row["error_at"]]
+            out.append({"claim": f"{key} real sensor, sigma = {sigma:g} m/s^2: the compliance "
+                                 f"error at the commands is within {bound:g} CRBs of the "
+                                 f"experiment",
+                        "passed": max(ratios) <= bound,
+                        "values": {"error": row["error_at"], "crb": row["crb_at"],
+                                   "ratio": ratios}})
+        out.append({"claim": f"{key} real sensor, sigma = {sigma:g} m/s^2: tracks "
+                             f"{_channels(study)} within {study.tracking_bound:.0%} under "
+                             f"Jacobi coupling, with the sensor in the loop",
+                    "passed": tracking is not None and max(tracking) <= study.tracking_bound,
+                    "values": tracking})
+    quiet = rows.get(0.0, {}).get("tracking", {}).get("from_trace")
+    for sigma, row in rows.items():
+        tracking = row.get("tracking", {}).get("from_trace")
+        if 0 < sigma <= QUIET_SENSOR and quiet is not None:
+            gap = max(abs(a - b) for a, b in zip(tracking or [np.inf] * 2, quiet))
+            out.append({"claim": f"{key} real sensor, sigma = {sigma:g} m/s^2: tracks within "
+                                 f"{REAL_SENSOR_AGREEMENT * 100:g} points of the noise-free "
+                                 f"chain",
+                        "passed": gap <= REAL_SENSOR_AGREEMENT,
+                        "values": {"tracking": tracking, "noise_free": quiet, "gap": gap}})
     return out
 
 

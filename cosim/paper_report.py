@@ -209,6 +209,9 @@ def write(results, out):
              "sensitivity at the command frequencies | tracking error, last 1 s (RMS e / RMS r) "
              "| robustness on the true plant |", "|---|---|---|---|---|---|"]
     lines += ["| " + " | ".join(row) + " |" for row in table_rows(results)]
+    for key in results["studies"]:
+        if "real_sensor" in results[key]:
+            lines += real_sensor_table(key, results[key]["real_sensor"])
     lines += ["", "## Checks", ""]
     lines += [f"- **{'pass' if c['passed'] else 'FAIL'}**: {c['claim']} ({_values(c['values'])})"
               for c in results["checks"]]
@@ -223,6 +226,31 @@ def write(results, out):
     lines += ["", "## Runtimes [s]", ""]
     lines += [f"- {k}: {v:.1f}" for k, v in results["runtime_s"].items()]
     (out / "report.md").write_text("\n".join(lines) + "\n")
+
+
+def real_sensor_table(key, real):
+    """Markdown: the real accelerometer's table, a row per noise level."""
+    parameters = ", ".join(f"{k} = {v}" for k, v in real["parameters"].items())
+    lines = ["", f"## {key}: a real accelerometer", "",
+             f"The accelerometer senses 1 g and has biases ({parameters}), and white noise of "
+             f"std sigma per 1e-4 s sample; sigma = {real['sensor']:g} m/s^2 is a 30 ug/sqrt(Hz) "
+             f"class MEMS sensor. Each row: the experiment of the study identified with that "
+             f"sensor, the compliance error against the FMU's linearization next to the "
+             f"Cramer-Rao bound (CRB, RMS) of the experiment, the design from the measured noise "
+             f"(docs/lqg.md), and the co-simulated tracking with the same sensor in the loop.", "",
+             "| sigma [m/s^2] | measured | structure | compliance error at the commands (CRB) | "
+             "worst over 0.5-10 Hz (CRB) | tracking, last 1 s |", "|---|---|---|---|---|---|"]
+    for row in real["rows"]:
+        crb = row["crb_at"] or {}
+        at = ", ".join(f"{f}: {100 * v:.3g} %" + (f" ({100 * crb[f]:.2g} %)" if f in crb else "")
+                       for f, v in row["error_at"].items())
+        band = f"{100 * row['error_band_max']:.3g} %" + (
+            f" ({100 * row['crb_band_max']:.2g} %)" if row["crb_band_max"] is not None else "")
+        tracking = row.get("tracking", {}).get("from_trace")
+        lines.append(f"| {row['sigma']:g} | {', '.join(f'{v:.3g}' for v in row['noise_measured'] or [])} "
+                     f"| {row['structure']} | {at} | {band} | "
+                     + (_pct(tracking) if tracking else "co-simulation failed") + " |")
+    return lines
 
 
 def _values(values):

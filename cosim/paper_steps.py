@@ -117,14 +117,15 @@ def closed_loop_study(study, identified, preset, out, say):
     return results
 
 
-def _co_simulate(study, name, truth, controller, coupling, preset, out, say):
+def _co_simulate(study, name, truth, controller, coupling, preset, out, say,
+                 plant_parameters=None):
     """Run the closed loop through a system file and its trace; (tracking, run, files).
 
     Under Jacobi coupling a closed loop with a rotation block (the linkage's) runs as
     users deploy it in a Jacobi master: its controller exported as an FMU with (6.14)
     built in (`cosim export-controller --rotation`).  A separate rotation block would add
     a step of its own: in a Jacobi step every block, the rotation too, sees the outputs of
-    the step before.
+    the step before.  ``plant_parameters`` go into the plant block (a real sensor's).
     """
     from controllers.export import export
     plant, key, commands = study.plant, study.key, study.commands
@@ -136,7 +137,7 @@ def _co_simulate(study, name, truth, controller, coupling, preset, out, say):
     def run(stem, run_commands):
         trace = out / f"{stem}.mcap"
         edited = studies.closed_loop_system(study, out / controller_file, preset.tracking_s,
-                                            coupling, run_commands, built_in)
+                                            coupling, run_commands, built_in, plant_parameters)
         system = studies.save(edited, out / f"{stem}.toml", f"{plant} closed loop with "
                               f"{controller_file}, written by `cosim paper`")
         say(f"{plant} {name}: co-simulating {preset.tracking_s:g} s, {coupling} coupling"
@@ -211,3 +212,70 @@ def _tracking(study, truth, controller, trace_path, commands, coupling):
              "deviation_over_command": float(np.max(np.abs(e - e_linear)) / np.max(np.abs(r))),
              "tolerance": study.linear_agreement},
             {"time": time_s, "position": p - p[0], "command": r, "error": e})
+
+
+def real_sensor_study(study, preset, seed, out, say):
+    """The study's [real_sensor]: at each noise level (the table's, or with the quick
+    preset the sensor's alone and 0), the experiment with the real accelerometer's
+    parameters, its identification, the compliance error against the FMU's linearization
+    next to the experiment's Cramer-Rao bound, the design from the measured noise, and a
+    co-simulation with the same sensor (another noise seed) under the nominal coupling of
+    the delayed timing.
+
+    Returns
+    -------
+    dict
+        {"sensor": sigma, "rows": [{"sigma", "order", "error_at", "crb_at", "stated_q95_at",
+        "tracking", "jitter_m", ...}]}, JSON-ready.
+    """
+    from controllers import identify as ident
+    from controllers import frequency_ml, uncertainty
+    from .design_cli import design_controller
+    from .identification import identify_experiment_of
+    from .linearize import true_model
+    table = study.real_sensor
+    sigmas = (sorted({0.0, table["sensor"]}) if preset.identification_periods
+              else sorted({*table["sigmas"], table["sensor"]}))
+    commands = study.commands
+    frequencies = commands["frequencies"]
+    truth, rows = None, []
+    for sigma in sigmas:
+        name = f"sensor_{sigma:g}".replace(".", "p").replace("-", "m")  # a C identifier
+        sensor = {**table["parameters"], table["noise"]: sigma}
+        say(f"{study.plant} real sensor, sigma = {sigma:g} m/s^2: identification ...")
+        experiment = studies.with_plant_parameters(study, study.experiment,
+                                                   {**sensor, "acc_noise_seed": seed})
+        model, result, _ = identify_experiment_of(
+            experiment, seed=seed, periods=preset.identification_periods)
+        model.save(out / f"{study.key}_{name}_model.json")
+        truth = truth or true_model(study, model.ts)
+        error = ident.validate(model, truth, study.plant, frequencies).compliance
+        crb = uncertainty.cramer_rao(truth, result.best, frequency_ml.Problem.of(result.data),
+                                     frequencies) if hasattr(result, "data") else None
+        controller = design_controller(model, f"{study.key}_{name}_model.json",
+                                       commands=(commands["amplitudes"], frequencies))
+        coupling = NOMINAL_COUPLING[controller.timing]
+        row = {"sigma": sigma, "order": model.n_states, "structure": result.choice
+               if hasattr(result, "choice") else str(model.n_states),
+               "noise_measured": model.noise, "error_at": error.at,
+               "error_band_max": error.pointwise_max,
+               "crb_at": {f: v["rms"] for f, v in crb["at"].items()} if crb else None,
+               "crb_band_max": crb["band"]["max_rms"] if crb else None,
+               "stated_q95_at": {f: v["q95"] for f, v in
+                                 model.provenance.get("uncertainty", {}).get("at", {}).items()},
+               "design_noise": controller.provenance["sensor_noise"]}
+        try:
+            row["tracking"], _, row["files"] = _co_simulate(
+                study, name, truth, controller, coupling, preset, out, say,
+                plant_parameters={**sensor, "acc_noise_seed": seed + 100})
+        except SimulationStopped as e:
+            row["co_simulation_failed"] = str(e)
+        say(f"{study.plant} real sensor, sigma = {sigma:g}: order {row['structure']}, compliance "
+            f"error at the commands " + ", ".join(f"{f} {v:.3%}" for f, v in error.at.items())
+            + (f" (CRB " + ", ".join(f"{row['crb_at'][f]:.3%}" for f in error.at) + ")"
+               if crb else "")
+            + (f"; tracking {', '.join(f'{v:.2%}' for v in row['tracking']['from_trace'])}"
+               if "tracking" in row else "; the co-simulation failed"))
+        rows.append(row)
+    return {"sensor": table["sensor"], "parameters": table["parameters"],
+            "error_bound": table["error_bound"], "rows": rows}

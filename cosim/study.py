@@ -56,7 +56,9 @@ from .system import SystemFileError
 #: The bundled system files, and the study files, one per plant, that name them.
 EXAMPLES = Path(__file__).resolve().parent / "examples"
 STUDIES = EXAMPLES / "studies"
-_TOP_KEYS = {"key", "order", "designs", "figures", "experiment", "closed_loop", "jacobian"}
+_TOP_KEYS = {"key", "order", "designs", "figures", "experiment", "closed_loop", "jacobian",
+             "real_sensor"}
+_REAL_SENSOR_KEYS = {"parameters", "noise", "sigmas", "sensor", "error_bound"}
 _EXPERIMENT_KEYS = {"system"} | systems.IDENTIFICATION_KEYS
 _CLOSED_LOOP_KEYS = {"system", "amplitudes", "frequencies", "tracking_bound",
                      "linear_agreement"}
@@ -84,6 +86,9 @@ class Study:
     #: the closed loop's controller block, and the "block.port" signals feeding its r1, r2, ...
     controller: str
     references: list
+    #: {"parameters": {...}, "noise": name, "sigmas": [...], "sensor": ..., "error_bound": ...}
+    #: of [real_sensor], or {} without one
+    real_sensor: dict = dataclasses.field(default_factory=dict)
 
     @property
     def positions(self):
@@ -147,7 +152,7 @@ def load(path):
     experiment.identification.setdefault("frequencies", list(commands["frequencies"]))
     study = Study(path, key, order, designs, figures, experiment, closed_loop, commands, *bounds,
                   _jacobian(path, data.get("jacobian", {}), len(positions)), controller,
-                  references)
+                  references, _real_sensor(path, data.get("real_sensor", {})))
     if study.plant_block not in closed_loop.blocks:
         raise SystemFileError(f"{path}: [closed_loop] {closed_loop.path.name} has no block "
                               f"{study.plant_block!r}, whose outputs the positions are.")
@@ -191,18 +196,29 @@ def rotation_blocks(system):
     return [name for name, spec in system.blocks.items() if spec.get("type") == "rotation"]
 
 
+def with_plant_parameters(study, system, parameters):
+    """A copy of ``system`` (the study's experiment or closed loop) with ``parameters``
+    merged into its plant block's."""
+    system = dataclasses.replace(system, blocks=copy.deepcopy(system.blocks),
+                                 connections=list(system.connections),
+                                 identification=copy.deepcopy(system.identification))
+    block = system.blocks[study.plant_block]
+    block["parameters"] = {**block.get("parameters", {}), **parameters}
+    return system
+
+
 def closed_loop_system(study, controller_file, stop_time, coupling, commands=None,
-                       rotation_built_in=False):
+                       rotation_built_in=False, plant_parameters=None):
     """A copy of the study's closed loop with ``controller_file`` (a controller file or an
     FMU) as its controller, sine ``commands`` (default: the study's), and the run's stop
     time [s] and coupling.
 
     ``rotation_built_in``: the controller FMU has (6.14) built in (``export(...,
     rotation=True)``), so the rotation block goes and the controller takes its inputs.
+    ``plant_parameters`` are merged into the plant block's (a real sensor's).
     """
-    system = dataclasses.replace(study.closed_loop, blocks=copy.deepcopy(study.closed_loop.blocks),
-                                 connections=list(study.closed_loop.connections),
-                                 stop_time=float(stop_time), coupling=coupling, trace={})
+    system = with_plant_parameters(study, study.closed_loop, plant_parameters or {})
+    system = dataclasses.replace(system, stop_time=float(stop_time), coupling=coupling, trace={})
     system.blocks[study.controller] = {"file": str(Path(controller_file).resolve())}
     commands = commands or study.commands
     for port, amplitude, frequency in zip(study.references, commands["amplitudes"],
@@ -364,6 +380,35 @@ def _numbers(path, where, table, key, size):
         raise SystemFileError(f"{path}: {where} = {values!r}; give {size} positive numbers, one "
                               f"per position.")
     return [float(v) for v in values]
+
+
+def _real_sensor(path, table):
+    """The [real_sensor] table: the plant's parameters of a real accelerometer
+    (``parameters``), the name of its noise parameter (``noise``, the std [m/s^2 per
+    sample]), the noise levels of the study's table (``sigmas``), the level of the sensor
+    it is about (``sensor``), and how far, in CRBs, the compliance error may be
+    (``error_bound``, default 3)."""
+    if not table:
+        return {}
+    if not isinstance(table, dict):
+        raise SystemFileError(f"{path}: real_sensor = {table!r}; it is a table, [real_sensor].")
+    systems.no_unknown_keys(path, "[real_sensor]", table, _REAL_SENSOR_KEYS)
+    for key in ("parameters", "noise", "sigmas", "sensor"):
+        if key not in table:
+            raise SystemFileError(f"{path}: [real_sensor] needs {key} (of "
+                                  f"{', '.join(sorted(_REAL_SENSOR_KEYS))}).")
+    if not isinstance(table["parameters"], dict) or not isinstance(table["noise"], str):
+        raise SystemFileError(f"{path}: [real_sensor] parameters is a table of the plant's "
+                              f"parameters and noise the name of its noise parameter.")
+    sigmas = table["sigmas"]
+    if not isinstance(sigmas, list) or not sigmas or not all(
+            not isinstance(v, bool) and isinstance(v, (int, float)) and v >= 0 for v in sigmas):
+        raise SystemFileError(f"{path}: [real_sensor] sigmas = {sigmas!r}; give a list of noise "
+                              f"levels >= 0 [m/s^2 per sample].")
+    sensor = _number(path, "[real_sensor]", table, "sensor")
+    bound = _number(path, "[real_sensor]", {"error_bound": 3.0, **table}, "error_bound")
+    return {"parameters": dict(table["parameters"]), "noise": table["noise"],
+            "sigmas": [float(v) for v in sigmas], "sensor": sensor, "error_bound": bound}
 
 
 def _jacobian(path, table, rows):

@@ -80,7 +80,7 @@ def test_the_design_cli_says_where_its_noise_comes_from(tmp_path, capsys, two_ma
     assert main(["design", str(measured), "-o", str(tmp_path / "c.json"),
                  "--commands", "1e-3,1,1e-3,2"]) == 0
     out = capsys.readouterr().out
-    assert "sensor noise: measured, D_2 = diag(0.03, 0.03)" in out
+    assert "sensor noise: D_2 = diag(0.03, 0.03) m/s^2 per sample (the model's measured" in out
     assert "position jitter from the measured noise, jacobi" in out
     assert "predicted tracking error, jacobi" in out
     saved = json.loads((tmp_path / "c.json").read_text())["provenance"]["sensor_noise"]
@@ -91,4 +91,9 @@ def test_the_design_cli_says_where_its_noise_comes_from(tmp_path, capsys, two_ma
     two_mass.save(plain)
     assert main(["design", str(plain), "-o", str(tmp_path / "e.json")]) == 0
     assert "fictitious: the model carries no measured noise" in capsys.readouterr().out
+    quiet = tmp_path / "quiet.json"
+    dataclasses.replace(two_mass, noise=[1e-16, 1e-16]).save(quiet)
+    assert main(["design", str(quiet), "-o", str(tmp_path / "q.json")]) == 0
+    assert "below 0.0001 (noise-free data): taken as the fictitious 0.01" in \
+        capsys.readouterr().out
     assert load_model(measured).noise == [0.03, 0.03]

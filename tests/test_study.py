@@ -162,6 +162,16 @@ def test_no_library_code_names_a_bundled_plant():
      "[closed_loop] needs system"),
     (("linear_agreement = 1e-5", "linear_agreement = 1e-5\n[jacobian]\nstates = [\"x1\"]\n"
                                  "paper = [[1.0]]"), "the printed matrix: 2 rows"),
+    (("linear_agreement = 1e-5", "linear_agreement = 1e-5\n[real_sensor]\nnoise = \"s\"\n"
+                                 "sigmas = [0.0]\nsensor = 0.02\n"),
+     "[real_sensor] needs parameters"),
+    (("linear_agreement = 1e-5", "linear_agreement = 1e-5\n[real_sensor]\nparameters = {}\n"
+                                 "noise = \"s\"\nsigmas = [-1]\nsensor = 0.02\n"),
+     "[real_sensor] sigmas = [-1]; give a list of noise levels >= 0"),
+    (("amplitude = 1.0", "excitation = { kind = \"multisine\" }"),
+     "give the excitation in excitation = { ... } or by amplitude, hold and duration, not both"),
+    (("amplitude = 1.0", "excitation = { kind = \"sweep\", rms = 1.0 }"),
+     "kind = one of white, multisine, prbs"),
 ])
 def test_bad_study_files_name_the_file_and_the_field(tmp_path, change, message):
     path = write_study(tmp_path, STUDY.replace(*change))
