@@ -170,8 +170,11 @@ def test_no_library_code_names_a_bundled_plant():
      "[real_sensor] sigmas = [-1]; give a list of noise levels >= 0"),
     (("amplitude = 1.0", "excitation = { kind = \"multisine\" }"),
      "give the excitation in excitation = { ... } or by amplitude, hold and duration, not both"),
-    (("amplitude = 1.0", "excitation = { kind = \"sweep\", rms = 1.0 }"),
+    (("amplitude = 1.0\nhold = 100", "excitation = { kind = \"sweep\", rms = 1.0 }"),
      "kind = one of white, multisine, prbs"),
+    (("amplitude = 1.0\nhold = 100", "excitation = { kind = \"multisine\", rms = 1.0, "
+                                    "span = 2 }"),
+     "excitation of kind 'multisine' has unknown key(s) span"),
 ])
 def test_bad_study_files_name_the_file_and_the_field(tmp_path, change, message):
     path = write_study(tmp_path, STUDY.replace(*change))
