@@ -145,9 +145,12 @@ def _print_noise(noise):
               f"{noise['process_noise']}")
     else:
         print(f"sensor noise: D_2 = {noise['D2']} ({noise['source']})")
-    effect = noise.get("effect")
-    if not effect:
-        return
+    if noise.get("effect"):
+        _print_effect(noise["effect"])
+
+
+def _print_effect(effect):
+    """The jitter and tracking lines of a ``sensor_noise.report``."""
     for coupling, rms in effect["jitter_m"].items():
         print(f"  position jitter from the measured noise, {coupling}: "
               + ", ".join(f"{1e3 * v:.3g} mm" for v in rms) + " RMS")
@@ -163,6 +166,11 @@ def cmd_analyse(args):
     plant, source = model_for(args.plant, controller.ts)
     rep = robustness.report(plant, controller)
     result = {"plant": source, "verdict": _verdict(rep), "robustness": rep}
+    sigma = args.noise or controller.provenance.get("sensor_noise", {}).get("sigma_m_s2")
+    if sigma is not None:
+        sigma = [sigma] * plant.C_acc.shape[0] if np.isscalar(sigma) else sigma
+        result["sensor_noise"] = sensor_noise.report(
+            plant, controller, sigma, _commands(args.commands) if args.commands else None)
     if args.commands:
         amplitudes, frequencies = _commands(args.commands)
         result["tracking_error"] = {
@@ -187,6 +195,10 @@ def cmd_analyse(args):
         for coupling, te in result["tracking_error"]["rms_error_over_rms_command"].items():
             print(f"  predicted steady-state tracking error RMS(e)/RMS(r), {coupling}: "
                   + ", ".join(f"channel {i + 1} {100 * v:.3g} %" for i, v in enumerate(te)))
+    if "sensor_noise" in result:
+        print(f"  with accelerometer noise of {result['sensor_noise']['sigma_m_s2']} m/s^2 per "
+              f"sample (--noise, else the design's):")
+        _print_effect(result["sensor_noise"])
     if args.plot:
         print(f"plot: {args.plot}")
     if not result["verdict"]["stable"]:
@@ -246,6 +258,9 @@ def register(subparsers):
     a.add_argument("--before", help="a second controller file drawn dashed as 'before'")
     a.add_argument("--commands", help="sinusoidal commands A1,F1,A2,F2 [m, Hz] for the "
                                       "predicted tracking error")
+    a.add_argument("--noise", type=NONNEGATIVE, default=None,
+                   help="accelerometer noise [m/s^2 per sample] for the position jitter and the "
+                        "tracking with it (default: the noise the controller was designed for)")
     a.add_argument("--plot", help="write the Fig. 8 style G_sens magnitude plot (PNG)")
     a.add_argument("--json", action="store_true", help="print the results as JSON")
     a.set_defaults(func=cmd_analyse)

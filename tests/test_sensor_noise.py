@@ -97,3 +97,21 @@ def test_the_design_cli_says_where_its_noise_comes_from(tmp_path, capsys, two_ma
     assert "below 0.0001 (noise-free data): taken as the fictitious 0.01" in \
         capsys.readouterr().out
     assert load_model(measured).noise == [0.03, 0.03]
+
+
+def test_analyse_reports_the_jitter_of_the_designs_noise_or_the_one_given(tmp_path, capsys,
+                                                                        two_mass):
+    measured = tmp_path / "measured.json"
+    dataclasses.replace(two_mass, noise=[0.03, 0.03]).save(measured)
+    controller = tmp_path / "c.json"
+    assert main(["design", str(measured), "-o", str(controller)]) == 0
+    capsys.readouterr()
+    assert main(["analyse", str(controller), "--plant", "TwoMass", "--commands",
+                 "1e-3,1,1e-3,2", "--json"]) == 0
+    designed = json.loads(capsys.readouterr().out)["sensor_noise"]
+    assert designed["sigma_m_s2"] == [0.03, 0.03]
+    assert main(["analyse", str(controller), "--plant", "TwoMass", "--noise", "0.3",
+                 "--json"]) == 0
+    louder = json.loads(capsys.readouterr().out)["sensor_noise"]
+    np.testing.assert_allclose(louder["jitter_m"]["jacobi"],
+                               10 * np.array(designed["jitter_m"]["jacobi"]), rtol=1e-9)
