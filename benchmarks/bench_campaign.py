@@ -2,9 +2,9 @@
 
 32 samples of the linkage closed loop (linkage_closed_loop.toml, 2 s at h = 1e-4 s, the
 C loop, no trace; m2 and the accelerometer scale error drawn): first a bare loop
-calling ``cosim.campaign.run_sample`` one after the other, then a LocalCluster with 1
+calling ``cosim.workflows.campaign.run_sample`` one after the other, then a LocalCluster with 1
 and with 2 single-threaded worker processes running the same samples through
-``cosim.campaign_cli.run``, each row written to a Parquet file as the CLI does.
+``cosim.workflows.campaign_runner.run``, each row written to a Parquet file as the CLI does.
 
 Each cluster runs alone, started afresh for each repetition, and is timed on its
 second campaign (the first pays a fresh cluster's one-time costs).  Printed: the
@@ -27,10 +27,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from cosim import campaign as campaigns
-from cosim.campaign_cli import local_cluster, run
-from cosim.campaign_results import ResultsFolder
-from cosim.run_cli import EXAMPLES
+from cosim.workflows import campaign as campaigns
+from cosim.workflows.campaign_runner import local_cluster, run
+from cosim.workflows.campaign_results import ResultsFolder
+from cosim.files.examples import EXAMPLES
 
 
 def write_campaign(folder, samples, stop):

@@ -5,7 +5,7 @@ The recording is the linkage's excitation experiment written as a ROS 2 bag by t
 official writers (sensor_msgs/msg/JointState and sensor_msgs/msg/Imu, both at 10 kHz:
 2e6 messages, zstd chunks).  Reading and decoding are ``traces.recording.read_fields``
 of the command's fields, as the command calls it; within it, reading is
-``traces.chunks.payload_columns`` with the same byte selection (each chunk's
+``traces._chunks.payload_columns`` with the same byte selection (each chunk's
 decompression, CRC, message-index checks and the gather of the fields' bytes, on a
 thread pool), and decoding is the rest (the columns through each channel's CDR
 layout, checked against the official decoder).  The floor of reading is printed too:
@@ -28,17 +28,17 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from mcap.reader import make_reader  # noqa: E402
-from mcap_ros2.decoder import DecoderFactory  # noqa: E402
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
 
 import test_identify_recording as rig  # noqa: E402
-from controllers import identify as ident  # noqa: E402
-from controllers.recording import experiment_from_samples  # noqa: E402
-from cosim.experiment import run_excitation  # noqa: E402
-from traces import scan  # noqa: E402
-from traces.chunks import WORKERS, payload_columns  # noqa: E402
-from traces.integrity import chunk_records, read_chunk  # noqa: E402
-from traces.recording import _narrowed, read_fields  # noqa: E402
+from controllers import identify as ident
+from controllers.recording import experiment_from_samples
+from cosim.workflows.experiment import run_excitation
+from traces import _scan as scan
+from traces._chunks import WORKERS, payload_columns
+from traces._integrity import chunk_records, read_chunk
+from traces.recording import _narrowed, read_fields
 
 
 def main():

@@ -1,6 +1,6 @@
 """Cost per step of the master on the closed loop of issue 3: TwoBarLinkage.fmu, the
 (6.14) rotation, a 16-state StateSpaceBlock and references, h = 1e-4 s, with and
-without an MCAP trace of every port (lz4 chunks; zstd once), stepped in C (cosim.native) under both
+without an MCAP trace of every port (lz4 chunks; zstd once), stepped in C (cosim.master.native) under both
 couplings (Gauss-Seidel and Jacobi) and in Python, against fmpy.simulate_fmu on the plant alone (output every step), all in this
 process.  Each figure is the best of --repeat runs (the machine is shared).
 
@@ -32,12 +32,13 @@ from pathlib import Path
 import fmpy
 import numpy as np
 
-from cosim import fmus, native
-from cosim.blocks import (FmuBlock, SignalBlock, StateSpaceBlock, accelerometer_rotation,
-                          chunk_rows)
-from cosim.diagram import Diagram
-from cosim.program import step_program
-from cosim.simulator import simulate
+from cosim.fmi import fmus
+from cosim.master import native
+from cosim.fmi.fmi2 import FmuBlock
+from cosim.master.blocks import SignalBlock, StateSpaceBlock, accelerometer_rotation, chunk_rows
+from cosim.master.diagram import Diagram
+from cosim.master.program import step_program
+from cosim.master.simulator import simulate
 import traces.writer
 from traces.writer import TraceWriter
 from step_linkage import c_loop
@@ -180,7 +181,7 @@ def main():
     args = parser.parse_args()
     n = int(round(args.seconds / H))
     if native.library() is None or native.numpy_dgemv() is None:
-        print("cosim.native cannot step this diagram in C here (no compiled loop, or numpy's "
+        print("cosim.master.native cannot step this diagram in C here (no compiled loop, or numpy's "
               "cblas_dgemv not found); `pip install .` builds the loop.")
         return 1
     print(f"TwoBarLinkage closed loop, 16-state controller, h = {H} s, {n} steps, "

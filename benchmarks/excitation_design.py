@@ -18,8 +18,8 @@ import itertools
 import numpy as np
 
 from controllers import excitation, frequency_ml as fml, periodic, uncertainty
-from cosim import study as studies
-from cosim.linearize import true_model
+from cosim.files import study as studies
+from cosim.workflows.linearize import true_model
 
 TS = 1e-4
 BUDGET_S = 120.0

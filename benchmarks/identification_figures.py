@@ -10,7 +10,7 @@ import warnings
 
 import numpy as np
 
-from cosim.identification import identify, validate
+from cosim.workflows.identification import identify, validate
 
 RAW_NOISY = dict(duration=10.0, hold=1, horizon=20, noise=0.01, compliance="printed",
                  enforce_stability=False)

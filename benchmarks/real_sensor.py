@@ -30,13 +30,13 @@ from pathlib import Path
 import numpy as np
 
 from controllers import frequency_ml, identify as ident, uncertainty
-from controllers.export import export
-from cosim import study as studies
-from cosim.design_cli import design_controller
-from cosim.identification import identify_experiment_of
-from cosim.linearize import true_model
-from cosim.simulator import SimulationStopped, simulate
-from cosim.system import load
+from cosim.fmi.export import export
+from cosim.files import study as studies
+from cosim.workflows.design import design_controller
+from cosim.workflows.identification import identify_experiment_of
+from cosim.workflows.linearize import true_model
+from cosim.master.simulator import SimulationStopped, simulate
+from cosim.files.system import load
 
 PLANTS = {"linkage": "TwoBarLinkage", "two_mass": "TwoMass"}
 SIGMAS = [0.0, 0.001, 0.003, 0.01, 0.02, 0.03, 0.1, 0.3]

@@ -21,7 +21,7 @@ from pathlib import Path
 import fmpy
 from fmpy.fmi2 import FMU2Slave
 
-from cosim import fmus
+from cosim.fmi import fmus
 
 OUTPUTS = ["theta1", "theta2", "acc_n", "acc_t", "X", "Y"]
 H = 1e-4

@@ -20,8 +20,8 @@ import numpy as np
 
 from traces.files import save_figure
 
-from .model import Model
-from .timing import as_sampled
+from controllers.model import Model
+from controllers.timing import as_sampled
 
 
 def loop_plant(plant, coupling="gauss-seidel", acc_gain=1.0, feedthrough_gain=None):

@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import matrix_file
-from .timing import TIMINGS, check
+from controllers import matrix_file
+from controllers.timing import TIMINGS, check
 
 _MATRICES = ("A", "B", "C", "D")
 

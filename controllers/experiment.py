@@ -1,6 +1,6 @@
 """Identification experiments: their record, and its preprocessing into identification data.
 
-An experiment (run through the master by ``cosim.experiment``) drives a plant
+An experiment (run through the master by ``cosim.workflows.experiment``) drives a plant
 with uncorrelated white torques (or forces), each value optionally held for
 ``hold`` steps, and records every plant output at the master step ``ts``.
 Preprocessing turns the record into identification data:
@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import rotation
+from controllers import rotation
 
 
 @dataclass

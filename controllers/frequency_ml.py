@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
-from .zoh import c2d, resolvent
+from controllers.zoh import c2d, resolvent
 
 #: ``least_squares`` tolerances of the fit (relative, on cost, parameters and gradient).
 TOLERANCES = {"ftol": 1e-10, "xtol": 1e-10, "gtol": 1e-10}
@@ -192,7 +192,7 @@ class Problem:
         """The problem of ``controllers.periodic.PeriodicData``, weighted by its lines'
         covariances (``line_covariance``) or, with ``white``, by one per output
         (``white_covariance``)."""
-        from .periodic import POOL
+        from controllers.periodic import POOL
         zm1, U, Y = data.excited()
         cov = data.white_covariance() if white else data.line_covariance()
         W = np.linalg.inv(np.linalg.cholesky(cov))

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
-from . import weights as paper
+from controllers import weights as paper
 
 #: relative residual a DARE solution must meet
 RESIDUAL_TOL = 1e-8

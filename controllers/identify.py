@@ -28,12 +28,12 @@ from scipy import stats
 
 from traces.files import save_figure
 
-from . import experiment as exp
-from .analysis import frequency_grid, frequency_response
-from .model import Model
-from .n4sid import n4sid
-from .progress import quarters
-from .zoh import c2d, d2c
+from controllers import experiment as exp
+from controllers.analysis import frequency_grid, frequency_response
+from controllers.model import Model
+from controllers.n4sid import n4sid
+from controllers.progress import quarters
+from controllers.zoh import c2d, d2c
 
 #: Number of Markov parameters in (4.11).
 MARKOV_PARAMETERS = 6
@@ -290,7 +290,7 @@ def response_errors(G_id, G_true, freqs, at=()):
     (the nearest grid point), keyed "3.18 Hz"; ``pointwise_max``, its largest value over
     ``controllers.uncertainty.BAND``.
     """
-    from .uncertainty import BAND as POINTWISE
+    from controllers.uncertainty import BAND as POINTWISE
     err, ref = _sigma_max(G_id - G_true), _sigma_max(G_true)
     freqs = np.asarray(freqs)
     band = (freqs >= BAND[0]) & (freqs <= BAND[1])
@@ -328,7 +328,7 @@ def match_modes(identified, true):
 
 def validate(model, truth, plant, frequencies=()):
     """The validation report of ``model`` against ``truth``, the true model of ``plant`` at
-    model.ts (``cosim.linearize.true_model``), with pointwise errors at ``frequencies``
+    model.ts (``cosim.workflows.linearize.true_model``), with pointwise errors at ``frequencies``
     [Hz] (a study's command frequencies).
 
     Returns

@@ -23,10 +23,10 @@ import numpy as np
 from scipy import stats
 from scipy.linalg import logm
 
-from . import frequency_ml as fml
-from . import periodic
-from .zoh import resolvent
-from . import frequency_subspace as fsub
+from controllers import frequency_ml as fml
+from controllers import periodic
+from controllers.zoh import resolvent
+from controllers import frequency_subspace as fsub
 
 #: Significance of the order tests.
 CHI2_LEVEL = 0.01
@@ -281,7 +281,7 @@ def time_domain_starts(u, y, ts, band_hz, horizon=N4SID_HORIZON):
     times the band's top; A mapped to continuous time through the matrix logarithm.  The
     block mean of an input that is not held is no exact ZOH sample, so this is a start,
     not an estimate."""
-    from .n4sid import n4sid
+    from controllers.n4sid import n4sid
     block = max(1, int(1 / (DECIMATION_RATE * band_hz[1] * ts)))
     count = u.shape[0] // block
     means = lambda x: x[:count * block].reshape(count, block, -1).mean(axis=1)
@@ -345,9 +345,9 @@ def identify_record(record, integral=False, pickup="auto", order=None, frequenci
     -------
     (controllers.model.Model, PeriodicResult, controllers.periodic.PeriodicData)
     """
-    from . import experiment as exp
-    from . import residuals, uncertainty
-    from .model import Model
+    from controllers import experiment as exp
+    from controllers import residuals, uncertainty
+    from controllers.model import Model
     if pickup not in PICKUPS:
         raise ValueError(f"identify: pickup = {pickup!r}; choose true, false or \"auto\".")
     say = say or (lambda text: None)
@@ -446,8 +446,8 @@ def holdout(model, record):
     -------
     controllers.identify.HoldoutFit
     """
-    from . import experiment as exp
-    from .identify import HoldoutFit
+    from controllers import experiment as exp
+    from controllers.identify import HoldoutFit
     if not np.isclose(model.ts, record.ts, rtol=1e-12, atol=0):
         raise ValueError(f"holdout: the model's ts {model.ts:g} s is not the record's "
                          f"{record.ts:g} s.")

@@ -9,12 +9,11 @@ couplings (``controllers.robustness``).
 """
 import numpy as np
 
-from . import mixed_sensitivity, robustness, robustness_report
-from . import weights as paper
-from .controller_file import Controller
-from .h2 import (STABILITY_MARGIN, check_margin, checked_matrix, optimal_cost, solve,
-                 standard_problem)
-from .timing import DEFAULT_TIMING, TIMINGS, check, design_model
+from controllers import mixed_sensitivity, robustness, robustness_report
+from controllers import weights as paper
+from controllers.controller_file import Controller
+from controllers.h2 import STABILITY_MARGIN, check_margin, checked_matrix, optimal_cost, solve, standard_problem
+from controllers.timing import DEFAULT_TIMING, TIMINGS, check, design_model
 
 
 def design(model, mixed=False, timing=DEFAULT_TIMING, R=paper.R_GAIN, D1=None, D2=paper.D2_GAIN,
@@ -121,7 +120,7 @@ def _depends_on_inputs(A, B, C, D):
 def _scaled_positions(model, scale):
     if scale == 1.0:
         return model
-    from .model import Model
+    from controllers.model import Model
     return Model(model.ts, model.A, model.B, model.C_acc, model.D_acc, scale * model.C_pos,
                  inputs=model.inputs, outputs=model.outputs, positions=model.positions,
                  acc_offset=model.acc_offset, provenance=model.provenance)

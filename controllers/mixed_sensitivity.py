@@ -19,8 +19,8 @@ only the z_cs row matters; with its W_cs (D_cs = 0.2 I) the terms are needed.
 """
 import numpy as np
 
-from . import weights as paper
-from .h2 import StandardProblem, check_settings, noise_inputs
+from controllers import weights as paper
+from controllers.h2 import StandardProblem, check_settings, noise_inputs
 
 
 def augmented_problem(model, R=paper.R_GAIN, D1=None, D2=paper.D2_GAIN, eps=paper.EPS, W_r=None,

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import matrix_file
+from controllers import matrix_file
 
 _MATRICES = ("A", "B", "C_acc", "D_acc", "C_pos")
 

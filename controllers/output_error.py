@@ -25,18 +25,18 @@ least 2 p, + m with integral action) up, and keeps the lowest whose next order d
 lower the cost significantly (a likelihood ratio at LEVEL, the noise
 scaled by the residual's own variance, so that an error in the rest segment's noise
 estimate does not decide it).  It returns the refined model; the caller compares it with
-the N4SID model on held-out data and keeps the better (``cosim.identification``).
+the N4SID model on held-out data and keeps the better (``cosim.workflows.identification``).
 """
 import numpy as np
 from scipy import stats
 from scipy.optimize import least_squares
 from scipy.signal import lfilter
 
-from . import experiment as exp
-from . import frequency_ml as fml
-from .identify import interval_average
-from .identify_periodic import identifiable, structured_start
-from .zoh import c2d, d2c
+from controllers import experiment as exp
+from controllers import frequency_ml as fml
+from controllers.identify import interval_average
+from controllers.identify_periodic import identifiable, structured_start
+from controllers.zoh import c2d, d2c
 
 #: Eigenvector condition above which the modal simulation is not trusted.
 MAX_CONDITION = 1e8
@@ -114,7 +114,7 @@ def refine(model, record, integral=False, horizon=40):
 def _fit(n, p, m, integral, data, u, y, ts_h, ts, horizon, iterations):
     """(structure, theta, cost, iterations) of the OE fit of order n from N4SID's."""
     import warnings
-    from .n4sid import OrderWarning, n4sid
+    from controllers.n4sid import OrderWarning, n4sid
     with warnings.catch_warnings():  # an order away from N4SID's gap is the point here
         warnings.simplefilter("ignore", OrderWarning)
         start = n4sid(u, y, order=n, horizon=horizon, enforce_stability=True)

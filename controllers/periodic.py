@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
-from .zoh import resolvent
+from controllers.zoh import resolvent
 
 #: Bins on each side pooled into a line's noise covariance.
 POOL = 5

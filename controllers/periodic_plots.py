@@ -13,7 +13,7 @@ import numpy as np
 
 from traces.files import save_figure
 
-from . import frequency_ml as fml
+from controllers import frequency_ml as fml
 
 GRID_POINTS = 300
 DRAWS = 2000

@@ -17,8 +17,8 @@ topic of a ROS 2 bag, read by ``traces.recording``), and makes the
 """
 import numpy as np
 
-from . import rotation
-from .experiment import Experiment
+from controllers import rotation
+from controllers.experiment import Experiment
 
 #: Largest deviation of a sample spacing from the series' median spacing, relative.
 JITTER = 1e-3

@@ -29,11 +29,10 @@ and refined by a finer grid around the peak.
 """
 import numpy as np
 
-from . import analysis
-from .h2 import STABILITY_MARGIN, spectral_radius
-from .robustness_report import (NO_MARGINS, SLOW_GROWTH_S, CouplingReport, DiskMargin,
-                                GainErrorRange, Peak, RobustnessReport)
-from .timing import COUPLINGS
+from controllers import analysis
+from controllers.h2 import STABILITY_MARGIN, spectral_radius
+from controllers.robustness_report import NO_MARGINS, SLOW_GROWTH_S, CouplingReport, DiskMargin, GainErrorRange, Peak, RobustnessReport
+from controllers.timing import COUPLINGS
 
 GAIN_ERROR_LIMITS = (-0.99, 10.0)  # d is searched within these
 BISECTION_STEPS = 30

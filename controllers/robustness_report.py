@@ -11,7 +11,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .timing import COUPLINGS, NOMINAL_COUPLING, TIMINGS
+from controllers.timing import COUPLINGS, NOMINAL_COUPLING, TIMINGS
 
 #: how each coupling is named in reports
 COUPLING_LABELS = {"gauss-seidel": "Gauss-Seidel coupling (our master's default; the sample "

@@ -4,8 +4,8 @@ across link 2, (acc_n, acc_t); the controller wants Cartesian accelerations.
     y_acc1 = acc_n cos(theta1 + theta2) - acc_t sin(theta1 + theta2)
     y_acc2 = acc_n sin(theta1 + theta2) + acc_t cos(theta1 + theta2)
 
-One definition for every user: the master's rotation block (``cosim.blocks``, and
-its C twin in ``cosim.native``), the identification's preprocessing and the
+One definition for every user: the master's rotation block (``cosim.master.blocks``, and
+its C twin in ``cosim.master.native``), the identification's preprocessing and the
 exported controller FMU's built-in rotation.
 """
 import numpy as np

@@ -26,9 +26,9 @@ way.
 import numpy as np
 from scipy.integrate import trapezoid
 
-from . import analysis
-from .h2 import spectral_radius
-from .timing import COUPLINGS
+from controllers import analysis
+from controllers.h2 import spectral_radius
+from controllers.timing import COUPLINGS
 
 #: The share of the accelerometers' noise variance a missed torque noise may add.
 DETECTABLE = 0.1
@@ -40,7 +40,7 @@ STEPS = 6
 GAIN_TOLERANCE = (-0.5, 0.1)
 GAIN_GRID = 12
 #: Below this measured noise [m/s^2 per sample] the data are noise-free (a simulation's);
-#: the design then takes the fictitious D_2 (cosim.design_cli.design_controller).
+#: the design then takes the fictitious D_2 (cosim.workflows.design.design_controller).
 NOISE_FLOOR = 1e-4
 #: The spectra are integrated from this frequency [Hz] to Nyquist on this many log-spaced
 #: points: the stationary variance to within 1e-4 for every mode faster than a day (the

@@ -24,7 +24,7 @@ Timings (what a design assumes) and couplings (what a master does):
 """
 import numpy as np
 
-from .model import Model
+from controllers.model import Model
 
 #: [s] The paper's sample time (Sec. VIII): its weights' and controllers', and the
 #: master's step where no system or study file gives one.

@@ -18,8 +18,8 @@ band, the largest RMS on ``BAND_POINTS`` log-spaced frequencies.
 """
 import numpy as np
 
-from . import frequency_ml as fml
-from .zoh import d2c
+from controllers import frequency_ml as fml
+from controllers.zoh import d2c
 
 #: The band the compliance error is summarised over [Hz], and its grid.
 BAND = (0.5, 10.0)

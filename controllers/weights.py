@@ -22,7 +22,7 @@ R = 1e-6 I (z contains R u, so the control weight is R^T R).
 import control
 import numpy as np
 
-from .timing import TS_PAPER  # the sample time the paper's z-domain weights are written for
+from controllers.timing import TS_PAPER
 
 #: (numerator, denominator) coefficients in descending powers of z
 W_R = ([1.0, -1.0], list(np.polymul([1.0, -0.999], [1.0, -0.9999])))

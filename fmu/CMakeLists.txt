@@ -5,8 +5,8 @@
 #   cmake -S fmu -B build && cmake --build build    ->  build/fmus/<Model>.fmu, <Model>3.fmu
 #
 # `pip install .` runs this same file through scikit-build-core and installs the
-# FMUs into the Python package (cosim/fmus), and the C sources that
-# `cosim export-controller` compiles into controllers/fmu_sources.
+# FMUs into the Python package (cosim/fmi/fmus), and the C sources that
+# `cosim export-controller` compiles into cosim/fmi/fmu_sources.
 cmake_minimum_required(VERSION 3.18)
 project(linkage_cosim_fmus C)
 
@@ -32,7 +32,7 @@ endif()
 message(STATUS "FMI 2.0 and 3.0 headers: ${FMI2_INCLUDE_DIR}")
 
 if(SKBUILD)
-  set(FMU_INSTALL_DIR "cosim/fmus")
+  set(FMU_INSTALL_DIR "cosim/fmi/fmus")
 else()
   set(FMU_INSTALL_DIR "share/linkage-cosim/fmus" CACHE STRING "Where `cmake --install` puts the FMUs")
 endif()
@@ -133,7 +133,7 @@ endforeach()
 # `cosim export-controller` and `cosim export-ssp` compile FMUs at export time from
 # the glue and the templates, so the package carries their sources.
 if(SKBUILD)
-  set(SOURCE_INSTALL_DIR "controllers/fmu_sources")
+  set(SOURCE_INSTALL_DIR "cosim/fmi/fmu_sources")
 else()
   set(SOURCE_INSTALL_DIR "share/linkage-cosim/fmu_sources" CACHE STRING
       "Where `cmake --install` puts the C sources of the controller export")
@@ -149,7 +149,7 @@ foreach(template LqgController Signal Rotation)
 endforeach()
 install(FILES "${CMAKE_CURRENT_SOURCE_DIR}/config.h.in" DESTINATION "${SOURCE_INSTALL_DIR}")
 
-# The C stepping loop of the co-simulation master (cosim/native.py)
-add_subdirectory("${CMAKE_CURRENT_SOURCE_DIR}/../cosim/native" "${CMAKE_BINARY_DIR}/native")
-# The chunk scanner of the trace reader (traces/scan.py)
+# The C stepping loop of the co-simulation master (cosim/master/native.py)
+add_subdirectory("${CMAKE_CURRENT_SOURCE_DIR}/../cosim/master/native" "${CMAKE_BINARY_DIR}/native")
+# The chunk scanner of the trace reader (traces/_scan.py)
 add_subdirectory("${CMAKE_CURRENT_SOURCE_DIR}/../traces/native" "${CMAKE_BINARY_DIR}/traces_native")

@@ -1,7 +1,7 @@
 """Shared fixtures: the installed plant FMUs, a plain Co-Simulation runner, and the
 trace reader's two chunk scanners.
 
-The runner uses fmpy's list-based calls through cosim.fmi.Instance: slow but
+The runner uses fmpy's list-based calls through cosim.fmi.fmi2.Instance: slow but
 obviously right, which is what a test wants.
 """
 from pathlib import Path
@@ -10,14 +10,15 @@ import numpy as np
 import pytest
 
 import traces
-from cosim import fmus
-from cosim.fmi import Instance, read_fmu
-from traces import scan
+from cosim.fmi import fmus
+from cosim.fmi.fmi2 import Instance
+from cosim.fmi.base import read_fmu
+from traces import _scan as scan
 
 
 @pytest.fixture(params=["C", "numpy"])
 def implementation(request, monkeypatch):
-    """The test runs with traces.scan's C library and again with its numpy code; C is
+    """The test runs with traces._scan's C library and again with its numpy code; C is
     skipped only from a source tree, where the library is not built."""
     if request.param == "numpy":
         monkeypatch.setattr(scan, "NATIVE", None)

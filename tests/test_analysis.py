@@ -14,11 +14,12 @@ from controllers import analysis, h2, lqg, robustness, robustness_report
 from controllers import weights as paper
 from controllers.controller_file import Controller, load as load_controller
 from controllers.model import Model
-from cosim.linearize import true_model
-from cosim import fmus
-from cosim.blocks import FmuBlock, SignalBlock, accelerometer_rotation, controller_block
-from cosim.diagram import Diagram
-from cosim.simulator import simulate
+from cosim.workflows.linearize import true_model
+from cosim.fmi import fmus
+from cosim.fmi.fmi2 import FmuBlock
+from cosim.master.blocks import SignalBlock, accelerometer_rotation, controller_block
+from cosim.master.diagram import Diagram
+from cosim.master.simulator import simulate
 
 TS = paper.TS_PAPER
 COMMANDS = ([1e-3, 1e-3], [1.0, 2.0])  # two-mass: 1 mm at 1 Hz and at 2 Hz

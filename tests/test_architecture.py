@@ -2,7 +2,7 @@
 statement counts, at the top of a module or inside a function (a lazy import is still
 a dependency).
 
-    cosim        FMI, blocks, diagram, master, experiments, FMU linearization, CLI, paper
+    cosim        cli -> workflows -> files -> fmi -> master (subpackages, one way)
       |  imports
       v
     controllers  mathematics on arrays and on model / controller files (no FMI, no master)
@@ -10,7 +10,10 @@ a dependency).
       v
     traces       MCAP I/O and the file-safety helpers every command uses (nothing of ours)
 
-and no module imports itself back through others (no cycle among modules either).
+Within cosim: cli (argparse and printing; nothing imports it) -> workflows (what the
+commands do) -> files (system, study, SSP files) -> fmi (the FMI boundary) -> master
+(blocks, diagram, simulator); each may import those to its right.  No module imports
+itself back through others (no cycle among modules either).
 """
 import ast
 from pathlib import Path
@@ -22,6 +25,11 @@ PACKAGES = ("cosim", "controllers", "traces")
 #: What each package may import of ours.
 ALLOWED = {"cosim": {"cosim", "controllers", "traces"}, "controllers": {"controllers", "traces"},
            "traces": {"traces"}}
+#: cosim's subpackages, from the top, and what each may import of cosim's (the top-level
+#: cosim/__init__ re-exports the FMI layer and the linearization).
+LAYERS = ["cosim.cli", "cosim.workflows", "cosim.files", "cosim.fmi", "cosim.master"]
+COSIM_ALLOWED = {layer: set(LAYERS[i:]) for i, layer in enumerate(LAYERS)}
+COSIM_ALLOWED["cosim"] = {"cosim.fmi", "cosim.workflows"}
 
 
 def _module_name(path):
@@ -64,6 +72,19 @@ def test_packages_import_in_one_direction_only():
     wrong = sorted(f"{m} imports {t}" for m, targets in _graph().items() for t in targets
                    if t.split(".")[0] not in ALLOWED[m.split(".")[0]])
     assert not wrong, "layering broken:\n" + "\n".join(wrong)
+
+
+def _layer(module):
+    """The cosim subpackage of ``module`` ("cosim" for the package's own __init__)."""
+    return next((layer for layer in LAYERS if module == layer or module.startswith(layer + ".")),
+                "cosim")
+
+
+def test_cosim_subpackages_import_in_one_direction_only():
+    wrong = sorted(f"{m} imports {t}" for m, targets in _graph().items() if m.startswith("cosim")
+                   for t in targets if t.startswith("cosim")
+                   and _layer(t) not in COSIM_ALLOWED[_layer(m)] | {_layer(m)})
+    assert not wrong, "cosim's layering broken:\n" + "\n".join(wrong)
 
 
 def test_no_module_imports_itself_back():

@@ -11,10 +11,10 @@ import zipfile
 import numpy as np
 import pytest
 
-from cosim import fmus
+from cosim.fmi import fmus
 from cosim.cli import main
-from cosim.run_cli import EXAMPLES
-from cosim.linearize import true_model
+from cosim.files.examples import EXAMPLES
+from cosim.workflows.linearize import true_model
 
 
 @pytest.fixture(scope="module")

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
-from cosim.run_cli import EXAMPLES
+from cosim.files.examples import EXAMPLES
 from traces.reader import read as read_trace
 
 DASK = Path(sys.executable).parent / "dask"
@@ -79,7 +79,7 @@ def _campaign(folder, vary, samples=6, stop=STOP, extra=""):
 
 
 def _rows(out):
-    from cosim.campaign_results import read
+    from cosim.workflows.campaign_results import read
     return read(out).to_pylist()
 
 
@@ -258,7 +258,7 @@ def test_designed_samples_match_cosim_design_and_run(scheduler, tmp_path, capsys
 def test_draws_do_not_depend_on_the_sample_count_or_order(tmp_path):
     """Sample i's values come from its own child of SeedSequence(seed): a campaign of 3
     samples draws the first 3 of a campaign of 8, and every draw is in its range."""
-    from cosim import campaign
+    from cosim.workflows import campaign
     small = campaign.load(_campaign(tmp_path, VARY, samples=3)).samples()
     large = campaign.load(_campaign(tmp_path, VARY, samples=8)).samples()
     assert small == large[:3]
@@ -267,7 +267,7 @@ def test_draws_do_not_depend_on_the_sample_count_or_order(tmp_path):
 
 
 def test_a_grid_is_every_combination(tmp_path):
-    from cosim import campaign
+    from cosim.workflows import campaign
     vary = ['"blocks.plant.parameters.m2" = [1.9, 2.1]', '"design.R" = [1e-6, 1e-5, 1e-4]']
     path = _campaign(tmp_path, vary, samples=None, extra='kind = "grid"')
     path.write_text(path.read_text() + '[design]\nmodel = "TwoBarLinkage"\n')
@@ -329,8 +329,8 @@ def test_an_unreachable_scheduler_times_out_with_a_clear_error(tmp_path, capsys)
 
 
 def test_an_outdir_of_another_campaign_is_refused(tmp_path, capsys):
-    from cosim import campaign
-    from cosim.campaign_results import ResultsFolder
+    from cosim.workflows import campaign
+    from cosim.workflows.campaign_results import ResultsFolder
     path, out = _campaign(tmp_path, VARY, samples=2), tmp_path / "out"
     ResultsFolder(out, campaign.load(path)).close()  # the folder, claimed, before any sample
     path.write_text(path.read_text().replace("seed = 7", "seed = 8"))
@@ -344,7 +344,7 @@ def test_an_outdir_of_another_campaign_is_refused(tmp_path, capsys):
 
 
 def test_the_bundled_campaigns_load():
-    from cosim import campaign
+    from cosim.workflows import campaign
     fragility = campaign.load("campaign_fragility")
     assert fragility.design["model"] == "TwoBarLinkage" and fragility.n_samples >= 100
     sweep = campaign.load("campaign_design_sweep")

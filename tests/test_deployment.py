@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controllers.export import build_sampled_fmu
-from cosim import fmus
-from cosim.blocks import FmuBlock
+from cosim.fmi.export import build_sampled_fmu
+from cosim.fmi import fmus
+from cosim.fmi.fmi2 import FmuBlock
 from cosim.cli import main
-from cosim.diagram import Diagram
-from cosim.simulator import simulate
+from cosim.master.diagram import Diagram
+from cosim.master.simulator import simulate
 from external_masters import run_ecos, run_libcosim
 
 H = 1e-4

@@ -19,15 +19,17 @@ import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 
-from cosim import fmus
-from cosim.blocks import FmuBlock, SignalBlock, accelerometer_rotation, controller_block
+from cosim.fmi import fmus
+from cosim.fmi.fmi2 import FmuBlock
+from cosim.master.blocks import SignalBlock, accelerometer_rotation, controller_block
 from cosim.cli import main
-from cosim.diagram import Diagram
-from cosim.fmi import FmuError, Instance, read_fmu
-from cosim.simulator import simulate
+from cosim.master.diagram import Diagram
+from cosim.fmi.base import FmuError, read_fmu
+from cosim.fmi.fmi2 import Instance
+from cosim.master.simulator import simulate
 from controllers.controller_file import Controller
-from controllers.export import export
-from cosim.linearize import true_model
+from cosim.fmi.export import export
+from cosim.workflows.linearize import true_model
 
 H = 1e-4
 RAW = ["acc_n", "acc_t", "theta1", "theta2"]
@@ -347,7 +349,7 @@ def test_a_one_line_change_in_the_system_file_swaps_in_the_fmu(exported, control
                                                                 capsys):
     """The bundled linkage closed loop, run with a controller file and then with its
     exported FMU (the `file =` line changed), traced; `cosim trace compare` agrees."""
-    from cosim.run_cli import EXAMPLES
+    from cosim.files.examples import EXAMPLES
     controller.save(tmp_path / "controller.json")
     shutil.copy(exported["plain"], tmp_path / "LqgController.fmu")
     text = (EXAMPLES / "linkage_closed_loop.toml").read_text()

@@ -11,9 +11,11 @@ import pytest
 from fmpy.fmi1 import FMICallException
 
 from conftest import run_cs
-from cosim import fmus, linearize
-from cosim.fmi import FmuError, Instance
-from cosim.fmu3 import Instance3
+from cosim.fmi import fmus
+from cosim import linearize
+from cosim.fmi.base import FmuError
+from cosim.fmi.fmi2 import Instance
+from cosim.fmi.fmi3 import Instance3
 
 
 @pytest.mark.parametrize("name,value", [("m1", -1.0), ("m2", 0.0), ("a2", 0.0), ("a1", -0.5)])

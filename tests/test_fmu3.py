@@ -1,4 +1,4 @@
-"""FMI 3.0 Co-Simulation in the master (cosim.fmu3), on the bundled plants' FMI 3.0 builds.
+"""FMI 3.0 Co-Simulation in the master (cosim.fmi.fmi3), on the bundled plants' FMI 3.0 builds.
 
 TwoMass3.fmu and TwoBarLinkage3.fmu are built by `pip install .` from the same
 model.c as TwoMass.fmu and TwoBarLinkage.fmu, on the FMI 3.0 glue
@@ -19,14 +19,15 @@ import fmpy.validation
 import numpy as np
 import pytest
 
-from cosim import fmus
-from cosim.blocks import FmuBlock, SignalBlock, StateSpaceBlock
-from cosim.diagram import Diagram
-from cosim.fmi import FmuError, read_fmu
-from cosim.fmu3 import Fmu3Block, Instance3
-from cosim.run_cli import EXAMPLES
-from cosim.simulator import SimulationStopped, simulate
-from cosim.system import load
+from cosim.fmi import fmus
+from cosim.fmi.fmi2 import FmuBlock
+from cosim.master.blocks import SignalBlock, StateSpaceBlock
+from cosim.master.diagram import Diagram
+from cosim.fmi.base import FmuError, read_fmu
+from cosim.fmi.fmi3 import Fmu3Block, Instance3
+from cosim.files.examples import EXAMPLES
+from cosim.master.simulator import SimulationStopped, simulate
+from cosim.files.system import load
 from fmi3.build_faults3 import build
 from test_master import AC, BC, CC, closed_loop_numpy
 

@@ -19,13 +19,13 @@ ALL_BUILDS = MODELS + [m + "3" for m in MODELS]
 
 @pytest.mark.parametrize("model", ALL_BUILDS)
 def test_fmpy_validation_is_clean(model):
-    from cosim import fmus
+    from cosim.fmi import fmus
     assert validate_fmu(str(fmus.path(model))) == []
 
 
 @pytest.mark.parametrize("model", ALL_BUILDS)
 def test_fmutool_check_passes(model):
-    from cosim import fmus
+    from cosim.fmi import fmus
     fmutool = Path(sys.executable).with_name("fmutool")
     exe = str(fmutool) if fmutool.exists() else shutil.which("fmutool")
     assert exe, "fmutool (pip install fmu-manipulation-toolbox) is required"
@@ -61,7 +61,7 @@ def test_fmu_rebuilds_from_its_own_sources(model, tmp_path):
     """The FMU's sources/ rebuild a binary that runs the same trajectory."""
     import zipfile
     import fmpy
-    from cosim import fmus
+    from cosim.fmi import fmus
     src = fmus.path(model)
     unzipped = tmp_path / "fmu"
     with zipfile.ZipFile(src) as z:

@@ -1,6 +1,6 @@
 """Acceleration-based identification through the FMUs, against their true linearization.
 
-The truth is ``cosim.linearize.true_model``: the exact ZOH of the FMU's
+The truth is ``cosim.workflows.linearize.true_model``: the exact ZOH of the FMU's
 Model Exchange Jacobians, independent of the experiment and of N4SID.
 """
 import json
@@ -12,16 +12,14 @@ import scipy.signal
 
 from controllers import experiment as exp
 from controllers.analysis import frequency_response
-from controllers.identify import (compliance_exact, compliance_printed, identify_experiment,
-                                  interval_average, output_map_from_average, to_fast_rate,
-                                  zero_dc_inertance)
+from controllers.identify import compliance_exact, compliance_printed, identify_experiment, interval_average, output_map_from_average, to_fast_rate, zero_dc_inertance
 from controllers.model import load
 from controllers.zoh import c2d
-from cosim.blocks import accelerometer_rotation
-from cosim.program import BlockSteps
-from cosim.experiment import run_excitation
-from cosim.identification import identify, validate
-from cosim.linearize import true_model
+from cosim.master.blocks import accelerometer_rotation
+from cosim.master.program import BlockSteps
+from cosim.workflows.experiment import run_excitation
+from cosim.workflows.identification import identify, validate
+from cosim.workflows.linearize import true_model
 
 TS = 1e-4
 

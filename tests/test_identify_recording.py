@@ -17,8 +17,8 @@ from mcap_ros2.writer import Writer
 from controllers import identify as ident
 from controllers.analysis import frequency_response
 from controllers.model import load as load_model
-from cosim.experiment import run_excitation
-from cosim.identify_recording import HOLDOUT_FRACTION, _head
+from cosim.workflows.experiment import run_excitation
+from cosim.cli.recording import HOLDOUT_FRACTION, _head
 
 _TIME = "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
 _HEADER = "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
-from cosim.identification import identify, identify_system
-from cosim.system import SystemFileError, load
+from cosim.workflows.identification import identify, identify_system
+from cosim.files.system import SystemFileError, load
 
 SYSTEM = """
 step_size = 1e-4
@@ -47,7 +47,7 @@ def test_the_system_route_equals_the_bundled_route(system):
     accelerations to the last bits of cos/sin (numpy's vectorized ones may differ from
     the per-step ones by an ulp), hence the same model to rounding."""
     from controllers.experiment import cartesian_accelerations
-    from cosim.experiment import run_excitation, run_system_excitation
+    from cosim.workflows.experiment import run_excitation, run_system_excitation
     ours = run_system_excitation(load(system), duration=1.0)
     theirs = run_excitation("TwoBarLinkage", 1.0, 0.1, seed=1, hold=100)
     np.testing.assert_array_equal(ours.u, theirs.u)
@@ -83,7 +83,7 @@ def test_the_cli_compares_with_the_linearization_where_the_fmu_offers_it(system,
     report = json.loads(capsys.readouterr().out)
     assert report["linearization"]["plant"] == "linearization of TwoBarLinkage.fmu"
     # the bundled route: the same experiment (test above), its truth from the study file
-    from cosim.identification import validate
+    from cosim.workflows.identification import validate
     reference, _ = identify("TwoBarLinkage", excitation="white", duration=10.0, hold=100,
                             amplitude=0.1, seed=1)
     bundled = validate(reference, "TwoBarLinkage")
@@ -102,7 +102,7 @@ def test_the_exact_model_is_in_the_mapped_ports_units(system, tmp_path):
     the torque u1 in units of 0.5 N.m (variable = port / 2) scale C_pos's rows and B's
     first column, and an input offset moves the rest point to port 0, which must stay
     the FMU's equilibrium at u = 0 (an offset there would not be at rest)."""
-    from cosim.linearize import true_model
+    from cosim.workflows.linearize import true_model
     mapped = tmp_path / "mapped.toml"
     mapped.write_text(system.read_text().replace('file = "TwoBarLinkage.fmu"\n', (
         'file = "TwoBarLinkage.fmu"\n[blocks.plant.mapping]\n'
@@ -120,8 +120,8 @@ def test_the_exact_model_is_in_the_mapped_ports_units(system, tmp_path):
 def test_without_model_exchange_the_report_says_why(tmp_path):
     """The vendor-like FMU is Co-Simulation only: nothing to linearize, and the report
     says so rather than leaving the comparison out silently."""
-    from cosim.identification import linearization_check
-    from cosim.linearize import true_model
+    from cosim.workflows.identification import linearization_check
+    from cosim.workflows.linearize import true_model
 
     def load_model_at(ts):  # any model: the FMU is refused before it is used
         return true_model("TwoBarLinkage", ts)
@@ -170,8 +170,8 @@ def test_a_runnable_file_is_identified_with_its_sources_replaced(tmp_path):
     """The bundled open-loop example, with an [identification] table appended: the
     experiment drives plant.u1, plant.u2 instead of the file's excitation block, and
     says so; the data equal the file-less bundled experiment's."""
-    from cosim.experiment import run_excitation, run_system_excitation
-    from cosim.run_cli import EXAMPLES
+    from cosim.workflows.experiment import run_excitation, run_system_excitation
+    from cosim.files.examples import EXAMPLES
     path = tmp_path / "open_loop.toml"
     path.write_text((EXAMPLES / "linkage_open_loop.toml").read_text() + "\n[identification]"
                     + SYSTEM.split("[identification]")[1])

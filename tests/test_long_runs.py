@@ -14,11 +14,12 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from cosim import fmus
-from cosim.blocks import FmuBlock, SignalBlock
+from cosim.fmi import fmus
+from cosim.fmi.fmi2 import FmuBlock
+from cosim.master.blocks import SignalBlock
 from cosim.cli import main
-from cosim.diagram import Diagram
-from cosim.simulator import simulate
+from cosim.master.diagram import Diagram
+from cosim.master.simulator import simulate
 from traces.reader import read
 from traces.recover import recover
 from traces.writer import partial_path
@@ -153,7 +154,7 @@ def test_commands_import_only_what_they_use(tmp_path):
     ('compression = "gzip"', r"\[trace\] compression = 'gzip'; valid: 'lz4', 'zstd'"),
 ])
 def test_bad_trace_options_in_a_system_file(tmp_path, capsys, table, message):
-    from cosim.run_cli import EXAMPLES
+    from cosim.files.examples import EXAMPLES
     text = (EXAMPLES / "two_mass_closed_loop.toml").read_text()
     path = tmp_path / "s.toml"
     path.write_text(text + f"\n[trace]\n{table}\n")
@@ -181,7 +182,7 @@ import os, signal, sys
 from pathlib import Path
 sys.path.insert(0, {tests!r})
 from test_long_runs import H, loop
-from cosim.simulator import simulate
+from cosim.master.simulator import simulate
 
 def progress(k, n_steps):
     with open({log!r}, "a") as f:  # what a user saw, before the kill

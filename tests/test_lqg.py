@@ -12,7 +12,7 @@ import scipy.linalg
 from controllers import analysis, h2, lqg, mixed_sensitivity
 from controllers import weights as paper
 from controllers.model import Model
-from cosim.linearize import true_model
+from cosim.workflows.linearize import true_model
 
 TS = paper.TS_PAPER
 

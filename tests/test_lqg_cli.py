@@ -5,7 +5,7 @@ import numpy as np
 
 from controllers import analysis, h2, lqg
 from controllers.controller_file import load
-from cosim.linearize import true_model
+from cosim.workflows.linearize import true_model
 from cosim.cli import main
 
 

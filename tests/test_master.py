@@ -3,12 +3,12 @@ import numpy as np
 import pytest
 
 from conftest import start_values
-from cosim.blocks import (FmuBlock, FunctionBlock, SignalBlock, StateSpaceBlock,
-                          accelerometer_rotation)
-from cosim.diagram import Diagram
-from cosim.program import BlockSteps
-from cosim.fmi import FmuError
-from cosim.simulator import simulate
+from cosim.fmi.fmi2 import FmuBlock
+from cosim.master.blocks import FunctionBlock, SignalBlock, StateSpaceBlock, accelerometer_rotation
+from cosim.master.diagram import Diagram
+from cosim.master.program import BlockSteps
+from cosim.fmi.base import FmuError
+from cosim.master.simulator import simulate
 from test_two_mass import printed_model, zoh
 
 H = 1e-4

@@ -1,4 +1,4 @@
-"""The C stepping loop (cosim.native) against the Python loop it replaces.
+"""The C stepping loop (cosim.master.native) against the Python loop it replaces.
 
 Both loops call the same FMU functions and numpy's own cblas_dgemv, so every
 comparison here is bit for bit: one wrong op order, a fused multiply-add or
@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim import native
-from cosim.blocks import (FmuBlock, FunctionBlock, SignalBlock, StateSpaceBlock,
-                          accelerometer_rotation)
-from cosim.diagram import Diagram
-from cosim.program import step_program
-from cosim.simulator import SimulationStopped, simulate
+from cosim.master import native
+from cosim.fmi.fmi2 import FmuBlock
+from cosim.master.blocks import FunctionBlock, SignalBlock, StateSpaceBlock, accelerometer_rotation
+from cosim.master.diagram import Diagram
+from cosim.master.program import step_program
+from cosim.master.simulator import SimulationStopped, simulate
 
 H = 1e-4
 

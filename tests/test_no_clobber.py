@@ -11,7 +11,7 @@ import time
 import pytest
 
 from cosim.cli import main
-from cosim.run_cli import EXAMPLES
+from cosim.files.examples import EXAMPLES
 from traces.reader import read
 from traces.writer import partial_path
 

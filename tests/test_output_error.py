@@ -1,5 +1,5 @@
 """The output-error refinement of N4SID models from white-noise experiments
-(controllers.output_error, cosim.identification.refined): it brings the compliance closer
+(controllers.output_error, cosim.workflows.identification.refined): it brings the compliance closer
 to the FMU's linearization, and the model kept is never worse than N4SID's on held-out
 data."""
 import numpy as np
@@ -7,9 +7,9 @@ import pytest
 
 from controllers import identify as ident
 from controllers import output_error
-from cosim.experiment import run_system_excitation
-from cosim.identification import plant_system, refined
-from cosim.linearize import true_model
+from cosim.workflows.experiment import run_system_excitation
+from cosim.workflows.identification import plant_system, refined
+from cosim.workflows.linearize import true_model
 
 TS = 1e-4
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
-from cosim.run_cli import EXAMPLES
+from cosim.files.examples import EXAMPLES
 from traces.reader import read
 
 REAL = ("acc_gravity = true, acc_n_bias = 0.05, acc_t_bias = -0.03, acc_noise_std = 1e-4, "

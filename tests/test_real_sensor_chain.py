@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
-from cosim.run_cli import EXAMPLES
+from cosim.files.examples import EXAMPLES
 from traces.reader import read
 
 SIGMA = 0.03
@@ -121,8 +121,8 @@ def test_the_stated_compliance_bound_covers_the_true_error():
     stated 95 % bound at each command covers the error against the FMU's linearization in
     at least 18."""
     from controllers.identify import validate
-    from cosim.identification import identify_experiment_of, plant_system
-    from cosim.linearize import true_model
+    from cosim.workflows.identification import identify_experiment_of, plant_system
+    from cosim.workflows.linearize import true_model
     truth = true_model("TwoMass", 1e-4)
     covered = np.zeros(2, int)
     for seed in range(20):

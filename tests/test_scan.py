@@ -1,4 +1,4 @@
-"""traces.scan: the checks of a chunk against its message indexes and the gather of
+"""traces._scan: the checks of a chunk against its message indexes and the gather of
 the kept bytes, in one walk in C (native/scan.c) and in numpy (the ``implementation`` fixture of
 conftest.py runs each test on both).  Each case is a chunk built here byte by byte,
 so its answer is known."""
@@ -8,8 +8,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from traces import scan
-from traces.integrity import TraceError
+from traces import _scan as scan
+from traces._integrity import TraceError
 
 INDEX = SimpleNamespace(chunk_start_offset=1234, message_start_time=0)
 

@@ -11,7 +11,7 @@ import scipy.signal
 from controllers import analysis, lqg, sensor_noise
 from controllers.model import load as load_model
 from cosim.cli import main
-from cosim.linearize import true_model
+from cosim.workflows.linearize import true_model
 
 TS = 1e-4
 

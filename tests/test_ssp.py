@@ -19,15 +19,15 @@ import pytest
 import xmlschema
 
 from controllers import rotation
-from cosim import ssp
-from cosim import system as systems
-from cosim.blocks import SignalBlock
-from cosim.diagram import Diagram
-from cosim.program import BlockSteps
-from cosim.simulator import simulate
-from cosim.ssp_export import export
-from cosim.ssp_fmus import rotation_fmu, signal_fmu
-from cosim.system import SystemFileError, fmu_block
+from cosim.files import ssp
+from cosim.files import system as systems
+from cosim.master.blocks import SignalBlock
+from cosim.master.diagram import Diagram
+from cosim.master.program import BlockSteps
+from cosim.master.simulator import simulate
+from cosim.files.ssp_export import export
+from cosim.files.ssp_fmus import rotation_fmu, signal_fmu
+from cosim.files.system import SystemFileError, fmu_block
 from external_masters import run_libcosim_ssp
 
 SCHEMA = Path(__file__).with_name("ssp_schema") / "SystemStructureDescription.xsd"
@@ -459,7 +459,7 @@ def test_connectors_of_one_dimension_are_converted_between_their_units(tmp_path)
     package = _sensor_package(tmp_path)
     loaded = ssp.load(package)
     result = simulate(loaded.build(), H, 0.01)
-    g, deg = 9.80665, np.pi / 180  # gn from the SSD's ssd:Units, deg read by cosim.units
+    g, deg = 9.80665, np.pi / 180  # gn from the SSD's ssd:Units, deg read by cosim.fmi.units
     u = np.array([result[f"imu.{p}"] for p in ("an", "at", "q1", "q2")])
     expected = np.empty((2, u.shape[1]))
     rotation.rotate(np.array([u[0] * g, u[1] * g, u[2] * deg, u[3] * deg]), expected)
@@ -510,7 +510,7 @@ def test_export_keeps_a_system_files_unconverted_copy_and_says_so(tmp_path):
     ("mm", {"m": 1}, 1e-3), ("deg", {"rad": 1}, np.pi / 180), ("kN.m", {"kg": 1, "m": 2, "s": -2}, 1e3),
     ("gn", {"m": 1, "s": -2}, 9.80665), ("1", {}, 1.0)])
 def test_unit_names_read_as_si_exponents_and_factors(name, exponents, factor):
-    from cosim import units
+    from cosim.fmi import units
     unit = units.parse(name)
     assert unit.exponents == tuple(exponents.get(b, 0) for b in units.BASE)
     assert unit.factor == pytest.approx(factor, rel=1e-15)

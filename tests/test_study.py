@@ -1,4 +1,4 @@
-"""Study files (cosim.study): a plant is an FMU and a study file, no Python.
+"""Study files (cosim.files.study): a plant is an FMU and a study file, no Python.
 
 A third plant, defined only by files written here (the TwoMass FMU with other masses
 and springs, its ports renamed, its blocks named otherwise), runs through `cosim paper`
@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import study as studies
+from cosim.files import study as studies
 from cosim.cli import main
-from cosim.linearize import true_model
-from cosim.system import SystemFileError, load as load_system
+from cosim.workflows.linearize import true_model
+from cosim.files.system import SystemFileError, load as load_system
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -7,9 +7,9 @@ import zipfile
 import numpy as np
 import pytest
 
-from cosim.run_cli import EXAMPLES
-from cosim.simulator import simulate
-from cosim.system import SystemFileError, load
+from cosim.files.examples import EXAMPLES
+from cosim.master.simulator import simulate
+from cosim.files.system import SystemFileError, load
 
 #: The "vendor's" names for the linkage's variables (a renamed copy of our FMU).
 VENDOR_NAMES = {"u1": "tau[1]", "u2": "tau[2]", "theta1": "q[1]", "theta2": "q[2]",

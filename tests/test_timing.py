@@ -13,13 +13,14 @@ import pytest
 from controllers import analysis, lqg, robustness_report
 from controllers.controller_file import Controller, load as load_controller
 from controllers.model import Model
-from cosim.linearize import true_model
+from cosim.workflows.linearize import true_model
 from controllers.timing import with_input_delay
-from cosim import fmus
-from cosim.blocks import FmuBlock, SignalBlock, accelerometer_rotation, controller_block
+from cosim.fmi import fmus
+from cosim.fmi.fmi2 import FmuBlock
+from cosim.master.blocks import SignalBlock, accelerometer_rotation, controller_block
 from cosim.cli import main
-from cosim.diagram import Diagram
-from cosim.simulator import SimulationStopped, simulate
+from cosim.master.diagram import Diagram
+from cosim.master.simulator import SimulationStopped, simulate
 
 TS = 1e-4
 TWO_MASS_COMMANDS = ([1e-3, 1e-3], [1.0, 2.0])

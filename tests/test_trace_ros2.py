@@ -175,8 +175,8 @@ def test_one_block_port_parser_for_the_diagram_and_the_traces():
     """A vendor's dotted port splits after the block name everywhere (it used to split at
     the last dot in the trace reader, so "plant.tip.x" was looked up as port x of block
     "plant.tip")."""
-    from cosim.blocks import SignalBlock
-    from cosim.diagram import Diagram
+    from cosim.master.blocks import SignalBlock
+    from cosim.master.diagram import Diagram
     from traces.naming import split_port
     from traces.reader import split_field_name
     assert split_port("plant.tipAccel.n") == ("plant", "tipAccel.n")

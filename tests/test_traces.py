@@ -22,8 +22,8 @@ from mcap.stream_reader import StreamReader
 
 from controllers.controller_file import Controller
 from cosim.cli import main
-from cosim.simulator import SimulationStopped, simulate
-from cosim.system import load
+from cosim.master.simulator import SimulationStopped, simulate
+from cosim.files.system import load
 from test_master import AC, BC, CC
 from traces.reader import TraceError, read
 from traces.recover import recover
@@ -149,8 +149,8 @@ def test_a_cut_file_is_recovered_with_every_complete_chunk(recorded, tmp_path, f
 KILLED_RUN = """
 import os, signal, sys
 import traces.writer
-from cosim.system import load
-from cosim.simulator import simulate
+from cosim.files.system import load
+from cosim.master.simulator import simulate
 
 # Once past 2 s of simulated time, the process dies halfway through writing a chunk.
 store = traces.writer.TraceWriter._store
@@ -183,8 +183,8 @@ simulate(system.build(), system.step_size, 10.0, trace=sys.argv[2])
 KILLED_WHILE_QUEUED = """
 import os, signal, sys
 import traces.writer
-from cosim.system import load
-from cosim.simulator import simulate
+from cosim.files.system import load
+from cosim.master.simulator import simulate
 
 # Once past 2 s of simulated time, the stepping thread dies, whatever is still queued.
 write = traces.writer.TraceWriter.write
@@ -254,8 +254,9 @@ def _wait_for_growth(path, proc, size=300_000):
 
 
 def test_an_fmu_error_stops_the_run_and_keeps_the_trace(linkage, tmp_path):
-    from cosim.blocks import FmuBlock, SignalBlock
-    from cosim.diagram import Diagram
+    from cosim.fmi.fmi2 import FmuBlock
+    from cosim.master.blocks import SignalBlock
+    from cosim.master.diagram import Diagram
     plant = FmuBlock("plant", linkage, start_values={"Kp1": -1e6, "theta1_dev0": 1e-3})
     torque = SignalBlock("torque", {"u1": {"kind": "constant", "value": 0.0},
                                     "u2": {"kind": "constant", "value": 0.0}})
@@ -311,7 +312,7 @@ def test_info_plot_and_csv_export(recorded, tmp_path, capsys):
 def test_evenly_spaced_offsets_read_the_bytes_the_gather_reads():
     """The strided view taken for evenly spaced messages holds the same bytes as the
     gather any offsets take, and refuses an item past the end as the gather does."""
-    from traces.integrity import at_offsets, even_step
+    from traces._integrity import at_offsets, even_step
     records = np.random.default_rng(3).integers(0, 256, 10_000).astype(np.uint8)
     even = 17 + 478 * np.arange(20)
     assert even_step(even) == 478
@@ -339,7 +340,7 @@ def test_gathered_payloads_equal_the_official_readers_messages(tmp_path, impleme
     in each of MCAP's compressions (uncompressed records are read in place, in the
     buffers the reader reuses)."""
     from mcap.writer import CompressionType, Writer
-    from traces.chunks import Selection, payload_columns
+    from traces._chunks import Selection, payload_columns
     rng, path = np.random.default_rng(8), tmp_path / "mixed.mcap"
     sizes = {"empty": 0, "short": 5, "long": 300}
     with open(path, "wb") as f:
@@ -382,7 +383,7 @@ def test_chunk_indexes_giving_more_message_index_bytes_than_the_file_are_refused
     """The buffers for the message indexes are sized from the summary: a summary that
     gives more bytes than the file holds is named, before anything is allocated."""
     from types import SimpleNamespace
-    from traces.chunks import _index_blocks
+    from traces._chunks import _index_blocks
     indexes = [SimpleNamespace(message_index_length=n) for n in (100, 2**40)]
     with pytest.raises(TraceError, match=r"r.mcap: its chunk indexes give 1099511627876 "
                                          r"bytes of message indexes, more than the file's 5000"):
@@ -396,7 +397,7 @@ def test_message_indexes_outside_the_length_the_chunk_index_gives_are_read_where
     gives; a writer that gives too short a length still has each index read at its
     offset, to the same pairs."""
     from types import SimpleNamespace
-    from traces.chunks import _message_indexes
+    from traces._chunks import _message_indexes
     _, path, _ = recorded
     with open(path, "rb") as f:
         index = make_reader(f).get_summary().chunk_indexes[0]

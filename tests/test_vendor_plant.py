@@ -22,7 +22,7 @@ import pytest
 import vendor_arm
 from controllers.analysis import frequency_response
 from controllers.model import load as load_model
-from cosim import native
+from cosim.master import native
 from traces.reader import read
 
 SOURCES = Path(__file__).with_name("vendor_fmu")
@@ -128,9 +128,9 @@ def test_the_vendor_loop_as_an_ssp_package_runs_in_libcosim_as_in_our_master(cha
     transformations) in one package, run by libcosim's own SSP reader."""
     import dataclasses
 
-    from cosim import system as systems
-    from cosim.simulator import simulate
-    from cosim.ssp_export import export
+    from cosim.files import system as systems
+    from cosim.master.simulator import simulate
+    from cosim.files.ssp_export import export
     from external_masters import run_libcosim_ssp
     folder, _, _ = chain
     system = dataclasses.replace(systems.load(folder / "loop_VendorLqg.fmu.toml"),

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers.export import compiler, fmi_headers
+from cosim.fmi.export import compiler, fmi_headers
 from controllers.model import Model
 from controllers.rotation import rotate
 from controllers.zoh import c2d

@@ -82,7 +82,7 @@ class Layout:
         """(byte positions to gather (K,), the byte positions that fix the layout (F,),
         the Layout of payloads cut to the K bytes): the leaves ``paths``, with gaps of
         at most ``fill`` bytes between them kept too (fewer, longer runs to copy).  The
-        reader checks the F bytes in every payload as it gathers (``traces.chunks``)."""
+        reader checks the F bytes in every payload as it gathers (``traces._chunks``)."""
         spans = [(self.leaves[p][0], np.dtype(self.leaves[p][1]).itemsize) for p in paths]
         positions = _spanned(spans)
         gaps = np.flatnonzero((np.diff(positions) > 1) & (np.diff(positions) <= fill + 1))

@@ -8,8 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .files import save_figure
-from .reader import TraceError, join_field_name
+from traces.files import save_figure
+from traces.reader import TraceError, join_field_name
 
 
 @dataclass
@@ -25,7 +25,7 @@ class FieldDifference:
 
 
 #: Metadata that says which system made a trace and how it was wired
-#: (``cosim.simulator.run_metadata``): traces that differ here are different experiments.
+#: (``cosim.master.simulator.run_metadata``): traces that differ here are different experiments.
 SYSTEM_KEYS = ("system_file", "blocks", "connections")
 
 

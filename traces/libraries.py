@@ -1,5 +1,5 @@
 """Finding the project's compiled libraries: the master's stepping loop
-(``cosim/native``) and the trace reader's chunk scanner (``traces/native``), which
+(``cosim/master/native``) and the trace reader's chunk scanner (``traces/native``), which
 ``pip install .`` builds into their packages and ctypes loads.  Here, the lowest
 layer, so that both packages find them the same way."""
 import os

@@ -17,11 +17,11 @@ import numpy as np
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
-from .chunks import NotIndexed, payload_columns
-from .integrity import TraceError, check_data_section, check_footer
-from .naming import split_port
-from .recording import columns
-from .writer import MAGIC
+from traces._chunks import NotIndexed, payload_columns
+from traces._integrity import TraceError, check_data_section, check_footer
+from traces.naming import split_port
+from traces.recording import columns
+from traces.writer import MAGIC
 
 
 @dataclass
@@ -127,7 +127,7 @@ def float64_fields(schema):
 
 
 def read(path, channels=None):
-    """Read a finished trace, every CRC and index checked (``traces.integrity``).
+    """Read a finished trace, every CRC and index checked (``traces._integrity``).
 
     Parameters
     ----------
@@ -224,7 +224,7 @@ _CDR_BYTE_ORDER = {0x0000: ">f8", 0x0001: "<f8"}
 
 def _from_indexes(path, f, summary, wanted):
     """{topic: (time_ns (N,), values (N, fields))} of channels of plain float64 messages,
-    gathered through the message indexes (``traces.chunks``)."""
+    gathered through the message indexes (``traces._chunks``)."""
     payloads = payload_columns(path, f, summary, [channel_id for channel_id, _ in wanted.values()])
     out = {}
     for topic, (channel_id, n_fields) in wanted.items():

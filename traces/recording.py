@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .cdr_columns import Layout, LayoutError
-from .chunks import ROW_GAP, NotIndexed, Selection, payload_columns
-from .integrity import TraceError
+from traces.cdr_columns import Layout, LayoutError
+from traces._chunks import ROW_GAP, NotIndexed, Selection, payload_columns
+from traces._integrity import TraceError
 
 _PATH = re.compile(r"^[A-Za-z_]\w*(\[\d+\])*(\.[A-Za-z_]\w*(\[\d+\])*)*$")
 _STEP = re.compile(r"([A-Za-z_]\w*)|\[(\d+)\]")
@@ -94,7 +94,7 @@ def columns(path, topics, keep=None, progress=None):
     """{topic: (log time (N,) int64 [ns], {leaf path: values (N,)})} of whole channels.
 
     A channel whose messages share one CDR layout is read in whole columns through
-    the message indexes (``traces.chunks``, ``traces.cdr_columns``), and its first and
+    the message indexes (``traces._chunks``, ``traces.cdr_columns``), and its first and
     last messages are checked against the official decoder; any other goes through the
     official decoder message by message (``decoded_channels``).  ``keep`` ({topic: leaf paths}, optional)
     reads only those leaves of a channel and its header stamp: the fast path then

@@ -2,7 +2,7 @@
 full disk, a flipped byte).
 
 The file is walked record by record from the start.  Each chunk is checked
-(``traces.integrity``: it must decompress to its size and match its CRC); a
+(``traces._integrity``: it must decompress to its size and match its CRC); a
 chunk that fails is skipped and listed, and the walk goes on with the next
 record.  Where a record's framing itself is damaged (a length pointing past the
 file), the walk resumes at the next chunk that checks out, so every intact
@@ -22,9 +22,9 @@ from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from .files import atomic_output, refuse_inputs
-from .integrity import TraceError, unpack_chunk
-from .writer import MAGIC
+from traces.files import atomic_output, refuse_inputs
+from traces._integrity import TraceError, unpack_chunk
+from traces.writer import MAGIC
 
 _RECORD_HEAD = struct.Struct("<BQ")
 _OPCODES = set(Opcode)

@@ -56,11 +56,11 @@ from pathlib import Path
 import lz4.frame
 import numpy as np
 import zstandard
-from isal.isal_zlib import crc32  # zlib's CRC-32, as MCAP uses, at ~10x zlib's speed
+from isal.isal_zlib import crc32
 from mcap.opcode import Opcode
 
-from .files import OutputError, check_folder, exclusive_lock
-from .naming import field_names, message_names, topic_names
+from traces.files import OutputError, check_folder, exclusive_lock
+from traces.naming import field_names, message_names, topic_names
 
 MAGIC = b"\x89MCAP0\r\n"
 PROFILE = "ros2"

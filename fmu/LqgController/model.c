@@ -1,5 +1,5 @@
 /* A discrete linear controller, exported from a controller file by
- * controllers/export.py (`cosim export-controller`):
+ * cosim/fmi/export.py (`cosim export-controller`):
  *
  *   x(k+1) = A x(k) + B v(k),   u(k) = C x(k) + D v(k),   sample time SAMPLE_TIME [s]
  *

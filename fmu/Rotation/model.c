@@ -1,5 +1,5 @@
 /* The accelerometer rotation (6.14) as an FMU, for SSP packages of systems that
- * hold a rotation block (`cosim export-ssp`, cosim/ssp_export.py).
+ * hold a rotation block (`cosim export-ssp`, cosim/files/ssp_export.py).
  *
  * Inputs acc_n, acc_t, theta1, theta2; outputs y_acc1, y_acc2, computed from the
  * inputs whenever they are read (direct feedthrough), by the same C function as

@@ -1,5 +1,5 @@
 /* A signal block as an FMU, for SSP packages (`cosim export-ssp`,
- * cosim/ssp_fmus.py): one output per signal, no inputs.
+ * cosim/files/ssp_fmus.py): one output per signal, no inputs.
  *
  * Like the master's SignalBlock, every value comes from the integer step index
  * k, never from an accumulated time: t = k * SAMPLE_TIME, with SAMPLE_TIME the

@@ -8,8 +8,8 @@ compares the bundled TwoMass3.fmu and TwoMass.fmu, the FMI 3.0 and FMI 2.0
 builds of one model.c.  Prints, in µs per step of h = 1e-4 s: the block alone
 (output + advance in a Python loop, the best of 40 runs of 2000 steps, so other
 load on the machine inflates it least), and whole open-loop runs of 5 s through
-``simulate``, in cosim.native's C loop when its library is built
-(``LINKAGE_COSIM_NATIVE_LIB``, see cosim/native.py) and in the Python loop.  In
+``simulate``, in cosim.master.native's C loop when its library is built
+(``LINKAGE_COSIM_NATIVE_LIB``, see cosim/master/native.py) and in the Python loop.  In
 the C loop the FMI 3.0 calls are callbacks into Python (CALL ops).
 """
 import sys
@@ -17,12 +17,14 @@ import time
 
 import numpy as np
 
-from cosim import fmus, native
-from cosim.blocks import FmuBlock, SignalBlock
-from cosim.diagram import Diagram
-from cosim.program import BlockSteps
-from cosim.fmu3 import Fmu3Block
-from cosim.simulator import simulate
+from cosim.fmi import fmus
+from cosim.master import native
+from cosim.fmi.fmi2 import FmuBlock
+from cosim.master.blocks import SignalBlock
+from cosim.master.diagram import Diagram
+from cosim.master.program import BlockSteps
+from cosim.fmi.fmi3 import Fmu3Block
+from cosim.master.simulator import simulate
 
 H, RUNS, STEPS = 1e-4, 40, 2000
 MAPPING = {"u1": ("u1", 2.0, 0.0), "x1": ("x1", 1e3, 0.0)}

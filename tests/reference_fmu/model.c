@@ -1,6 +1,6 @@
 /* A reference source for the ecos test: r_i = a_i sin(2 pi f_i t_k), t_k = k SAMPLE_TIME,
  * from the sample counter k, so it matches cosim's SignalBlock "sines" term by term.
- * A sampled-data model on the shared glue, built by controllers.export.build_sampled_fmu.
+ * A sampled-data model on the shared glue, built by cosim.fmi.export.build_sampled_fmu.
  */
 #include <math.h>
 #include "model.h"

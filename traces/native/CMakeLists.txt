@@ -1,4 +1,4 @@
-# The chunk scanner of the MCAP reader, which traces/scan.py loads with ctypes.
+# The chunk scanner of the MCAP reader, which traces/_scan.py loads with ctypes.
 # Included from fmu/CMakeLists.txt, so `pip install .` builds it into traces/.
 add_library(traces_native SHARED scan.c)
 target_compile_options(traces_native PRIVATE -O2 -Wall -Wextra)

@@ -1,7 +1,7 @@
 /* The per-message work of reading an MCAP chunk through its message indexes, in C,
- * in one walk over each index: traces/scan.py calls scan_chunk through ctypes, which
+ * in one walk over each index: traces/_scan.py calls scan_chunk through ctypes, which
  * lets go of the GIL for the call, so the reader's worker threads scan chunks side by
- * side.  The numpy code in traces/scan.py does the same checks and copies where this
+ * side.  The numpy code in traces/_scan.py does the same checks and copies where this
  * library is not built; the tests hold both to the same answers.
  *
  * A chunk's records are MCAP records back to back (https://mcap.dev/spec).  A
@@ -23,7 +23,7 @@
 
 enum { MESSAGE = 0x05, RECORD_HEAD = 9, MESSAGE_HEAD = 23, PAYLOAD_START = 31 };
 
-/* What scan_chunk found; traces/scan.py raises the matching error. */
+/* What scan_chunk found; traces/_scan.py raises the matching error. */
 enum { OK = 0, INDEX_MISMATCH = 1, NOT_TILED = 2, OTHER_SIZE = 3, NO_MEMORY = 4 };
 
 /* One run of consecutive bytes a reader keeps of each payload. */
@@ -209,7 +209,7 @@ static int walk_index(const uint8_t *records, uint64_t size, Index *index, Span 
  * message) but sorted together (N log N), as a chunk of many channels needs. */
 enum { MERGED_AT_MOST = 8 };
 
-/* The sizes of Run, Gather and Index [bytes], which traces/scan.py compares with its
+/* The sizes of Run, Gather and Index [bytes], which traces/_scan.py compares with its
  * own before the first call: a stale library would read other fields. */
 EXPORT void scan_sizes(int64_t sizes[3]) {
     sizes[0] = (int64_t)sizeof(Run);

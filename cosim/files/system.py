@@ -1,0 +1,418 @@
+"""System files: a diagram, its FMUs, parameters and wiring, in TOML.
+
+A user swaps our plant for a vendor's by editing only this file.  Example::
+
+    step_size = 1e-4                      # [s], the master's step
+    stop_time = 10.0                      # [s], default for `cosim run`
+    coupling = "gauss-seidel"             # or "jacobi", as libcosim and ecos (cosim.master.diagram)
+    connections = ["reference.r1 -> controller.r1", "plant.acc_n -> rotation.acc_n"]
+
+    [blocks.plant]
+    file = "TwoBarLinkage.fmu"            # a path (relative to this file) or a bundled FMU
+    parameters = { acc_noise_std = 0.01 } # parameter and start values
+    [blocks.plant.mapping]                # port = scale * variable + offset
+    acc_n = { variable = "tipAccel.n", scale = 1.0, offset = 0.0 }
+    theta1 = "q1"                         # another name only
+
+    [blocks.rotation]
+    type = "rotation"                     # (6.14): acc_n, acc_t, theta1, theta2 -> y_acc1, y_acc2
+
+    [blocks.controller]
+    file = "controller.json"              # a controller file; or "LqgController.fmu"
+
+    [blocks.reference]
+    type = "signal"
+    r1 = { kind = "sines", amplitudes = [1e-3], frequencies = [6.36], unit = "m" }
+
+    [trace]
+    path = "run.mcap"                     # optional; `cosim run --trace` overrides it
+    every = 10                            # optional: record every 10th step (long runs)
+    channels = ["plant", "controller"]    # optional: only these blocks' outputs
+    compression = "zstd"                  # optional: smaller files; default "lz4", faster
+
+    [identification]                      # optional: what `cosim identify` drives and measures
+    excite = ["plant.u1", "plant.u2"]
+    accelerations = ["plant.acc1", "plant.acc2"]
+    amplitude = 1.0                       # std of the held white excitation, the ports' units
+
+The block type follows from ``file`` (``.fmu``: an FMU, ``.json``: a
+controller file run by a StateSpaceBlock) unless ``type`` says otherwise.  An
+FMU block's ports are the FMU's inputs and outputs, renamed by ``mapping``;
+``inputs``/``outputs`` lists choose a subset.  Paths, including the trace's,
+are relative to the system file's folder.  Every error names the file, the
+block and the valid choices.
+"""
+import contextlib
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..fmi import fmus
+from ..fmi.fmi2 import FmuBlock
+from ..master.blocks import SignalBlock, accelerometer_rotation, controller_block
+from ..master.diagram import COUPLINGS, Diagram
+from ..fmi.base import FmuError, read_fmu, variable
+from ..fmi.fmi3 import Fmu3Block
+
+_TOP_KEYS = {"step_size", "stop_time", "coupling", "connections", "blocks", "trace",
+             "identification"}
+#: The [identification] table: the ports the experiment drives and measures (lists of
+#: "block.port"), the excitation (cosim.files.excitations), the experiment's and the
+#: estimators' settings (cosim.workflows.identification), and the frequencies [Hz] the compliance
+#: is reported at.
+IDENTIFICATION_KEYS = {"excite", "accelerations", "positions", "excitation", "amplitude", "hold",
+                       "duration", "rest", "seed", "noise", "order", "horizon", "weighting",
+                       "decimation", "compliance", "integral", "pickup", "frequencies"}
+
+
+class SystemFileError(ValueError):
+    """A system file that cannot be built; the message names the file and the fix."""
+
+
+@dataclass
+class System:
+    """A parsed system file: ``build()`` makes a fresh Diagram of new block instances."""
+
+    path: Path
+    text: str
+    step_size: float
+    stop_time: float
+    connections: list
+    blocks: dict
+    trace: dict
+    coupling: str = "gauss-seidel"
+    #: the [identification] table, checked for its keys and port lists ({} if none)
+    identification: dict = None
+
+    def input_files(self):
+        """The files a run reads: this system file and its blocks' files (FMUs, controller
+        files) that exist."""
+        files = [self.path]
+        for name, spec in self.blocks.items():
+            if "file" in spec:
+                with contextlib.suppress(SystemFileError):  # reported when the block is built
+                    files.append(self.file_of(name))
+        return files
+
+    def file_of(self, name):
+        """The file of block ``name``: its path (relative to this file's folder), or a
+        bundled FMU; SystemFileError if neither exists."""
+        return _resolve_file(self, name, str(self.blocks[name]["file"]))
+
+    def build(self, only=None):
+        """Instantiate the blocks (all, or the names in ``only``) and wire them with the
+        file's ``coupling``.
+
+        With ``only``, the blocks are returned as a dict and not wired.
+        """
+        names = list(self.blocks) if only is None else list(only)
+        built, name = {}, None
+        try:
+            for name in names:
+                built[name] = _build_block(self, name)
+            name = None
+            if only is not None:
+                return built
+            return Diagram(list(built.values()), self.connections, self.coupling)
+        except (ValueError, FmuError) as e:
+            for b in built.values():
+                b.close()
+            if isinstance(e, SystemFileError):
+                raise
+            where = f"{self.path}: blocks.{name}" if name else f"{self.path}"
+            raise SystemFileError(f"{where}: {e}") from None
+
+
+def load(path):
+    """Parse and check a system file (TOML); FMUs are opened only by ``System.build``."""
+    path = Path(path)
+    text, data = read_toml(path, "System file")
+    no_unknown_keys(path, "the top level", data, _TOP_KEYS)
+    if "step_size" not in data:
+        raise SystemFileError(f"{path}: no step_size; give the master's step in s, e.g. "
+                          f"step_size = 1e-4.")
+    step = _positive(path, "step_size", data["step_size"])
+    stop = _positive(path, "stop_time", data.get("stop_time", 1.0))
+    blocks = data.get("blocks", {})
+    if not isinstance(blocks, dict):
+        raise SystemFileError(f"{path}: blocks = {blocks!r}; blocks are tables, "
+                              f"[blocks.<name>], one per block.")
+    if not blocks:
+        raise SystemFileError(f"{path}: no [blocks.<name>] tables; a system needs blocks.")
+    for name, spec in blocks.items():
+        if not isinstance(spec, dict):
+            raise SystemFileError(f"{path}: blocks.{name} must be a table.")
+        if "type" not in spec:
+            spec["type"] = _type_from_file(path, name, spec)
+    coupling = data.get("coupling", "gauss-seidel")
+    if coupling not in COUPLINGS:
+        raise SystemFileError(f"{path}: coupling = {coupling!r}; valid: "
+                              f"{', '.join(map(repr, COUPLINGS))}.")
+    connections = data.get("connections", [])
+    if not isinstance(connections, list):
+        raise SystemFileError(f"{path}: connections = {connections!r}; give a list of "
+                              f"\"block.output -> block.input\" strings.")
+    connections = [_connection(path, c) for c in connections]
+    trace = data.get("trace", {})
+    if not isinstance(trace, dict):
+        raise SystemFileError(f"{path}: trace = {trace!r}; the trace options are a table, "
+                              f"[trace], with path, every, channels, compression.")
+    trace = dict(trace)
+    no_unknown_keys(path, "[trace]", trace, {"path", "every", "channels", "compression"})
+    if "path" in trace:  # like every path in the file, relative to its folder
+        if not isinstance(trace["path"], str) or not trace["path"]:
+            raise SystemFileError(f"{path}: [trace] path = {trace['path']!r}; give a file "
+                                  f"name, e.g. \"run.mcap\".")
+        trace["path"] = str(path.parent / trace["path"])
+    _check_trace_options(path, trace, blocks)
+    identification = identification_table(path, data.get("identification", {}), blocks)
+    return System(path, text, step, stop, connections, blocks, trace, coupling, identification)
+
+
+def read_toml(path, what):
+    """(text, table) of the TOML file ``path``, a ``what`` ("System file", "Study file")."""
+    if not path.is_file():
+        raise SystemFileError(f"{what} not found: {path}")
+    text = path.read_text()
+    try:
+        return text, tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SystemFileError(f"{path}: not valid TOML ({e}).") from None
+
+
+def identification_table(path, table, blocks, where="[identification]"):
+    """The [identification] table (or a study file's ``where`` = [experiment]) with its
+    port lists checked for form and block names (the ports themselves are checked against
+    the built blocks by the experiment)."""
+    if not isinstance(table, dict):
+        raise SystemFileError(f"{path}: {where[1:-1]} = {table!r}; it is a table, "
+                              f"{where}, with excite, accelerations and settings.")
+    no_unknown_keys(path, where, table, IDENTIFICATION_KEYS)
+    if not table:
+        return {}
+    if not {"excite", "accelerations"} <= set(table):
+        raise SystemFileError(f"{path}: {where} needs excite (the input ports the "
+                              f"experiment drives) and accelerations (the measured output "
+                              f"ports), as lists of \"block.port\".")
+    for key in ("excite", "accelerations", "positions"):
+        ports = table.get(key, [])
+        if not isinstance(ports, list) or not all(isinstance(p, str) for p in ports) or (
+                key != "positions" and not ports):
+            raise SystemFileError(f"{path}: {where} {key} = {ports!r}; give a list of "
+                                  f"\"block.port\" names.")
+        for port in ports:
+            block = port.partition(".")[0]
+            if "." not in port or block not in blocks:
+                raise SystemFileError(f"{path}: {where} {key}: {port!r} is not "
+                                      f"\"block.port\" of a block in the file ({', '.join(blocks)}).")
+    return dict(table)
+
+
+def coupling_warnings(system):
+    """Warnings for controller files whose own analysis finds them unstable under the
+    system's coupling (a paper-timing design in a Jacobi master), with the numbers."""
+    from controllers import robustness_report
+    from controllers.controller_file import load as load_controller
+    out = []
+    for name, spec in system.blocks.items():
+        if spec["type"] != "state_space" or "file" not in spec:
+            continue
+        file = _resolve_file(system, name, str(spec["file"]))
+        controller = load_controller(file)
+        report = robustness_report.of(controller, file)
+        verdict = report.couplings.get(system.coupling) if report else None
+        if verdict is not None and not verdict.stable:
+            out.append(f"{system.path}: blocks.{name}: {file.name} has '{controller.timing}' "
+                       f"timing; its design analysis finds the loop UNSTABLE under "
+                       f"{system.coupling} coupling (rho(A_cl) = "
+                       f"{verdict.closed_loop_spectral_radius:.4g}): expect the run to "
+                       f"diverge. `cosim design --timing "
+                       f"{'delayed' if system.coupling == 'jacobi' else 'paper'}` fits this "
+                       f"coupling.")
+        elif verdict is None and controller.timing == "paper" and system.coupling == "jacobi":
+            out.append(f"{system.path}: blocks.{name}: {file.name} has 'paper' timing and no "
+                       f"analysis under jacobi coupling; such designs are usually unstable "
+                       f"there (check with `cosim analyse`).")
+    return out
+
+
+def _check_trace_options(path, trace, blocks):
+    every = trace.get("every", 1)
+    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+        raise SystemFileError(f"{path}: [trace] every = {every!r}; give a whole number of steps "
+                              f">= 1 (1 records every step).")
+    from traces.writer import COMPRESSORS
+    compression = trace.get("compression", "lz4")
+    if compression not in COMPRESSORS:
+        raise SystemFileError(f"{path}: [trace] compression = {compression!r}; valid: "
+                              f"{', '.join(map(repr, COMPRESSORS))}.")
+    channels = trace.get("channels")
+    if channels is not None:
+        unknown = [c for c in channels if c not in blocks] if isinstance(channels, list) else None
+        if unknown is None or unknown or not channels:
+            raise SystemFileError(f"{path}: [trace] channels = {channels!r}; give a list of "
+                                  f"block names from: {', '.join(blocks)}.")
+
+
+def _positive(path, key, value):
+    if not isinstance(value, (int, float)) or not value > 0:
+        raise SystemFileError(f"{path}: {key} = {value!r}; it must be a positive number of seconds.")
+    return float(value)
+
+
+def no_unknown_keys(path, where, table, valid):
+    unknown = sorted(set(table) - set(valid))
+    if unknown:
+        raise SystemFileError(f"{path}: unknown key(s) {', '.join(unknown)} in {where}; valid keys: "
+                          f"{', '.join(sorted(valid))}.")
+
+
+def _type_from_file(path, name, spec):
+    file = str(spec.get("file", ""))
+    for suffix, kind in ((".fmu", "fmu"), (".json", "state_space")):
+        if file.endswith(suffix):
+            return kind
+    raise SystemFileError(f"{path}: blocks.{name} needs a type ({', '.join(BLOCK_TYPES)}) "
+                      f"or a file ending in .fmu or .json.")
+
+
+def _connection(path, text):
+    src, arrow, dst = str(text).partition("->")
+    if not arrow or not src.strip() or not dst.strip():
+        raise SystemFileError(f"{path}: connection {text!r} is not of the form "
+                          f"\"block.output -> block.input\".")
+    return src.strip(), dst.strip()
+
+
+def _resolve_file(system, name, file):
+    candidate = Path(file)
+    if not candidate.is_absolute():
+        candidate = system.path.parent / candidate
+    if candidate.exists():
+        return candidate
+    if file.endswith(".fmu") and Path(file).stem in fmus.names():
+        return fmus.path(Path(file).stem)
+    bundled = f" or a bundled FMU ({', '.join(fmus.names())})" if file.endswith(".fmu") else ""
+    raise SystemFileError(f"{system.path}: blocks.{name}: file '{file}' not found (relative paths "
+                      f"start at the system file's folder){bundled}.")
+
+
+def _build_block(system, name):
+    spec = system.blocks[name]
+    kind = BLOCK_TYPES.get(spec["type"])
+    if kind is None:
+        raise SystemFileError(f"{system.path}: blocks.{name}: unknown type {spec['type']!r}; "
+                              f"valid types: {', '.join(BLOCK_TYPES)}.")
+    if kind.keys is not None:
+        no_unknown_keys(system.path, f"blocks.{name}", spec, kind.keys)
+    if kind.file and "file" not in spec:
+        raise SystemFileError(f"{system.path}: blocks.{name} ({spec['type']}) needs a file.")
+    file = _resolve_file(system, name, str(spec["file"])) if kind.file else None
+    return kind.build(system, name, spec, file)
+
+
+def _signal_block(system, name, spec, file):
+    return SignalBlock(name, {k: v for k, v in spec.items() if k != "type"})
+
+
+def _rotation_block(system, name, spec, file):
+    return accelerometer_rotation(name)
+
+
+def _state_space_block(system, name, spec, file):
+    from controllers.controller_file import load as load_controller
+    controller = load_controller(file)
+    if abs(controller.ts - system.step_size) > 1e-12 * system.step_size:
+        raise SystemFileError(f"{system.path}: blocks.{name}: {file.name} has the sample time "
+                              f"{controller.ts} s, but step_size is {system.step_size} s; "
+                              f"set step_size = {controller.ts} or resample the controller.")
+    return controller_block(controller, name)
+
+
+def _fmu_block(system, name, spec, file):
+    md = read_fmu(file, versions=("2.0", "3.0"))
+    if md.coSimulation is None:
+        raise SystemFileError(f"{system.path}: blocks.{name}: {file} offers no Co-Simulation "
+                              f"interface (only Model Exchange); the master needs a Co-Simulation FMU.")
+    _check_step(system, name, md, file)
+    _check_parameters(system, name, md, spec.get("parameters", {}))
+    mapping = {port: mapping_entry(system, name, port, m)
+               for port, m in spec.get("mapping", {}).items()}
+    renamed = {m[0]: port for port, m in mapping.items()}
+
+    def ports(causality):
+        return [renamed.get(v.name, v.name) for v in md.modelVariables
+                if v.causality == causality]
+    return fmu_block(name, file, md, inputs=spec.get("inputs", ports("input")),
+                     outputs=spec.get("outputs", ports("output")),
+                     start_values=spec.get("parameters", {}), mapping=mapping)
+
+
+def fmu_block(name, file, md=None, **options):
+    """An ``FmuBlock`` (FMI 2.0) or ``Fmu3Block`` (FMI 3.0) for ``file``, by its version."""
+    md = md or read_fmu(file, versions=("2.0", "3.0"))
+    return (FmuBlock if md.fmiVersion == "2.0" else Fmu3Block)(name, file, **options)
+
+
+@dataclass(frozen=True)
+class BlockType:
+    """A block type of the system files: its keys (None: any, e.g. a signal block's signal
+    names), whether it needs a ``file``, and ``build(system, name, spec, file)``."""
+
+    keys: frozenset
+    build: object
+    file: bool = False
+
+
+#: Every block type a system file may name; a new type is a block class and one line here.
+BLOCK_TYPES = {
+    "fmu": BlockType(frozenset({"type", "file", "parameters", "mapping", "inputs", "outputs"}),
+                     _fmu_block, file=True),
+    "state_space": BlockType(frozenset({"type", "file"}), _state_space_block, file=True),
+    "rotation": BlockType(frozenset({"type"}), _rotation_block),
+    "signal": BlockType(None, _signal_block),
+}
+
+
+def _check_parameters(system, name, md, parameters):
+    """Names of start values must be parameters or inputs of the FMU (with close matches)."""
+    for key in parameters:
+        try:
+            var = variable(md, key)
+        except FmuError as e:
+            raise SystemFileError(f"{system.path}: blocks.{name}.parameters: {e}") from None
+        if var.causality not in ("parameter", "input"):
+            raise SystemFileError(f"{system.path}: blocks.{name}.parameters: '{key}' has "
+                                  f"causality '{var.causality}'; only parameters and inputs "
+                                  f"take start values.")
+
+
+def mapping_variable(system, name, port):
+    """(variable, scale, offset[, unit]) behind ``port`` of FMU block ``name``: port = scale *
+    variable + offset (the variable of the same name, unscaled, when the mapping is silent)."""
+    entry = system.blocks[name].get("mapping", {}).get(port, port)
+    return mapping_entry(system, name, port, entry)
+
+
+def mapping_entry(system, name, port, entry):
+    """(variable, scale, offset[, unit]) of a mapping entry of block ``name``, checked."""
+    if isinstance(entry, str):
+        return (entry, 1.0, 0.0)
+    if not isinstance(entry, dict) or "variable" not in entry:
+        raise SystemFileError(f"{system.path}: blocks.{name}.mapping.{port} must be a variable "
+                              f"name or a table with variable, and optionally scale, offset and unit.")
+    no_unknown_keys(system.path, f"blocks.{name}.mapping.{port}", entry,
+                     {"variable", "scale", "offset", "unit"})
+    base = (entry["variable"], float(entry.get("scale", 1.0)), float(entry.get("offset", 0.0)))
+    return base + ((entry["unit"],) if "unit" in entry else ())
+
+
+def _check_step(system, name, md, file):
+    """An FMU with a fixed step refuses any other; say so before the run starts."""
+    cs = md.coSimulation
+    fixed = md.defaultExperiment.stepSize if md.defaultExperiment else None
+    if cs.canHandleVariableCommunicationStepSize is False and fixed is not None:
+        if abs(float(fixed) - system.step_size) > 1e-12 * float(fixed):
+            raise SystemFileError(f"{system.path}: blocks.{name}: {file.name} cannot vary its step "
+                              f"and declares stepSize {fixed} s, but step_size is "
+                              f"{system.step_size} s. Set step_size = {fixed}.")

@@ -1,0 +1,337 @@
+"""A thin, faithful layer over fmpy at the FMI boundary.
+
+It adds only what fmpy leaves to the caller: clear errors that carry the FMU's
+own log messages, lookup of variables by name with the valid names in the
+message, and typed setting of start values.  Everything else is fmpy's
+``FMU2Slave`` / ``FMU2Model``, used as they are.
+"""
+import difflib
+import shutil
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import ctypes
+
+import fmpy
+import numpy as np
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+from ..master.blocks import Block
+
+_STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
+
+
+class FmuError(RuntimeError):
+    """An FMU is unusable or refused a call.  The message holds the FMU's log."""
+
+
+@dataclass
+class FmuLog:
+    """Collects an FMU instance's log messages through the FMI logger callback."""
+
+    messages: list = field(default_factory=list)
+
+    def __post_init__(self):
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self.callbacks.allocateMemory = fmpy.fmi2.defaultCallbacks.allocateMemory
+        self.callbacks.freeMemory = fmpy.fmi2.defaultCallbacks.freeMemory
+
+    def _log(self, env, instance_name, status, category, message):
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        self.messages.append(f"[{label}] {message.decode('utf-8', 'replace')}")
+
+    def text(self):
+        return "\n".join(self.messages) if self.messages else "(the FMU logged nothing)"
+
+
+def read_fmu(path, versions=("2.0",)):
+    """Read and check an FMU's model description.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.fmu`` file.
+    versions : tuple of str
+        The FMI versions the caller can run; "3.0" accepts every FMI 3.x.
+        Most of the package drives FMUs through FMI 2.0 calls, hence the default.
+
+    Returns
+    -------
+    fmpy.model_description.ModelDescription
+
+    Raises
+    ------
+    FmuError
+        If the file is missing, is not an FMU, or is not of one of ``versions``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FmuError(f"FMU file not found: {path}")
+    try:
+        md = fmpy.read_model_description(str(path))
+    except Exception as e:
+        raise FmuError(f"{path} is not a readable FMU: {e}") from e
+    version = "3.0" if md.fmiVersion.startswith("3.") else md.fmiVersion
+    if version not in versions:
+        takes = " or ".join(f"FMI {v}" for v in versions)
+        raise FmuError(f"{path} is an FMI {md.fmiVersion} FMU; this function takes {takes}. "
+                       f"Export the model as {takes}.")
+    return md
+
+
+def variable(md, name):
+    """Return the model variable called ``name``; the error lists close valid names."""
+    for v in md.modelVariables:
+        if v.name == name:
+            return v
+    names = [v.name for v in md.modelVariables]
+    close = difflib.get_close_matches(name, names, n=5, cutoff=0.5)
+    hint = f" Did you mean {', '.join(close)}?" if close else ""
+    raise FmuError(f"{md.modelName} has no variable '{name}'.{hint} "
+                   f"Valid names: {', '.join(names)}.")
+
+
+@contextmanager
+def fmu_errors(log, context):
+    """Turn fmpy's FMI call failures into an ``FmuError`` with the FMU's log."""
+    try:
+        yield
+    except FMICallException as e:
+        raise FmuError(f"{context}: {e}\n{log.text()}") from None
+
+
+def load_binary(path, md, cls, identifier, platform, instance_name=None):
+    """Unzip the FMU ``path`` and load its binary for ``platform`` as fmpy's ``cls``:
+    ``(unzip folder, fmpy object)``.  If the binary cannot be loaded (none for this
+    platform, or a broken one), the folder is removed and FmuError says what is missing."""
+    unzip_dir = fmpy.extract(str(path))
+    try:
+        return unzip_dir, cls(guid=md.guid, unzipDirectory=unzip_dir, modelIdentifier=identifier,
+                              instanceName=instance_name or md.modelName)
+    except Exception as e:  # fmpy raises a bare Exception for a missing or bad library
+        offered = sorted(p.name for p in (Path(unzip_dir) / "binaries").glob("*"))
+        shutil.rmtree(unzip_dir, ignore_errors=True)
+        raise FmuError(f"{path}: cannot load its {platform} binary ({e}). The FMU must contain "
+                       f"binaries/{platform}/{identifier}{fmpy.sharedLibraryExtension}; it has "
+                       f"binaries for: {', '.join(offered) or 'no platform'}.") from None
+
+
+class InstanceBase:
+    """What FMI 2 and FMI 3 instances share (FMPy's ``_FMU`` pattern): the log-backed
+    ``errors``, value references by name, and ``close``, safe to repeat.  Subclasses set
+    ``md``, ``log``, ``fmu`` (the fmpy object) and ``unzip_dir``."""
+
+    def errors(self, context):
+        return fmu_errors(self.log, context)
+
+    def vr(self, name):
+        """Return the value reference of the variable ``name``."""
+        return variable(self.md, name).valueReference
+
+    def close(self):
+        """Terminate if possible and free the instance and its library; safe to repeat."""
+        if self.fmu is None:
+            return
+        try:
+            self.fmu.terminate()
+        except FMICallException:
+            pass  # an instance in the error state (or never initialized) cannot terminate
+        self.fmu.freeInstance()
+        self.fmu = None
+        shutil.rmtree(self.unzip_dir, ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class FmuBlockBase(Block):
+    """What the FMI 2.0 and FMI 3.0 blocks share (FMPy's ``_FMU`` base is the model):
+    the ports, the mapping and its conversions, the units and the checks.
+
+    A subclass opens the instance (``_open``), says which variables can be ports
+    (``_check_port_type``), sets up its buffers and FMI calls (``_bind``) and
+    describes its FMI calls (``_write_ops``, ``_read_ops``, ``_step_ops``); the step
+    sequence around them is this class's (``output_ops``, ``advance_ops``).
+
+    Parameters
+    ----------
+    path : str or Path
+    inputs, outputs : list of str
+        The port names (default: all the FMU's inputs and outputs, named as in
+        the FMU).
+    start_values : dict, optional
+        Parameter and start values set before initialization.
+    mapping : dict, optional
+        ``{port: (variable, scale, offset[, unit])}`` for ports whose FMU variable has
+        another name, unit or sign (a vendor's plant).  In both directions
+        ``port = scale * variable + offset``: outputs are converted after they are
+        read from the FMU, inputs before they are set.  Ports not listed map to the
+        variable of the same name, unscaled.
+    """
+
+    def __init__(self, name, path, inputs=None, outputs=None, start_values=None, mapping=None):
+        self.path, self.start_values = path, dict(start_values or {})
+        self.mapping = {port: tuple(m) for port, m in (mapping or {}).items()}
+        self.instance = self._open(path, name)
+        md = self.instance.md
+        inputs = inputs if inputs is not None else [
+            v.name for v in md.modelVariables if v.causality == "input"]
+        outputs = outputs if outputs is not None else [
+            v.name for v in md.modelVariables if v.causality == "output"]
+        super().__init__(name, inputs, outputs)
+        try:
+            unknown = sorted(set(self.mapping) - set(self.inputs) - set(self.outputs))
+            if unknown:
+                raise FmuError(f"{self.name}: the mapping names {', '.join(unknown)}, which are "
+                               f"not ports of this block; ports: "
+                               f"{', '.join(self.inputs + self.outputs)}.")
+            self._check_causality(md, self.inputs, "input")
+            self._check_causality(md, self.outputs, "output")
+            self.units = {p: u for p in self.inputs + self.outputs if (u := self._unit(md, p))}
+            # Mapped ports go through a second buffer of FMU values; unmapped blocks
+            # pass the port buffers themselves, so the common case costs nothing.
+            self._u_conv = self._conversion(self.inputs, inverse=True)
+            self._y_conv = self._conversion(self.outputs, inverse=False)
+            self._u_fmu = self.u if self._u_conv is None else np.zeros(len(self.inputs))
+            self._y_fmu = self.y if self._y_conv is None else np.zeros(len(self.outputs))
+            self._bind(md)
+        except FmuError:
+            self.instance.close()  # a refused block leaves no instance or unzipped copy behind
+            raise
+        self._h = 0.0
+
+    def _open(self, path, name):
+        """The instance (``cosim.fmi.base.InstanceBase``) of the FMU at ``path``."""
+        raise NotImplementedError
+
+    def _check_port_type(self, port, name, var):
+        """Raise FmuError if variable ``var`` (``name``) cannot be the port ``port``."""
+        raise NotImplementedError
+
+    def _bind(self, md):
+        """Value references, FMU-side buffers and the per-step FMI calls."""
+        raise NotImplementedError
+
+    def variable_name(self, port):
+        """The FMU variable behind ``port``."""
+        return self.mapping.get(port, (port,))[0]
+
+    def _unit(self, md, port):
+        return port_unit(md, self.mapping.get(port, (port, 1.0, 0.0)), self.name)
+
+    def _references(self, ports):
+        return (ctypes.c_uint * len(ports))(
+            *(self.instance.vr(self.variable_name(p)) for p in ports))
+
+    def _conversion(self, ports, inverse):
+        """(gain, bias) arrays turning one side's values into the other's, or None."""
+        scale = np.array([float(self.mapping.get(p, (p, 1.0, 0.0))[1]) for p in ports])
+        offset = np.array([float(self.mapping.get(p, (p, 1.0, 0.0))[2]) for p in ports])
+        if np.any(scale == 0) or not np.all(np.isfinite(scale)) or not np.all(np.isfinite(offset)):
+            raise FmuError(f"{self.name}: a mapping scale is zero or a scale or offset is not "
+                           f"finite; scales must be nonzero numbers.")
+        if np.all(scale == 1.0) and np.all(offset == 0.0):
+            return None
+        # inputs: variable = (port - offset) / scale; outputs: port = scale * variable + offset
+        return (1.0 / scale, -offset / scale) if inverse else (scale, offset)
+
+    def _check_causality(self, md, ports, causality):
+        for port in ports:
+            name = self.variable_name(port)
+            var = _variable(md, name, self.name)
+            if var.causality != causality:
+                valid = [x.name for x in md.modelVariables if x.causality == causality]
+                raise FmuError(f"{self.name}: '{name}' has causality '{var.causality}', so it "
+                               f"cannot be an {causality} port. {causality.capitalize()}s of "
+                               f"{md.modelName}: {', '.join(valid)}.")
+            self._check_port_type(port, name, var)
+
+    def _write_ops(self, program):
+        """_u_fmu to the FMU (the version's set calls)."""
+        raise NotImplementedError
+
+    def _read_ops(self, program):
+        """_y_fmu from the FMU (the version's get calls)."""
+        raise NotImplementedError
+
+    def _step_ops(self, program):
+        """The version's doStep from t_k = k h over h."""
+        raise NotImplementedError
+
+    def output_ops(self, program):
+        """[The inputs,] the get calls, the outputs through the mapping."""
+        if self.inputs_early:
+            self._input_ops(program)
+        self._read_ops(program)
+        if self._y_conv is not None:  # port = scale * variable + offset
+            program.add("AFFINE", len(self.outputs), dst=self.y, src=self._y_fmu,
+                        a=self._y_conv[0], b=self._y_conv[1])
+
+    def advance_ops(self, program):
+        """[The inputs,] the doStep."""
+        if not self.inputs_early:  # its inputs arrive after all outputs of step k are read
+            self._input_ops(program)
+        self._step_ops(program)
+
+    def _input_ops(self, program):
+        """The inputs through the mapping, then the set calls."""
+        if self._u_conv is not None:
+            program.add("AFFINE", len(self.inputs), dst=self._u_fmu, src=self.u,
+                        a=self._u_conv[0], b=self._u_conv[1])
+        self._write_ops(program)
+
+    def initial_ops(self, program):
+        if not self.inputs_early:  # the output reads the FMU as its last inputs left it
+            self._input_ops(program)
+        self.output_ops(program)
+
+    def close(self):
+        self.instance.close()
+
+
+_PORT_TYPES = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer",
+               "Boolean": "Boolean"}
+
+
+def declares_feedthrough(md, output_variables):
+    """Whether any of these outputs may depend on an input within a step.
+
+    An output whose ``<Unknown>`` in ``<ModelStructure><Outputs>`` lists its
+    dependencies, none of them an input, does not (e.g. an exported controller,
+    dependencies=""); an output without a declaration may, so it counts as
+    feedthrough, as the FMI standard says.
+    """
+    declared = {u.variable.name: u for u in md.outputs}
+    for name in output_variables:
+        unknown = declared.get(name)
+        if unknown is None or unknown.dependencies is None:
+            return True
+        if any(v.causality == "input" for v in unknown.dependencies):
+            return True
+    return False
+
+
+def port_unit(md, entry, block):
+    """The unit of a port that the mapping ``entry`` (variable, scale, offset[, unit]) ties
+    to an FMU variable of block ``block``: the mapping's unit, else the variable's when
+    the mapping does not scale it, else '' (unknown)."""
+    name, scale, offset, *unit = entry
+    if unit:
+        return unit[0]
+    if float(scale) != 1.0 or float(offset) != 0.0:
+        return ""
+    var = _variable(md, name, block)
+    return var.unit or (var.declaredType.unit if var.declaredType is not None else "") or ""
+
+
+def _variable(md, name, block):
+    try:
+        return variable(md, name)
+    except FmuError as e:
+        raise FmuError(f"{block}: {e}") from None

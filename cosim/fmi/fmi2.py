@@ -1,0 +1,193 @@
+"""FMI 2.0: an instance of an FMU (Co-Simulation or Model Exchange) and the Co-Simulation block.
+
+The parts FMI 2.0 and 3.0 share are ``cosim.fmi.base``'s; FMI 3.0's own are ``cosim.fmi.fmi3``.
+"""
+import shutil
+
+import fmpy
+import numpy as np
+from fmpy.fmi2 import FMU2Model, FMU2Slave
+
+from .base import (_PORT_TYPES, FmuBlockBase, FmuError, FmuLog, InstanceBase, _variable,
+                   declares_feedthrough, load_binary, read_fmu, variable)
+
+class Instance(InstanceBase):
+    """One instantiated FMU (Co-Simulation or Model Exchange) with its log.
+
+    Attributes
+    ----------
+    fmu : fmpy.fmi2.FMU2Slave or fmpy.fmi2.FMU2Model
+        The fmpy object; call its methods inside ``with self.errors(...)``.
+    md : ModelDescription
+    log : FmuLog
+    """
+
+    def __init__(self, path, interface="CoSimulation", instance_name=None, logging_on=False):
+        self.md = read_fmu(path)
+        kind = {"CoSimulation": (self.md.coSimulation, FMU2Slave),
+                "ModelExchange": (self.md.modelExchange, FMU2Model)}
+        if interface not in kind:
+            raise ValueError(f"interface must be 'CoSimulation' or 'ModelExchange', got {interface!r}")
+        offered, cls = kind[interface]
+        if offered is None:
+            raise FmuError(f"{path} does not offer {interface}.")
+        self.log = FmuLog()
+        self.unzip_dir, self.fmu = load_binary(path, self.md, cls, offered.modelIdentifier,
+                                               fmpy.platform, instance_name)
+        try:
+            self.fmu.instantiate(callbacks=self.log.callbacks, loggingOn=logging_on)
+        except Exception as e:
+            self.fmu.freeLibrary()
+            shutil.rmtree(self.unzip_dir, ignore_errors=True)
+            raise FmuError(f"fmi2Instantiate of {path} failed.\n{self.log.text()}") from e
+
+    def set(self, values):
+        """Set variables by name, e.g. parameters before initialization.
+
+        Parameters
+        ----------
+        values : dict
+            ``{name: value}``; Real, Integer, Enumeration, Boolean and String variables
+            are accepted.
+        """
+        for name, value in values.items():
+            v = variable(self.md, name)
+            setter = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
+                      "Enumeration": self.fmu.setInteger, "Boolean": self.fmu.setBoolean,
+                      "String": self.fmu.setString}.get(v.type)
+            if setter is None:
+                raise FmuError(f"Variable '{name}' has type {v.type}, which cannot be set here.")
+            with self.errors(f"setting '{name}' = {value!r}"):
+                setter([v.valueReference], [value])
+
+    def get(self, names):
+        """Return the Real values of the variables ``names`` as a list of floats."""
+        vrs = [self.vr(n) for n in names]
+        with self.errors(f"reading {', '.join(names)}"):
+            return self.fmu.getReal(vrs)
+
+    def initialize(self, values=None, start_time=0.0):
+        """Set start values, then run the FMI initialization sequence."""
+        with self.errors("fmi2SetupExperiment"):
+            self.fmu.setupExperiment(startTime=start_time)
+        self.set(values or {})
+        with self.errors("initialization (check the parameters named in the log)"):
+            self.fmu.enterInitializationMode()
+            self.fmu.exitInitializationMode()
+
+
+class FmuBlock(FmuBlockBase):
+    """An FMI 2.0 Co-Simulation FMU, stepped through fmpy's loaded library.
+
+    The FMI calls go straight to the library's ``fmi2SetReal``, ``fmi2GetReal``
+    and ``fmi2DoStep`` with the port buffers passed as pointers (the SET_REAL,
+    GET_REAL and DO_STEP ops of ``cosim.master.program``), so a step costs three foreign
+    calls and no Python lists.  Integer, Enumeration and Boolean ports go through
+    fmpy's getters and setters, in Python.
+
+    The block has direct feedthrough unless the model description declares
+    that none of its outputs depends on an input (``declares_feedthrough``).
+    Without feedthrough, or under Jacobi coupling, its inputs are set just
+    before ``fmi2DoStep``, after every block's outputs at t_k are known, so it
+    can close a loop with a plant whose accelerations depend directly on the
+    torque.
+
+    Parameters: those of ``FmuBlockBase``.
+    """
+
+    def _open(self, path, name):
+        return Instance(path, "CoSimulation", instance_name=name)
+
+    def _check_port_type(self, port, name, var):
+        if var.type not in _PORT_TYPES:
+            raise FmuError(f"{self.name}: port '{port}' is {var.type}; ports are Real, "
+                           f"Integer, Enumeration or Boolean (a String is a start value).")
+
+    def _bind(self, md):
+        #: {FMI type: (port indices, value references)} of the ports that are not Real,
+        #: read and written through their own getters as float64 port values (a CALL op:
+        #: with any, the block steps in the Python executor)
+        self.typed_inputs, self.typed_outputs = (self._typed(md, ports)
+                                                 for ports in (self.inputs, self.outputs))
+        self.feedthrough = declares_feedthrough(md, [self.variable_name(p) for p in self.outputs])
+        # fmi2Get/SetReal take the Real ports only: with typed ones, through a buffer of them
+        self._u_real, self._u_buffer = self._real_ports(self.inputs, self.typed_inputs, self._u_fmu)
+        self._y_real, self._y_buffer = self._real_ports(self.outputs, self.typed_outputs, self._y_fmu)
+        self._u_vr = self._references([self.inputs[i] for i in self._u_real])
+        self._y_vr = self._references([self.outputs[i] for i in self._y_real])
+        dll = self.instance.fmu.dll
+        self._set, self._get, self._step = dll.fmi2SetReal, dll.fmi2GetReal, dll.fmi2DoStep
+
+    def _typed(self, md, ports):
+        groups = {}
+        for i, port in enumerate(ports):
+            kind = _variable(md, self.variable_name(port), self.name).type
+            if kind != "Real":
+                indices, vrs = groups.setdefault(_PORT_TYPES[kind], ([], []))
+                indices.append(i)
+                vrs.append(self.instance.vr(self.variable_name(port)))
+        return {kind: (np.array(i), vrs) for kind, (i, vrs) in groups.items()}
+
+    @staticmethod
+    def _real_ports(ports, typed, values):
+        """(indices of the Real ports, the buffer fmi2Get/SetReal use): ``values`` itself
+        when every port is Real."""
+        other = {int(i) for indices, _ in typed.values() for i in indices}
+        real = [i for i in range(len(ports)) if i not in other]
+        return real, values if not other else np.zeros(len(real))
+
+    def initialize(self, h, n_steps):
+        self._h = h
+        self.instance.initialize(self.start_values)
+        self._c = self.instance.fmu.component
+
+    def _fail(self, what, k, status):
+        log = self.instance.log.text()
+        hint = (f" The FMU logged no reason; it may not accept the step size {self._h} s (check "
+                f"its documentation)." if what == "fmi2DoStep" and k == 0 and not log else "")
+        raise FmuError(f"{self.name}: {what} returned status {status} at t = {k * self._h:.6g} s."
+                       f"{hint} The run stopped there; the trace so far is kept.\n{log}")
+
+    def _write_ops(self, program):
+        if self.typed_inputs:
+            program.call(self._write_typed)
+        program.add("SET_REAL", len(self._u_real), src=self._u_buffer, vr=self._u_vr, c=self._c,
+                    fn=self._set, failure=(self._fail, "fmi2SetReal"))
+
+    def _read_ops(self, program):
+        program.add("GET_REAL", len(self._y_real), dst=self._y_buffer, vr=self._y_vr, c=self._c,
+                    fn=self._get, failure=(self._fail, "fmi2GetReal"))
+        if self.typed_outputs:
+            program.call(self._read_typed)
+
+    def _step_ops(self, program):
+        program.add("DO_STEP", c=self._c, fn=self._step, failure=(self._fail, "fmi2DoStep"))
+
+    def _write_typed(self, k):
+        """The typed inputs through fmpy's setters; the Real ones into their buffer."""
+        self._u_buffer[:] = self._u_fmu[self._u_real]
+        for kind, (indices, vrs) in self.typed_inputs.items():
+            values = self._u_fmu[indices]
+            self._typed_call(kind, k, vrs, [int(round(v)) for v in values]
+                             if kind == "Integer" else [bool(v) for v in values])
+
+    def _read_typed(self, k):
+        """The Real outputs from their buffer; the typed ones through fmpy's getters."""
+        self._y_fmu[self._y_real] = self._y_buffer
+        for kind, (indices, vrs) in self.typed_outputs.items():
+            self._y_fmu[indices] = self._typed_call(kind, k, vrs)
+
+    def _typed_call(self, kind, k, vrs, values=None):
+        """fmpy's get/set of Integer or Boolean values (as float64 when read); a status above
+        fmi2Warning stops the run as the Real calls do."""
+        direction = "get" if values is None else "set"
+        try:
+            if values is None:
+                return np.array(getattr(self.instance.fmu, f"get{kind}")(vrs), dtype=float)
+            getattr(self.instance.fmu, f"set{kind}")(vrs, values)
+        except Exception as e:  # fmpy raises FMICallException, carrying the status
+            self._fail(f"fmi2{direction.capitalize()}{kind}", k, getattr(e, "status", e))
+
+
+#: FMI 2.0 port types besides Real, by the name of their getter and setter (an
+#: Enumeration goes through the Integer functions).

@@ -1,0 +1,224 @@
+"""FMI 3.0 Co-Simulation FMUs as blocks of the diagram, through fmpy's ``FMU3Slave``.
+
+``Fmu3Block`` is the FMI 3.0 twin of ``cosim.fmi.fmi2.FmuBlock``: the same
+constructor, ports, start values, mapping (``port = scale * variable +
+offset``), units and error messages.  The differences are FMI's own:
+
+- ports are scalar ``Float64`` variables (FMI 2.0: ``Real``);
+- a step is ``fmi3DoStep``, whose out-arguments can ask the master to stop
+  (``terminateSimulation``) or report a step cut short (``earlyReturn``).  The
+  master has no use for either, so both end the run with an error.
+
+The instance is created without Event Mode and without early return, so an
+FMU handles its events inside ``fmi3DoStep``; ``eventHandlingNeeded`` is then
+only information and is not acted upon.  Clocks, intermediate update, array
+ports and Model Exchange / Scheduled Execution are not supported.
+
+``cosim.master.native`` does not know this block, so a diagram with one runs in the
+Python loop.
+"""
+import ctypes
+import shutil
+
+import fmpy
+from fmpy.fmi3 import FMU3Slave
+
+from .base import FmuBlockBase
+from .base import FmuError, FmuLog, InstanceBase, load_binary, read_fmu, variable
+
+_STATUS = ["fmi3OK", "fmi3Warning", "fmi3Discard", "fmi3Error", "fmi3Fatal"]
+
+#: FMI 3.0 types a start value can be given for, and fmpy's setter for each
+_SETTERS = {t: f"set{t}" for t in ("Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16",
+                                   "Int32", "UInt32", "Int64", "UInt64", "Boolean", "String")}
+_SETTERS["Enumeration"] = "setInt64"  # FMI 3.0 passes enumerations as Int64
+
+
+class Fmu3Log(FmuLog):
+    """``FmuLog`` for FMI 3.0, whose logger gets no instance name argument."""
+
+    def __post_init__(self):
+        pass  # fmpy's FMU3Slave wraps the Python callable itself; no FMI 2.0 struct
+
+    def message(self, env, status, category, message):
+        """The ``fmi3LogMessageCallback``."""
+        self._log(env, None, status, category, message)
+
+
+class Instance3(InstanceBase):
+    """One instantiated FMI 3.0 Co-Simulation FMU with its log.
+
+    The interface of ``cosim.fmi.fmi2.Instance`` (``md``, ``log``, ``fmu``, ``vr``,
+    ``set``, ``initialize``, ``close``), for FMI 3.0.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.fmu`` file.
+    instance_name : str, optional
+        Default: the model name.
+    """
+
+    def __init__(self, path, instance_name=None):
+        self.md = read_fmu(path, versions=("3.0",))
+        if self.md.coSimulation is None:
+            raise FmuError(f"{path} does not offer CoSimulation.")
+        self.log = Fmu3Log()
+        self.unzip_dir, self.fmu = load_binary(path, self.md, FMU3Slave,
+                                               self.md.coSimulation.modelIdentifier,
+                                               fmpy.platform_tuple, instance_name)
+        try:
+            # No Event Mode and no early return: the FMU steps on its own between
+            # communication points, which is what a fixed-step master needs.
+            self.fmu.instantiate(loggingOn=False, eventModeUsed=False, earlyReturnAllowed=False,
+                                 logMessage=self.log.message)
+        except Exception:
+            self.fmu.freeLibrary()
+            shutil.rmtree(self.unzip_dir, ignore_errors=True)
+            raise FmuError(f"fmi3InstantiateCoSimulation of {path} failed.\n"
+                           f"{self.log.text()}") from None
+
+    def set(self, values):
+        """Set scalar variables by name, e.g. parameters before initialization.
+
+        Parameters
+        ----------
+        values : dict
+            ``{name: value}`` for variables of a numeric, Boolean or String type.
+        """
+        for name, value in values.items():
+            v = variable(self.md, name)
+            if v.type not in _SETTERS or v.dimensions:
+                raise FmuError(f"Variable '{name}' is {'an array' if v.dimensions else v.type}, "
+                               f"which cannot be set here; scalars of type "
+                               f"{', '.join(_SETTERS)} can.")
+            with self.errors(f"setting '{name}' = {value!r}"):
+                getattr(self.fmu, _SETTERS[v.type])([v.valueReference], [value])
+
+    def initialize(self, values=None, start_time=0.0):
+        """Set start values, then enter and exit Initialization Mode (into Step Mode)."""
+        self.set(values or {})
+        with self.errors("initialization (check the parameters named in the log)"):
+            self.fmu.enterInitializationMode(startTime=start_time)
+            self.fmu.exitInitializationMode()
+
+
+
+class Fmu3Block(FmuBlockBase):
+    """An FMI 3.0 Co-Simulation FMU, stepped through raw fmi3 calls on fmpy's library.
+
+    A step costs three foreign calls whose arguments are ctypes objects built
+    once: ``fmi3SetFloat64`` and ``fmi3GetFloat64`` on pointers into the port
+    buffers, and ``fmi3DoStep`` with its time updated in place and its four
+    out-arguments preallocated.
+
+    The ports, mapping, units and checks are ``FmuBlockBase``'s, as for
+    ``FmuBlock``; only the FMI calls differ.
+
+    Parameters: those of ``cosim.fmi.base.FmuBlockBase``; each port must map to a
+    scalar Float64 variable of its causality.
+
+    Raises
+    ------
+    FmuError
+        At construction for an unusable FMU, unknown variables, ports of the wrong
+        causality or type; during the run for a failed call, a requested
+        termination or an early return.  Messages name the block, the call, the
+        time and hold the FMU's log.
+    """
+
+    def _open(self, path, name):
+        return Instance3(path, instance_name=name)
+
+    def _check_port_type(self, port, name, var):
+        if var.type != "Float64" or var.dimensions:
+            kind = "an array" if var.dimensions else var.type
+            raise FmuError(f"{self.name}: port '{port}' ('{name}') is {kind}; ports must be "
+                           f"scalar Float64.")
+
+    def _bind(self, md):
+        """Value references, pointers to the FMU-side buffers, and the three per-step
+        functions with their argument tuples, built once.
+
+        The functions are our own ctypes objects for fmpy's loaded symbols, left
+        without argtypes: ctypes then passes the prebuilt arguments as they are,
+        where fmpy's argtypes convert every argument at every call (2-3x the cost
+        of the call, see docs/fmi3.md).  The tuples follow the fmi3 prototypes.
+        """
+        self._u_vr = self._references(self.inputs)
+        self._y_vr = self._references(self.outputs)
+        self._u_ptr = self._u_fmu.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        self._y_ptr = self._y_fmu.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        dll = self.instance.fmu.dll
+        instance = ctypes.c_void_p(self.instance.fmu.component)
+        n_u, n_y = ctypes.c_size_t(len(self.inputs)), ctypes.c_size_t(len(self.outputs))
+        # dll[name] makes a new function object (restype int, the fmi3Status), so
+        # fmpy's own calls keep their argtypes.
+        self._set_float64, self._get_float64, self._do_step = (
+            dll[f] for f in ("fmi3SetFloat64", "fmi3GetFloat64", "fmi3DoStep"))
+        self._set_args = (instance, self._u_vr, n_u, self._u_ptr, n_u)
+        self._get_args = (instance, self._y_vr, n_y, self._y_ptr, n_y)
+        # fmi3DoStep(instance, t, h, noSetFMUStatePriorToCurrentPoint, eventHandlingNeeded,
+        #            terminateSimulation, earlyReturn, lastSuccessfulTime)
+        self._time, self._step_size = ctypes.c_double(), ctypes.c_double()
+        # _event (eventHandlingNeeded) is information only without Event Mode
+        self._event, self._terminate, self._early = (ctypes.c_bool() for _ in range(3))
+        self._last_time = ctypes.c_double()
+        self._step_args = (instance, self._time, self._step_size, ctypes.c_bool(True),
+                           *(ctypes.pointer(x) for x in (self._event, self._terminate,
+                                                         self._early, self._last_time)))
+
+    def initialize(self, h, n_steps):
+        self._h = h
+        self._step_size.value = h
+        try:
+            self.instance.initialize(self.start_values)
+        except FmuError as e:
+            raise FmuError(f"{self.name}: {e}") from None
+
+    def _fail(self, what, k, status):
+        name = _STATUS[status] if 0 <= status < len(_STATUS) else f"status {status}"
+        self._stop(f"{what} returned {name} at t = {k * self._h:.6g} s")
+
+    def _stop(self, problem):
+        raise FmuError(f"{self.name}: {problem}. The run stopped there; the trace so far is "
+                       f"kept.\n{self.instance.log.text()}")
+
+    # The FMI 3.0 calls run in Python (CALL ops): the C loop knows only FMI 2.0's.
+    def _write_ops(self, program):
+        program.call(self._write_inputs)
+
+    def _read_ops(self, program):
+        program.call(self._read_outputs)
+
+    def _step_ops(self, program):
+        program.call(self._step_fmu)
+
+    def _write_inputs(self, k):
+        status = self._set_float64(*self._set_args)
+        if status > 1:
+            self._fail("fmi3SetFloat64", k, status)
+
+    def _read_outputs(self, k):
+        status = self._get_float64(*self._get_args)
+        if status > 1:
+            self._fail("fmi3GetFloat64", k, status)
+
+    def _step_fmu(self, k):
+        self._time.value = k * self._h
+        status = self._do_step(*self._step_args)
+        if status > 1 or self._terminate.value or self._early.value:
+            self._stopped(k, status)
+
+    def _stopped(self, k, status):
+        """Raise the error for a step that failed or did not reach the communication point."""
+        start, end = k * self._h, (k + 1) * self._h
+        if status > 1:
+            self._fail("fmi3DoStep", k, status)
+        if self._terminate.value:
+            self._stop(f"fmi3DoStep asked to end the simulation (terminateSimulation) in the "
+                       f"step from t = {start:.6g} s to {end:.6g} s")
+        self._stop(f"fmi3DoStep returned early (earlyReturn) at lastSuccessfulTime = "
+                   f"{self._last_time.value:.9g} s, short of the step from t = {start:.6g} s to "
+                   f"{end:.6g} s; early return was not allowed, and the master needs every "
+                   f"full step")

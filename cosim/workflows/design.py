@@ -1,0 +1,71 @@
+"""What ``cosim design`` makes of a model: the model a name or file means, and the
+controller its options ask for (plain LQG, mixed sensitivity, the robust preset), with
+the sensor noise the model measured (``controllers.sensor_noise``)."""
+from pathlib import Path
+
+
+from controllers import lqg, sensor_noise
+from controllers import weights as paper
+from controllers.model import load as load_model
+from controllers.timing import DEFAULT_TIMING
+
+from ..files.study import plants
+from .linearize import true_model
+
+
+def model_for(spec, ts):
+    """(model, description): a model file, or a bundled plant's true model at ``ts`` [s]."""
+    if spec in plants() and not Path(spec).exists():
+        return true_model(spec, ts), f"true model of {spec} at ts = {ts} s"
+    return load_model(spec), str(spec)
+
+
+def design_controller(model, source, timing=DEFAULT_TIMING, mixed=False, mixed_robust=False,
+                      R=paper.R_GAIN, D2=None, eps=paper.EPS,
+                      wcs_gain=paper.W_CS_GAIN_WORKING, ws_zero=paper.W_S_ZERO_WORKING,
+                      position_unit="m", commands=None):
+    """The controller ``cosim design`` makes with these options (its flags, same names):
+    plain LQG, mixed sensitivity with the W_cs gain and W_s zero given, or, with
+    ``mixed_robust``, the settings of ``weights.ROBUST_MIXED`` (which replace R, eps and
+    the weights).
+
+    The sensor noise: ``D2`` (a number: D_2 = D2 I) if given; else the model's measured
+    noise, with the process noise that goes with it (``controllers.sensor_noise``; noise
+    below ``sensor_noise.NOISE_FLOOR``, a simulation's noise-free data, is taken as the
+    fictitious ``weights.D2_GAIN``, with the same process noise rule: the predictor depends
+    on D_1 / D_2 alone, and tiny noises would leave the DAREs badly scaled); else (no noise
+    in the model) the fictitious ``weights.D2_GAIN`` I, or ROBUST_MIXED's.  The
+    provenance's "sensor_noise" says which,
+    and, for a model with measured noise, what it costs the loop on the model
+    (``sensor_noise.report``, with the tracking error at ``commands``, (amplitudes [m],
+    frequencies [Hz]), if given).
+    """
+    settings = dict(timing=timing, R=R, eps=eps, position_unit=position_unit, model_file=source)
+    if mixed_robust:
+        settings.update(paper.robust_mixed(model.ts))
+    else:
+        settings.update(W_cs=paper.w_cs(wcs_gain, ts=model.ts), W_s=paper.w_s(model.ts, ws_zero),
+                        D2=paper.D2_GAIN)
+    make = lambda **noise: lqg.design(model, mixed=mixed or mixed_robust, **{**settings, **noise})
+    measured = model.noise is not None
+    if D2 is not None:
+        controller = make(D2=D2)
+        controller.provenance["sensor_noise"] = {"source": "--d2 (fictitious)", "D2": D2}
+    elif measured:
+        quiet = min(model.noise) < sensor_noise.NOISE_FLOOR
+        sigma = [paper.D2_GAIN] * len(model.noise) if quiet else model.noise
+        controller, noise = sensor_noise.noise_design(
+            model, lambda d1, d2: make(D1=d1, D2=d2), sigma)
+        if quiet:
+            noise["source"] += (f"; the measured {max(model.noise):.3g} m/s^2 is below "
+                                f"{sensor_noise.NOISE_FLOOR:g} (noise-free data): taken as the "
+                                f"fictitious {paper.D2_GAIN:g}")
+        controller.provenance["sensor_noise"] = noise
+    else:
+        controller = make()
+        controller.provenance["sensor_noise"] = {
+            "source": "fictitious: the model carries no measured noise", "D2": settings["D2"]}
+    if measured:
+        controller.provenance["sensor_noise"]["effect"] = sensor_noise.report(
+            model, controller, model.noise, commands)
+    return controller
