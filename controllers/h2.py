@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
-from controllers import weights as paper
+from controllers import weights
 
 #: relative residual a DARE solution must meet
 RESIDUAL_TOL = 1e-8
@@ -98,7 +98,7 @@ def check_settings(model, R, D1, D2, eps):
                          "measurement noise covariance the predictor inverts.")
     if not (np.isscalar(eps) and np.isfinite(eps) and eps > 0):
         raise ValueError(f"eps = {eps!r}; the reference-measurement noise must be a positive "
-                         f"number (default {paper.EPS}).")
+                         f"number (default {weights.EPS}).")
     return R, D1, D2, float(eps)
 
 
@@ -134,7 +134,7 @@ def noise_inputs(D1, D2, eps, B_r, D_r, n_mid):
     return state, measurement
 
 
-def standard_problem(model, R=paper.R_GAIN, D1=None, D2=paper.D2_GAIN, eps=paper.EPS, W_r=None):
+def standard_problem(model, R=weights.R_GAIN, D1=None, D2=weights.D2_GAIN, eps=weights.EPS, W_r=None):
     """The standard problem (3.2)-(3.5) for ``model`` (a controllers.model.Model).
 
     Parameters
@@ -150,9 +150,9 @@ def standard_problem(model, R=paper.R_GAIN, D1=None, D2=paper.D2_GAIN, eps=paper
     """
     D1_setting = "B" if D1 is None else np.asarray(D1, dtype=float).tolist()
     R, D1, D2, eps = check_settings(model, R, D1, D2, eps)
-    W_r = paper.w_r(model.ts) if W_r is None else W_r
+    W_r = weights.w_r(model.ts) if W_r is None else W_r
     q = model.C_pos.shape[0]
-    A_r, B_r, C_r, D_r = paper.realization(W_r, q, model.ts, "W_r")
+    A_r, B_r, C_r, D_r = weights.realization(W_r, q, model.ts, "W_r")
     n, nr, m = model.n_states, A_r.shape[0], model.B.shape[1]
     D1_all, D2_all = noise_inputs(D1, D2, eps, B_r, D_r, 0)
     nw = D1_all.shape[1]
@@ -170,7 +170,7 @@ def standard_problem(model, R=paper.R_GAIN, D1=None, D2=paper.D2_GAIN, eps=paper
         D=np.vstack([model.D_acc, zero((q, m))]),
         states={"x": slice(0, n), "x_r": slice(n, n + nr)},
         settings={"problem": "LQG (3.2)-(3.5)", "R": R.tolist(), "D1": D1_setting,
-                  "D2": D2.tolist(), "eps": eps, "W_r": paper.describe(W_r)})
+                  "D2": D2.tolist(), "eps": eps, "W_r": weights.describe(W_r)})
 
 
 def solve(problem, margin=STABILITY_MARGIN, residual_tol=RESIDUAL_TOL):
@@ -218,7 +218,7 @@ def solve(problem, margin=STABILITY_MARGIN, residual_tol=RESIDUAL_TOL):
     check_margin(checks["predictor_1_minus_radius"], margin, "predictor A - L C",
                   "as eps -> 0 the predictor puts a pole on W_r's zero at z = 1 (1 - |pole| "
                   "is about eps |den_r(1)| / |num_r'(1)|); increase eps (default "
-                  f"{paper.EPS:g})")
+                  f"{weights.EPS:g})")
     A_c = P.A - P.B @ K - L @ P.C + L @ P.D @ K
     return Solution(X, Y, K, L, A_c, L, -K, checks)
 

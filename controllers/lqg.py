@@ -10,14 +10,14 @@ couplings (``controllers.robustness``).
 import numpy as np
 
 from controllers import mixed_sensitivity, robustness, robustness_report
-from controllers import weights as paper
+from controllers import weights
 from controllers.controller_file import Controller
 from controllers.h2 import STABILITY_MARGIN, check_margin, checked_matrix, optimal_cost, solve, standard_problem
 from controllers.timing import DEFAULT_TIMING, TIMINGS, check, design_model
 
 
-def design(model, mixed=False, timing=DEFAULT_TIMING, R=paper.R_GAIN, D1=None, D2=paper.D2_GAIN,
-           eps=paper.EPS, W_r=None, W_s=None, W_cs=None, position_unit="m", model_file=None,
+def design(model, mixed=False, timing=DEFAULT_TIMING, R=weights.R_GAIN, D1=None, D2=weights.D2_GAIN,
+           eps=weights.EPS, W_r=None, W_s=None, W_cs=None, position_unit="m", model_file=None,
            margin=STABILITY_MARGIN):
     """A checked LQG controller for ``model``: plain (3.2)-(3.5), or ``mixed`` (7.4)-(7.7).
 
@@ -42,10 +42,10 @@ def design(model, mixed=False, timing=DEFAULT_TIMING, R=paper.R_GAIN, D1=None, D
         Inputs y_acc1, y_acc2 [m/s^2], r1, r2 [m]; outputs u1, u2; D = 0.
     """
     check(timing, TIMINGS, "timing")
-    if position_unit not in paper.POSITION_UNITS:
+    if position_unit not in weights.POSITION_UNITS:
         raise ValueError(f"position_unit {position_unit!r}; choose one of "
-                         f"{', '.join(paper.POSITION_UNITS)}.")
-    scale = paper.POSITION_UNITS[position_unit]
+                         f"{', '.join(weights.POSITION_UNITS)}.")
+    scale = weights.POSITION_UNITS[position_unit]
     _check_meaningful(model)
     plant = design_model(model, timing)
     if np.isscalar(D1):  # that times the design model's B

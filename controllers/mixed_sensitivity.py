@@ -19,11 +19,11 @@ only the z_cs row matters; with its W_cs (D_cs = 0.2 I) the terms are needed.
 """
 import numpy as np
 
-from controllers import weights as paper
+from controllers import weights
 from controllers.h2 import StandardProblem, check_settings, noise_inputs
 
 
-def augmented_problem(model, R=paper.R_GAIN, D1=None, D2=paper.D2_GAIN, eps=paper.EPS, W_r=None,
+def augmented_problem(model, R=weights.R_GAIN, D1=None, D2=weights.D2_GAIN, eps=weights.EPS, W_r=None,
                       W_s=None, W_cs=None):
     """The standard problem (7.4)-(7.7), with the corrections above.
 
@@ -38,13 +38,13 @@ def augmented_problem(model, R=paper.R_GAIN, D1=None, D2=paper.D2_GAIN, eps=pape
     D1_setting = "B" if D1 is None else np.asarray(D1, dtype=float).tolist()
     R, D1, D2, eps = check_settings(model, R, D1, D2, eps)
     ts = model.ts
-    W_r = paper.w_r(ts) if W_r is None else W_r
-    W_s = paper.w_s(ts) if W_s is None else W_s
-    W_cs = paper.w_cs(ts=ts) if W_cs is None else W_cs
+    W_r = weights.w_r(ts) if W_r is None else W_r
+    W_s = weights.w_s(ts) if W_s is None else W_s
+    W_cs = weights.w_cs(ts=ts) if W_cs is None else W_cs
     q, p, m, n = model.C_pos.shape[0], model.C_acc.shape[0], model.B.shape[1], model.n_states
-    A_r, B_r, C_r, D_r = paper.realization(W_r, q, ts, "W_r")
-    A_s, B_s, C_s, D_s = paper.realization(W_s, q, ts, "W_s")
-    A_cs, B_cs, C_cs, D_cs = paper.realization(W_cs, p, ts, "W_cs")
+    A_r, B_r, C_r, D_r = weights.realization(W_r, q, ts, "W_r")
+    A_s, B_s, C_s, D_s = weights.realization(W_s, q, ts, "W_s")
+    A_cs, B_cs, C_cs, D_cs = weights.realization(W_cs, p, ts, "W_cs")
     ns, ncs, nr = A_s.shape[0], A_cs.shape[0], A_r.shape[0]
     zero = np.zeros
     A = np.block([
@@ -72,5 +72,5 @@ def augmented_problem(model, R=paper.R_GAIN, D1=None, D2=paper.D2_GAIN, eps=pape
                 "x_r": slice(n + ns + ncs, n + ns + ncs + nr)},
         settings={"problem": "mixed weighted sensitivity (7.4)-(7.7), with D_cs C_acc and "
                              "D_cs D_acc in E1, E2", "R": R.tolist(), "D1": D1_setting,
-                  "D2": D2.tolist(), "eps": eps, "W_r": paper.describe(W_r),
-                  "W_s": paper.describe(W_s), "W_cs": paper.describe(W_cs)})
+                  "D2": D2.tolist(), "eps": eps, "W_r": weights.describe(W_r),
+                  "W_s": weights.describe(W_s), "W_cs": weights.describe(W_cs)})

@@ -24,7 +24,6 @@ equation: the loops keep poles within 1e-9 of z = 1 (W_r's zero), and the plants
 way.
 """
 import numpy as np
-from scipy.integrate import trapezoid
 
 from controllers import analysis
 from controllers.h2 import spectral_radius
@@ -61,7 +60,8 @@ def _variance(matrices, ts):
     for unit white inputs: 2 ts int_{JITTER_FROM_HZ}^{Nyquist} sum_j |H_ij(f)|^2 df."""
     f = np.geomspace(JITTER_FROM_HZ, 0.5 / ts, JITTER_POINTS)
     density = np.sum(np.abs(analysis.frequency_response(matrices, f, ts)) ** 2, axis=2)
-    return 2 * ts * trapezoid(density, f, axis=0)
+    # the trapezoid rule, written out: scipy.integrate's import costs more than the design
+    return 2 * ts * np.diff(f) @ (density[1:] + density[:-1]) / 2
 
 
 def process_noise(model, sigma):

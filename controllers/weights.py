@@ -14,12 +14,18 @@ not better; ``W_CS_GAIN_WORKING`` is the gain that reproduces the improvement
 of the paper's Fig. 8 with positions in m (see docs/lqg.md for the numbers).
 ``POSITION_UNITS`` gives the scale of the alternative reading, positions in mm.
 
+The weights are ``Discrete`` transfer functions, realized here with numpy
+alone, so a design with the default weights never imports python-control (whose
+import, with scipy.signal and matplotlib, takes longer than the design itself).
+Users may pass python-control TransferFunction or StateSpace weights instead.
+
 Working defaults of the standard problem (3.2)-(3.5): D_1 = B (process noise
 enters through the inputs, true in any identified state basis), D_2 = 1e-2 I
 (accelerometer noise), eps = 1e-2 (noise on the measured reference), and
 R = 1e-6 I (z contains R u, so the control weight is R^T R).
 """
-import control
+from dataclasses import dataclass
+
 import numpy as np
 
 from controllers.timing import TS_PAPER
@@ -55,13 +61,42 @@ D2_GAIN = 1e-2    # D_2 = D2_GAIN I  [m/s^2 per unit noise]
 EPS = 1e-2        # eps: noise on the reference measurement [m per unit noise]
 
 
+@dataclass(frozen=True)
+class Discrete:
+    """A SISO discrete transfer function num(z) / den(z), coefficients in descending
+    powers of z, at sample time ``dt`` [s]."""
+    num: tuple
+    den: tuple
+    dt: float
+
+    def __call__(self, z):
+        """The value at the complex point(s) ``z``."""
+        return np.polyval(self.num, z) / np.polyval(self.den, z)
+
+    def realization(self):
+        """(A, B, C, D) in controllable canonical form, the form scipy.signal.tf2ss and
+        python-control (without slycot) give."""
+        den = np.asarray(self.den, dtype=float)
+        num = np.asarray(self.num, dtype=float) / den[0]
+        den = den / den[0]
+        n = len(den) - 1
+        if len(num) > n + 1:
+            raise ValueError(f"weights: {self} is improper (more zeros than poles).")
+        num = np.concatenate([np.zeros(n + 1 - len(num)), num])
+        D = num[:1]
+        rest = num[1:] - D * den[1:]
+        A = np.eye(n, k=-1)
+        A[:1] = -den[1:]
+        return A, np.eye(n, 1), rest.reshape(1, n), D.reshape(1, 1)
+
+
 def _siso(coefficients, ts, gain=1.0):
     num, den = coefficients
-    return control.tf(gain * np.asarray(num, dtype=float), den, ts)
+    return Discrete(tuple(gain * np.asarray(num, dtype=float)), tuple(map(float, den)), float(ts))
 
 
 def w_r(ts=TS_PAPER):
-    """The reference model W_r as a SISO python-control TransferFunction (applied as W_r I_2)."""
+    """The reference model W_r as a SISO ``Discrete`` weight (applied as W_r I_2)."""
     return at_sample_time(_siso(W_R, TS_PAPER), ts)
 
 
@@ -77,7 +112,7 @@ def w_cs(gain=W_CS_GAIN_PAPER, ts=TS_PAPER):
 
 
 def at_sample_time(weight, ts):
-    """The SISO weight ``weight`` (written at its own dt) moved to sample time ``ts`` [s].
+    """The SISO ``Discrete`` weight (written at its own dt) moved to sample time ``ts`` [s].
 
     Each pole and zero p maps to p**(ts/dt), which keeps its continuous-time
     corner frequency, and the gain scales by (ts/dt)**(poles - zeros), which
@@ -88,20 +123,28 @@ def at_sample_time(weight, ts):
         return weight
     if not (np.isfinite(ts) and ts > 0):
         raise ValueError(f"weights: ts = {ts} s; the sample time must be positive.")
-    zeros, poles = control.zeros(weight), control.poles(weight)
-    if np.any(np.abs(np.concatenate([zeros, poles])) <= 0) or np.any(
-            np.concatenate([zeros, poles]).real < 0):
+    zeros, poles = np.roots(weight.num), np.roots(weight.den)
+    both = np.concatenate([zeros, poles])
+    if np.any(np.abs(both) <= 0) or np.any(both.real < 0):
         raise ValueError("weights: a pole or zero at or left of z = 0 has no continuous-time "
                          "equivalent; give the weight at the model's sample time instead.")
     ratio = ts / dt
     num, den = np.poly(zeros ** ratio).real, np.poly(poles ** ratio).real
-    lead = weight.num[0][0][0] / weight.den[0][0][0]
+    lead = weight.num[0] / weight.den[0]
     gain = lead * ratio ** (len(poles) - len(zeros))
-    return control.tf(gain * num, den, ts)
+    return Discrete(tuple(gain * num), tuple(den), float(ts))
+
+
+def _is_control(weight):
+    """A python-control system, recognised without importing python-control."""
+    return type(weight).__module__.split(".")[0] == "control"
 
 
 def describe(weight):
     """A plain, JSON-ready description of a discrete weight (SISO TF: num, den; else A, B, C, D)."""
+    if isinstance(weight, Discrete):
+        return {"num": list(weight.num), "den": list(weight.den), "dt": weight.dt}
+    import control
     if isinstance(weight, control.TransferFunction) and weight.ninputs == weight.noutputs == 1:
         return {"num": np.asarray(weight.num[0][0], dtype=float).tolist(),
                 "den": np.asarray(weight.den[0][0], dtype=float).tolist(), "dt": float(weight.dt)}
@@ -113,23 +156,30 @@ def describe(weight):
 def realization(weight, size, ts, name="weight"):
     """(A, B, C, D) of ``weight`` acting on ``size`` channels at sample time ``ts`` [s].
 
-    A SISO weight is applied diagonally (W I_size, block-diagonal realization);
-    a MIMO python-control system must already be size x size.
+    ``weight`` is a ``Discrete`` or a discrete python-control TransferFunction or
+    StateSpace.  A SISO weight is applied diagonally (W I_size, block-diagonal
+    realization); a MIMO python-control system must already be size x size.
     """
-    if not isinstance(weight, (control.TransferFunction, control.StateSpace)):
-        raise ValueError(f"{name}: expected a discrete python-control TransferFunction or "
-                         f"StateSpace, not {type(weight).__name__}.")
-    if not weight.isdtime(strict=True) or not np.isclose(weight.dt, ts, rtol=1e-9, atol=0):
+    if not (isinstance(weight, Discrete) or _is_control(weight)):
+        raise ValueError(f"{name}: expected a weights.Discrete or a discrete python-control "
+                         f"TransferFunction or StateSpace, not {type(weight).__name__}.")
+    if not (weight.dt and weight.dt is not True and np.isclose(weight.dt, ts, rtol=1e-9, atol=0)):
         raise ValueError(f"{name}: its sample time is {weight.dt}, the model's is {ts} s; "
                          f"move it with weights.at_sample_time(W, {ts}).")
-    sys = control.ss(weight)
-    A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (sys.A, sys.B, sys.C, sys.D))
-    if weight.ninputs == weight.noutputs == 1 and size != 1:
+    if isinstance(weight, Discrete):
+        A, B, C, D = weight.realization()
+        ninputs = noutputs = 1
+    else:
+        import control
+        sys = control.ss(weight)
+        A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float))
+                      for m in (sys.A, sys.B, sys.C, sys.D))
+        ninputs, noutputs = weight.ninputs, weight.noutputs
+    if ninputs == noutputs == 1 and size != 1:
         eye = np.eye(size)
         return np.kron(eye, A), np.kron(eye, B), np.kron(eye, C), np.kron(eye, D)
-    if weight.ninputs != size or weight.noutputs != size:
-        raise ValueError(f"{name}: {weight.noutputs}x{weight.ninputs}, expected SISO or "
-                         f"{size}x{size}.")
+    if ninputs != size or noutputs != size:
+        raise ValueError(f"{name}: {noutputs}x{ninputs}, expected SISO or {size}x{size}.")
     return A, B, C, D
 
 

@@ -10,11 +10,20 @@ Subpackages, each importing only those after it (docs/architecture.md):
   (``cosim.fmi.fmus.path("TwoBarLinkage")``)
 - ``cosim.master``: blocks, the diagram, the simulator and its C loop
 
-``fmus``, ``FmuError``, ``Instance``, ``Linearization`` and ``linearize`` are re-exported.
+``fmus``, ``FmuError``, ``Instance``, ``Linearization`` and ``linearize`` are re-exported,
+imported when first used, so that a command that needs no FMU (``cosim design`` on a model
+file) does not load fmpy.
 """
-from .fmi import fmus
-from .fmi.base import FmuError
-from .fmi.fmi2 import Instance
-from .workflows.linearize import Linearization, linearize
+import importlib
 
-__all__ = ["fmus", "FmuError", "Instance", "Linearization", "linearize"]
+_HOMES = {"fmus": ".fmi.fmus", "FmuError": ".fmi.errors", "Instance": ".fmi.fmi2",
+          "Linearization": ".workflows.linearize", "linearize": ".workflows.linearize"}
+__all__ = list(_HOMES)
+
+
+def __getattr__(name):
+    if name == "fmus":
+        return importlib.import_module(_HOMES[name], __name__)
+    if name in _HOMES:
+        return getattr(importlib.import_module(_HOMES[name], __name__), name)
+    raise AttributeError(f"module 'cosim' has no attribute {name!r}")

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from controllers import analysis, h2, lqg, robustness, robustness_report
-from controllers import weights as paper
+from controllers import weights
 from controllers.controller_file import Controller, load as load_controller
 from controllers.model import Model
 from cosim.workflows.linearize import true_model
@@ -21,7 +21,7 @@ from cosim.master.blocks import SignalBlock, accelerometer_rotation, controller_
 from cosim.master.diagram import Diagram
 from cosim.master.simulator import simulate
 
-TS = paper.TS_PAPER
+TS = weights.TS_PAPER
 COMMANDS = ([1e-3, 1e-3], [1.0, 2.0])  # two-mass: 1 mm at 1 Hz and at 2 Hz
 
 

@@ -10,11 +10,11 @@ import pytest
 import scipy.linalg
 
 from controllers import analysis, h2, lqg, mixed_sensitivity
-from controllers import weights as paper
+from controllers import weights
 from controllers.model import Model
 from cosim.workflows.linearize import true_model
 
-TS = paper.TS_PAPER
+TS = weights.TS_PAPER
 
 
 @pytest.fixture(scope="module")
@@ -158,14 +158,14 @@ def test_unstabilizable_and_undetectable_modes_are_named(two_mass_model):
 def test_mixed_problem_weights_what_7_2_and_7_3_say(two_mass_model):
     """u -> z_s is W_s G_comp and u -> z_cs is W_cs G_inrt, D_cs C_acc and D_cs D_acc included."""
     m = two_mass_model
-    W_cs = paper.w_cs(paper.W_CS_GAIN_WORKING)
+    W_cs = weights.w_cs(weights.W_CS_GAIN_WORKING)
     P = mixed_sensitivity.augmented_problem(m, W_cs=W_cs)
     f = np.array([0.3, 6.0, 300.0])
     z_u = analysis.frequency_response((P.A, P.B, P.E1, P.E2), f, TS)
     z = np.exp(2j * np.pi * f * TS)
     # products of responses: python-control's own W * G goes through a MIMO
     # TransferFunction, which loses the poles near z = 1 without slycot
-    want_s = paper.w_s()(z)[:, None, None] * per_frequency(control.frequency_response(
+    want_s = weights.w_s()(z)[:, None, None] * per_frequency(control.frequency_response(
         m.to_control("position"), 2 * np.pi * f))
     want_cs = W_cs(z)[:, None, None] * per_frequency(control.frequency_response(
         m.to_control("acceleration"), 2 * np.pi * f))
@@ -179,7 +179,7 @@ def test_mixed_problem_weights_what_7_2_and_7_3_say(two_mass_model):
     for ours, want, size in ((z_u[:, :2], want_s, np.max(np.abs(want_s), axis=(1, 2))),
                              (z_u[:, 2:4], want_cs, acc_terms)):
         assert np.all(np.abs(ours - want) <= 1e-8 * size[:, None, None])
-    assert np.allclose(z_u[:, 4:], paper.R_GAIN * np.eye(2))
+    assert np.allclose(z_u[:, 4:], weights.R_GAIN * np.eye(2))
 
 
 @pytest.mark.parametrize("plant, commands, target", [
@@ -190,11 +190,11 @@ def test_working_mixed_design_beats_plain(plant, commands, target):
     """The paper job's targets, predicted on the true model; the printed W_cs in m fails them."""
     m = true_model(plant, TS)
     plain = analysis.tracking_error(m, lqg.design(m), *commands)
-    mixed = analysis.tracking_error(m, lqg.design(m, mixed=True, **paper.working_mixed()), *commands)
+    mixed = analysis.tracking_error(m, lqg.design(m, mixed=True, **weights.working_mixed()), *commands)
     assert np.all(plain <= target)
     assert np.all(mixed < plain)
     if plant == "TwoBarLinkage":  # on TwoMass the printed weights are refused (docs/lqg.md)
-        printed = analysis.tracking_error(m, lqg.design(m, mixed=True, **paper.paper_mixed()),
+        printed = analysis.tracking_error(m, lqg.design(m, mixed=True, **weights.paper_mixed()),
                                           *commands)
         assert printed[0] > 1  # worse than no control at all
 
@@ -208,7 +208,7 @@ def test_mm_reading_equals_a_1000x_smaller_w_cs_on_the_linkage():
     m = true_model("TwoBarLinkage", TS)
     f = np.array([6.36, 3.18])
     mm = lqg.design(m, mixed=True, position_unit="mm")
-    small = lqg.design(m, mixed=True, W_cs=paper.w_cs(paper.W_CS_GAIN_PAPER / 1000))
+    small = lqg.design(m, mixed=True, W_cs=weights.w_cs(weights.W_CS_GAIN_PAPER / 1000))
     S_mm, S_small = (np.abs(np.diagonal(analysis.frequency_response(
         analysis.closed_loop(m, c), f, TS), axis1=1, axis2=2)) for c in (mm, small))
     assert np.allclose(S_mm, S_small, rtol=1e-3)
@@ -219,7 +219,7 @@ def test_mixed_problem_cross_term_is_optimal(two_mass_model):
     W_r = control.tf([1e-3], [1.0, -0.999], TS)  # no zero at z = 1: a well-conditioned Gramian
     W_s = control.tf([1e-3], [1.0, -0.999], TS)
     P = mixed_sensitivity.augmented_problem(two_mass_model, W_r=W_r, W_s=W_s,
-                                            W_cs=paper.w_cs(paper.W_CS_GAIN_WORKING))
+                                            W_cs=weights.w_cs(weights.W_CS_GAIN_WORKING))
     sol = h2.solve(P)
     S = P.E1.T @ P.E2
     assert np.max(np.abs(S)) > 0
@@ -246,3 +246,27 @@ def test_design_does_not_depend_on_the_state_basis(two_mass_model):
     # G_sens = T - I cancels to ~0.02 at 1 Hz, so compare absolutely, against |T| ~ 1: the two
     # designs' DAREs (residuals ~1e-11, poles near z = 1) differ there by ~6e-8
     assert np.allclose(G_other, G_true, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("weight", [weights.w_r(), weights.w_s(2e-4, weights.W_S_ZERO_WORKING),
+                                    weights.w_cs(weights.W_CS_GAIN_WORKING, 1e-3),
+                                    weights.robust_mixed()["W_cs"]])
+def test_numpy_weights_match_python_control(weight):
+    """The numpy ``Discrete`` weights: the same realization, and the same values on the
+    unit circle, as python-control's TransferFunction of the same coefficients."""
+    reference = control.tf(list(weight.num), list(weight.den), weight.dt)
+    mine, theirs = weight.realization(), control.ss(reference)
+    for a, b in zip(mine, (theirs.A, theirs.B, theirs.C, theirs.D)):
+        assert np.allclose(a, b, rtol=1e-14, atol=0)
+    z = np.exp(2j * np.pi * np.array([0.1, 6.36, 1000.0]) * weight.dt)
+    assert np.allclose(weight(z), reference(z), rtol=1e-12, atol=0)
+    tf_design = weights.realization(reference, 2, weight.dt)
+    for a, b in zip(weights.realization(weight, 2, weight.dt), tf_design):
+        assert np.allclose(a, b, rtol=1e-14, atol=0)
+
+
+def test_moved_weights_keep_their_corner_frequencies():
+    """at_sample_time maps each pole p to p**(ts/dt): the continuous poles log(p)/dt stay."""
+    at_paper, moved = weights.w_r(), weights.w_r(1e-3)
+    assert np.allclose(np.sort(np.log(np.roots(moved.den)) / moved.dt),
+                       np.sort(np.log(np.roots(at_paper.den)) / at_paper.dt), rtol=1e-9)

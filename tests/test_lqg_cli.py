@@ -48,3 +48,18 @@ def test_refusal_is_a_clear_error(tmp_path, capsys):
     assert main(["design", "TwoMass", "-o", str(tmp_path / "c.json"), "--eps", "1e-6"]) == 2
     assert "increase eps" in capsys.readouterr().err
     assert not (tmp_path / "c.json").exists()
+
+
+def test_design_from_a_model_file_does_not_import_python_control(tmp_path):
+    """``cosim design`` on a model file stays light: python-control (with scipy.signal and
+    matplotlib, longer to import than the design takes) is not loaded unless a plot or a
+    python-control weight asks for it."""
+    import subprocess
+    import sys
+    model = tmp_path / "model.json"
+    true_model("TwoMass", 1e-4).save(model)
+    code = ("import sys; from cosim.cli import main; "
+            f"status = main(['design', {str(model)!r}, '-o', {str(tmp_path / 'c.json')!r}, '--mixed']); "
+            "print(status, sorted(m for m in ('control', 'matplotlib', 'scipy.signal') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.splitlines()[-1] == "0 []"

@@ -17,7 +17,7 @@ import argparse
 import importlib
 import sys
 
-from ..fmi.base import FmuError
+from ..fmi.errors import FmuError
 from ..master.simulator import SimulationStopped, interrupted_status
 
 

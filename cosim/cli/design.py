@@ -23,7 +23,7 @@ import numpy as np
 from pathlib import Path
 
 from controllers import analysis, lqg, robustness, robustness_report, sensor_noise
-from controllers import weights as paper
+from controllers import weights
 from controllers.controller_file import load as load_controller
 from controllers.matrix_file import plain
 from controllers.timing import COUPLINGS, DEFAULT_TIMING, TIMINGS
@@ -172,23 +172,23 @@ def register(subparsers):
     d.add_argument("--mixed-robust", action="store_true",
                    help="mixed sensitivity with the settings that survive deployment "
                         "(weights.ROBUST_MIXED; replaces --wcs-gain, --ws-zero, --R, --eps, --d2)")
-    d.add_argument("--wcs-gain", type=NONNEGATIVE, default=paper.W_CS_GAIN_WORKING,
-                   help=f"gain of W_cs (default {paper.W_CS_GAIN_WORKING:g}, the working one; "
-                        f"the paper prints {paper.W_CS_GAIN_PAPER:g})")
-    d.add_argument("--ws-zero", type=FINITE, default=paper.W_S_ZERO_WORKING,
-                   help=f"zero of W_s (default {paper.W_S_ZERO_WORKING!r}, the working one; "
+    d.add_argument("--wcs-gain", type=NONNEGATIVE, default=weights.W_CS_GAIN_WORKING,
+                   help=f"gain of W_cs (default {weights.W_CS_GAIN_WORKING:g}, the working one; "
+                        f"the paper prints {weights.W_CS_GAIN_PAPER:g})")
+    d.add_argument("--ws-zero", type=FINITE, default=weights.W_S_ZERO_WORKING,
+                   help=f"zero of W_s (default {weights.W_S_ZERO_WORKING!r}, the working one; "
                         f"the paper's W_s = W_r has 1)")
-    d.add_argument("--position-unit", choices=list(paper.POSITION_UNITS), default="m",
+    d.add_argument("--position-unit", choices=list(weights.POSITION_UNITS), default="m",
                    help="unit positions are weighted in (default m)")
-    d.add_argument("--R", type=POSITIVE, default=paper.R_GAIN, help="R = this times I")
-    d.add_argument("--eps", type=POSITIVE, default=paper.EPS, help="noise on the measured reference")
+    d.add_argument("--R", type=POSITIVE, default=weights.R_GAIN, help="R = this times I")
+    d.add_argument("--eps", type=POSITIVE, default=weights.EPS, help="noise on the measured reference")
     d.add_argument("--d2", type=POSITIVE, default=None,
                    help="D_2 = this times I, a fictitious sensor noise [m/s^2] (default: the "
                         "model's measured noise, with the process noise it allows; else "
-                        f"{paper.D2_GAIN:g})")
+                        f"{weights.D2_GAIN:g})")
     d.add_argument("--commands", help="sinusoidal commands A1,F1,A2,F2 [m, Hz] for the "
                                       "predicted tracking error, with the noise's part")
-    d.add_argument("--ts", type=POSITIVE, default=paper.TS_PAPER, help="sample time for a plant name [s]")
+    d.add_argument("--ts", type=POSITIVE, default=weights.TS_PAPER, help="sample time for a plant name [s]")
     d.add_argument("--plot", help="write the Fig. 8 style G_sens magnitude plot (PNG)")
     d.add_argument("--json", action="store_true", help="print the provenance as JSON")
     d.set_defaults(func=cmd_design)

@@ -19,12 +19,9 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
 from ..master.blocks import Block
+from .errors import FmuError
 
 _STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
-
-
-class FmuError(RuntimeError):
-    """An FMU is unusable or refused a call.  The message holds the FMU's log."""
 
 
 @dataclass

@@ -5,7 +5,7 @@ from pathlib import Path
 
 
 from controllers import lqg, sensor_noise
-from controllers import weights as paper
+from controllers import weights
 from controllers.model import load as load_model
 from controllers.timing import DEFAULT_TIMING
 
@@ -15,14 +15,17 @@ from .linearize import true_model
 
 def model_for(spec, ts):
     """(model, description): a model file, or a bundled plant's true model at ``ts`` [s]."""
-    if spec in plants() and not Path(spec).exists():
+    if Path(spec).exists():
+        return load_model(spec), str(spec)
+    if spec in plants():
         return true_model(spec, ts), f"true model of {spec} at ts = {ts} s"
-    return load_model(spec), str(spec)
+    raise ValueError(f"{spec}: no such model file, and not a bundled plant name "
+                     f"({', '.join(plants())}).")
 
 
 def design_controller(model, source, timing=DEFAULT_TIMING, mixed=False, mixed_robust=False,
-                      R=paper.R_GAIN, D2=None, eps=paper.EPS,
-                      wcs_gain=paper.W_CS_GAIN_WORKING, ws_zero=paper.W_S_ZERO_WORKING,
+                      R=weights.R_GAIN, D2=None, eps=weights.EPS,
+                      wcs_gain=weights.W_CS_GAIN_WORKING, ws_zero=weights.W_S_ZERO_WORKING,
                       position_unit="m", commands=None):
     """The controller ``cosim design`` makes with these options (its flags, same names):
     plain LQG, mixed sensitivity with the W_cs gain and W_s zero given, or, with
@@ -42,10 +45,10 @@ def design_controller(model, source, timing=DEFAULT_TIMING, mixed=False, mixed_r
     """
     settings = dict(timing=timing, R=R, eps=eps, position_unit=position_unit, model_file=source)
     if mixed_robust:
-        settings.update(paper.robust_mixed(model.ts))
+        settings.update(weights.robust_mixed(model.ts))
     else:
-        settings.update(W_cs=paper.w_cs(wcs_gain, ts=model.ts), W_s=paper.w_s(model.ts, ws_zero),
-                        D2=paper.D2_GAIN)
+        settings.update(W_cs=weights.w_cs(wcs_gain, ts=model.ts), W_s=weights.w_s(model.ts, ws_zero),
+                        D2=weights.D2_GAIN)
     make = lambda **noise: lqg.design(model, mixed=mixed or mixed_robust, **{**settings, **noise})
     measured = model.noise is not None
     if D2 is not None:
@@ -53,13 +56,13 @@ def design_controller(model, source, timing=DEFAULT_TIMING, mixed=False, mixed_r
         controller.provenance["sensor_noise"] = {"source": "--d2 (fictitious)", "D2": D2}
     elif measured:
         quiet = min(model.noise) < sensor_noise.NOISE_FLOOR
-        sigma = [paper.D2_GAIN] * len(model.noise) if quiet else model.noise
+        sigma = [weights.D2_GAIN] * len(model.noise) if quiet else model.noise
         controller, noise = sensor_noise.noise_design(
             model, lambda d1, d2: make(D1=d1, D2=d2), sigma)
         if quiet:
             noise["source"] += (f"; the measured {max(model.noise):.3g} m/s^2 is below "
                                 f"{sensor_noise.NOISE_FLOOR:g} (noise-free data): taken as the "
-                                f"fictitious {paper.D2_GAIN:g}")
+                                f"fictitious {weights.D2_GAIN:g}")
         controller.provenance["sensor_noise"] = noise
     else:
         controller = make()

@@ -80,6 +80,16 @@ def plant_system(plant, ts=None, parameters=None):
     return system
 
 
+def estimator_options(system, options):
+    """The estimator's options for ``system``'s experiment: ``options`` over its
+    [identification] table's, the frequencies of its commands where neither gives them."""
+    table = system.identification or {}
+    estimator = {k: options.get(k, table.get(k)) for k in ESTIMATOR_OPTIONS}
+    if not estimator.get("frequencies"):
+        estimator["frequencies"] = studies.command_frequencies(system)
+    return estimator
+
+
 def identify_experiment_of(system, trace=None, say=None, **options):
     """The experiment a system file's [identification] table describes, and the estimator
     on its record.
@@ -94,15 +104,12 @@ def identify_experiment_of(system, trace=None, say=None, **options):
         ``result``: an ``identify_periodic.PeriodicResult`` or an ``n4sid.N4sidResult``.
     """
     say = say or (lambda text: None)
-    table = system.identification or {}
     unknown = sorted(set(options) - set(EXPERIMENT_OPTIONS) - set(ESTIMATOR_OPTIONS))
     if unknown:
         raise TypeError(f"identify: unknown option(s) {', '.join(unknown)}.")
     experiment = {("kind" if k == "excitation" else k): options.get(k)
                   for k in EXPERIMENT_OPTIONS}
-    estimator = {k: options.get(k, table.get(k)) for k in ESTIMATOR_OPTIONS}
-    if not estimator.get("frequencies"):
-        estimator["frequencies"] = studies.command_frequencies(system)
+    estimator = estimator_options(system, options)
     start = time.perf_counter()
     say(f"simulating the experiment of {system.path.name} ...")
     record = run_system_excitation(system, trace=trace, progress=_simulated(say, system.step_size),
