@@ -128,7 +128,7 @@ def steady_state(plant, controller, amplitudes, frequencies, coupling="gauss-sei
     return x0
 
 
-def simulate(plant, controller, r, x0=None, coupling="gauss-seidel"):
+def error_response(plant, controller, r, x0=None, coupling="gauss-seidel"):
     """Linear closed-loop response: e(k) [m] for commands r (N, q) [m], from rest or x_cl(0) = x0."""
     A, B, C, D = closed_loop(plant, controller, coupling)
     x = np.zeros(A.shape[0]) if x0 is None else np.array(x0, dtype=float)
@@ -150,9 +150,24 @@ def window_tracking_error(plant, controller, amplitudes, frequencies, stop_s, wi
     """
     n = int(round(stop_s / plant.ts))
     r = sine_commands(amplitudes, frequencies, n, plant.ts)
-    e = simulate(plant, controller, r, coupling=coupling)
-    tail = slice(n + 1 - int(round(window_s / plant.ts)), None)
-    return np.sqrt(np.mean(e[tail] ** 2, axis=0) / np.mean(r[tail] ** 2, axis=0))
+    e = error_response(plant, controller, r, coupling=coupling)
+    return tracking_ratio(e, r, int(round(window_s / plant.ts)))
+
+
+def tracking_ratio(error, command, last):
+    """RMS(e_i) / RMS(r_i) per channel over the last ``last`` samples: the tracking error
+    of the paper's figures, of ``cosim paper`` and of campaigns.
+
+    Parameters
+    ----------
+    error, command : array_like, (N, q) or (N,)
+        e and r [m], sample by sample.
+    last : int
+        Samples at the end that count.
+    """
+    tail = slice(len(command) - int(last), None)
+    e, r = np.asarray(error, dtype=float)[tail], np.asarray(command, dtype=float)[tail]
+    return np.sqrt(np.mean(e ** 2, axis=0) / np.mean(r ** 2, axis=0))
 
 
 def plot_sensitivity(curves, path, ts, f_min=0.01, title=None):
@@ -161,11 +176,10 @@ def plot_sensitivity(curves, path, ts, f_min=0.01, title=None):
     ``curves`` maps a legend label to (plant, controller); the first is drawn
     dashed (the paper's "before"), the others solid.
     """
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
     f = frequency_grid(ts, f_min)
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
+    fig = Figure(figsize=(10, 7))
+    axes = fig.subplots(2, 2, sharex=True)
     for k, (label, (plant, controller)) in enumerate(curves.items()):
         G = frequency_response(closed_loop(plant, controller), f, ts)
         for i in range(2):
@@ -183,5 +197,4 @@ def plot_sensitivity(curves, path, ts, f_min=0.01, title=None):
         fig.suptitle(title)
     fig.tight_layout()
     save_figure(fig, path, dpi=120)
-    plt.close(fig)
     return path

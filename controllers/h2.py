@@ -213,7 +213,7 @@ def solve(problem, margin=STABILITY_MARGIN, residual_tol=RESIDUAL_TOL):
     check_margin(checks["regulator_1_minus_radius"], margin, "regulator A - B K",
                   "a mode is nearly unweighted in z, through a zero on the unit circle: of the "
                   "position error (the linkage's PID integrators at z = 1), or, in the mixed "
-                  "problem, of the paper's W_s at z = 1 (weights.working_mixed moves it to "
+                  "problem, of the paper's W_s at z = 1 (weights.mixed moves it to "
                   "1 - 1e-6); or increase R")
     check_margin(checks["predictor_1_minus_radius"], margin, "predictor A - L C",
                   "as eps -> 0 the predictor puts a pole on W_r's zero at z = 1 (1 - |pole| "

@@ -518,11 +518,10 @@ def _measured_positions(record, samples):
 
 def plot_singular_values(result, path):
     """Semilog plot of the N4SID singular values with the chosen and suggested orders, to ``path``."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
     s = result.singular_values
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig = Figure(figsize=(6, 4))
+    ax = fig.subplots()
     k = np.arange(1, s.size + 1)
     ax.semilogy(k, np.maximum(s, s[0] * 1e-17), "o-", ms=4)
     ax.axvline(result.order + 0.5, color="C1", ls="--", label=f"order {result.order}")
@@ -537,18 +536,16 @@ def plot_singular_values(result, path):
     ax.legend()
     fig.tight_layout()
     save_figure(fig, path, dpi=120)
-    plt.close(fig)
 
 
 def plot_bode(report, path):
     """Bode magnitude of every inertance and compliance channel, identified against true, to ``path``."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
     c = report.curves
     f = c["freqs"]
     p, m = c["inertance_true"].shape[1:]
-    fig, axes = plt.subplots(2 * p, m, figsize=(4 * m, 2.6 * 2 * p), sharex=True, squeeze=False)
+    fig = Figure(figsize=(4 * m, 2.6 * 2 * p))
+    axes = fig.subplots(2 * p, m, sharex=True, squeeze=False)
     for row, kind in enumerate(("inertance", "compliance")):
         for i in range(p):
             for j in range(m):
@@ -567,4 +564,3 @@ def plot_bode(report, path):
                  fontsize=10)
     fig.tight_layout()
     save_figure(fig, path, dpi=110)
-    plt.close(fig)

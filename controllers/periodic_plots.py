@@ -22,9 +22,7 @@ DRAWS = 2000
 def plot(result, model, path, truth=None):
     """Write the figure of ``result`` (``identify_periodic.PeriodicResult``, with its data)
     and ``model`` (its provenance holds the residual tests) to ``path`` (PNG)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
     data, fit = result.data, result.best
     p, m = data.Y.shape[1], data.U.shape[1]
     f_lines = data.frequencies[data.lines]
@@ -32,7 +30,8 @@ def plot(result, model, path, truth=None):
     zm1 = np.expm1(2j * np.pi * grid * data.ts)
     G_acc, G_pos = fml.responses(fit.structure, fit.model_theta, zm1, data.ts)
     low, high = _quantiles(fit, zm1, data.ts, G_pos)
-    fig, axes = plt.subplots(2 * p + 1, m, figsize=(5 * m, 2.7 * (2 * p + 1)), squeeze=False)
+    fig = Figure(figsize=(5 * m, 2.7 * (2 * p + 1)))
+    axes = fig.subplots(2 * p + 1, m, squeeze=False)
     _inertance(axes[:p], data, grid, G_acc, model)
     _compliance(axes[p:2 * p], grid, G_pos, low, high, model, truth)
     _residuals(axes[2 * p], model.provenance.get("residual_tests"))
@@ -41,7 +40,6 @@ def plot(result, model, path, truth=None):
                  fontsize=10)
     fig.tight_layout()
     save_figure(fig, path, dpi=110)
-    plt.close(fig)
 
 
 def _inertance(axes, data, grid, G_acc, model):

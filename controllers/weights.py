@@ -183,9 +183,16 @@ def realization(weight, size, ts, name="weight"):
     return A, B, C, D
 
 
+def mixed(ts=TS_PAPER, wcs_gain=W_CS_GAIN_WORKING, ws_zero=W_S_ZERO_WORKING):
+    """{"W_s", "W_cs"} for ``lqg.design(..., mixed=True, **)``: W_cs of gain ``wcs_gain``
+    and W_s with its zero at ``ws_zero``, at sample time ``ts`` [s]; by default the
+    working weights."""
+    return {"W_s": w_s(ts, ws_zero), "W_cs": w_cs(wcs_gain, ts)}
+
+
 def paper_mixed(ts=TS_PAPER):
-    """The printed Sec. VIII weights, {"W_s", "W_cs"}, for ``lqg.design(..., mixed=True, **)``."""
-    return {"W_s": w_s(ts), "W_cs": w_cs(W_CS_GAIN_PAPER, ts)}
+    """The printed Sec. VIII weights: W_cs gain 0.2, W_s = W_r."""
+    return mixed(ts, W_CS_GAIN_PAPER, 1.0)
 
 
 def robust_mixed(ts=TS_PAPER):
@@ -196,6 +203,6 @@ def robust_mixed(ts=TS_PAPER):
     return {"W_s": W_s, "W_cs": W_cs, **{k: ROBUST_MIXED[k] for k in ("R", "D2", "eps", "D1")}}
 
 
-def working_mixed(ts=TS_PAPER):
-    """The working weights: W_cs gain ``W_CS_GAIN_WORKING``, W_s zero ``W_S_ZERO_WORKING``."""
-    return {"W_s": w_s(ts, W_S_ZERO_WORKING), "W_cs": w_cs(W_CS_GAIN_WORKING, ts)}
+#: The mixed-sensitivity presets by name, each a function of the sample time [s]
+#: (``cosim paper``'s designs and ``cosim design --mixed`` / ``--mixed-robust``).
+MIXED_PRESETS = {"paper": paper_mixed, "working": mixed, "robust": robust_mixed}

@@ -49,7 +49,7 @@ def test_linear_prediction_matches_co_simulation(plant, controller):
     result = simulate(Diagram(blocks, wires), TS, stop)
     r = np.column_stack([result["ref.r1"], result["ref.r2"]])
     e_cosim = np.column_stack([result["plant.x1"], result["plant.x2"]]) - r
-    e_linear = analysis.simulate(plant, controller, r)
+    e_linear = analysis.error_response(plant, controller, r)
     # RK4 at the 1e-4 s step against the exact ZOH model: agreement to 1e-6 of the 1 mm command
     assert np.max(np.abs(e_cosim - e_linear)) <= 1e-6 * 1e-3
     tail = slice(int(0.5 / TS), None)
@@ -63,7 +63,7 @@ def test_tracking_error_is_the_steady_state_of_the_linear_loop(plant, controller
     """The phasor prediction against a time-domain run started on the periodic solution."""
     n = int(1.0 / TS)  # whole periods of both sines
     r = analysis.sine_commands(*COMMANDS, n, TS)
-    e = analysis.simulate(plant, controller, r, x0=analysis.steady_state(plant, controller, *COMMANDS))
+    e = analysis.error_response(plant, controller, r, x0=analysis.steady_state(plant, controller, *COMMANDS))
     measured = np.sqrt(np.mean(e[:n] ** 2, axis=0) / np.mean(r[:n] ** 2, axis=0))
     assert measured == pytest.approx(analysis.tracking_error(plant, controller, *COMMANDS),
                                      rel=1e-6)
@@ -201,7 +201,7 @@ def linkage_departure(controller, model, scale, stop=0.5):
     r = np.column_stack([result["ref.r1"], result["ref.r2"]])
     tip = np.column_stack([result["plant.X"], result["plant.Y"]])
     e_cosim = tip - tip[0] - r  # the commands are deviations from the equilibrium tip position
-    return np.max(np.abs(e_cosim - analysis.simulate(model, controller, r)))
+    return np.max(np.abs(e_cosim - analysis.error_response(model, controller, r)))
 
 
 def test_linkage_co_simulation_departs_from_the_linear_loop_quadratically():

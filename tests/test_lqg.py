@@ -62,7 +62,7 @@ def test_closed_loop_matches_explicit_simulation(two_mass_model, two_mass_design
         y_acc = m.C_acc @ x + m.D_acc @ u
         e[k] = m.C_pos @ x - r_k
         x, xc = m.A @ x + m.B @ u, c.A @ xc + c.B @ np.concatenate([y_acc, r_k])
-    predicted = analysis.simulate(m, c, r)
+    predicted = analysis.error_response(m, c, r)
     assert np.max(np.abs(predicted - e)) <= 1e-12  # [m]
 
 
@@ -190,7 +190,7 @@ def test_working_mixed_design_beats_plain(plant, commands, target):
     """The paper job's targets, predicted on the true model; the printed W_cs in m fails them."""
     m = true_model(plant, TS)
     plain = analysis.tracking_error(m, lqg.design(m), *commands)
-    mixed = analysis.tracking_error(m, lqg.design(m, mixed=True, **weights.working_mixed()), *commands)
+    mixed = analysis.tracking_error(m, lqg.design(m, mixed=True, **weights.mixed()), *commands)
     assert np.all(plain <= target)
     assert np.all(mixed < plain)
     if plant == "TwoBarLinkage":  # on TwoMass the printed weights are refused (docs/lqg.md)

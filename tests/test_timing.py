@@ -72,10 +72,10 @@ def test_delayed_design_cosimulates_as_its_linear_loop(two_mass, delayed, coupli
     result = two_mass_loop(delayed, coupling)
     r = np.column_stack([result["ref.r1"], result["ref.r2"]])
     e = np.column_stack([result["plant.x1"], result["plant.x2"]]) - r
-    e_linear = analysis.simulate(two_mass, delayed, r, coupling=coupling)
+    e_linear = analysis.error_response(two_mass, delayed, r, coupling=coupling)
     assert np.max(np.abs(e - e_linear)) <= 1e-9  # [m], RK4 against the exact ZOH model
     other = "jacobi" if coupling == "gauss-seidel" else "gauss-seidel"
-    e_other = analysis.simulate(two_mass, delayed, r, coupling=other)
+    e_other = analysis.error_response(two_mass, delayed, r, coupling=other)
     assert np.max(np.abs(e - e_other)) > 1e-7  # the couplings are told apart
 
 

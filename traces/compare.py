@@ -130,11 +130,9 @@ def _span(channel):
 
 def overlay_plot(a, b, names, path):
     """PNG of fields of trace ``a`` (solid) and ``b`` (dashed) against time, one panel each."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(len(names), 1, sharex=True, squeeze=False,
-                             figsize=(8, 1.8 + 1.6 * len(names)))
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(8, 1.8 + 1.6 * len(names)))
+    axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)
     for ax, name in zip(axes[:, 0], names):
         for trace, style in ((a, "-"), (b, "--")):
             t, v = trace.series(name)
@@ -146,4 +144,3 @@ def overlay_plot(a, b, names, path):
     fig.suptitle(f"{a.path.name} (solid) vs {b.path.name} (dashed)")
     fig.tight_layout()
     save_figure(fig, path)
-    plt.close(fig)

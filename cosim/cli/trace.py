@@ -87,15 +87,13 @@ def _fields(trace, names):
 
 
 def cmd_plot(args):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
     out = args.output or str(Path(args.trace).with_suffix(".png"))
     refuse_inputs(out, [args.trace], "-o")
     trace = read(args.trace)
     names = _fields(trace, args.fields)
-    fig, axes = plt.subplots(len(names), 1, sharex=True, squeeze=False,
-                             figsize=(8, 1.6 + 1.5 * len(names)))
+    fig = Figure(figsize=(8, 1.6 + 1.5 * len(names)))
+    axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)
     for ax, name in zip(axes[:, 0], names):
         ax.plot(*trace.series(name), lw=1.0)
         ax.set_ylabel(trace.label(name))

@@ -495,13 +495,10 @@ def _metrics(campaign, system, result, finished):
 def tracking_errors(result, tracking, step_size):
     """RMS(e) / RMS(r) per position port over the last round(last / step_size) steps, with
     e = (p - p(0)) - r (module docstring)."""
+    from controllers.analysis import tracking_ratio
     m = int(round(tracking["last"] / step_size))
-    out = []
-    for position, reference in zip(tracking["positions"], tracking["references"]):
-        p, r = result[position], result[reference]
-        e = (p[-m:] - p[0]) - r[-m:]
-        out.append(float(np.sqrt(np.mean(e ** 2)) / np.sqrt(np.mean(r[-m:] ** 2))))
-    return out
+    return [float(tracking_ratio((result[p] - result[p][0]) - result[r], result[r], m))
+            for p, r in zip(tracking["positions"], tracking["references"])]
 
 
 def _tolerance(controller, coupling):

@@ -24,8 +24,6 @@ BINS = 8  # bins of a numeric varied value in the stability plot
 
 def write_report(outdir, campaign, table):
     """Write report.md and its PNGs into ``outdir``; returns the report's path."""
-    import matplotlib
-    matplotlib.use("Agg")
     rows = table.to_pylist()
     lines = _head(campaign, rows)
     if campaign.tracking:
@@ -64,14 +62,15 @@ def _head(campaign, rows):
 
 
 def _tracking_section(outdir, campaign, rows):
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
     positions = campaign.tracking["positions"]
     group = _grouping(campaign)
     lines = ["## Tracking", "",
              f"RMS(e)/RMS(r) over the last {campaign.tracking['last']:g} s, e = (p - p(0)) - r, "
              f"samples that finished:", "",
              "| channel | samples | median | 5 % | 95 % | max |", "|---|---|---|---|---|---|"]
-    fig, axes = plt.subplots(1, len(positions), figsize=(5 * len(positions), 3.5), squeeze=False)
+    fig = Figure(figsize=(5 * len(positions), 3.5))
+    axes = fig.subplots(1, len(positions), squeeze=False)
     for ax, p in zip(axes[0], positions):
         v = 100 * np.array([r[f"tracking.{p}"] for r in rows if r["finished"]], dtype=float)
         if len(v):
@@ -88,7 +87,6 @@ def _tracking_section(outdir, campaign, rows):
         ax.set(xlabel=f"tracking error {p} [%]", ylabel="samples")
     fig.tight_layout()
     save_figure(fig, outdir / "tracking.png")
-    plt.close(fig)
     return lines + ["", "![tracking](tracking.png)", ""]
 
 
@@ -104,13 +102,14 @@ def _bins(v):
 
 
 def _stability_section(outdir, campaign, rows):
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
     group = _grouping(campaign)
     paths = [p for p in campaign.vary if p != group]
     if not paths:
         paths = [group]
         group = None
-    fig, axes = plt.subplots(1, len(paths), figsize=(4.5 * len(paths), 3.5), squeeze=False)
+    fig = Figure(figsize=(4.5 * len(paths), 3.5))
+    axes = fig.subplots(1, len(paths), squeeze=False)
     lines = ["## Stability", "", "The share of stable samples against each varied value"
              + (f", one curve per `{group}`" if group else "") + ":", ""]
     for ax, path in zip(axes[0], paths):
@@ -127,7 +126,6 @@ def _stability_section(outdir, campaign, rows):
             ax.legend(title=group.split(".")[-1], fontsize="small")
     fig.tight_layout()
     save_figure(fig, outdir / "stability.png")
-    plt.close(fig)
     return lines + ["", "![stability](stability.png)", ""]
 
 
@@ -162,7 +160,7 @@ def _stable_share(rows, path, distribution):
 
 
 def _frontier_section(outdir, campaign, rows):
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
     positions = campaign.tracking["positions"]
     points = [(100 * max(r[f"tracking.{p}"] for p in positions),
                100 * min(-r["gain_tolerance_low"], r["gain_tolerance_high"]), r)
@@ -179,7 +177,8 @@ def _frontier_section(outdir, campaign, rows):
               + " |", "|---|---|" + "---|" * len(designs)]
     lines += [f"| {t:.3g} | {g:.3g} | " + " | ".join(_fmt(r[d]) for d in designs) + " |"
               for t, g, r in front]
-    fig, ax = plt.subplots(figsize=(5.5, 4))
+    fig = Figure(figsize=(5.5, 4))
+    ax = fig.subplots()
     ax.scatter([t for t, _, _ in points], [g for _, g, _ in points], s=12, label="stable samples")
     ax.plot([t for t, _, _ in front], [g for _, g, _ in front], "r.-", label="Pareto frontier")
     ax.set(xlabel="tracking error, worst channel [%]", ylabel="predicted gain tolerance [%]",
@@ -187,7 +186,6 @@ def _frontier_section(outdir, campaign, rows):
     ax.legend(fontsize="small")
     fig.tight_layout()
     save_figure(fig, outdir / "frontier.png")
-    plt.close(fig)
     return lines + ["", "![frontier](frontier.png)", ""]
 
 

@@ -47,8 +47,7 @@ def design_controller(model, source, timing=DEFAULT_TIMING, mixed=False, mixed_r
     if mixed_robust:
         settings.update(weights.robust_mixed(model.ts))
     else:
-        settings.update(W_cs=weights.w_cs(wcs_gain, ts=model.ts), W_s=weights.w_s(model.ts, ws_zero),
-                        D2=weights.D2_GAIN)
+        settings.update(weights.mixed(model.ts, wcs_gain, ws_zero), D2=weights.D2_GAIN)
     make = lambda **noise: lqg.design(model, mixed=mixed or mixed_robust, **{**settings, **noise})
     measured = model.noise is not None
     if D2 is not None:

@@ -13,13 +13,6 @@ from ..files.study import port_names
 FIG9_DESIGNS = ("lqg", "mixed_working_weights", "lqg_delayed", "mixed_robust_delayed")
 
 
-def _pyplot():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
 def figures(study, truth, results, runs, out):
     """The study's figures (its ``figures``, and the identification's); {name: file name}.
 
@@ -58,8 +51,9 @@ def _fig9_of(study, truth, results, runs, out):
 
 
 def _fig4(run, positions, plant, path):
-    plt = _pyplot()
-    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 5.5))
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(8, 5.5))
+    axes = fig.subplots(2, 1, sharex=True)
     for i, ax in enumerate(axes):
         ax.plot(run["time"], 1e3 * run["command"][:, i], "k--", lw=1.2, label=f"command r{i + 1}")
         ax.plot(run["time"], 1e3 * run["position"][:, i], "C0-", lw=1.0,
@@ -72,7 +66,6 @@ def _fig4(run, positions, plant, path):
                  f"(co-simulation)")
     fig.tight_layout()
     save_figure(fig, path, dpi=120)
-    plt.close(fig)
     return path.name
 
 
@@ -80,9 +73,10 @@ def _fig8(truth, results, study, path, out):
     """|S11| and |S22| on the true linearization: plain LQG dashed, mixed designs solid."""
     from controllers import analysis
     from controllers.controller_file import load
-    plt = _pyplot()
+    from matplotlib.figure import Figure
     f = analysis.frequency_grid(truth.ts)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
+    fig = Figure(figsize=(11, 4.2))
+    axes = fig.subplots(1, 2, sharey=True)
     styles = {"lqg": ("k--", "before: plain LQG"),
               "mixed_paper_weights": ("C3-", "after: mixed, paper's W_cs (SI units)"),
               "mixed_working_weights": ("C0-", "after: mixed, working W_cs")}
@@ -106,15 +100,15 @@ def _fig8(truth, results, study, path, out):
     fig.suptitle(f"Fig. 8: sensitivities on the true linearization of {study.plant}.fmu")
     fig.tight_layout()
     save_figure(fig, path, dpi=120)
-    plt.close(fig)
     return path.name
 
 
 def _fig9(runs, results, positions, path):
-    plt = _pyplot()
+    from matplotlib.figure import Figure
     columns = min(len(runs), 2)
     rows = -(-len(runs) // columns)
-    fig, axes = plt.subplots(rows, columns, figsize=(4.6 * columns, 4.6 * rows), squeeze=False)
+    fig = Figure(figsize=(4.6 * columns, 4.6 * rows))
+    axes = fig.subplots(rows, columns, squeeze=False)
     for ax in axes.flat[len(runs):]:
         ax.set_visible(False)
     for ax, (name, run) in zip(axes.flat, runs.items()):
@@ -133,7 +127,6 @@ def _fig9(runs, results, positions, path):
     fig.suptitle("Fig. 9: commanded and co-simulated tip paths, last second")
     fig.tight_layout()
     save_figure(fig, path, dpi=120)
-    plt.close(fig)
     return path.name
 
 

@@ -164,11 +164,9 @@ def _design(model, name, path, model_file):
     options, entry = {"timing": spec["timing"]}, {"label": spec["label"], "timing": spec["timing"],
                                                   "coupling": NOMINAL_COUPLING[spec["timing"]]}
     if spec["mixed"]:
-        mixed = {"paper": weights.paper_mixed, "working": weights.working_mixed,
-                 "robust": weights.robust_mixed}[spec["weights"]]
-        options.update(mixed=True, **mixed(model.ts))
-        entry["w_cs_gain"] = {"paper": weights.W_CS_GAIN_PAPER, "working": weights.W_CS_GAIN_WORKING,
-                              "robust": weights.ROBUST_MIXED["W_cs"][0][0]}[spec["weights"]]
+        preset = weights.MIXED_PRESETS[spec["weights"]]
+        options.update(mixed=True, **preset(model.ts))
+        entry["w_cs_gain"] = preset()["W_cs"].num[0]  # its gain at the paper's ts
     try:
         controller = lqg.design(model, model_file=model_file, **options)
     except ValueError as e:
@@ -199,15 +197,16 @@ def _tracking(study, truth, controller, trace_path, commands, coupling):
     p = np.column_stack([trace.series(port)[1] for port in study.positions])
     r = np.column_stack([trace.series(port)[1] for port in study.references])
     e = (p - p[0]) - r  # the plant starts at rest: p[0] is the equilibrium
-    e_linear = analysis.simulate(truth, controller, r, coupling=coupling)
-    last = time_s >= time_s[-1] - 1.0 + 1e-9
-    rms = lambda v: np.sqrt(np.mean(v[last] ** 2, axis=0))
-    return ({"from_trace": (rms(e) / rms(r)).tolist(),
-             "linear_simulation": (rms(e_linear) / rms(r)).tolist(),
+    e_linear = analysis.error_response(truth, controller, r, coupling=coupling)
+    last = np.count_nonzero(time_s >= time_s[-1] - 1.0 + 1e-9)  # the last second
+    from_trace = analysis.tracking_ratio(e, r, last)
+    linear = analysis.tracking_ratio(e_linear, r, last)
+    return ({"from_trace": from_trace.tolist(),
+             "linear_simulation": linear.tolist(),
              "linear_prediction": analysis.tracking_error(truth, controller, commands["amplitudes"],
                                                           commands["frequencies"],
                                                           coupling).tolist(),
-             "cosim_vs_linear": float(np.max(np.abs(rms(e) - rms(e_linear)) / rms(r))),
+             "cosim_vs_linear": float(np.max(np.abs(from_trace - linear))),
              # the largest gap between the two error signals, relative to the command
              "deviation_over_command": float(np.max(np.abs(e - e_linear)) / np.max(np.abs(r))),
              "tolerance": study.linear_agreement},
