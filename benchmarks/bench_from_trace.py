@@ -14,7 +14,8 @@ official decoder message by message (``iter_decoded_messages``) on a tenth of th
 messages.  The N4SID is ``identify_experiment`` on the aligned record, with the
 command's defaults.  The parts are timed in ``--repeat`` rounds, interleaved, each
 after the same short rest (``SETTLE``), and the best of each counts (every round is
-printed); the first round also pays the imports.  Target: reading and decoding together take less time than the N4SID.
+printed); the first round also pays the imports.  Target: reading and decoding together
+take less time than the N4SID.
 
     python benchmarks/bench_from_trace.py [--duration 100] [--repeat 3]
 """
@@ -31,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-import test_identify_recording as rig  # noqa: E402
+from support import rig  # noqa: E402
 from controllers import identify as ident
 from controllers.recording import experiment_from_samples
 from cosim.workflows.experiment import run_excitation
@@ -48,7 +49,6 @@ def main():
                         help="rounds of the timed parts, interleaved; the best of each counts")
     args = parser.parse_args()
     record = run_excitation("TwoBarLinkage", args.duration, 0.1, seed=1, hold=100)
-    rig.IMU_EVERY = 1  # the IMU at 10 kHz too
     fields = [f for f in rig.FIELDS if not f.startswith("--")]
     groups = [fields[0:2], fields[2:4], [], fields[4:6]]
     times = {part: [] for part in ("read_fields", "reading", "floor", "aligning", "n4sid")}
@@ -56,7 +56,7 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "rig.mcap"
         start = time.perf_counter()
-        rig.write_recording(path, record)
+        rig.write_recording(path, record, imu_every=1)  # the IMU at 10 kHz too
         written = time.perf_counter() - start
         size = path.stat().st_size
         for _ in range(args.repeat):  # round by round, so a burst of load hits every part

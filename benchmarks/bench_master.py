@@ -1,7 +1,8 @@
 """Cost per step of the master on the closed loop of issue 3: TwoBarLinkage.fmu, the
 (6.14) rotation, a 16-state StateSpaceBlock and references, h = 1e-4 s, with and
-without an MCAP trace of every port (lz4 chunks; zstd once), stepped in C (cosim.master.native) under both
-couplings (Gauss-Seidel and Jacobi) and in Python, against fmpy.simulate_fmu on the plant alone (output every step), all in this
+without an MCAP trace of every port (lz4 chunks; zstd once), stepped in C
+(cosim.master.native) under both couplings (Gauss-Seidel and Jacobi) and in Python,
+against fmpy.simulate_fmu on the plant alone (output every step), all in this
 process.  Each figure is the best of --repeat runs (the machine is shared).
 
 A run is timed from the FMU file to the result, as simulate_fmu is: building

@@ -12,7 +12,8 @@ import numpy as np
 from controllers import mixed_sensitivity, robustness, robustness_report
 from controllers import weights
 from controllers.controller_file import Controller
-from controllers.h2 import STABILITY_MARGIN, check_margin, checked_matrix, optimal_cost, solve, standard_problem
+from controllers.h2 import (STABILITY_MARGIN, check_margin, checked_matrix, optimal_cost, solve,
+                            standard_problem)
 from controllers.timing import DEFAULT_TIMING, TIMINGS, check, design_model
 
 

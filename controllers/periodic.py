@@ -298,10 +298,11 @@ def remove_transients(data, A, C):
     """The data with the spread taken again after each period's own transient is fitted
     and subtracted, and with the mean's transient fitted at the bins not excited.
 
-    ``A`` (n, n), ``C`` (p, n) are a continuous model of the plant.  Each period's deviation from the mean, over every kept bin, is fitted in least
-    squares by the transient term of ``transient_basis`` with a real vector per period
-    (the state difference across the period), which is removed; n real parameters per
-    period against 2 p K real values, so the spread keeps its P - 1 degrees of freedom
+    ``A`` (n, n), ``C`` (p, n) are a continuous model of the plant.  Each period's
+    deviation from the mean, over every kept bin, is fitted in least squares by the
+    transient term of ``transient_basis`` with a real vector per period (the state
+    difference across the period), which is removed; n real parameters per period
+    against 2 p K real values, so the spread keeps its P - 1 degrees of freedom
     to within n / (2 p K).  Returns a new PeriodicData.
     """
     basis = transient_basis(A, C, data.ts, data.z_minus_1)  # (K, p, n)

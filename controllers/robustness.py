@@ -31,7 +31,8 @@ import numpy as np
 
 from controllers import analysis
 from controllers.h2 import STABILITY_MARGIN, spectral_radius
-from controllers.robustness_report import NO_MARGINS, SLOW_GROWTH_S, CouplingReport, DiskMargin, GainErrorRange, Peak, RobustnessReport
+from controllers.robustness_report import (NO_MARGINS, SLOW_GROWTH_S, CouplingReport, DiskMargin,
+                                           GainErrorRange, Peak, RobustnessReport)
 from controllers.timing import COUPLINGS
 
 GAIN_ERROR_LIMITS = (-0.99, 10.0)  # d is searched within these
@@ -140,7 +141,7 @@ def disk_margins(plant, controller, coupling="gauss-seidel"):
     S_in = input_sensitivity(plant, controller, coupling)
     out = []
     for i in range(plant.B.shape[1]):
-        worst, f = _peak(S_in, plant.ts, lambda G: abs(G[i, i] - 0.5))
+        worst, f = _peak(S_in, plant.ts, lambda G, i=i: abs(G[i, i] - 0.5))
         alpha = 1.0 / worst
         low, high = ((1 - alpha / 2) / (1 + alpha / 2), (1 + alpha / 2) / (1 - alpha / 2)) \
             if alpha < 2 else (0.0, np.inf)
@@ -156,6 +157,6 @@ def sensitivity_peaks(plant, controller, coupling="gauss-seidel"):
     G = analysis.closed_loop(plant, controller, coupling)
     out = {}
     for i in range(plant.C_pos.shape[0]):
-        out[f"S{i + 1}{i + 1}"] = Peak(*_peak(G, plant.ts, lambda M: abs(M[i, i])))
+        out[f"S{i + 1}{i + 1}"] = Peak(*_peak(G, plant.ts, lambda M, i=i: abs(M[i, i])))
     out["sigma_max"] = Peak(*_peak(G, plant.ts, lambda M: np.linalg.norm(M, 2)))
     return out

@@ -6,13 +6,10 @@ obviously right, which is what a test wants.
 """
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 import traces
 from cosim.fmi import fmus
-from cosim.fmi.fmi2 import Instance
-from cosim.fmi.base import read_fmu
 from traces import _scan as scan
 
 
@@ -40,33 +37,12 @@ def two_mass():
     return fmus.path("TwoMass")
 
 
-def start_values(path):
-    """The parameters' start values from the model description: {name: float}."""
-    return {v.name: float(v.start) for v in read_fmu(path).modelVariables
-            if v.causality == "parameter" and v.type == "Real"}
-
-
-def run_cs(path, h, n_steps, outputs, parameters=None, inputs=None):
-    """Step an FMU n_steps times at h [s] and record outputs at every point.
-
-    Parameters
-    ----------
-    inputs : callable, optional
-        ``inputs(k) -> dict`` of input values held over step k.
-
-    Returns
-    -------
-    ndarray, shape (n_steps + 1, len(outputs)); row k is at t = k h.
-    """
-    with Instance(path) as inst:
-        inst.initialize(parameters)
-        out_vr = [inst.vr(n) for n in outputs]
-        rows = np.empty((n_steps + 1, len(outputs)))
-        for k in range(n_steps):
-            if inputs is not None:
-                inst.set(inputs(k))
-            rows[k] = inst.fmu.getReal(out_vr)
-            with inst.errors(f"step {k}"):
-                inst.fmu.doStep(k * h, h)
-        rows[n_steps] = inst.fmu.getReal(out_vr)
-    return rows
+@pytest.fixture(scope="session")
+def two_mass_model_file(tmp_path_factory):
+    """A model file as ``cosim identify`` writes it (TwoMass, a short white-noise
+    experiment), made once per session; copy it before writing beside it."""
+    from cosim.cli import main
+    path = tmp_path_factory.mktemp("identified") / "two_mass_model.json"
+    assert main(["identify", "TwoMass", "-o", str(path), "--excitation", "white",
+                 "--duration", "6"]) == 0
+    return path

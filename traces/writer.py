@@ -27,8 +27,8 @@ Every chunk is flushed to the OS when written, so a SIGKILL loses the rows
 not yet handed to ``write`` plus at most ``QUEUE_CHUNKS + 1`` chunks (queued
 and in flight), and ``traces.recover`` rebuilds a finished file from the
 complete chunks of the partial file it leaves.  A chunk never spans two
-``write`` calls, and the simulator calls ``write`` at least every ``CHUNK_TIME`` = 0.1 s of simulated time, so a
-killed run loses at most 0.1 s + (QUEUE_CHUNKS + 1) x 0.1 s = 0.6 s of
+``write`` calls, and the simulator calls ``write`` at least every ``CHUNK_TIME`` = 0.1 s
+of simulated time, so a killed run loses at most 0.1 s + (QUEUE_CHUNKS + 1) x 0.1 s = 0.6 s of
 simulated time (0.2 s when the writer thread keeps up and the queue is empty).
 ``close`` writes the queued chunks before the summary.  An error on the writer
 thread (a full disk) is raised as ``TraceWriteError`` by the next ``write`` or

@@ -287,8 +287,8 @@ def _print_errors(report):
 def register(subparsers):
     p = subparsers.add_parser("identify", description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("plant", nargs="?", help=f"a bundled plant ({', '.join(studies.plants())}), or a system file "
-                                 f"(.toml): with an [identification] table, the experiment it "
+    p.add_argument("plant", nargs="?", help=f"a bundled plant ({', '.join(studies.plants())}), or a "
+                                 f"system file (.toml): with an [identification] table, the experiment it "
                                  f"describes (any FMU); else the one bundled plant in it, with "
                                  f"its parameters and step"),
     p.add_argument("-o", "--out", default="model.json", help="model file to write (JSON)")

@@ -14,7 +14,7 @@ that overrides ``output`` in Python is stepped by its override.
 two executors run that one list: ``PythonSteps`` here, each op a numpy
 operation or a foreign call, and ``cosim.master.native``, the whole list in one C call
 per chunk, calling back into Python for each ``CALL``.  Both give the same bits
-(``tests/test_native.py``).
+(``tests/fmu/test_native.py``).
 
 The op kinds (fields of ``Op``; k is the step, k0 the first step of the chunk):
 

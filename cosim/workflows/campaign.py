@@ -16,9 +16,12 @@ Example::
     model = "TwoBarLinkage"               # a model file (relative to this file) or a plant's true model
     R = 1e-6
     [metrics]
-    tracking = { positions = ["plant.X", "plant.Y"], references = ["reference.r1", "reference.r2"], last = 1.0 }
     max_abs = ["controller.u1", "controller.u2"]   # default: the outputs of the controllers
     stable_below = 1.0                    # default 1: tracking error ratio a stable loop stays under
+    [metrics.tracking]
+    positions = ["plant.X", "plant.Y"]
+    references = ["reference.r1", "reference.r2"]
+    last = 1.0
 
 A ``[vary]`` path starts with ``blocks.`` (a key of a block's table, e.g. an FMU
 parameter; missing tables such as ``parameters`` are created), is ``coupling``, or

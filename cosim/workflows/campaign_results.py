@@ -8,8 +8,8 @@ Each task's rows are written through ``traces.files.atomic_output`` as soon as t
 arrive (one file per task, not per sample: a file costs about 3.7 ms here, 6 % of a
 2 s sample), so a killed campaign loses only the tasks still running, and a rerun
 finds exactly the samples done (a half-written file is a hidden ``.partial`` file,
-never read); a sample is in one file only, as only samples without a row run.  The schema is fixed by the campaign
-(``schema``), so files of finished and failed samples read as one table:
+never read); a sample is in one file only, as only samples without a row run.  The
+schema is fixed by the campaign (``schema``), so files of finished and failed samples read as one table:
 ``pyarrow.dataset.dataset(OUTDIR / "samples", schema=schema(campaign))``.
 """
 import json

@@ -143,7 +143,7 @@ def table_rows(results):
         id_text = (f"order {ident.order_identified}/{ident.order_true}; inertance "
                    f"{ident.inertance.hinf_relative:.1e}, compliance "
                    f"{ident.compliance.hinf_relative:.1e}")
-        for name, d in results[key]["designs"].items():
+        for d in results[key]["designs"].values():
             if "refused" in d:
                 rows.append((plant, d["label"], id_text, "refused", "-", d["refused"][:120]))
                 continue

@@ -4,7 +4,7 @@ the paper's J0, and the tip kinematics by finite differences."""
 import numpy as np
 import pytest
 
-from conftest import run_cs, start_values
+from support.models import run_cs, start_values
 from cosim import linearize
 
 

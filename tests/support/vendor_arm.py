@@ -1,4 +1,4 @@
-"""The vendor-like test plant (tests/vendor_fmu): its build, and its exact linear model
+"""The vendor-like test plant (tests/data/vendor_fmu): its build, and its exact linear model
 derived here from its equations, independently of the FMU and of our linearization.
 
 The FMU is another implementation than ours (its own FMI functions, no Model
@@ -19,7 +19,9 @@ from controllers.model import Model
 from controllers.rotation import rotate
 from controllers.zoh import c2d
 
-SOURCES = Path(__file__).with_name("vendor_fmu")
+from . import DATA
+
+SOURCES = DATA / "vendor_fmu"
 G0 = 9.80665  # m/s2 per gn
 #: The FMU's parameters at their start values (SI, angles in deg as the FMU takes them).
 PARAMETERS = {"m1": 1.2, "m2": 1.6, "l1": 0.9, "l2": 0.55, "b1": 0.8, "b2": 0.3, "kp1": 450.0,
@@ -83,6 +85,6 @@ def exact_model(ts, parameters=None):
     return Model(ts, Ad, Bd, C_acc, J @ B[2:4], np.hstack([J, np.zeros((2, 4))]),
                  inputs=["u1", "u2"], outputs=["y_acc1", "y_acc2"], positions=["X", "Y"],
                  acc_offset=list(rest),
-                 provenance={"source": "tests/vendor_arm.py: the arm's equations, linearized "
+                 provenance={"source": "tests/support/vendor_arm.py: the arm's equations, linearized "
                                        "at the servo's equilibrium",
                              "discretization": "ZOH, block-matrix exponential"})

@@ -40,6 +40,7 @@ def system(tmp_path_factory):
     return path
 
 
+@pytest.mark.slow  # two whole identifications (~20 s)
 def test_the_system_route_equals_the_bundled_route(system):
     """Two independent paths to the same experiment: the file's diagram with the rotation
     block stepped in the loop, and the bundled experiment with (6.14) applied afterwards
@@ -74,6 +75,7 @@ def test_the_cli_reports_the_holdout_fit(system, tmp_path, capsys):
     assert saved["provenance"]["experiment"]["duration"] == 5.0
 
 
+@pytest.mark.slow  # two whole identifications (~20 s)
 def test_the_cli_compares_with_the_linearization_where_the_fmu_offers_it(system, tmp_path,
                                                                           capsys):
     """TwoBarLinkage offers Model Exchange: the system route reports the model's errors
@@ -125,7 +127,7 @@ def test_without_model_exchange_the_report_says_why(tmp_path):
 
     def load_model_at(ts):  # any model: the FMU is refused before it is used
         return true_model("TwoBarLinkage", ts)
-    from vendor_arm import SOURCES, build
+    from support.vendor_arm import SOURCES, build
     build(tmp_path)
     (tmp_path / "system.toml").write_text((SOURCES / "vendor_identification.toml").read_text())
     system = load(tmp_path / "system.toml")

@@ -24,7 +24,7 @@ from controllers.controller_file import Controller
 from cosim.cli import main
 from cosim.master.simulator import SimulationStopped, simulate
 from cosim.files.system import load
-from test_master import AC, BC, CC
+from support.loops import AC, BC, CC
 from traces.reader import TraceError, read
 from traces.recover import recover
 from traces.writer import QUEUE_CHUNKS, TraceWriteError, TraceWriter, partial_path
@@ -593,7 +593,7 @@ def test_a_flipped_byte_anywhere_is_an_error_or_changes_nothing(tmp_path, implem
     spans = _chunk_spans(clean_path)
     assert len(spans) >= 3
     rng, damaged, errors = np.random.default_rng(15), tmp_path / "damaged.mcap", 0
-    for seed in range(400):
+    for _ in range(400):
         at = int(rng.integers(len(data)))
         flipped = bytearray(data)
         flipped[at] ^= int(rng.integers(1, 256))

@@ -2,39 +2,13 @@
 import numpy as np
 import pytest
 
-from conftest import start_values
 from cosim.fmi.fmi2 import FmuBlock
 from cosim.master.blocks import FunctionBlock, SignalBlock, StateSpaceBlock, accelerometer_rotation
 from cosim.master.diagram import Diagram
 from cosim.master.program import BlockSteps
 from cosim.fmi.base import FmuError
 from cosim.master.simulator import simulate
-from test_two_mass import printed_model, zoh
-
-H = 1e-4
-# A strictly proper controller on [x1, x2, acc1, acc2, r]: its loop with the
-# plant is checked stable below, so the test is about the master, not luck.
-AC = np.diag([0.999, 0.998])
-BC = np.array([[-0.01, 0.0, 0.0, 0.0, 0.02], [0.0, -0.01, 1e-5, 0.0, 0.01]])
-CC = np.array([[0.5, 0.0], [0.0, 0.8]])
-
-
-def closed_loop_numpy(plant, r):
-    A_ct, B_ct, C_acc, D_acc = printed_model(start_values(plant))
-    Ad, Bd = zoh(A_ct, B_ct, H)
-    C = np.vstack([np.hstack([np.eye(2), np.zeros((2, 2))]), C_acc])
-    D = np.vstack([np.zeros((2, 2)), D_acc])
-    x, xc = np.zeros(4), np.zeros(2)
-    out = np.empty((r.size, 4))
-    for k in range(r.size):
-        u = CC @ xc
-        y = C @ x + D @ u
-        out[k] = y
-        xc = AC @ xc + BC @ np.concatenate([y, [r[k]]])
-        x = Ad @ x + Bd @ u
-    A_cl = np.block([[Ad, Bd @ CC], [BC[:, :4] @ C, AC + BC[:, :4] @ D @ CC]])
-    return out, max(abs(np.linalg.eigvals(A_cl)))
-
+from support.loops import AC, BC, CC, H, closed_loop_numpy
 
 def test_two_mass_closed_loop_matches_numpy(two_mass):
     reference = {"kind": "sines", "amplitudes": [1.0], "frequencies": [1.0]}

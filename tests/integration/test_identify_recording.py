@@ -19,55 +19,7 @@ from controllers.analysis import frequency_response
 from controllers.model import load as load_model
 from cosim.workflows.experiment import run_excitation
 from cosim.cli.recording import HOLDOUT_FRACTION, _head
-
-_TIME = "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
-_HEADER = "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
-_SEP = "=" * 80 + "\n"
-JOINT_STATE = ("std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\n"
-               "float64[] effort\n" + _SEP + _HEADER + _SEP + _TIME)
-IMU = ("std_msgs/Header header\ngeometry_msgs/Quaternion orientation\n"
-       "float64[9] orientation_covariance\ngeometry_msgs/Vector3 angular_velocity\n"
-       "float64[9] angular_velocity_covariance\ngeometry_msgs/Vector3 linear_acceleration\n"
-       "float64[9] linear_acceleration_covariance\n" + _SEP + _HEADER + _SEP + _TIME + _SEP
-       + "MSG: geometry_msgs/Quaternion\nfloat64 x\nfloat64 y\nfloat64 z\nfloat64 w\n" + _SEP
-       + "MSG: geometry_msgs/Vector3\nfloat64 x\nfloat64 y\nfloat64 z\n")
-FIELDS = ["--excite", "/joint_states:effort[0]", "/joint_states:effort[1]",
-          "--accelerations", "/imu:linear_acceleration.x", "/imu:linear_acceleration.y",
-          "--rotate-by", "/joint_states:position[0]", "/joint_states:position[1]"]
-IMU_EVERY = 10  # the IMU at 1 kHz, the joints at 10 kHz
-
-
-def _header(k, ts, t0_ns=1_700_000_000_000_000_000):
-    ns = t0_ns + int(round(k * ts * 1e9))
-    return {"stamp": {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}, "frame_id": "arm"}
-
-
-def write_recording(path, record, jitter_at=None):
-    """The experiment as a rig would record it: joint angles and torques (JointState) at
-    every step, the tip IMU's (acc_n, acc_t) (Imu) at every IMU_EVERY-th."""
-    out = record.outputs
-    with open(path, "wb") as f:
-        writer = Writer(f)
-        joints = writer.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE)
-        imu = writer.register_msgdef("sensor_msgs/msg/Imu", IMU)
-        zeros9 = [0.0] * 9
-        for k in range(len(record.time)):
-            stamp = _header(k + (0.2 if k == jitter_at else 0), record.ts)
-            t_ns = stamp["stamp"]["sec"] * 1_000_000_000 + stamp["stamp"]["nanosec"]
-            writer.write_message("/joint_states", joints, {
-                "header": stamp, "name": ["shoulder", "elbow"],
-                "position": [out["theta1"][k], out["theta2"][k]], "velocity": [],
-                "effort": list(record.u[k])}, log_time=t_ns, publish_time=t_ns)
-            if k % IMU_EVERY == 0:
-                writer.write_message("/imu", imu, {
-                    "header": stamp, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
-                    "orientation_covariance": zeros9,
-                    "angular_velocity": {"x": 0.0, "y": 0.0, "z": 0.0},
-                    "angular_velocity_covariance": zeros9,
-                    "linear_acceleration": {"x": out["acc_n"][k], "y": out["acc_t"][k], "z": 0.0},
-                    "linear_acceleration_covariance": zeros9}, log_time=t_ns, publish_time=t_ns)
-        writer.finish()
-
+from support.rig import FIELDS, IMU_EVERY, JOINT_STATE, header, write_recording
 
 @pytest.fixture(scope="module")
 def experiment():
@@ -200,7 +152,7 @@ def test_reading_reports_the_bytes_of_the_file_on_either_path(experiment, tmp_pa
     for read in (lambda progress: read_fields(path, FIELDS[1:3], progress=progress),
                  lambda progress: decoded_channels(path, ["/imu"], progress=progress)):
         calls = []
-        read(lambda done, total: calls.append((done, total)))
+        read(lambda done, total, calls=calls: calls.append((done, total)))
         done = [d for d, _ in calls]
         assert len(calls) > 3 and {t for _, t in calls} == {size}
         assert done == sorted(done) and 0 < done[0] < size and done[-1] == size
@@ -233,7 +185,7 @@ def test_a_layout_change_at_the_same_size_is_read_by_the_official_decoder(tmp_pa
         joints = writer.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE)
         for k in range(40):
             writer.write_message("/joint_states", joints, {
-                "header": _header(k, 1e-3), "name": ["ab", "c"] if k < 20 else ["a", "bc"],
+                "header": header(k, 1e-3), "name": ["ab", "c"] if k < 20 else ["a", "bc"],
                 "position": [float(k), -float(k)], "velocity": [], "effort": []},
                 log_time=k * 1_000_000, publish_time=k * 1_000_000)
         writer.finish()
@@ -263,6 +215,7 @@ def _protobuf_classes():
             message_factory.GetMessageClass(pool.FindMessageTypeByName("rig.JointSample")))
 
 
+@pytest.mark.slow  # two identifications from 10 kHz recordings (~20 s)
 def test_a_protobuf_recording_identifies_as_its_ros2_twin(experiment, tmp_path):
     """The same samples logged as protobuf (mcap-protobuf-support's writer, times from
     the log time) and as ROS 2: the same model."""

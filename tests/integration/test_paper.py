@@ -14,6 +14,10 @@ from traces.reader import read
 TWO_MASS_BOUND, LINKAGE_PLAIN_BOUND = 0.05, 0.10
 
 
+#: cosim paper --quick end to end: about a minute on a quiet 2-core machine
+pytestmark = pytest.mark.slow
+
+
 @pytest.fixture(scope="module")
 def paper(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper")

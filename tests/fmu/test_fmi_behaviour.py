@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from conftest import run_cs
+from support.models import run_cs
 from cosim.fmi import fmus
 from cosim import linearize
 from cosim.fmi.base import FmuError
@@ -162,7 +162,7 @@ def test_guid_mismatch_is_refused(linkage):
     inst = Instance(linkage)
     try:
         inst.fmu.guid = "{00000000-0000-0000-0000-000000000000}"
-        with pytest.raises(Exception):
+        with pytest.raises(Exception, match="Failed to instantiate"):  # fmpy's own error
             inst.fmu.instantiate(callbacks=inst.log.callbacks)
         assert "does not match this binary's GUID" in inst.log.text()
     finally:

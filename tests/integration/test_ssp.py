@@ -28,9 +28,10 @@ from cosim.master.simulator import simulate
 from cosim.files.ssp_export import export
 from cosim.files.ssp_fmus import rotation_fmu, signal_fmu
 from cosim.files.system import SystemFileError, fmu_block
-from external_masters import run_libcosim_ssp
+from support import DATA
+from support.external_masters import run_libcosim_ssp
 
-SCHEMA = Path(__file__).with_name("ssp_schema") / "SystemStructureDescription.xsd"
+SCHEMA = DATA / "ssp_schema" / "SystemStructureDescription.xsd"
 EXAMPLES = Path(systems.__file__).with_name("examples")
 TIP = ["plant.X", "plant.Y"]
 H = 1e-4

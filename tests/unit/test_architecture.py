@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("cosim", "controllers", "traces")
 #: What each package may import of ours.
 ALLOWED = {"cosim": {"cosim", "controllers", "traces"}, "controllers": {"controllers", "traces"},

@@ -2,28 +2,9 @@
 the printed equations and the FMU's own parameter start values."""
 import numpy as np
 import pytest
-from scipy.linalg import expm
 
-from conftest import run_cs, start_values
+from support.models import printed_model, run_cs, start_values, zoh
 from cosim import linearize
-
-
-def printed_model(p):
-    """(A_ct, B_ct, C_acc, D_acc) of (2.5) and (2.7)."""
-    m1, m2, k1, k2, c1, c2 = (p[n] for n in ("m1", "m2", "k1", "k2", "c1", "c2"))
-    lower = np.array([[-(k1 + k2) / m1, k2 / m1, -(c1 + c2) / m1, c2 / m1],
-                      [k2 / m2, -k2 / m2, c2 / m2, -c2 / m2]])
-    D_acc = np.array([[-1 / m1, 0.0], [1 / m2, 1 / m2]])
-    A = np.vstack([np.hstack([np.zeros((2, 2)), np.eye(2)]), lower])
-    B = np.vstack([np.zeros((2, 2)), D_acc])
-    return A, B, lower, D_acc
-
-
-def zoh(A, B, ts):
-    """Exact ZOH discretization by the block matrix exponential."""
-    n, m = B.shape
-    E = expm(np.block([[A, B], [np.zeros((m, n + m))]]) * ts)
-    return E[:n, :n], E[:n, n:]
 
 
 @pytest.mark.parametrize("h", [1e-4, 1e-3])

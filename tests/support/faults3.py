@@ -1,12 +1,12 @@
 """Build Faults3.fmu, the FMI 3.0 test FMU of the master's error paths (Faults3.c).
 
-Faults3.c is a one-integrator model on the project's own FMI 3.0 glue
+Faults3.c (tests/data/fmi3) is a one-integrator model on the project's own FMI 3.0 glue
 (fmu/glue), whose fmi3DoStep it wraps to inject faults.  The glue's object is
 compiled on its own and its fmi3DoStep renamed to glue_fmi3DoStep (objcopy), so
 the wrapper is the FMU's fmi3DoStep; the glue's md_gen writes the model
 description from Faults3.c's variable table.
 
-Usage: ``python tests/fmi3/build_faults3.py OUT_DIR``
+Usage: ``python tests/support/faults3.py OUT_DIR``
 """
 import hashlib
 import shutil
@@ -46,7 +46,7 @@ def build(folder, compiler):
     objcopy = shutil.which("objcopy")
     if objcopy is None:
         raise RuntimeError("building Faults3.fmu needs objcopy (binutils) on PATH")
-    source = HERE / "Faults3.c"
+    source = HERE.parent / "data" / "fmi3" / "Faults3.c"
     token = "{%s}" % hashlib.md5(source.read_bytes()).hexdigest()
     with tempfile.TemporaryDirectory(prefix="faults3-") as tmp:
         tmp = Path(tmp)
@@ -74,7 +74,7 @@ def build(folder, compiler):
 
 if __name__ == "__main__":
     if len(sys.argv) != 2:
-        sys.exit("usage: python tests/fmi3/build_faults3.py OUT_DIR")
+        sys.exit("usage: python tests/support/faults3.py OUT_DIR")
     out = Path(sys.argv[1])
     out.mkdir(parents=True, exist_ok=True)
     print(build(out, shutil.which("cc") or "gcc"))

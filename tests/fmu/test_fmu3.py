@@ -4,7 +4,7 @@ TwoMass3.fmu and TwoBarLinkage3.fmu are built by `pip install .` from the same
 model.c as TwoMass.fmu and TwoBarLinkage.fmu, on the FMI 3.0 glue
 (fmu/glue/fmi3_glue.c) instead of the FMI 2.0 one; both glues step through the
 same instance.c and rk4.c, so the two builds give the same bits.  Faults3
-(tests/fmi3/) is a one-integrator test FMU on the same glue whose step can fail,
+(tests/data/fmi3/) is a one-integrator test FMU on the same glue whose step can fail,
 ask to terminate or return early, which the bundled plants never do; it is built
 here with the system C compiler.
 """
@@ -28,8 +28,8 @@ from cosim.fmi.fmi3 import Fmu3Block, Instance3
 from cosim.files.examples import EXAMPLES
 from cosim.master.simulator import SimulationStopped, simulate
 from cosim.files.system import load
-from fmi3.build_faults3 import build
-from test_master import AC, BC, CC, closed_loop_numpy
+from support.faults3 import build
+from support.loops import AC, BC, CC, closed_loop_numpy
 
 OUTPUTS = ("x1", "x2", "acc1", "acc2")
 H = 1e-4
@@ -52,7 +52,7 @@ def two_mass3():
 
 @pytest.fixture(scope="module")
 def faults3(tmp_path_factory):
-    """Faults3.fmu, built with the system C compiler (tests/fmi3/build_faults3.py)."""
+    """Faults3.fmu, built with the system C compiler (tests/support/faults3.py)."""
     compiler = shutil.which("cc") or shutil.which("gcc")
     if compiler is None or not sys.platform.startswith("linux"):
         pytest.skip("building the FMI 3.0 test FMU needs a C compiler (cc or gcc) on Linux")

@@ -1,11 +1,11 @@
 """A vendor's plant as it comes (issue 12): identify -> design -> export-controller ->
 closed loop with the command line and system files alone.
 
-The plant is tests/vendor_fmu (another FMI implementation than ours, Co-Simulation
+The plant is tests/data/vendor_fmu (another FMI implementation than ours, Co-Simulation
 only, a fixed internal step, joint friction, other masses and lengths, degrees, an
 IMU in gn with the 1 g pickup and a bias, the tip in mm, its own variable names).
 The truth is its exact linearization, derived in Python from its equations
-(tests/vendor_arm.py): the same design computed on it must track as the design
+(tests/support/vendor_arm.py): the same design computed on it must track as the design
 on the identified model does.
 """
 import json
@@ -14,18 +14,17 @@ import shutil
 import subprocess
 import sys
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-import vendor_arm
+from support import DATA, vendor_arm
 from controllers.analysis import frequency_response
 from controllers.model import load as load_model
 from cosim.master import native
 from traces.reader import read
 
-SOURCES = Path(__file__).with_name("vendor_fmu")
+SOURCES = DATA / "vendor_fmu"
 COMMANDS_HZ = (6.36, 3.18)  # X and Y, as in vendor_closed_loop.toml
 
 
@@ -69,6 +68,7 @@ def tracking(trace):
     return np.array(errors)
 
 
+@pytest.mark.slow  # the vendor chain: identify, design, export, run (~25 s)
 def test_the_identified_design_tracks_within_two_points_of_the_exact_design(chain):
     _, _, runs = chain
     identified, exact = tracking(runs["identified.json"]), tracking(runs["exact.json"])
@@ -76,6 +76,7 @@ def test_the_identified_design_tracks_within_two_points_of_the_exact_design(chai
     assert np.all(np.abs(identified - exact) <= 0.02), (identified, exact)
 
 
+@pytest.mark.slow  # the vendor chain: identify, design, export, run (~25 s)
 def test_the_exported_controller_fmu_runs_as_its_controller_file(chain):
     _, _, runs = chain
     for port in ("plant.X", "plant.Y", "controller.u1", "controller.u2"):
@@ -83,6 +84,7 @@ def test_the_exported_controller_fmu_runs_as_its_controller_file(chain):
         assert np.max(np.abs(a - b)) <= 1e-9 * max(1.0, np.max(np.abs(b))), port
 
 
+@pytest.mark.slow  # the vendor chain: identify, design, export, run (~25 s)
 def test_the_identified_compliance_is_within_two_percent_at_the_commands(chain):
     folder, _, _ = chain
     model, exact = load_model(folder / "model.json"), vendor_arm.exact_model(1e-4)
@@ -93,6 +95,7 @@ def test_the_identified_compliance_is_within_two_percent_at_the_commands(chain):
         assert np.linalg.norm(ours - truth, 2) <= 0.02 * np.linalg.norm(truth, 2), f
 
 
+@pytest.mark.slow  # the vendor chain: identify, design, export, run (~25 s)
 def test_the_rest_reading_is_the_1_g_pickup_and_the_rotated_bias(chain):
     folder, report, _ = chain
     measured = load_model(folder / "model.json").acc_offset
@@ -123,6 +126,7 @@ def test_an_fmu_without_co_simulation_is_refused_by_name(tmp_path):
     assert "blocks.plant" in out.stderr and "offers no Co-Simulation interface" in out.stderr
 
 
+@pytest.mark.slow  # the vendor chain: identify, design, export, run (~25 s)
 def test_the_vendor_loop_as_an_ssp_package_runs_in_libcosim_as_in_our_master(chain):
     """The vendor's plant, the exported controller and the mapping (as linear
     transformations) in one package, run by libcosim's own SSP reader."""
@@ -131,7 +135,7 @@ def test_the_vendor_loop_as_an_ssp_package_runs_in_libcosim_as_in_our_master(cha
     from cosim.files import system as systems
     from cosim.master.simulator import simulate
     from cosim.files.ssp_export import export
-    from external_masters import run_libcosim_ssp
+    from support.external_masters import run_libcosim_ssp
     folder, _, _ = chain
     system = dataclasses.replace(systems.load(folder / "loop_VendorLqg.fmu.toml"),
                                  coupling="jacobi")

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 
-from conftest import run_cs
-from external_masters import load_ecospy
+from support.models import run_cs
+from support.external_masters import load_ecospy
 
 MODELS = ["TwoBarLinkage", "TwoMass"]
 ALL_BUILDS = MODELS + [m + "3" for m in MODELS]

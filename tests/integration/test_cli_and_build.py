@@ -7,7 +7,7 @@ import pytest
 
 from cosim.cli import main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_fmu_list_names_both_plants_in_both_fmi_versions(capsys):

@@ -2,7 +2,7 @@
 
 Usage::
 
-    python tests/fmi3/bench_fmu3.py
+    python benchmarks/fmu3_step.py
 
 compares the bundled TwoMass3.fmu and TwoMass.fmu, the FMI 3.0 and FMI 2.0
 builds of one model.c.  Prints, in µs per step of h = 1e-4 s: the block alone

@@ -15,7 +15,7 @@ from cosim.cli import main
 from cosim.workflows.linearize import true_model
 from cosim.files.system import SystemFileError, load as load_system
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 #: The third plant's rig: TwoMass.fmu with m1 = 1.5 kg and k2 = 600 N/m, its ports renamed.
 RIG = """

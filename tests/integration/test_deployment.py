@@ -8,7 +8,6 @@ same three FMUs under both couplings: under Jacobi it is the other masters'
 loop to rounding, and under Gauss-Seidel it gives the tracking the external
 runs must reach within 0.5 points.
 """
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,7 +18,8 @@ from cosim.fmi.fmi2 import FmuBlock
 from cosim.cli import main
 from cosim.master.diagram import Diagram
 from cosim.master.simulator import simulate
-from external_masters import run_ecos, run_libcosim
+from support import DATA
+from support.external_masters import run_ecos, run_libcosim
 
 H = 1e-4
 STOP = 5.0
@@ -44,7 +44,7 @@ def export_design(tmp_path, timing):
 def fmu_set(tmp_path_factory):
     folder = tmp_path_factory.mktemp("deployment")
     reference = folder / "Reference.fmu"
-    source = Path(__file__).with_name("reference_fmu") / "model.c"
+    source = DATA / "reference_fmu" / "model.c"
     build_sampled_fmu({"model.c": source.read_text()}, reference, H, feedthrough=False)
     return {"plant": fmus.path("TwoBarLinkage"), "reference": reference,
             "controller": export_design(folder, "delayed"),

@@ -12,7 +12,9 @@ import scipy.signal
 
 from controllers import experiment as exp
 from controllers.analysis import frequency_response
-from controllers.identify import compliance_exact, compliance_printed, identify_experiment, interval_average, output_map_from_average, to_fast_rate, zero_dc_inertance
+from controllers.identify import (compliance_exact, compliance_printed, identify_experiment,
+                                  interval_average, output_map_from_average, to_fast_rate,
+                                  zero_dc_inertance)
 from controllers.model import load
 from controllers.zoh import c2d
 from cosim.master.blocks import accelerometer_rotation

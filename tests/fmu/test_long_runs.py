@@ -15,16 +15,13 @@ import pytest
 from mcap.reader import make_reader
 
 from cosim.fmi import fmus
-from cosim.fmi.fmi2 import FmuBlock
-from cosim.master.blocks import SignalBlock
 from cosim.cli import main
-from cosim.master.diagram import Diagram
 from cosim.master.simulator import simulate
 from traces.reader import read
 from traces.recover import recover
 from traces.writer import partial_path
+from support.loops import H, loop
 
-H = 1e-4
 #: The peak RSS of this process's own memory: VmHWM, not ru_maxrss, which on Linux keeps
 #: the RSS of the parent at fork (here, the whole test session) across exec.
 RUN_AND_MEASURE = """
@@ -59,14 +56,6 @@ def test_memory_does_not_grow_with_the_run(tmp_path):
     t, x = read(trace).series("plant.X")
     assert len(t) == 600.0 / H / 10 + 1 and t[-1] == pytest.approx(600.0, abs=1e-9)
     assert np.all(np.isfinite(x))
-
-
-def loop(coupling="gauss-seidel"):
-    blocks = [FmuBlock("plant", fmus.path("TwoMass"), inputs=["u1", "u2"],
-                       outputs=["x1", "x2", "acc1", "acc2"]),
-              SignalBlock("u", {"u1": {"kind": "white", "std": 1.0, "seed": 2, "hold": 7},
-                                "u2": {"kind": "sines", "amplitudes": [1.0], "frequencies": [3.0]}})]
-    return Diagram(blocks, [("u.u1", "plant.u1"), ("u.u2", "plant.u2")], coupling)
 
 
 def test_kept_rows_are_the_tail_of_the_whole_run():
@@ -181,7 +170,7 @@ KILLED_AFTER_PROGRESS = """
 import os, signal, sys
 from pathlib import Path
 sys.path.insert(0, {tests!r})
-from test_long_runs import H, loop
+from support.loops import H, loop
 from cosim.master.simulator import simulate
 
 def progress(k, n_steps):
@@ -199,7 +188,7 @@ def test_sigkill_keeps_what_the_last_progress_report_said(tmp_path):
     the last progress report to within 0.1 s (here: at least the report)."""
     from pathlib import Path
     trace, log = tmp_path / "killed.mcap", tmp_path / "progress.txt"
-    code = KILLED_AFTER_PROGRESS.format(tests=str(Path(__file__).parent), log=str(log),
+    code = KILLED_AFTER_PROGRESS.format(tests=str(Path(__file__).parents[1]), log=str(log),
                                         trace=str(trace))
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=tmp_path, timeout=300)

@@ -69,10 +69,9 @@ def test_recover_refuses_a_target_that_is_its_source(trace, capsys, how):
 
 
 @pytest.mark.parametrize("how", ALIASES)
-def test_design_refuses_to_write_over_its_model(tmp_path, capsys, how):
+def test_design_refuses_to_write_over_its_model(two_mass_model_file, tmp_path, capsys, how):
     model = tmp_path / "model.json"
-    assert main(["identify", "TwoMass", "-o", str(model), "--excitation", "white",
-                 "--duration", "6"]) == 0
+    shutil.copy(two_mass_model_file, model)
     capsys.readouterr()
     _refused(["design", str(model), "-o", str(_alias(model, how))], model, capsys)
 
@@ -100,14 +99,19 @@ def test_a_run_refused_at_initialization_leaves_the_existing_trace(system, trace
 
 
 def test_a_second_writer_of_the_same_trace_fails_at_once(system, tmp_path):
+    """The first run is still writing when the second starts, whatever the machine's speed:
+    it is given a stop time no machine reaches in the test's life (a row traced every
+    1000 steps keeps its trace small), and this test ends it (Ctrl-C) once the second has
+    been refused.  The wait is for a state: chunks in the first's partial file (its writer
+    locked the file when it opened it, before any chunk)."""
     path = tmp_path / "shared.mcap"
     first = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", str(system),
-                              "--stop-time", "200", "--trace", str(path)],
+                              "--stop-time", "1e6", "--trace-every", "1000",
+                              "--trace", str(path)],
                              stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     try:
-        deadline = time.time() + 60
         while not (partial_path(path).exists() and partial_path(path).stat().st_size > 50_000):
-            assert first.poll() is None and time.time() < deadline, first.stderr.read()
+            assert first.poll() is None, first.stderr.read()  # it must not have stopped
             time.sleep(0.05)
         second = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(system),
                                  "--stop-time", "1", "--trace", str(path)],
