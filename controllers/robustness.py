@@ -91,10 +91,10 @@ def gain_error_range(plant, controller, which="acc_gain", growth_s=None, couplin
     means no instability was found up to it.
     """
     bound = 1 - STABILITY_MARGIN if growth_s is None else np.exp(plant.ts / growth_s)
+    A_0, A_1 = affine_loop(plant, controller, which, coupling)
 
     def stable(d):
-        A_cl = analysis.closed_loop(plant, controller, coupling, **{which: 1.0 + d})[0]
-        return spectral_radius(A_cl) < bound
+        return spectral_radius(A_0 + d * A_1) < bound
 
     ends = []
     for sign, limit in ((-1, GAIN_ERROR_LIMITS[0]), (1, GAIN_ERROR_LIMITS[1])):
@@ -112,6 +112,22 @@ def gain_error_range(plant, controller, which="acc_gain", growth_s=None, couplin
             good, bad = (mid, bad) if stable(mid) else (good, mid)
         ends.append(float(good))
     return ends
+
+
+def affine_loop(plant, controller, which, coupling):
+    """(A_0, A_1): the closed loop's A with the gain error d is A_0 + d A_1, since the
+    gain scales a measurement the loop is linear in.  The search evaluates hundreds of
+    d; built once, each costs one eigenvalue problem.  The affinity is checked at
+    d = -1/2 against the loop built there, and a failure is an error, not a wrong range."""
+    def at(gain):
+        return analysis.closed_loop(plant, controller, coupling, **{which: gain})[0]
+    A_0 = at(1.0)
+    A_1 = at(2.0) - A_0
+    check = at(0.5)
+    if not np.allclose(A_0 - 0.5 * A_1, check, rtol=0, atol=1e-12 * max(np.abs(check).max(), 1.0)):
+        raise ValueError(f"robustness: the closed loop under {coupling} coupling is not affine "
+                         f"in the {which.replace('_', ' ')}; the gain-error search assumes it.")
+    return A_0, A_1
 
 
 def input_sensitivity(plant, controller, coupling="gauss-seidel"):

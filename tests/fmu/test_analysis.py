@@ -229,3 +229,14 @@ def test_disk_margin_matches_python_control(plant, controller):
     omega = 2 * np.pi * ours.at_hz * np.linspace(0.999, 1.001, 21)
     dm, _, _ = control.disk_margins(L1, omega, skew=0.0)
     assert dm == pytest.approx(ours.alpha, rel=1e-6)
+
+
+@pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("which", ["acc_gain", "feedthrough_gain"])
+def test_the_gain_error_search_loop_is_the_loop_built_at_that_gain(plant, controller, which,
+                                                                   coupling):
+    """The search's A_0 + d A_1 is the closed loop analysis.closed_loop builds with gain 1 + d."""
+    A_0, A_1 = robustness.affine_loop(plant, controller, which, coupling)
+    for d in (-0.99, -0.3, 0.07, 4.0):
+        direct = analysis.closed_loop(plant, controller, coupling, **{which: 1.0 + d})[0]
+        assert np.allclose(A_0 + d * A_1, direct, rtol=0, atol=1e-12 * np.abs(direct).max())
