@@ -33,6 +33,14 @@ def recording(experiment, tmp_path_factory):
     return path
 
 
+@pytest.fixture(scope="module")
+def short_recording(experiment, tmp_path_factory):
+    """The first second of the rig's recording: enough for what is refused before reading."""
+    path = tmp_path_factory.mktemp("rig") / "short.mcap"
+    write_recording(path, _head(experiment, 0.05))
+    return path
+
+
 def cosim(*args, cwd):
     return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)], cwd=cwd,
                           capture_output=True, text=True)
@@ -76,11 +84,12 @@ def test_the_model_from_a_ros2_recording_is_the_model_from_the_run(experiment, r
      r"/joint_states:header\.stamp\.sec"),
     (["--excite", "joint_states.effort[0]"], r"give TOPIC:PATH"),
 ])
-def test_a_bad_field_is_named_with_what_is_valid(recording, tmp_path, fields, message):
+def test_a_bad_field_is_named_with_what_is_valid(short_recording, tmp_path, fields, message):
     rest = ["--accelerations", "/imu:linear_acceleration.x", "/imu:linear_acceleration.y"]
-    out = cosim("identify", "--from-trace", recording, *fields, *rest, "-o", "m.json", cwd=tmp_path)
+    out = cosim("identify", "--from-trace", short_recording, *fields, *rest, "-o", "m.json",
+                cwd=tmp_path)
     assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr
-    assert str(recording) in out.stderr or "TOPIC:PATH" in out.stderr
+    assert str(short_recording) in out.stderr or "TOPIC:PATH" in out.stderr
     assert __import__("re").search(message, out.stderr), out.stderr
     assert not (tmp_path / "m.json").exists()
 
