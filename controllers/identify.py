@@ -24,7 +24,6 @@ import time
 from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
-from scipy import stats
 
 from traces.files import save_figure
 
@@ -34,6 +33,7 @@ from controllers.model import Model
 from controllers.n4sid import n4sid
 from controllers.progress import quarters
 from controllers.zoh import c2d, d2c
+from controllers._distributions import norm_isf
 
 #: Number of Markov parameters in (4.11).
 MARKOV_PARAMETERS = 6
@@ -402,7 +402,7 @@ def significantly_worse(fit, other):
     difference = np.sum(ea ** 2 - eb ** 2, axis=0)
     spread = 2 * sigma * np.linalg.norm(a - b, axis=0)
     z = float(difference.sum() / max(np.sqrt(np.sum(spread ** 2)), np.finfo(float).tiny))
-    return z > stats.norm.isf(WORSE_LEVEL), z
+    return z > norm_isf(WORSE_LEVEL), z
 
 
 def holdout_fit(model, record, scored_from=0):

@@ -20,13 +20,13 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import stats
 from scipy.linalg import logm
 
 from controllers import frequency_ml as fml
 from controllers import periodic
 from controllers.zoh import resolvent
 from controllers import frequency_subspace as fsub
+from controllers._distributions import chi2_sf
 
 #: Significance of the order tests.
 CHI2_LEVEL = 0.01
@@ -145,7 +145,7 @@ def inflation(problem):
 
 def chi2_p_value(fit_, problem):
     """P(chi2_dof > 2 V / kappa)."""
-    return float(stats.chi2.sf(2 * fit_.cost / inflation(problem), fit_.dof))
+    return float(chi2_sf(2 * fit_.cost / inflation(problem), fit_.dof))
 
 
 def candidates(p, m, integral, pickup, orders=None):
@@ -266,7 +266,7 @@ def choose(fits, problem):
     for name, nxt in zip(names, names[1:]):
         a, b = fits[name].fit, fits[nxt].fit
         gained = max(a.cost - b.cost, 0.0) * 2 / kappa
-        if stats.chi2.sf(gained, max(b.rank - a.rank, 1)) >= CHI2_LEVEL:
+        if chi2_sf(gained, max(b.rank - a.rank, 1)) >= CHI2_LEVEL:
             return name, (f"no structure passes the chi-square test (the residual is larger "
                           f"than the noise: nonlinear distortion or a noise the weights do not "
                           f"describe); {nxt} does not lower the cost significantly (likelihood "

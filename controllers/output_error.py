@@ -28,15 +28,14 @@ estimate does not decide it).  It returns the refined model; the caller compares
 the N4SID model on held-out data and keeps the better (``cosim.workflows.identification``).
 """
 import numpy as np
-from scipy import stats
 from scipy.optimize import least_squares
-from scipy.signal import lfilter
 
 from controllers import experiment as exp
 from controllers import frequency_ml as fml
 from controllers.identify import interval_average
 from controllers.identify_periodic import identifiable, structured_start
 from controllers.zoh import c2d, d2c
+from controllers._distributions import chi2_sf
 
 #: Eigenvector condition above which the modal simulation is not trusted.
 MAX_CONDITION = 1e8
@@ -134,7 +133,7 @@ def _order(fits, samples):
         cost, better = fits[n][2], fits[nxt][2]
         extra = identifiable(fits[nxt][0]) - identifiable(fits[n][0])
         ratio = (cost - better) / (better / samples)         # chi-square(extra) under n
-        if stats.chi2.sf(max(ratio, 0.0), max(extra, 1)) >= LEVEL:
+        if chi2_sf(max(ratio, 0.0), max(extra, 1)) >= LEVEL:
             return n, (f"order {nxt} does not lower the cost significantly (likelihood ratio "
                        f"{ratio:.1f} for {extra} parameters)")
     return orders[-1], f"each order lowers the cost significantly up to {orders[-1]}"
@@ -172,6 +171,7 @@ def _held_responses(A_h, B_h, C, u):
     each column of B_h (n, c): mode by mode, x = V xi, xi_i(k + 1) = lambda_i xi_i
     + (V^-1 B_h)_i u(k), so C x = sum_i (C V)_i g_i (V^-1 B_h)_i with g_i = u filtered by
     1 / (z - lambda_i)."""
+    from scipy.signal import lfilter  # here: importing scipy.signal takes about a second
     lam, V = np.linalg.eig(A_h)
     if np.linalg.cond(V) > MAX_CONDITION:
         raise ValueError("output error: A is nearly defective (eigenvector condition "

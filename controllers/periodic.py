@@ -27,9 +27,9 @@ excited lines carry too.
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import stats
 
 from controllers.zoh import resolvent
+from controllers._distributions import chi2_isf
 
 #: Bins on each side pooled into a line's noise covariance.
 POOL = 5
@@ -159,7 +159,7 @@ class PeriodicData:
                              axis=1)[:, :count]
         level, floor = power[nearest].mean(axis=1), noise[nearest].mean(axis=1)
         # |Y|^2 / noise of a complex Gaussian is chi-square(2) / 2
-        significant = level > floor * stats.chi2.isf(DISTORTION_LEVEL, 2 * count) / (2 * count)
+        significant = level > floor * chi2_isf(DISTORTION_LEVEL, 2 * count) / (2 * count)
         return np.where(significant, level - floor, 0.0)
 
     def line_covariance(self):
@@ -209,7 +209,7 @@ class PeriodicData:
                     entry[parity] = {"lines": 0}
                     continue
                 level, floor = float(np.mean(power[mask, j])), float(np.mean(noise[mask, j]))
-                threshold = stats.chi2.isf(DISTORTION_LEVEL, 2 * count) / (2 * count)
+                threshold = chi2_isf(DISTORTION_LEVEL, 2 * count) / (2 * count)
                 entry[parity] = {"lines": count,
                                  "over_noise_db": _db(level / floor) if floor > 0 else None,
                                  "significant": bool(level > threshold * floor),

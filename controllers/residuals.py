@@ -16,8 +16,8 @@ A test passes when its p-value is at least 1 - LEVEL.  The values and the band
 lies with probability LEVEL, are kept for plots.
 """
 import numpy as np
+from controllers._distributions import chi2_sf, norm_isf
 import scipy.linalg
-from scipy import stats
 
 LAGS = 25
 LEVEL = 0.99
@@ -40,7 +40,7 @@ def tests(e, u, names=(), input_names=(), lags=LAGS, level=LEVEL):
     e = np.atleast_2d(e.T).T - np.mean(e, axis=0)
     u = np.atleast_2d(u.T).T - np.mean(u, axis=0)
     N = e.shape[0]
-    band = float(stats.norm.isf((1 - level) / 2) / np.sqrt(N))
+    band = float(norm_isf((1 - level) / 2) / np.sqrt(N))
     auto_lags, cross_lags = np.arange(1, lags + 1), np.arange(-lags, lags + 1)
     names = list(names) or [f"y{i + 1}" for i in range(e.shape[1])]
     input_names = list(input_names) or [f"u{j + 1}" for j in range(u.shape[1])]
@@ -69,6 +69,6 @@ def _inverse_autocorrelation(x, size):
 
 
 def _verdict(values, statistic, dof, level):
-    p = float(stats.chi2.sf(statistic, dof))
+    p = float(chi2_sf(statistic, dof))
     return {"values": values.tolist(), "statistic": float(statistic), "dof": int(dof),
             "p_value": p, "passed": p >= 1 - level}
