@@ -213,6 +213,20 @@ def _compile(cc, args, what):
                            f"{result.stderr.strip()}")
 
 
+def _compile_objects(cc, args, c_files, folder):
+    """Compile each C file to an object in ``folder``, all at once (one compiler process
+    per file, so they share the cores); returns the object paths."""
+    objects = [folder / (Path(c).stem + ".o") for c in c_files]
+    running = [(c, subprocess.Popen([*cc, *args, "-c", str(c), "-o", str(o)], text=True,
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE))
+               for c, o in zip(c_files, objects)]
+    failed = [(c, p.communicate()[1]) for c, p in running if p.wait() != 0]
+    if failed:
+        raise RuntimeError(f"Compiling with {' '.join(cc)} failed:\n" + "\n".join(
+            f"{Path(c).name}: {err.strip()}" for c, err in failed))
+    return [str(o) for o in objects]
+
+
 def _check_output(output):
     output = Path(output)
     if output.suffix != ".fmu" or not re.match(r"^[A-Za-z_][A-Za-z0-9_]*$", output.stem):
@@ -258,14 +272,17 @@ def build_sampled_fmu(model_files, output, sample_time, feedthrough):
         (src / "config.h").write_text(
             _config_header(sources, identifier, guid, sample_time, feedthrough))
         includes = ["-I", str(src), "-I", str(headers)]
-        c_files = [str(src / name) for name in GLUE_SOURCES + ("model.c",)]
+        c_files = [src / name for name in GLUE_SOURCES + ("model.c",)]
+        # one set of objects for both the generator and the FMU's library, so the
+        # model description is written by the very code the FMU runs
+        objects = _compile_objects(cc, [*_FLAGS, "-fPIC", "-fvisibility=hidden", *includes],
+                                   [sources / "glue" / "md_gen.c", *c_files], Path(tmp))
         md_gen = Path(tmp) / "md_gen"
-        _compile(cc, [*_FLAGS, *includes, str(sources / "glue" / "md_gen.c"), *c_files,
-                      "-o", str(md_gen), "-lm"], "the model-description generator")
+        _compile(cc, [*objects, "-o", str(md_gen), "-lm"], "the model-description generator")
         binary = stage / "binaries" / folder / (identifier + suffix)
         binary.parent.mkdir(parents=True)
-        _compile(cc, [*_FLAGS, "-shared", "-fPIC", "-fvisibility=hidden", *includes, *c_files,
-                      "-o", str(binary), "-lm"], f"{identifier}{suffix}")
+        _compile(cc, ["-shared", *objects[1:], "-o", str(binary), "-lm"],
+                 f"{identifier}{suffix}")
         subprocess.run([str(md_gen), str(stage / "modelDescription.xml"), *GLUE_SOURCES,
                         "model.c"], check=True)
         _zip(stage, output)
