@@ -11,6 +11,7 @@ FMU is one shared library from three C files, so two compiler calls are the whol
 build, and a user who can run ``pip install`` needs no CMake at export time.
 """
 import hashlib
+import io
 import os
 import platform
 import re
@@ -42,6 +43,11 @@ _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.\[\]]*$")
 #: has no continuous states), and the headers its sources/ need besides the model's.
 GLUE_SOURCES = ("fmi2_glue.c", "instance.c")
 GLUE_HEADERS = ("model.h", "instance.h", "rotation.h")
+#: FMU bytes by the digest of all that goes into them (see ``_digest``): a process
+#: compiles each distinct FMU once, as export-ssp makes the same Signal and Rotation
+#: FMUs for every variant of a system. The oldest go first beyond _BUILT_KEPT.
+_BUILT = {}
+_BUILT_KEPT = 32
 
 
 @dataclass
@@ -227,6 +233,33 @@ def _compile_objects(cc, args, c_files, folder):
     return [str(o) for o in objects]
 
 
+def _compile_stage(stage, cc, headers, tmp, folder, library):
+    """Compile ``stage/sources`` into ``stage/binaries/FOLDER/LIBRARY`` and have the
+    generator write ``stage/modelDescription.xml``."""
+    src, sources = stage / "sources", source_folder()
+    includes = ["-I", str(src), "-I", str(headers)]
+    c_files = [src / name for name in GLUE_SOURCES + ("model.c",)]
+    # one set of objects for both the generator and the FMU's library, so the
+    # model description is written by the very code the FMU runs
+    objects = _compile_objects(cc, [*_FLAGS, "-fPIC", "-fvisibility=hidden", *includes],
+                               [sources / "glue" / "md_gen.c", *c_files], tmp)
+    md_gen = tmp / "md_gen"
+    _compile(cc, [*objects, "-o", str(md_gen), "-lm"], "the model-description generator")
+    binary = stage / "binaries" / folder / library
+    binary.parent.mkdir(parents=True)
+    _compile(cc, ["-shared", *objects[1:], "-o", str(binary), "-lm"], library)
+    subprocess.run([str(md_gen), str(stage / "modelDescription.xml"), *GLUE_SOURCES,
+                    "model.c"], check=True)
+
+
+def _digest(src, cc):
+    """SHA-256 of the compiler command, the flags and every staged source file."""
+    h = hashlib.sha256(repr((cc, _FLAGS)).encode())
+    for path in sorted(src.iterdir()):
+        h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
 def _check_output(output):
     output = Path(output)
     if output.suffix != ".fmu" or not re.match(r"^[A-Za-z_][A-Za-z0-9_]*$", output.stem):
@@ -271,21 +304,13 @@ def build_sampled_fmu(model_files, output, sample_time, feedthrough):
             (src / name).write_text(text)
         (src / "config.h").write_text(
             _config_header(sources, identifier, guid, sample_time, feedthrough))
-        includes = ["-I", str(src), "-I", str(headers)]
-        c_files = [src / name for name in GLUE_SOURCES + ("model.c",)]
-        # one set of objects for both the generator and the FMU's library, so the
-        # model description is written by the very code the FMU runs
-        objects = _compile_objects(cc, [*_FLAGS, "-fPIC", "-fvisibility=hidden", *includes],
-                                   [sources / "glue" / "md_gen.c", *c_files], Path(tmp))
-        md_gen = Path(tmp) / "md_gen"
-        _compile(cc, [*objects, "-o", str(md_gen), "-lm"], "the model-description generator")
-        binary = stage / "binaries" / folder / (identifier + suffix)
-        binary.parent.mkdir(parents=True)
-        _compile(cc, ["-shared", *objects[1:], "-o", str(binary), "-lm"],
-                 f"{identifier}{suffix}")
-        subprocess.run([str(md_gen), str(stage / "modelDescription.xml"), *GLUE_SOURCES,
-                        "model.c"], check=True)
-        _zip(stage, output)
+        key = _digest(src, cc)
+        if key not in _BUILT:
+            _compile_stage(stage, cc, headers, Path(tmp), folder, identifier + suffix)
+            _BUILT[key] = _zipped(stage)
+            while len(_BUILT) > _BUILT_KEPT:
+                _BUILT.pop(next(iter(_BUILT)))
+    _write(output, _BUILT[key])
     return guid
 
 
@@ -330,12 +355,19 @@ def export(controller, output, rotation=False):
                     list(controller.outputs), controller.n_states, controller.ts)
 
 
-def _zip(stage, output):
-    """Zip the staged FMU; written beside ``output`` and renamed, so a failed export
-    never leaves a half-written FMU."""
-    output.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_output(output) as partial, zipfile.ZipFile(partial, "w",
-                                                           zipfile.ZIP_DEFLATED) as z:
+def _zipped(stage):
+    """The staged FMU as the bytes of a zip archive."""
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as z:
         for path in sorted(stage.rglob("*")):
             if path.is_file():
                 z.write(path, path.relative_to(stage).as_posix())
+    return buffer.getvalue()
+
+
+def _write(output, data):
+    """Write the FMU beside ``output`` and rename it, so a failed export never leaves a
+    half-written FMU."""
+    output.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_output(output) as partial:
+        partial.write_bytes(data)

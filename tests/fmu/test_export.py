@@ -371,3 +371,26 @@ def test_a_one_line_change_in_the_system_file_swaps_in_the_fmu(exported, control
     out = capsys.readouterr().out
     assert "controller.u1" in out and "plant.X" in out and "all" in out
     assert "allowed: metadata blocks differs" in out
+
+
+def test_one_process_compiles_each_distinct_fmu_once(controller, tmp_path, monkeypatch):
+    """The same sources give the same FMU without a second compile; a changed matrix is
+    compiled anew (cosim.fmi.export._BUILT, keyed by the digest of the staged sources)."""
+    from cosim.fmi import export as export_module
+    monkeypatch.setattr(export_module, "_BUILT", {})
+    compiles = []
+    original = export_module._compile_stage
+    monkeypatch.setattr(export_module, "_compile_stage",
+                        lambda *a: compiles.append(a) or original(*a))
+    for folder in ("a", "b"):
+        export(controller, tmp_path / folder / "LqgController.fmu")
+    assert len(compiles) == 1
+    assert ((tmp_path / "a" / "LqgController.fmu").read_bytes()
+            == (tmp_path / "b" / "LqgController.fmu").read_bytes())
+    changed = Controller(controller.ts, controller.A, controller.B, 1.5 * controller.C,
+                         controller.D)
+    export(changed, tmp_path / "c" / "LqgController.fmu")
+    assert len(compiles) == 2
+    with zipfile.ZipFile(tmp_path / "a" / "LqgController.fmu") as a, \
+            zipfile.ZipFile(tmp_path / "c" / "LqgController.fmu") as c:
+        assert a.read("sources/controller.h") != c.read("sources/controller.h")
