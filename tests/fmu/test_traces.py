@@ -411,6 +411,10 @@ def test_message_indexes_outside_the_length_the_chunk_index_gives_are_read_where
         np.testing.assert_array_equal(cut[channel_id], pairs)
 
 
+@pytest.mark.parametrize("recorded", ["zstd", pytest.param("lz4", marks=pytest.mark.slow)],
+                         indirect=True)
+@pytest.mark.parametrize("implementation", ["C", pytest.param("numpy", marks=pytest.mark.slow)],
+                         indirect=True)
 def test_reading_through_the_indexes_equals_reading_message_by_message(recorded, tmp_path, implementation):
     """read() gathers the values with numpy through the message indexes; the mcap
     library's own message iterator is the reference, on our file and on one written
@@ -584,6 +588,8 @@ def _assert_exact(got, clean):
         np.testing.assert_array_equal(v.view(np.uint64), clean[name][1].view(np.uint64))
 
 
+@pytest.mark.parametrize("implementation", ["C", pytest.param("numpy", marks=pytest.mark.slow)],
+                         indirect=True)
 def test_a_flipped_byte_anywhere_is_an_error_or_changes_nothing(tmp_path, implementation):
     """Property over 400 seeds: a byte of a real trace set to another value, anywhere.
     The read raises a TraceError (naming the chunk when the byte is in one) or returns

@@ -75,13 +75,13 @@ def test_the_model_from_a_ros2_recording_is_the_model_from_the_run(experiment, r
     (["--excite", "/joint_states:torque[0]", "/joint_states:effort[1]"],
      r"field /joint_states:torque\[0\]: torque\[0\] is not in the messages of /joint_states; "
      r"their fields: .*effort\[0\]"),
-    (["--excite", "/joints:effort[0]", "/joint_states:effort[1]"],
-     r"no topic /joints; its topics: /imu, /joint_states"),
-    (["--excite", "/joint_states:effort[7]", "/joint_states:effort[1]"],
-     r"effort\[7\] is not in the messages"),
-    (["--excite", "/joint_states:header", "/joint_states:effort[1]"],
-     r"field /joint_states:header is a message, not a number; reach into it, e\.g\. "
-     r"/joint_states:header\.stamp\.sec"),
+    pytest.param(["--excite", "/joints:effort[0]", "/joint_states:effort[1]"],
+                 r"no topic /joints; its topics: /imu, /joint_states", marks=pytest.mark.slow),
+    pytest.param(["--excite", "/joint_states:effort[7]", "/joint_states:effort[1]"],
+                 r"effort\[7\] is not in the messages", marks=pytest.mark.slow),
+    pytest.param(["--excite", "/joint_states:header", "/joint_states:effort[1]"],
+                 r"field /joint_states:header is a message, not a number; reach into it, e\.g\. "
+                 r"/joint_states:header\.stamp\.sec", marks=pytest.mark.slow),
     (["--excite", "joint_states.effort[0]"], r"give TOPIC:PATH"),
 ])
 def test_a_bad_field_is_named_with_what_is_valid(short_recording, tmp_path, fields, message):
@@ -104,12 +104,10 @@ def test_jittered_stamps_are_refused_naming_the_topic_and_the_offset(experiment,
     assert "between t = 0.123" in out.stderr
 
 
-def test_too_few_samples_and_no_rest_are_refused(experiment, tmp_path):
-    short = _head(experiment, 0.05)
-    path = tmp_path / "short.mcap"
-    write_recording(path, short)
-    out = cosim("identify", "--from-trace", path, *FIELDS, "-o", "m.json", cwd=tmp_path)
+def test_too_few_samples_and_no_rest_are_refused(experiment, short_recording, tmp_path):
+    out = cosim("identify", "--from-trace", short_recording, *FIELDS, "-o", "m.json", cwd=tmp_path)
     assert out.returncode == 2 and "identification needs at least 200" in out.stderr
+    short = _head(experiment, 0.05)
     moving = __import__("dataclasses").replace(short, u=short.u + 0.01)
     path = tmp_path / "moving.mcap"
     write_recording(path, moving)
@@ -133,13 +131,11 @@ def test_traces_read_decodes_another_tools_recording(experiment, tmp_path):
     assert out.returncode == 0 and "linear_acceleration.x" in out.stdout, out.stderr
 
 
-def test_whole_columns_equal_the_official_decoder_message_by_message(experiment, tmp_path):
+def test_whole_columns_equal_the_official_decoder_message_by_message(short_recording):
     """traces.cdr_columns reads a channel's leaves for all messages at once; the official
     decoder, message by message, is the truth for every value."""
     from traces.recording import columns, decoded_channels
-    short = _head(experiment, 0.05)
-    path = tmp_path / "short.mcap"
-    write_recording(path, short)
+    path = short_recording
     from unittest import mock
     with mock.patch("traces.recording.decoded_channels", side_effect=AssertionError("slow")):
         fast = columns(path, ["/imu", "/joint_states"])  # both through their layouts
@@ -167,12 +163,11 @@ def test_reading_reports_the_bytes_of_the_file_on_either_path(experiment, tmp_pa
         assert done == sorted(done) and 0 < done[0] < size and done[-1] == size
 
 
-def test_kept_leaves_equal_the_official_decoder(experiment, tmp_path):
+def test_kept_leaves_equal_the_official_decoder(short_recording):
     """read_fields gathers only the bytes of the fields it is asked for (and the stamps
     and the bytes that fix the layout); the official decoder is the truth."""
     from traces.recording import columns, decoded_channels
-    path = tmp_path / "short.mcap"
-    write_recording(path, _head(experiment, 0.05))
+    path = short_recording
     keep = {"/imu": {"linear_acceleration.y"}, "/joint_states": {"effort[1]", "position[0]"}}
     from unittest import mock
     with mock.patch("traces.recording.decoded_channels", side_effect=AssertionError("slow")):

@@ -54,7 +54,8 @@ def _ours(system, stop, coupling):
     return simulate(dataclasses.replace(system, coupling=coupling).build(), system.step_size, stop)
 
 
-@pytest.mark.parametrize("name", ["linkage_closed_loop.toml", "two_mass_closed_loop.toml"])
+@pytest.mark.parametrize("name", ["linkage_closed_loop.toml",
+                                  pytest.param("two_mass_closed_loop.toml", marks=pytest.mark.slow)])
 def test_every_bundled_closed_loop_exports_a_schema_valid_package(tmp_path, name):
     system, package = _export(tmp_path, name)
     with zipfile.ZipFile(package) as z:
