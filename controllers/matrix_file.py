@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from traces.files import atomic_output
+from traces.files import atomic_output, note_input
 
 
 def read(path, required, optional, build, what):
@@ -26,6 +26,7 @@ def read(path, required, optional, build, what):
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{what} file not found: {path}")
+    note_input(path)
     try:
         d = json.loads(path.read_text())
     except json.JSONDecodeError as e:

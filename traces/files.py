@@ -1,8 +1,15 @@
 """Writing output files so that no command destroys data.
 
-- ``refuse_inputs(output, inputs)``: an output that *is* one of the command's
-  inputs (the same file by device and inode, so hard links and symlinks count)
-  is refused before any work starts.
+- ``note_input(path)``: every reader of an input file (system, study, campaign,
+  model and controller files, FMUs, SSP packages, traces) records it here while a
+  command runs (``command_inputs``, entered by the CLI for each command). A Python
+  session outside it records nothing, so it may read a trace and write it again.
+- ``refuse_inputs(output, inputs)``: an output that *is* an input (one of ``inputs``
+  or any file noted so far: the same file by device and inode, so hard links and
+  symlinks count), or that lies in the installed package's own folders (its
+  bundled FMUs and examples), is refused. Commands call it before any work
+  starts; ``atomic_output`` and the trace writer call it again as they open and
+  as they rename, so no output replaces an input, whichever command writes it.
 - ``check_folder(output)``: the output's folder exists and is writable, checked
   before long work rather than after it; ``check_outputs`` does both for all of
   a command's outputs at its start.
@@ -24,6 +31,61 @@ class OutputError(ValueError):
     which and why."""
 
 
+#: (device, inode) -> path of every file the running command has read as an input;
+#: None outside ``command_inputs``.
+_INPUTS = None
+#: The folders of the installed packages and of their data (``protect_folder``):
+#: outputs never go into them.
+_PROTECTED = [Path(__file__).resolve().parents[1] / name
+              for name in ("cosim", "controllers", "traces")]
+
+
+def protect_folder(folder):
+    """Refuse outputs inside ``folder`` too (a package's data kept elsewhere, e.g. the
+    bundled FMUs that LINKAGE_COSIM_FMU_DIR names)."""
+    folder = Path(folder).resolve()
+    if folder not in _PROTECTED:
+        _PROTECTED.append(folder)
+
+
+@contextlib.contextmanager
+def command_inputs():
+    """``with command_inputs():`` run one command: the files it reads are its inputs,
+    and none of its outputs may replace them."""
+    global _INPUTS
+    outer, _INPUTS = _INPUTS, {}
+    try:
+        yield
+    finally:
+        _INPUTS = outer
+
+
+def note_input(path):
+    """Record ``path`` as an input of the running command: no output may replace it."""
+    if _INPUTS is None:
+        return
+    try:
+        status = os.stat(path)
+    except OSError:  # a file that is not there is not read; its reader says so
+        return
+    _INPUTS.setdefault((status.st_dev, status.st_ino), Path(path))
+
+
+def _noted_input(output):
+    if not _INPUTS:
+        return None
+    try:
+        status = os.stat(output)
+    except OSError:
+        return None
+    return _INPUTS.get((status.st_dev, status.st_ino))
+
+
+def _package_folder(output):
+    where = Path(output).resolve()
+    return next((folder for folder in _PROTECTED if where.is_relative_to(folder)), None)
+
+
 def same_file(a, b):
     """Whether paths ``a`` and ``b`` name one file (same device and inode)."""
     try:
@@ -32,12 +94,19 @@ def same_file(a, b):
         return False
 
 
-def refuse_inputs(output, inputs, option="the output"):
-    """Raise OutputError if ``output`` is one of ``inputs`` (paths or None)."""
-    for source in inputs:
-        if source is not None and same_file(output, source):
-            raise OutputError(f"{option} {output} is the input file {source}; writing it would "
-                              f"destroy the input. Give another path.")
+def refuse_inputs(output, inputs=(), option="the output"):
+    """Raise OutputError if ``output`` is one of ``inputs`` (paths or None), a file noted
+    by ``note_input``, or inside the installed package's folders."""
+    source = next((s for s in inputs if s is not None and same_file(output, s)), None)
+    source = source or _noted_input(output)
+    if source is not None:
+        raise OutputError(f"{option} {output} is the input file {source}; writing it would "
+                          f"destroy the input. Give another path.")
+    folder = _package_folder(output)
+    if folder is not None:
+        raise OutputError(f"{option} {output} is inside the folder {folder} of the installed "
+                          f"package, which holds its bundled FMUs and examples; writing there "
+                          f"would change them. Give a path outside it.")
 
 
 def check_folder(output, option="the output"):
@@ -82,12 +151,15 @@ def temporary_path(path):
 
 
 @contextlib.contextmanager
-def atomic_output(path):
-    """``with atomic_output(p) as tmp:`` write ``tmp``; it replaces ``p`` on success."""
-    check_folder(path)
+def atomic_output(path, option="the output"):
+    """``with atomic_output(p) as tmp:`` write ``tmp``; it replaces ``p`` on success,
+    unless ``p`` has become an input meanwhile (``refuse_inputs``)."""
+    refuse_inputs(path, option=option)
+    check_folder(path, option)
     tmp = temporary_path(path)
     try:
         yield tmp
+        refuse_inputs(path, option=option)
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)

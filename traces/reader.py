@@ -19,6 +19,7 @@ from mcap.reader import make_reader
 
 from traces._chunks import NotIndexed, payload_columns
 from traces._integrity import TraceError, check_data_section, check_footer
+from traces.files import note_input
 from traces.naming import split_port
 from traces.recording import columns
 from traces.writer import MAGIC
@@ -150,6 +151,7 @@ def read(path, channels=None):
     path = Path(path)
     if not path.is_file():
         raise TraceError(f"Trace file not found: {path}")
+    note_input(path)
     size = path.stat().st_size
     with open(path, "rb") as f:
         if f.read(len(MAGIC)) != MAGIC:

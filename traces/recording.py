@@ -25,6 +25,7 @@ import numpy as np
 from traces.cdr_columns import Layout, LayoutError
 from traces._chunks import ROW_GAP, NotIndexed, Selection, payload_columns
 from traces._integrity import TraceError
+from traces.files import note_input
 
 _PATH = re.compile(r"^[A-Za-z_]\w*(\[\d+\])*(\.[A-Za-z_]\w*(\[\d+\])*)*$")
 _STEP = re.compile(r"([A-Za-z_]\w*)|\[(\d+)\]")
@@ -104,6 +105,7 @@ def columns(path, topics, keep=None, progress=None):
     that names the topics it does.
     """
     from mcap.reader import make_reader
+    note_input(path)
     with open(path, "rb") as f:
         summary = make_reader(f).get_summary()
         present = sorted({c.topic for c in summary.channels.values()}) if summary else None
@@ -241,6 +243,7 @@ def decoded_channels(path, topics, progress=None):
     from mcap.reader import make_reader
     times, rows, leaves = {t: [] for t in topics}, {t: [] for t in topics}, {}
     progress = progress or (lambda done, total: None)
+    note_input(path)
     with open(path, "rb") as f:
         size = os.fstat(f.fileno()).st_size
         reader = make_reader(f, decoder_factories=_decoders())

@@ -59,7 +59,7 @@ import zstandard
 from isal.isal_zlib import crc32
 from mcap.opcode import Opcode
 
-from traces.files import OutputError, check_folder, exclusive_lock
+from traces.files import OutputError, check_folder, exclusive_lock, refuse_inputs
 from traces.naming import field_names, message_names, topic_names
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -203,6 +203,7 @@ class TraceWriter:
     def _open_partial(self):
         """The locked, empty partial file; a second writer of the path, or a killed run's
         partial file not yet recovered, is refused before anything is written."""
+        refuse_inputs(self.path, option="trace")
         check_folder(self.path, "trace")
         file = os.fdopen(os.open(self.partial_path, os.O_RDWR | os.O_CREAT, 0o644), "r+b")
         try:
@@ -396,6 +397,10 @@ class TraceWriter:
             crc = crc32(footer_head, crc32(r.read()))
         f.write(footer_head + struct.pack("<I", crc) + MAGIC)
         f.flush()
+        try:  # an input read since the trace was opened is still never replaced
+            refuse_inputs(self.path, option="trace")
+        except OutputError as e:
+            raise OutputError(f"{e} The finished trace is in {self.partial_path}.") from None
         os.replace(self.partial_path, self.path)  # still locked: a finished file or none
         f.close()
 

@@ -19,6 +19,7 @@ import sys
 
 from ..fmi.errors import FmuError
 from ..master.simulator import SimulationStopped, interrupted_status
+from traces.files import command_inputs
 
 
 #: Each subcommand: the module whose ``register(subparsers)`` adds its parser and
@@ -57,7 +58,8 @@ def main(argv=None):
         importlib.import_module(chosen).register(sub)
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
+        with command_inputs():  # no output of the command replaces a file it read
+            return args.func(args)
     except (FmuError, OSError, ValueError, KeyError) as e:
         message = e.args[0] if isinstance(e, KeyError) and e.args else e
         print(f"cosim: error: {message}", file=sys.stderr)

@@ -31,9 +31,11 @@ import zipfile
 from pathlib import Path, PurePosixPath
 
 from ..master.diagram import COUPLINGS
+from ..fmi import archive
 from ..fmi.base import FmuError, read_fmu
 from .system import System, SystemFileError
 from ..fmi.units import BASE, Unit, parse
+from traces.files import note_input
 
 NAMESPACES = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -77,7 +79,7 @@ def load(path):
     if system is None:
         package.fail("it has no ssd:System element")
     _refuse_unsupported(package, system)
-    components = {c.get("name"): c for c in system.iter(tag("ssd", "Component"))}
+    components = _components(package, system)
     folder = tempfile.mkdtemp(prefix="cosim-ssp-")
     try:
         blocks, connectors = {}, {}
@@ -103,23 +105,27 @@ class _Package:
         self.path = path
         if not path.is_file():
             raise SystemFileError(f"SSP package not found: {path}")
+        note_input(path)
         try:
             self.zip = zipfile.ZipFile(path)
         except zipfile.BadZipFile:
             self.fail("it is not a zip file; an SSP package is a zip holding SystemStructure.ssd "
                       "and its resources")
+        archive.check(path, self.zip)
 
     def fail(self, message):
-        raise SystemFileError(f"{self.path}: {message}.")
+        raise SystemFileError(f"{self.path}: {message.rstrip('.')}.")
 
     def text(self, member):
         try:
-            return self.zip.read(member).decode("utf-8")
+            return archive.read_text(self.path, self.zip, member).decode("utf-8")
         except KeyError:
             self.fail(f"it has no {member}" + (" at its root" if member == SSD_NAME else "")
                       + f"; it holds: {', '.join(self.zip.namelist()) or 'nothing'}")
         except UnicodeDecodeError as e:
             self.fail(f"{member} is not UTF-8 text ({e})")
+        except archive.ArchiveError as e:
+            raise SystemFileError(str(e)) from None
 
     def xml(self, member):
         try:
@@ -138,6 +144,22 @@ class _Package:
             self.fail(f"{where}: the resource {source!r} is missing; the package's resources: "
                       f"{', '.join(resources) or 'none'}")
         return str(name)
+
+
+def _components(package, system):
+    """{name: ssd:Component}, every name checked before anything is extracted."""
+    components = {}
+    for component in system.iter(tag("ssd", "Component")):
+        name = component.get("name")
+        try:
+            archive.component_name(name, "ssd:Component")
+        except ValueError as e:
+            package.fail(str(e))
+        if name in components:
+            package.fail(f"ssd:Component: two components are named {name!r}; each needs its "
+                         f"own name")
+        components[name] = component
+    return components
 
 
 def _refuse_unsupported(package, system):
@@ -164,7 +186,7 @@ def _block(package, name, component, folder):
     member = package.member(component.get("source", ""), where)
     file = folder / name / PurePosixPath(member).name
     file.parent.mkdir()
-    file.write_bytes(package.zip.read(member))
+    archive.extract(package.path, package.zip, member, file)
     try:
         md = read_fmu(file, versions=("2.0", "3.0"))
     except FmuError as e:

@@ -29,11 +29,11 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
-from traces.files import atomic_output, refuse_inputs
+from traces.files import atomic_output, check_folder, refuse_inputs
 from traces.naming import split_port
 
 from . import ssp
-from ..fmi import units
+from ..fmi import archive, units
 from ..master.blocks import SignalBlock
 from ..fmi.base import read_fmu, variable
 from .ssp_fmus import rotation_fmu, signal_fmu
@@ -61,6 +61,9 @@ def export(system, output):
         raise SystemFileError(f"-o {output}: an SSP package is a .ssp file, e.g. "
                               f"{system.path.stem}.ssp.")
     refuse_inputs(output, system.input_files(), "-o")
+    check_folder(output, "-o")  # before the compiling, not after it
+    for name in system.blocks:  # each becomes a component, and a file name in the package
+        archive.component_name(name, f"{system.path}: blocks.{name}")
     with tempfile.TemporaryDirectory(prefix="export-ssp-") as tmp:
         resources = Path(tmp) / "resources"
         resources.mkdir()

@@ -53,6 +53,7 @@ from ..master.blocks import SignalBlock, accelerometer_rotation, controller_bloc
 from ..master.diagram import COUPLINGS, Diagram
 from ..fmi.base import FmuError, read_fmu, variable
 from ..fmi.fmi3 import Fmu3Block
+from traces.files import note_input
 
 _TOP_KEYS = {"step_size", "stop_time", "coupling", "connections", "blocks", "trace",
              "identification"}
@@ -173,6 +174,7 @@ def read_toml(path, what):
     """(text, table) of the TOML file ``path``, a ``what`` ("System file", "Study file")."""
     if not path.is_file():
         raise SystemFileError(f"{what} not found: {path}")
+    note_input(path)
     text = path.read_text()
     try:
         return text, tomllib.loads(text)

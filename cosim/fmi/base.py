@@ -7,6 +7,7 @@ message, and typed setting of start values.  Everything else is fmpy's
 """
 import difflib
 import shutil
+import zipfile
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,7 +20,9 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
 from ..master.blocks import Block
+from . import archive
 from .errors import FmuError
+from traces.files import note_input
 
 _STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
 
@@ -67,6 +70,8 @@ def read_fmu(path, versions=("2.0",)):
     path = Path(path)
     if not path.is_file():
         raise FmuError(f"FMU file not found: {path}")
+    note_input(path)
+    _check_archive(path)
     try:
         md = fmpy.read_model_description(str(path))
     except Exception as e:
@@ -77,6 +82,25 @@ def read_fmu(path, versions=("2.0",)):
         raise FmuError(f"{path} is an FMI {md.fmiVersion} FMU; this function takes {takes}. "
                        f"Export the model as {takes}.")
     return md
+
+
+def _check_archive(path):
+    """The FMU's members pass ``archive.check`` and its model description is at most
+    ``archive.TEXT_LIMIT``, before fmpy reads or extracts anything."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            archive.check(path, z)
+            info = z.getinfo("modelDescription.xml")
+    except zipfile.BadZipFile:
+        raise FmuError(f"{path} is not a readable FMU: it is not a zip file.") from None
+    except KeyError:
+        raise FmuError(f"{path} is not a readable FMU: it has no modelDescription.xml at "
+                       f"its root.") from None
+    except archive.ArchiveError as e:
+        raise FmuError(str(e)) from None
+    if info.file_size > archive.TEXT_LIMIT:
+        raise FmuError(f"{path}: modelDescription.xml declares {info.file_size} bytes; at most "
+                       f"{archive.TEXT_LIMIT} are read.")
 
 
 def variable(md, name):

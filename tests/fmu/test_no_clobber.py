@@ -146,3 +146,64 @@ def test_outputs_get_the_permissions_of_a_plain_open(trace, tmp_path):
     finally:
         os.umask(mask)
     assert (tmp_path / "out.csv").stat().st_mode & 0o777 == 0o644
+
+
+@pytest.fixture
+def campaign(system, tmp_path):
+    """A two-sample campaign over the copied two-mass loop, its controller from the file."""
+    path = tmp_path / "camp.toml"
+    path.write_text('system = "s.toml"\nstop_time = 0.01\nsamples = 2\nseed = 1\n\n[vary]\n'
+                    '"blocks.plant.parameters.m1" = { uniform = [0.9, 1.1] }\n\n[metrics]\n'
+                    'tracking = { positions = ["plant.x1"], references = ["reference.r1"], '
+                    'last = 0.005 }\n')
+    return path
+
+
+@pytest.mark.parametrize("how", ALIASES)
+def test_a_campaign_sample_never_traces_over_a_file_its_system_names(campaign, capsys, how):
+    controller = campaign.parent / "two_mass_controller.json"
+    _refused(["campaign", str(campaign), "--sample", "0", "--trace", str(_alias(controller, how))],
+             controller, capsys)
+
+
+def test_a_run_never_traces_over_a_local_plant_fmu(system, tmp_path, capsys):
+    from cosim.fmi import fmus
+    plant = tmp_path / "TwoMass.fmu"
+    shutil.copy(fmus.path("TwoMass"), plant)
+    system.write_text(system.read_text().replace('file = "TwoMass.fmu"',
+                                                 f'file = "{plant.name}"'))
+    _refused(["run", str(system), "--stop-time", "0.01", "--trace", str(plant)], plant, capsys)
+
+
+def test_no_output_goes_into_the_installed_package(system, capsys):
+    """Not the bundled FMUs, nor a new file beside them: the package's folders are not
+    outputs, whichever command writes."""
+    from cosim.fmi import fmus
+    installed = fmus.path("TwoMass")
+    before = installed.read_bytes()
+    try:
+        for target, words in ((installed, "is the input file"),
+                              (installed.with_name("new.mcap"), "of the installed package")):
+            assert main(["run", str(system), "--stop-time", "0.01", "--trace", str(target)]) == 2
+            err = capsys.readouterr().err
+            assert words in err and "Traceback" not in err, err
+            assert not installed.with_name("new.mcap").exists()
+        assert main(["export-controller", str(system.parent / "two_mass_controller.json"),
+                     "-o", str(installed.with_name("Lqg.fmu"))]) == 2
+        assert "installed package" in capsys.readouterr().err
+        assert not installed.with_name("Lqg.fmu").exists()
+    finally:
+        if installed.read_bytes() != before:  # restore what a failing test destroyed
+            installed.write_bytes(before)
+    assert installed.read_bytes() == before
+
+
+def test_a_python_session_may_read_a_trace_and_write_it_again(system, tmp_path):
+    """Outside a command nothing is an input: a notebook reruns a cell that rewrites the
+    trace it read."""
+    from cosim.files.system import load
+    from cosim.master.simulator import simulate
+    path = tmp_path / "again.mcap"
+    for _ in range(2):
+        simulate(load(system).build(), 1e-4, 0.01, trace=path)
+        assert read(path).field_names()

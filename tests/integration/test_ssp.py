@@ -344,6 +344,66 @@ def test_a_bad_package_is_refused_naming_the_element(tmp_path, two_mass, change,
     assert str(package) in str(e.value)
 
 
+def _renamed(tmp_path, two_mass, name):
+    """The hand-written package with its component 'twin' named ``name`` (None: no name)."""
+    ssd = textwrap.dedent(_HAND_SSD.format(u1_type="Real", annotations=_OSP_STEP))
+    ssd = ssd.replace('name="twin" source=', "source=" if name is None else
+                      f'name="{name}" source=').replace('"twin"', f'"{name}"')
+    return _package(tmp_path, ssd, [("resources/TwoMass.fmu", two_mass)], ssv=_SSV)
+
+
+@pytest.mark.parametrize("name", ["../../../evil_{n}", "{tmp}/evil_{n}", "a/b_{n}", "..", "",
+                                  "c:evil_{n}", "mass", None])
+def test_a_component_name_that_is_no_folder_name_is_refused_before_any_write(
+        tmp_path, two_mass, name):
+    """Not '..', a separator, an absolute path, a drive, empty, missing or twice ('mass'):
+    refused naming the package, and nothing written outside a fresh temporary folder."""
+    n = tmp_path.name
+    if name is not None:
+        name = name.format(tmp=tmp_path, n=n)
+    package = _renamed(tmp_path, two_mass, name)
+    with pytest.raises(SystemFileError, match=r"ssd:Component") as e:
+        ssp.load(package)
+    assert str(package) in str(e.value)
+    for where in (Path("/") / f"evil_{n}", tmp_path / f"evil_{n}", Path("/tmp") / f"evil_{n}"):
+        assert not where.exists(), where
+
+
+def test_archive_members_outside_the_archive_or_too_large_are_refused_by_name(
+        tmp_path, two_mass, monkeypatch):
+    """The member check runs on opening, before any member is read: a '..' member, and a
+    member or an SSD over the limits (lowered here; the real ones are in cosim.fmi.archive)."""
+    from cosim.fmi import archive
+    ssd = _HAND_SSD.format(u1_type="Real", annotations=_OSP_STEP)
+    sneaky = _package(tmp_path, ssd, [("resources/TwoMass.fmu", two_mass),
+                                      ("resources/../../up.txt", two_mass)], name="sneaky.ssp")
+    with pytest.raises(archive.ArchiveError,
+                       match=r"sneaky.ssp: member '[./a-z]*up.txt' is not a path inside"):
+        ssp.load(sneaky)
+    package = _hand(tmp_path, two_mass)
+    monkeypatch.setattr(archive, "MEMBER_LIMIT", two_mass.stat().st_size - 1)
+    with pytest.raises(archive.ArchiveError, match=r"hand.ssp: member resources/TwoMass.fmu "
+                                                   r"declares \d+ bytes, more than"):
+        ssp.load(package)
+    monkeypatch.setattr(archive, "MEMBER_LIMIT", 2**30)
+    monkeypatch.setattr(archive, "TEXT_LIMIT", 100)
+    with pytest.raises(SystemFileError, match=r"SystemStructure.ssd declares .*; a member read "
+                                              r"into memory may have at most"):
+        ssp.load(package)
+
+
+def test_an_fmu_with_a_member_outside_it_is_refused_before_fmpy_extracts_it(
+        tmp_path, two_mass):
+    from cosim.fmi.base import FmuError, read_fmu
+    bad = tmp_path / "Bad.fmu"
+    with zipfile.ZipFile(two_mass) as source, zipfile.ZipFile(bad, "w") as z:
+        for info in source.infolist():
+            z.writestr(info, source.read(info))
+        z.writestr("/abs_evil.txt", "x")
+    with pytest.raises(FmuError, match=r"Bad.fmu: member '/abs_evil.txt' is not a path inside"):
+        read_fmu(bad)
+
+
 def test_a_connector_type_mismatch_between_components_is_refused(tmp_path, two_mass):
     """A connection from a Real output to a connector declared Integer: the declaration is
     checked against the FMU first, so it is named there."""

@@ -8,13 +8,17 @@ from another folder, e.g. a plain ``cmake -S fmu -B build`` build (``build/fmus`
 import os
 from pathlib import Path
 
+from traces.files import protect_folder
+
 _PACKAGED = Path(__file__).resolve().parent
 
 
 def folder():
-    """Return the folder the FMUs are taken from (a ``Path``)."""
+    """Return the folder the FMUs are taken from (a ``Path``); no output goes into it."""
     override = os.environ.get("LINKAGE_COSIM_FMU_DIR")
-    return Path(override) if override else _PACKAGED
+    chosen = Path(override) if override else _PACKAGED
+    protect_folder(chosen)
+    return chosen
 
 
 def names():
