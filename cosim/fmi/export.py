@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from traces.files import atomic_output, refuse_inputs
+from traces.files import atomic_output, check_folder, refuse_inputs
 
 from controllers import rotation
 from controllers.controller_file import Controller, load
@@ -266,6 +266,7 @@ def _check_output(output):
         raise ValueError(f"output {output}: the file must be NAME.fmu with NAME a C identifier "
                          "(letters, digits, '_'), e.g. LqgController.fmu; NAME becomes the "
                          "model identifier.")
+    check_folder(output, "-o")  # before the compiling, and never created silently
     return output
 
 
@@ -368,6 +369,5 @@ def _zipped(stage):
 def _write(output, data):
     """Write the FMU beside ``output`` and rename it, so a failed export never leaves a
     half-written FMU."""
-    output.parent.mkdir(parents=True, exist_ok=True)
     with atomic_output(output) as partial:
         partial.write_bytes(data)

@@ -382,6 +382,8 @@ def test_one_process_compiles_each_distinct_fmu_once(controller, tmp_path, monke
     original = export_module._compile_stage
     monkeypatch.setattr(export_module, "_compile_stage",
                         lambda *a: compiles.append(a) or original(*a))
+    for folder in ("a", "b", "c"):
+        (tmp_path / folder).mkdir()
     for folder in ("a", "b"):
         export(controller, tmp_path / folder / "LqgController.fmu")
     assert len(compiles) == 1
@@ -394,3 +396,12 @@ def test_one_process_compiles_each_distinct_fmu_once(controller, tmp_path, monke
     with zipfile.ZipFile(tmp_path / "a" / "LqgController.fmu") as a, \
             zipfile.ZipFile(tmp_path / "c" / "LqgController.fmu") as c:
         assert a.read("sources/controller.h") != c.read("sources/controller.h")
+
+
+def test_an_output_folder_that_does_not_exist_is_refused_before_compiling(controller, tmp_path,
+                                                                         monkeypatch):
+    from cosim.fmi import export as export_module
+    monkeypatch.setattr(export_module, "_compile_stage", lambda *a: pytest.fail("compiled"))
+    with pytest.raises(ValueError, match=r"-o .*nodir/L.fmu: the folder .*nodir does not exist"):
+        export(controller, tmp_path / "nodir" / "L.fmu")
+    assert not (tmp_path / "nodir").exists()
