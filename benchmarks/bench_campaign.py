@@ -79,6 +79,7 @@ def on_cluster(client, campaign, samples, folder):
     LocalCluster's scheduler, which runs here)."""
     out = Path(tempfile.mkdtemp(dir=folder))
     results = ResultsFolder(out / "out", campaign)
+    results.open()
     runtimes = []
 
     def write(rows):
@@ -86,7 +87,7 @@ def on_cluster(client, campaign, samples, folder):
         runtimes.extend(row["runtime_s"] for row in rows)
     workers = client.run(time.process_time)
     start, cpu = time.perf_counter(), time.process_time()
-    run(client, campaign, samples, list(range(len(samples))), write)
+    run(client, campaign, list(range(len(samples))), write)
     wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     cpu += sum(t - workers[w] for w, t in client.run(time.process_time).items())
     assert len(results.done()) == len(samples)

@@ -8,6 +8,7 @@ topic of a ROS 2 bag, read by ``traces.recording``), and makes the
    beyond ``JITTER`` of the spacing are errors naming the series and how far off
    it is.  The common rate is the slowest series' rate, which every faster rate
    must divide; the faster series are sampled at the slow series' instants.
+   The inputs may change only at the grid's instants (``check_held``).
 2. **Rest.** The recording must start at rest: the leading samples where every
    excitation input is exactly 0 give the accelerometers' rest reading.
 3. **Hold.** Held inputs are detected as the shortest run of unchanged input
@@ -50,7 +51,8 @@ def spacing(name, t):
 
 
 def align(series):
-    """The series on a common grid: (time (N,) [s] from 0, {name: values (N,)}, dt [s]).
+    """The series on a common grid: (time (N,) [s] from 0, {name: values (N,)}, dt [s],
+    the grid's first stamp [s]).
 
     ``series`` is ``{name: (t [s], values)}``; the grid is the slowest series' stamps
     where every series has a sample.
@@ -84,7 +86,26 @@ def align(series):
                                  f"series must be sampled at common instants.")
         indexes[id(t)] = index
         out[name] = values[index]
-    return grid - grid[0], out, dt
+    return grid - grid[0], out, dt, grid[0]
+
+
+def check_held(excite, start, dt):
+    """Every change of each input ``excite`` ({name: (t [s], values)}) falls on an
+    instant of the common grid (``start`` + k ``dt`` [s]): otherwise the held value
+    changes between two samples of the slowest series (an IMU rate that does not divide
+    the hold), and no zero-order-hold model of the grid fits the data."""
+    for name, (t, values) in excite.items():
+        changes = t[1:][np.diff(values) != 0.0]
+        phase = (changes - start) / dt
+        off = np.abs(phase - np.round(phase))
+        if off.size and off.max() > 10 * JITTER:  # stamps may be off by JITTER of a spacing
+            at = float(changes[int(np.argmax(off))])
+            raise RecordingError(
+                f"{name}: its value changes at t = {at - start:.6f} s, between two instants of "
+                f"the common grid of {dt:g} s (the slowest series' spacing): the inputs' hold "
+                f"is not a whole multiple of every series' spacing. Record the accelerations "
+                f"at a rate that divides the hold (or hold the inputs for a multiple of "
+                f"{dt:g} s).")
 
 
 def rest_samples(u, names):
@@ -122,7 +143,8 @@ def experiment_from_samples(excite, accelerations, positions=None, rotate_by=Non
     if rotate_by and (len(rotate_by) != 2 or len(accelerations) != 2):
         raise RecordingError("rotation (6.14) takes two accelerations (acc_n, acc_t) and two "
                              "angles (theta1, theta2).")
-    time, values, dt = align({**excite, **accelerations, **positions, **rotate_by})
+    time, values, dt, start = align({**excite, **accelerations, **positions, **rotate_by})
+    check_held(excite, start, dt)
     u = np.column_stack([values[n] for n in excite])
     rest = rest_samples(u, list(excite))
     hold = hold or detect_hold(u, rest)

@@ -13,6 +13,7 @@ that names the file and the part of it that is wrong:
 
 MCAP layout: https://mcap.dev/spec.  A zero CRC means "not computed" there.
 """
+import os
 import struct
 
 import lz4.frame
@@ -38,6 +39,31 @@ class TraceError(ValueError):
 
 def _recover_hint(path):
     return f"`cosim trace recover {path} recovered.mcap` keeps the intact chunks"
+
+
+def open_mcap(path, f):
+    """(summary start [bytes], reader, summary or None) of the MCAP file open as ``f``,
+    checked first: TraceError if it does not start with the MCAP magic, is unfinished
+    (no footer: a killed writer or a cut file), or its summary does not parse.  Every
+    reader of an MCAP file starts here, so every command says the same of a bad file."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+    size = os.fstat(f.fileno()).st_size
+    f.seek(0)
+    if f.read(len(MAGIC)) != MAGIC:
+        raise TraceError(f"{path} is not an MCAP file (it does not start with the MCAP magic).")
+    f.seek(max(0, size - len(MAGIC)))
+    if f.read() != MAGIC:
+        raise TraceError(f"{path} is unfinished (it does not end with the MCAP footer: the "
+                         f"writer was killed or the file was cut). Run `cosim trace recover "
+                         f"{path} recovered.mcap` to rebuild it from its complete chunks.")
+    summary_start = check_footer(path, f, size)
+    f.seek(0)
+    try:
+        reader = make_reader(f, validate_crcs=True)
+        return summary_start, reader, reader.get_summary()
+    except (McapError, ValueError, EOFError, KeyError, struct.error) as e:
+        raise TraceError(f"{path} is not a readable MCAP file ({e}).") from None
 
 
 def check_footer(path, f, size):

@@ -15,14 +15,12 @@ from pathlib import Path
 
 import numpy as np
 from mcap.exceptions import McapError
-from mcap.reader import make_reader
 
 from traces._chunks import NotIndexed, payload_columns
-from traces._integrity import TraceError, check_data_section, check_footer
+from traces._integrity import TraceError, check_data_section, open_mcap
 from traces.files import note_input
 from traces.naming import split_port
 from traces.recording import columns
-from traces.writer import MAGIC
 
 
 @dataclass
@@ -152,22 +150,8 @@ def read(path, channels=None):
     if not path.is_file():
         raise TraceError(f"Trace file not found: {path}")
     note_input(path)
-    size = path.stat().st_size
     with open(path, "rb") as f:
-        if f.read(len(MAGIC)) != MAGIC:
-            raise TraceError(f"{path} is not an MCAP file (it does not start with the MCAP magic).")
-        f.seek(max(0, size - len(MAGIC)))
-        if f.read() != MAGIC:
-            raise TraceError(f"{path} is unfinished (it does not end with the MCAP footer: the "
-                             f"writer was killed or the file was cut). Run `cosim trace recover "
-                             f"{path} recovered.mcap` to rebuild it from its complete chunks.")
-        summary_start = check_footer(path, f, size)
-        f.seek(0)
-        try:
-            reader = make_reader(f, validate_crcs=True)
-            summary = reader.get_summary()
-        except (McapError, ValueError, EOFError, KeyError, struct.error) as e:
-            raise TraceError(f"{path} is not a readable MCAP file ({e}).") from None
+        summary_start, reader, summary = open_mcap(path, f)
         if summary is None:
             raise TraceError(f"{path} has no summary section; run `cosim trace recover {path} "
                              f"recovered.mcap` to index it.")

@@ -24,7 +24,7 @@ import numpy as np
 
 from traces.cdr_columns import Layout, LayoutError
 from traces._chunks import ROW_GAP, NotIndexed, Selection, payload_columns
-from traces._integrity import TraceError
+from traces._integrity import TraceError, open_mcap
 from traces.files import note_input
 
 _PATH = re.compile(r"^[A-Za-z_]\w*(\[\d+\])*(\.[A-Za-z_]\w*(\[\d+\])*)*$")
@@ -104,10 +104,9 @@ def columns(path, topics, keep=None, progress=None):
     each pass over it.  A topic the file's summary does not list is a TraceError
     that names the topics it does.
     """
-    from mcap.reader import make_reader
     note_input(path)
     with open(path, "rb") as f:
-        summary = make_reader(f).get_summary()
+        summary = open_mcap(path, f)[2]
         present = sorted({c.topic for c in summary.channels.values()}) if summary else None
         missing = [t for t in topics if present is not None and t not in present]
         if missing:

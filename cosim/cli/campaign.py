@@ -16,7 +16,7 @@ import json
 import sys
 import time
 
-from .arguments import COUNT, NONNEGATIVE_WHOLE, POSITIVE
+from .arguments import COUNT, NONNEGATIVE_WHOLE, number
 from traces.files import check_outputs
 
 from ..workflows import campaign as campaigns
@@ -42,8 +42,9 @@ def register(sub):
                    help="samples per Dask task (default: 1 for samples of 0.25 s and more, "
                         "else as many as take 0.25 s); a killed campaign loses the running "
                         "tasks")
-    p.add_argument("--timeout", type=POSITIVE, default=10.0, metavar="S",
-                   help="[s] to wait for --scheduler to answer (default 10)")
+    p.add_argument("--timeout", type=number(0.0, above=True, maximum=3600.0), default=10.0,
+                   metavar="S", help="[s] to wait for --scheduler to answer, and then for its "
+                                     "first worker (default 10, at most 3600)")
     p.add_argument("--json", action="store_true", help="print a summary as JSON on stdout")
     p.set_defaults(func=cmd_campaign)
 
@@ -62,6 +63,7 @@ def cmd_campaign(args):
         already, ran, where = _run_missing(args, campaign, folder)
         table = folder.table()
         report = folder.outdir / "report.md"
+        folder.open()
         if ran or not report.is_file():  # a rerun with nothing to run keeps the report
             from ..workflows.campaign_report import write_report
             write_report(folder.outdir, campaign, table)
@@ -82,15 +84,16 @@ def _run_missing(args, campaign, folder):
     """Run the samples without a row in ``folder``: (how many were there, how many ran,
     the cluster they ran on)."""
     done = folder.done()
-    todo = [i for i in range(campaign.n_samples) if i not in done]
-    if not todo:
+    if len(done) == campaign.n_samples:
         return len(done), 0, "none needed"
     with sigterm_as_interrupt(), campaign_runner.client(args) as (client, where):
+        folder.open()  # only now that a cluster answered: a failed connection leaves nothing
+        done = folder.done()
+        todo = [i for i in range(campaign.n_samples) if i not in done]
         print(f"cosim campaign: {len(done)} of {campaign.n_samples} samples already in "
               f"{args.out}; running {len(todo)} on {where}", file=sys.stderr)
         progress = RowProgress(len(todo))
-        campaign_runner.run(client, campaign, campaign.samples(), todo, folder.write, progress,
-                            args.batch)
+        campaign_runner.run(client, campaign, todo, folder.write, progress, args.batch)
         progress.finish()
     return len(done), len(todo), where
 
@@ -104,8 +107,7 @@ def cmd_sample(args, campaign):
         raise campaigns.CampaignFileError(f"--sample {args.sample}: {campaign.path} has samples "
                                           f"0 to {campaign.n_samples - 1}.")
     check_outputs({"--trace": args.trace}, [campaign.path, campaign.system_path])
-    row = campaigns.run_sample(campaign, args.sample, campaign.samples()[args.sample],
-                               args.trace)
+    row = campaigns.run_sample(campaign, args.sample, campaign.sample(args.sample), args.trace)
     print(json.dumps(row, indent=1))
     return 0 if row["finished"] else 1
 

@@ -27,17 +27,10 @@ from controllers import weights
 from controllers.controller_file import load as load_controller
 from controllers.matrix_file import plain
 from controllers.timing import COUPLINGS, DEFAULT_TIMING, TIMINGS
-from .arguments import FINITE, NONNEGATIVE, POSITIVE
+from .arguments import FINITE, NONNEGATIVE, POSITIVE, commands
 from traces.files import check_outputs
 
 from ..workflows.design import design_controller, model_for
-
-
-def _commands(text):
-    values = [float(v) for v in text.split(",")]
-    if len(values) != 4:
-        raise ValueError(f"--commands {text!r}: give A1,F1,A2,F2 (amplitudes [m], frequencies [Hz]).")
-    return values[0::2], values[1::2]
 
 
 def cmd_design(args):
@@ -48,7 +41,7 @@ def cmd_design(args):
                                    mixed_robust=args.mixed_robust, R=args.R, D2=args.d2,
                                    eps=args.eps, wcs_gain=args.wcs_gain, ws_zero=args.ws_zero,
                                    position_unit=args.position_unit,
-                                   commands=_commands(args.commands) if args.commands else None)
+                                   commands=args.commands)
     controller.save(args.out)
     rep = robustness_report.of(controller)
     if args.plot:
@@ -110,9 +103,9 @@ def cmd_analyse(args):
     if sigma is not None:
         sigma = [sigma] * plant.C_acc.shape[0] if np.isscalar(sigma) else sigma
         result["sensor_noise"] = sensor_noise.report(
-            plant, controller, sigma, _commands(args.commands) if args.commands else None)
+            plant, controller, sigma, args.commands)
     if args.commands:
-        amplitudes, frequencies = _commands(args.commands)
+        amplitudes, frequencies = args.commands
         result["tracking_error"] = {
             "amplitudes_m": amplitudes, "frequencies_hz": frequencies,
             "rms_error_over_rms_command": {
@@ -186,8 +179,9 @@ def register(subparsers):
                    help="D_2 = this times I, a fictitious sensor noise [m/s^2] (default: the "
                         "model's measured noise, with the process noise it allows; else "
                         f"{weights.D2_GAIN:g})")
-    d.add_argument("--commands", help="sinusoidal commands A1,F1,A2,F2 [m, Hz] for the "
-                                      "predicted tracking error, with the noise's part")
+    d.add_argument("--commands", type=commands,
+                   help="sinusoidal commands A1,F1,A2,F2 [m, Hz] for the predicted tracking "
+                        "error, with the noise's part")
     d.add_argument("--ts", type=POSITIVE, default=weights.TS_PAPER, help="sample time for a plant name [s]")
     d.add_argument("--plot", help="write the Fig. 8 style G_sens magnitude plot (PNG)")
     d.add_argument("--json", action="store_true", help="print the provenance as JSON")
@@ -196,8 +190,9 @@ def register(subparsers):
     a.add_argument("controller", help="controller file (JSON)")
     a.add_argument("--plant", required=True, help="a bundled plant name or a model file")
     a.add_argument("--before", help="a second controller file drawn dashed as 'before'")
-    a.add_argument("--commands", help="sinusoidal commands A1,F1,A2,F2 [m, Hz] for the "
-                                      "predicted tracking error")
+    a.add_argument("--commands", type=commands,
+                   help="sinusoidal commands A1,F1,A2,F2 [m, Hz] for the predicted tracking "
+                        "error")
     a.add_argument("--noise", type=NONNEGATIVE, default=None,
                    help="accelerometer noise [m/s^2 per sample] for the position jitter and the "
                         "tracking with it (default: the noise the controller was designed for)")

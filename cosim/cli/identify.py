@@ -81,13 +81,45 @@ def plant_from_system_file(path):
     return Path(spec["file"]).stem, dict(spec.get("parameters", {})), system.step_size
 
 
+#: Options of the experiment the master runs, which a recording (--from-trace) does not
+#: take; and the options of a recording, which an experiment does not take.
+_EXPERIMENT_ONLY = {"excitation": "the recording's excitation is what it holds",
+                    "amplitude": "the recording's excitation is what it holds",
+                    "periods": "the recording's excitation is what it holds",
+                    "duration": "the recording's excitation is what it holds",
+                    "seed": "no excitation is drawn", "set": "no FMU runs",
+                    "pickup": "it is a periodic fit's option", "no_stability": "",
+                    "trace": "no experiment runs to record; the recording is the trace",
+                    "bode": "a recording has no true model to compare with"}
+_RECORDING_ONLY = ("excite", "accelerations", "rotate_by", "positions")
+
+
+def _refuse_unused_options(args):
+    """No option is silently ignored: one that the chosen route does not take is refused."""
+    def given(key):
+        return getattr(args, key) not in (None, False, [])
+    if args.from_trace:
+        unused = [k for k in _EXPERIMENT_ONLY if given(k)]
+        why = "; ".join(f"--{k.replace('_', '-')}: {_EXPERIMENT_ONLY[k]}" for k in unused
+                        if _EXPERIMENT_ONLY[k])
+        where = f"with --from-trace ({why})" if why else "with --from-trace"
+    else:
+        unused, where = [k for k in _RECORDING_ONLY if given(k)], "without --from-trace REC.mcap"
+    if unused:
+        raise ValueError(f"identify: {', '.join('--' + k.replace('_', '-') for k in unused)} "
+                         f"{'is' if len(unused) == 1 else 'are'} not used {where}; remove "
+                         f"{'it' if len(unused) == 1 else 'them'}.")
+
+
 def cmd_identify(args):
+    _refuse_unused_options(args)
     if args.from_trace:
         from .recording import run
         if args.plant:
             raise ValueError(f"identify: give a plant ({args.plant}) or --from-trace, not both.")
-        check_outputs({"-o": args.out}, [args.from_trace])
-        return run(args, None if args.json else _say)
+        check_outputs({"-o": args.out, "--plot": args.plot}, [args.from_trace])
+        return run(args, None if args.json else _say,
+                   plot=lambda model, result: _plots(args, model, result, None))
     if not args.plant:
         raise ValueError("identify: give a plant, a system file, or --from-trace REC.mcap.")
     check_outputs({"-o": args.out, "--trace": args.trace, "--plot": args.plot,

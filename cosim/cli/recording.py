@@ -26,9 +26,10 @@ from ..workflows.identification import refined
 HOLDOUT_FRACTION = 0.2
 
 
-def run(args, say):
+def run(args, say, plot):
     """Identify from ``args.from_trace``; prints the summary; returns the exit code.
-    ``say`` (callable(str), or None for quiet) receives a line per stage."""
+    ``say`` (callable(str), or None for quiet) receives a line per stage; ``plot(model,
+    result)`` draws ``--plot``."""
     say = say or (lambda text: None)
     start = time.perf_counter()
     groups = {"excite": args.excite, "accelerations": args.accelerations,
@@ -36,6 +37,7 @@ def run(args, say):
     if not args.excite or not args.accelerations:
         raise ValueError("identify --from-trace: give --excite (the inputs' fields) and "
                          "--accelerations (the measured accelerations' fields), as TOPIC:PATH.")
+    _refuse_repeated_fields(groups)
     say(f"reading {args.from_trace} ...")
     series = read_fields(args.from_trace, [f for fields in groups.values() for f in fields or []],
                          progress=quarters(say, lambda done, total: f"  read {done / 1e6:.0f} "
@@ -62,11 +64,13 @@ def run(args, say):
     model.provenance["validation"] = {"holdout": fit.summary()}
     model.provenance["runtime_s"]["reading"] = read_s
     model.save(args.out)
+    if args.plot:
+        plot(model, result)
     summary = {"model": str(args.out), "recording": str(args.from_trace),
                "samples": len(record.time), "sample_time_s": record.ts, "hold": record.hold,
                "rest_samples": record.rest_steps, "order": result.order,
                "order_reason": result.order_reason, "holdout": fit.summary(),
-               "wall_s": time.perf_counter() - start, "reading_s": read_s}
+               "plot": args.plot, "wall_s": time.perf_counter() - start, "reading_s": read_s}
     if args.json:
         print(json.dumps(summary, indent=1))
         return 0
@@ -74,7 +78,24 @@ def run(args, say):
           f"({summary['wall_s']:.1f} s, {read_s:.1f} s of it reading)")
     print(f"  hold-out fit (last {HOLDOUT_FRACTION:.0%}, {fit.samples} samples): " + ", ".join(
         f"{c} {v:.1f} %" for c, v in zip(fit.channels, fit.fit_percent)))
+    if args.plot:
+        print(f"  plot: {args.plot}")
     return 0
+
+
+def _refuse_repeated_fields(groups):
+    """Each field is one input or output: a field given twice (a typo for another one)
+    would silently make a model with fewer channels."""
+    seen = {}
+    for option, fields in groups.items():
+        for field in fields or []:
+            flag = "--" + option.replace("_", "-")
+            if field in seen:
+                where = f"in {flag}" if seen[field] == flag else f"({seen[field]} and {flag})"
+                raise ValueError(f"identify --from-trace: the field {field} is given twice "
+                                 f"{where}; each field is one input or output, so give each "
+                                 f"once.")
+            seen[field] = flag
 
 
 def _head(record, fraction):

@@ -18,7 +18,7 @@ from traces.writer import COMPRESSORS
 from ..files import system as systems
 from ..master.blocks import SignalBlock, controller_block
 from ..master.diagram import COUPLINGS, Diagram
-from ..master.simulator import SimulationStopped, interrupted_status, simulate
+from ..master.simulator import SimulationStopped, interrupted_status, simulate, step_count
 from ..files.examples import EXAMPLES, STUDIES, load_system, resolve_system
 
 
@@ -97,6 +97,7 @@ def cmd_run(args):
     if args.coupling:
         system.coupling = args.coupling
     stop = system.stop_time if args.stop_time is None else args.stop_time
+    step_count(stop, system.step_size, "--stop-time")  # before any FMU is loaded
     trace = args.trace or system.trace.get("path")
     check_outputs({"--trace": trace}, system.input_files())
     for warning in systems.coupling_warnings(system):

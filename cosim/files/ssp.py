@@ -51,8 +51,15 @@ FMU_TYPE = "application/x-fmu-sharedlibrary"
 OSP_ANNOTATION = "com.opensimulationplatform"
 MASTER_ANNOTATION = "org.linkage-cosim.master"
 #: SSP value types our master's FMU blocks take as start values.
-_VALUE_TYPES = {"Real": float, "Integer": int, "Boolean": lambda text: text.strip() in ("true", "1"),
-                "String": str}
+def _xs_boolean(text):
+    """An XML Schema boolean: true, false, 1 or 0 (ValueError for anything else)."""
+    words = {"true": True, "1": True, "false": False, "0": False}
+    if text.strip() not in words:
+        raise ValueError(text)
+    return words[text.strip()]
+
+
+_VALUE_TYPES = {"Real": float, "Integer": int, "Boolean": _xs_boolean, "String": str}
 
 
 def tag(prefix, name):
@@ -247,8 +254,9 @@ def _parameter_value(package, where, parameter):
             try:
                 return _VALUE_TYPES[kind](child.get("value"))
             except ValueError:
+                valid = " (true, false, 1 or 0)" if kind == "Boolean" else ""
                 package.fail(f"{where}: parameter '{name}' = {child.get('value')!r} is not "
-                             f"a valid {kind}")
+                             f"a valid {kind}{valid}")
     package.fail(f"{where}: parameter '{name}' has no value of a type this master sets "
                  f"({', '.join('ssv:' + t for t in _VALUE_TYPES)})")
 

@@ -51,6 +51,7 @@ from ..fmi import fmus
 from ..fmi.fmi2 import FmuBlock
 from ..master.blocks import SignalBlock, accelerometer_rotation, controller_block
 from ..master.diagram import COUPLINGS, Diagram
+from ..master.simulator import step_count
 from ..fmi.base import FmuError, read_fmu, variable
 from ..fmi.fmi3 import Fmu3Block
 from traces.files import note_input
@@ -84,6 +85,12 @@ class System:
     coupling: str = "gauss-seidel"
     #: the [identification] table, checked for its keys and port lists ({} if none)
     identification: dict = None
+
+    def __post_init__(self):
+        try:  # the one check of a run's length, whichever file format gave it
+            step_count(self.stop_time, self.step_size)
+        except ValueError as e:
+            raise SystemFileError(f"{self.path}: {e}") from None
 
     def input_files(self):
         """The files a run reads: this system file and its blocks' files (FMUs, controller
@@ -175,7 +182,10 @@ def read_toml(path, what):
     if not path.is_file():
         raise SystemFileError(f"{what} not found: {path}")
     note_input(path)
-    text = path.read_text()
+    try:
+        text = path.read_text(encoding="utf-8")  # TOML is UTF-8, whatever the locale
+    except UnicodeDecodeError as e:
+        raise SystemFileError(f"{path}: not a TOML file: it is not UTF-8 text ({e}).") from None
     try:
         return text, tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

@@ -15,6 +15,7 @@ Limits (bytes):
 import re
 import shutil
 import zipfile
+import zlib
 from pathlib import PurePosixPath
 
 TEXT_LIMIT = 64 * 2**20
@@ -74,7 +75,7 @@ def _read(path, archive, member, use):
     try:
         with archive.open(member) as source:
             return use(source)
-    except (zipfile.BadZipFile, EOFError, OSError, ValueError) as e:
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, zlib.error) as e:
         raise ArchiveError(f"{path}: member {member} is damaged ({e}).") from None
 
 

@@ -6,6 +6,8 @@ message, and typed setting of start values.  Everything else is fmpy's
 ``FMU2Slave`` / ``FMU2Model``, used as they are.
 """
 import difflib
+import math
+import numbers
 import shutil
 import zipfile
 from contextlib import contextmanager
@@ -115,6 +117,44 @@ def variable(md, name):
                    f"Valid names: {', '.join(names)}.")
 
 
+#: (bits, signed) of FMI's integer types; FMI 2.0's Integer and Enumeration are 32-bit.
+_INTEGER_TYPES = {"Integer": (32, True), "Enumeration": (32, True), "Int8": (8, True),
+                  "UInt8": (8, False), "Int16": (16, True), "UInt16": (16, False),
+                  "Int32": (32, True), "UInt32": (32, False), "Int64": (64, True),
+                  "UInt64": (64, False)}
+_REAL_TYPES = ("Real", "Float64", "Float32")
+
+
+def start_value(md, v, value):
+    """``value`` checked for the variable ``v`` of ``md`` before it is set: its Python type
+    must fit the variable's (no Boolean for a Real, no number for a Boolean, whole numbers
+    within the integer type's range), which the FMI call would otherwise convert
+    silently (4294967312 to 16, True to 1.0).  Finite values and the declared range are
+    the FMU's to check: ours refuse them with the unit and the range.
+
+    Raises FmuError naming the variable, its type and what is valid."""
+    def refuse(valid):
+        raise FmuError(f"{md.modelName}: '{v.name}' = {value!r}; its type is {v.type}, "
+                       f"give {valid}.")
+    is_number = isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+    if v.type in _REAL_TYPES:
+        if not is_number:
+            refuse("a number")
+        return float(value)
+    if v.type in _INTEGER_TYPES:
+        bits, signed = _INTEGER_TYPES[v.type]
+        low, high = (-2 ** (bits - 1), 2 ** (bits - 1) - 1) if signed else (0, 2 ** bits - 1)
+        if not (is_number and math.isfinite(value) and value == int(value)
+                and low <= int(value) <= high):
+            refuse(f"a whole number from {low} to {high}")
+        return int(value)
+    if v.type == "Boolean" and not isinstance(value, (bool, np.bool_)):
+        refuse("true or false")
+    if v.type == "String" and not isinstance(value, str):
+        refuse("a string")
+    return value
+
+
 @contextmanager
 def fmu_errors(log, context):
     """Turn fmpy's FMI call failures into an ``FmuError`` with the FMU's log."""
@@ -212,6 +252,7 @@ class FmuBlockBase(Block):
                 raise FmuError(f"{self.name}: the mapping names {', '.join(unknown)}, which are "
                                f"not ports of this block; ports: "
                                f"{', '.join(self.inputs + self.outputs)}.")
+            self.start_values = self._checked_start_values(md)
             self._check_causality(md, self.inputs, "input")
             self._check_causality(md, self.outputs, "output")
             self.units = {p: u for p in self.inputs + self.outputs if (u := self._unit(md, p))}
@@ -226,6 +267,14 @@ class FmuBlockBase(Block):
             self.instance.close()  # a refused block leaves no instance or unzipped copy behind
             raise
         self._h = 0.0
+
+    def _checked_start_values(self, md):
+        """The start values, each checked for its variable (``start_value``) when the
+        block is made: a wrong name or type is refused before any run starts."""
+        try:
+            return {n: start_value(md, variable(md, n), v) for n, v in self.start_values.items()}
+        except FmuError as e:
+            raise FmuError(f"{self.name}: {e}") from None
 
     def _open(self, path, name):
         """The instance (``cosim.fmi.base.InstanceBase``) of the FMU at ``path``."""

@@ -9,7 +9,7 @@ import numpy as np
 from fmpy.fmi2 import FMU2Model, FMU2Slave
 
 from .base import (_PORT_TYPES, FmuBlockBase, FmuError, FmuLog, InstanceBase, _variable,
-                   declares_feedthrough, load_binary, read_fmu, variable)
+                   declares_feedthrough, load_binary, read_fmu, start_value, variable)
 
 class Instance(InstanceBase):
     """One instantiated FMU (Co-Simulation or Model Exchange) with its log.
@@ -57,6 +57,7 @@ class Instance(InstanceBase):
                       "String": self.fmu.setString}.get(v.type)
             if setter is None:
                 raise FmuError(f"Variable '{name}' has type {v.type}, which cannot be set here.")
+            value = start_value(self.md, v, value)
             with self.errors(f"setting '{name}' = {value!r}"):
                 setter([v.valueReference], [value])
 

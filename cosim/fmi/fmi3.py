@@ -24,7 +24,7 @@ import fmpy
 from fmpy.fmi3 import FMU3Slave
 
 from .base import FmuBlockBase
-from .base import FmuError, FmuLog, InstanceBase, load_binary, read_fmu, variable
+from .base import FmuError, FmuLog, InstanceBase, load_binary, read_fmu, start_value, variable
 
 _STATUS = ["fmi3OK", "fmi3Warning", "fmi3Discard", "fmi3Error", "fmi3Fatal"]
 
@@ -92,6 +92,7 @@ class Instance3(InstanceBase):
                 raise FmuError(f"Variable '{name}' is {'an array' if v.dimensions else v.type}, "
                                f"which cannot be set here; scalars of type "
                                f"{', '.join(_SETTERS)} can.")
+            value = start_value(self.md, v, value)
             with self.errors(f"setting '{name}' = {value!r}"):
                 getattr(self.fmu, _SETTERS[v.type])([v.valueReference], [value])
 

@@ -108,7 +108,7 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
     blocks = diagram.order
     columns = [f"{b.name}.{p}" for b in blocks for p in b.outputs]
     try:  # the run owns the blocks: a refused start closes them too
-        n_steps = _step_count(h, stop_time)
+        n_steps = step_count(stop_time, h)
         kept = _Kept(keep, n_steps, len(columns), h)
         traced = _traced_blocks(blocks, trace_channels, trace_every)
         writer = _open_trace(trace, diagram, h, n_steps, traced, trace_every, metadata,
@@ -240,13 +240,26 @@ def _loop_name(stepper):
     return "C" if isinstance(stepper, native.NativeSteps) else "Python"
 
 
-def _step_count(h, stop_time):
-    if not (np.isfinite(h) and h > 0 and np.isfinite(stop_time)):
-        raise ValueError(f"step {h} s and stop_time {stop_time} s must be finite, the step "
+#: The most steps a run may take: 1e10 steps of 1e-4 s are 11.6 days simulated, longer
+#: than any run this master is for; beyond it a typo (stop_time = 1e308) would end in an
+#: OverflowError or a run that never ends.
+MAX_STEPS = 10**10
+
+
+def step_count(duration, h, what="stop_time"):
+    """The number of steps of ``h`` [s] that make ``duration`` [s] (``what`` names it in
+    errors): both finite and positive, ``duration`` a whole multiple of ``h``, at most
+    MAX_STEPS steps."""
+    if not (np.isfinite(h) and h > 0 and np.isfinite(duration) and duration > 0):
+        raise ValueError(f"{what} = {duration} s with step {h} s: both must be finite and "
                          f"positive.")
-    n_steps = int(round(stop_time / h))
-    if n_steps < 1 or abs(n_steps * h - stop_time) > 1e-9 * max(1.0, stop_time):
-        raise ValueError(f"stop_time {stop_time} s must be a positive whole multiple of the "
+    if duration / h > MAX_STEPS:
+        raise ValueError(f"{what} = {duration:g} s is too many steps of {h:g} s "
+                         f"({duration / h:.3g}); at most {MAX_STEPS:.0e} steps "
+                         f"({MAX_STEPS * h:.4g} s) are run.")
+    n_steps = int(round(duration / h))
+    if n_steps < 1 or abs(n_steps * h - duration) > 1e-9 * max(1.0, duration):
+        raise ValueError(f"{what} = {duration} s must be a positive whole multiple of the "
                          f"step {h} s.")
     return n_steps
 

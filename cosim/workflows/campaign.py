@@ -50,8 +50,9 @@ p and reference port r (the plant starts at rest, so p(0) is its equilibrium):
 """
 import functools
 import hashlib
-import itertools
 import json
+import math
+import os
 import socket
 import sys
 import time
@@ -65,18 +66,47 @@ from ..files import system as systems
 from ..files.examples import CAMPAIGNS
 from ..master.diagram import COUPLINGS
 from ..fmi.base import FmuError
-from ..master.simulator import SimulationStopped, simulate
+from ..master.simulator import SimulationStopped, simulate, step_count
+from controllers.timing import TIMINGS
+from controllers.weights import POSITION_UNITS
 
 #: the bundled campaigns (cosim campaign NAME finds them by name)
 _TOP_KEYS = {"system", "stop_time", "samples", "kind", "seed", "vary", "design", "metrics"}
 KINDS = ("monte-carlo", "grid")
 DISTRIBUTIONS = {"uniform": "[low, high]", "normal": "[mean, std]", "choice": "[v1, v2, ...]"}
-#: The [design] table's keys: where the controller goes and ``cosim design``'s options.
-DESIGN_KEYS = {"block", "model", "ts", "timing", "mixed", "mixed_robust", "R", "D2", "eps",
-               "wcs_gain", "ws_zero", "position_unit"}
+def _number(low=-math.inf, above=False):
+    """A check of a finite number >= ``low`` (> with ``above``), booleans excluded."""
+    return lambda v: not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(
+        v) and (v > low if above else v >= low)
+
+
+def _one_of(*values):
+    return lambda v: any(v == x and type(v) is type(x) for x in values)
+
+
+_ANY_NUMBER, _POSITIVE = _number(), _number(0.0, above=True)
+_TEXT = lambda v: isinstance(v, str)  # noqa: E731 - one of the checks of the table below
+#: The [design] table's keys (where the controller goes and ``cosim design``'s options):
+#: the values each takes, and its check; "block" must also be a state_space block.
+DESIGN_KEYS = {"block": ("a state_space block of the system", _TEXT),
+               "model": ("a model file or a plant name", _TEXT),
+               "ts": ("a positive number of seconds", _POSITIVE),
+               "timing": (" or ".join(map(repr, TIMINGS)), _one_of(*TIMINGS)),
+               "mixed": ("true or false", _one_of(True, False)),
+               "mixed_robust": ("true or false", _one_of(True, False)),
+               "R": ("a positive number", _POSITIVE),
+               "D2": ("a positive number [m/s^2]", _POSITIVE),
+               "eps": ("a positive number", _POSITIVE),
+               "wcs_gain": ("a number >= 0", _number(0.0)),
+               "ws_zero": ("a finite number", _ANY_NUMBER),
+               "position_unit": (" or ".join(map(repr, POSITION_UNITS)),
+                                 _one_of(*POSITION_UNITS))}
+#: The most samples a campaign may have: its table of rows (about 1 kB each) and the
+#: list of samples to run stay within a few GB.
+MAX_SAMPLES = 1_000_000
+ROW_BYTES = 1000
 _METRIC_KEYS = {"tracking", "max_abs", "stable_below"}
 _TRACKING_KEYS = {"positions", "references", "last"}
-_VARY_ROOTS = ("blocks.", "coupling", "design.")
 
 
 class CampaignFileError(systems.SystemFileError):
@@ -122,25 +152,43 @@ class Campaign:
     max_abs: list = field(default_factory=list)
     stable_below: float = 1.0
 
-    @property
-    def digest(self):
-        """SHA-256 of the campaign file and the system file it names: an OUTDIR's identity."""
-        h = hashlib.sha256(self.text.encode())
-        h.update(self.system_path.read_bytes())
-        return h.hexdigest()
+    #: SHA-256 of the campaign file and of every file it reads (``input_digest``): an
+    #: OUTDIR's identity
+    digest: str = ""
+
+    def sample(self, i):
+        """{path: value} of sample ``i`` (0 .. n_samples - 1), computed on its own: the
+        i-th combination of a grid, or the draws of SeedSequence(seed).spawn(n)[i]."""
+        if self.kind == "grid":
+            combo = []
+            for d in reversed(self.vary.values()):  # the first path varies slowest
+                i, j = divmod(i, len(d.values))
+                combo.append(d.values[j])
+            return dict(zip(self.vary, reversed(combo)))
+        rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(i,)))
+        return {p: d.draw(rng) for p, d in self.vary.items()}
 
     def samples(self):
         """[{path: value}] for samples 0 .. n_samples - 1."""
-        if self.kind == "grid":
-            paths = list(self.vary)
-            return [dict(zip(paths, combo))
-                    for combo in itertools.product(*(d.values for d in self.vary.values()))]
-        children = np.random.SeedSequence(self.seed).spawn(self.n_samples)
-        out = []
-        for child in children:
-            rng = np.random.default_rng(child)
-            out.append({p: d.draw(rng) for p, d in self.vary.items()})
-        return out
+        return [self.sample(i) for i in range(self.n_samples)]
+
+    def input_files(self):
+        """The files a sample reads: the system file, its blocks' files, the design's
+        model file."""
+        files = systems.load(self.system_path).input_files()
+        if self.design and Path(self.design["model"]).is_file():
+            files.append(Path(self.design["model"]))
+        return files
+
+
+def input_digest(text, files):
+    """SHA-256 of a campaign's ``text`` and the paths and contents of its input ``files``:
+    a resume runs only where every input is the same, byte for byte."""
+    h = hashlib.sha256(text.encode())
+    for f in files:
+        h.update(str(Path(f).resolve()).encode() + b"\0")
+        h.update(hashlib.sha256(Path(f).read_bytes()).digest())
+    return h.hexdigest()
 
 
 def resolve(name):
@@ -166,8 +214,9 @@ def load(path):
     campaign = Campaign(path, text, system_path, _stop_time(path, data, system), kind,
                         _sample_count(path, data, kind, vary), _seed(path, data), vary,
                         _design_table(path, data.get("design"), system, vary))
-    _metrics_table(path, campaign, data.get("metrics", {}))
+    _metrics_table(path, campaign, data.get("metrics", {}), system.step_size)
     _check_against_system(campaign)
+    campaign.digest = input_digest(text, campaign.input_files())
     return campaign
 
 
@@ -188,13 +237,13 @@ def _system_path(path, data):
 
 def _stop_time(path, data, system):
     stop = data.get("stop_time", system.stop_time)
-    if isinstance(stop, bool) or not isinstance(stop, (int, float)) or not stop > 0:
+    if isinstance(stop, bool) or not isinstance(stop, (int, float)):
         raise CampaignFileError(f"{path}: stop_time = {stop!r}; give the simulated time of each "
                                 f"sample, a positive number of seconds.")
-    steps = round(stop / system.step_size)
-    if steps < 1 or abs(steps * system.step_size - stop) > 1e-9 * max(1.0, stop):
-        raise CampaignFileError(f"{path}: stop_time = {stop!r}; it must be a whole multiple of "
-                                f"the system's step_size {system.step_size} s.")
+    try:
+        step_count(stop, system.step_size)
+    except ValueError as e:
+        raise CampaignFileError(f"{path}: {e}") from None
     return float(stop)
 
 
@@ -203,11 +252,25 @@ def _sample_count(path, data, kind, vary):
         if "samples" in data:
             raise CampaignFileError(f"{path}: samples with kind = \"grid\"; a grid runs every "
                                     f"combination of the [vary] lists once, remove samples.")
-        return int(np.prod([len(d.values) for d in vary.values()]))
+        n = math.prod(len(d.values) for d in vary.values())  # Python ints: no wrap-around
+        sizes = " x ".join(str(len(d.values)) for d in vary.values())
+        return _bounded(path, n, f"the grid has {sizes} = {n} combinations",
+                        "give fewer values, or split the grid into campaigns")
     n = data.get("samples")
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise CampaignFileError(f"{path}: samples = {n!r}; give the number of Monte Carlo "
-                                f"draws, a whole number >= 1.")
+                                f"draws, a whole number from 1 to {MAX_SAMPLES}.")
+    return _bounded(path, n, f"samples = {n}", "give fewer, or split the campaign")
+
+
+def _bounded(path, n, what, fix):
+    """``n`` if at most MAX_SAMPLES and its rows fit in half the memory free now."""
+    free = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    if n > MAX_SAMPLES or n * ROW_BYTES > free / 2:
+        raise CampaignFileError(f"{path}: {what}; at most {MAX_SAMPLES} samples run in one "
+                                f"campaign, and their rows (about {ROW_BYTES} bytes each) must "
+                                f"fit in half the {free / 1e9:.3g} GB of memory free now: "
+                                f"{fix}.")
     return n
 
 
@@ -225,7 +288,8 @@ def _vary_table(path, table, kind):
                                 f"{{ uniform = [1.8, 2.2] }}.")
     out = {}
     for key, spec in table.items():
-        if not key.startswith(_VARY_ROOTS) or key.endswith(".") or key == "design.":
+        if not (key == "coupling" or key.startswith(("blocks.", "design."))) or key.endswith(
+                ".") or key == "design.":
             raise CampaignFileError(f"{path}: [vary] \"{key}\": a path starts with blocks.<name>. "
                                     f"(a key of a block's table), is coupling, or starts with "
                                     f"design. (a key of the [design] table).")
@@ -275,13 +339,14 @@ def _design_table(path, table, system, vary):
             raise CampaignFileError(f"{path}: [design] key {key!r} is unknown; valid keys: "
                                     f"{', '.join(sorted(DESIGN_KEYS))}.")
     design = {"block": "controller", "ts": system.step_size, **table}
+    for key, value in {"block": design["block"], **table}.items():
+        _check_design_value(path, f"[design] {key}", key, value, system)
+    for key in varied:
+        _check_design_distribution(path, key, vary[key], system)
     if "model" not in design:
         raise CampaignFileError(f"{path}: [design] has no model; give a model file (relative "
                                 f"to the campaign file) or a bundled plant name, e.g. "
                                 f"model = \"TwoBarLinkage\" (its true linear model).")
-    if design["block"] not in system.blocks:
-        raise CampaignFileError(f"{path}: [design] block = {design['block']!r} is not a block "
-                                f"of {system.path} ({', '.join(system.blocks)}).")
     model = path.parent / str(design["model"])
     design["model"] = str(model) if model.is_file() else str(design["model"])
     from controllers.model import load as load_model
@@ -295,7 +360,32 @@ def _design_table(path, table, system, vary):
     return design
 
 
-def _metrics_table(path, campaign, table):
+def _check_design_value(path, where, key, value, system):
+    rule, check = DESIGN_KEYS[key]
+    ok = check(value)
+    if ok and key == "block":
+        blocks = [n for n, b in system.blocks.items() if b["type"] == "state_space"]
+        ok, rule = value in blocks, f"a state_space block of {system.path}: {', '.join(blocks)}"
+    if ok and key == "ts":  # the master steps a state-space block once per step
+        ok = abs(value - system.step_size) <= 1e-12 * system.step_size
+        rule = f"{system.step_size} s, the step_size of {system.path}"
+    if not ok:
+        raise CampaignFileError(f"{path}: {where} = {value!r}; valid: {rule}.")
+
+
+def _check_design_distribution(path, key, dist, system):
+    """Every value a design.* path can take is valid: each choice or grid value, both
+    bounds of a uniform; a normal only where any finite number is."""
+    name = key.removeprefix("design.")
+    rule, check = DESIGN_KEYS[name]
+    if dist.kind == "normal" and check is not _ANY_NUMBER:
+        raise CampaignFileError(f"{path}: [vary] \"{key}\": a normal draws any number, but "
+                                f"{name} must be {rule}; give a uniform or a choice.")
+    for value in dist.values or dist.args:
+        _check_design_value(path, f"[vary] \"{key}\": value", name, value, system)
+
+
+def _metrics_table(path, campaign, table, step_size):
     if not isinstance(table, dict):
         raise CampaignFileError(f"{path}: metrics = {table!r}; it is a table, [metrics].")
     unknown = sorted(set(table) - _METRIC_KEYS)
@@ -311,11 +401,12 @@ def _metrics_table(path, campaign, table):
             tracking["references"])
         last = tracking.get("last") if isinstance(tracking, dict) else None
         if not ok or isinstance(last, bool) or not isinstance(last, (int, float)) or not (
-                0 < last <= campaign.stop_time):
+                step_size <= last <= campaign.stop_time):
             raise CampaignFileError(
                 f"{path}: [metrics] tracking = {tracking!r}; give positions and references (as "
                 f"many \"block.port\" names each) and last, the seconds at the end the RMS is "
-                f"taken over (0 < last <= stop_time = {campaign.stop_time:g}).")
+                f"taken over (from one step, {step_size:g} s, to stop_time = "
+                f"{campaign.stop_time:g} s).")
         campaign.tracking = {**tracking, "last": float(last)}
     max_abs = table.get("max_abs")
     if max_abs is not None and (not isinstance(max_abs, list) or not all(
@@ -331,25 +422,26 @@ def _metrics_table(path, campaign, table):
 
 
 def _check_against_system(campaign):
-    """Each [vary] path on its own, with its first possible value, must give a system that
-    builds; the metrics' ports must exist.  Fills the default ``max_abs``."""
-    first = campaign.samples()[0] if campaign.kind == "grid" else {
+    """Before any sample runs: each [vary] path on its own, with its first possible value,
+    must give a system that builds and runs one step, and all the design.* paths' first
+    values together a controller that designs and builds into it (``prepare``, as a
+    sample does) and runs one step; the metrics' ports must exist.  Fills the default
+    ``max_abs``."""
+    first = campaign.sample(0) if campaign.kind == "grid" else {
         p: (d.values[0] if d.values else d.args[0]) for p, d in campaign.vary.items()}
-    for key, value in first.items():
-        if key.startswith("design."):
-            continue
-        system = systems.load(campaign.system_path)
+    design = {k: v for k, v in first.items() if k.startswith("design.")}
+    checks = [({key: value}, f"[vary] \"{key}\"") for key, value in first.items()
+              if not key.startswith("design.")]
+    checks.append((design, "[design]" + "".join(f", {k} = {v!r}" for k, v in design.items())))
+    for values, where in checks:
         try:
-            touched = apply(system, {key: value})
-            for block in system.build(only=touched).values():
-                block.close()
+            system, _, _, diagram = prepare(campaign, values)
+            simulate(diagram, system.step_size, system.step_size, keep=None)  # one step
         except (systems.SystemFileError, ValueError, FmuError) as e:
-            raise CampaignFileError(f"{campaign.path}: [vary] \"{key}\": {e}") from None
-    system = systems.load(campaign.system_path)
-    diagram = system.build()
+            raise CampaignFileError(f"{campaign.path}: {where}: {e}") from None
+        except SimulationStopped as e:  # the FMU refused its start values or first step
+            raise CampaignFileError(f"{campaign.path}: {where}: {e.__cause__ or e}") from None
     columns = [f"{b.name}.{p}" for b in diagram.order for p in b.outputs]
-    for b in diagram.order:
-        b.close()
     if campaign.max_abs is None:
         campaign.max_abs = [f"{n}.{p}" for n, spec in system.blocks.items()
                             if spec["type"] == "state_space"
@@ -439,23 +531,29 @@ def run_sample(campaign, sample, values, trace=None):
     start = time.perf_counter()
     row = failed_row(sample, values, None)
     try:
-        system = systems.load(campaign.system_path)
-        apply(system, values)
-        options = design_options(campaign, values)
-        controller = _designed(**options) if options else None
-        row.update(_run(campaign, system, options, controller, trace))
+        system, _, controller, diagram = prepare(campaign, values)
+        row.update(_run(campaign, system, controller, diagram, trace))
     except (systems.SystemFileError, ValueError, FmuError) as e:  # refused before running
         row["message"] = f"refused: {e}"
     row.update(runtime_s=time.perf_counter() - start, **_where())
     return row
 
 
-def _run(campaign, system, options, controller, trace):
-    """Build (the designed controller in its block), simulate, and measure."""
+def prepare(campaign, values):
+    """What a sample with ``values`` runs: (the system with them applied, the design
+    options, the designed controller or None, the built diagram)."""
+    system = systems.load(campaign.system_path)
+    apply(system, values)
+    options = design_options(campaign, values)
+    controller = _designed(**options) if options else None
+    return system, options, controller, _build(system, options, controller)
+
+
+def _run(campaign, system, controller, diagram, trace):
+    """Simulate the built ``diagram`` and measure."""
     out = {}
     if controller is not None:
         out.update(_tolerance(controller, system.coupling))
-    diagram = _build(system, options, controller)
     try:
         result = simulate(diagram, system.step_size, campaign.stop_time, keep="all", trace=trace,
                           metadata={"campaign_file": campaign.text,

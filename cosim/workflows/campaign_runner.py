@@ -3,6 +3,7 @@ it in batches, as they finish (``cosim.workflows.campaign`` says what a sample i
 import contextlib
 import logging
 import os
+import threading
 import time
 
 import numpy as np
@@ -16,20 +17,46 @@ def client(args):
     on leaving."""
     from distributed import Client
     if args.scheduler:
-        try:
-            client = Client(args.scheduler, timeout=args.timeout)
-        except (OSError, ValueError, TypeError) as e:
-            raise campaigns.CampaignFileError(
-                f"--scheduler {args.scheduler}: no Dask scheduler answered within "
-                f"{args.timeout:g} s ({e}). Start one (`dask scheduler`, then `dask worker "
-                f"ADDRESS`), give its tcp://host:port, or leave --scheduler out for a local "
-                f"cluster.") from None
-        with client:
+        with _remote(args.scheduler, args.timeout) as client:
             yield client, f"the cluster at {args.scheduler}"
         return
     n = args.workers or len(os.sched_getaffinity(0))
     with local_cluster(n) as cluster, Client(cluster) as client:
         yield client, f"a local cluster of {n} worker process{'es' * (n > 1)}"
+
+
+@contextlib.contextmanager
+def _remote(address, timeout):
+    """A client of the scheduler at ``address`` that answered within ``timeout`` [s] and
+    has a worker within ``timeout`` more; CampaignFileError otherwise."""
+    from distributed import Client
+    hint = ("Start one (`dask scheduler`, then `dask worker ADDRESS`), give its "
+            "tcp://host:port, or leave --scheduler out for a local cluster.")
+    # Client's own timeout does not cover a server that accepts the connection and never
+    # answers: the wait is bounded here, in a thread left behind if it hangs.
+    box = {}
+
+    def connect():
+        try:
+            box["client"] = Client(address, timeout=timeout)
+        except Exception as e:  # noqa: BLE001 - whatever answered there, it is no scheduler
+            box["error"] = f"{type(e).__name__}: {e}"
+    thread = threading.Thread(target=connect, daemon=True)
+    thread.start()
+    thread.join(timeout + 1.0)
+    if "client" not in box:
+        why = box.get("error", "no answer")
+        raise campaigns.CampaignFileError(f"--scheduler {address}: no Dask scheduler answered "
+                                          f"within {timeout:g} s ({why}). {hint}")
+    with box["client"] as client:
+        try:
+            client.wait_for_workers(1, timeout=timeout)
+        except TimeoutError:
+            raise campaigns.CampaignFileError(
+                f"--scheduler {address}: the scheduler answered but has no worker after "
+                f"{timeout:g} s; start one (`dask worker {address}`) or give --timeout "
+                f"longer.") from None
+        yield client
 
 
 #: Dask settings of the local cluster, which shares the cores with the samples: no
@@ -63,7 +90,7 @@ MAX_BATCH = 16
 IN_FLIGHT = 2  # tasks per worker: one running, one waiting, none piling up in the scheduler
 
 
-def run(client, campaign, samples, todo, write, on_row=None, batch=None):
+def run(client, campaign, todo, write, on_row=None, batch=None):
     """Run the samples ``todo`` on ``client`` and ``write`` the rows of each task (a list)
     as they arrive; ``on_row(row)``, if given, sees each row after it is written.
 
@@ -86,7 +113,7 @@ def run(client, campaign, samples, todo, write, on_row=None, batch=None):
                                 -(-len(pending) // (IN_FLIGHT * workers())))
             chunk, pending[:size] = pending[:size], []
             future = client.submit(campaigns.run_samples, campaign,
-                                   [(i, samples[i]) for i in chunk], pure=False)
+                                   [(i, campaign.sample(i)) for i in chunk], pure=False)
             futures[future] = chunk
             done.add(future)
     top_up()
@@ -95,7 +122,7 @@ def run(client, campaign, samples, todo, write, on_row=None, batch=None):
         try:
             rows = future.result()
         except Exception as e:  # noqa: BLE001 - any task error is its samples' rows
-            rows = [campaigns.failed_row(i, samples[i], f"task failed: {type(e).__name__}: {e}")
+            rows = [campaigns.failed_row(i, campaign.sample(i), f"task failed: {type(e).__name__}: {e}")
                     for i in chunk]
         write(rows)
         for row in rows:

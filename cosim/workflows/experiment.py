@@ -31,7 +31,7 @@ from ..master.blocks import SignalBlock
 from ..master.diagram import Diagram
 from ..files.excitations import EXCITATIONS, PERIODIC, duration_of, excitation_of, period_steps
 from ..fmi.base import read_fmu
-from ..master.simulator import SimulationStopped, simulate
+from ..master.simulator import SimulationStopped, simulate, step_count
 
 def signals(spec, inputs, seed, start):
     """SignalBlock specs of ``spec`` for the inputs named ``inputs``, switched on at ``start``
@@ -193,6 +193,7 @@ def _check_timing(spec, ts, rest):
         period_steps(spec, ts)  # refuses a period of no whole number of steps
         hold = 1
     else:
+        step_count(spec["duration"], ts, "experiment: duration")  # finite, not too many steps
         n_held = spec["duration"] / (ts * hold)
         if abs(n_held - round(n_held)) > 1e-9 * max(1.0, n_held) or round(n_held) < 1:
             raise ValueError(f"experiment: duration {spec['duration']} s is not a whole multiple "

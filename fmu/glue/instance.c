@@ -403,10 +403,22 @@ static Status advance(ModelInstance *comp, const char *function, double t, doubl
     return STATUS_OK;
 }
 #else
+/* The most RK4 steps one communication step may take: beyond it a tiny rk4_max_step
+ * would stall the master for hours (or overflow the step count) instead of failing. */
+#define MAX_INTERNAL_STEPS 1e6
+
 static Status advance(ModelInstance *comp, const char *function, double t, double h) {
+    const double max_step = comp->v[MODEL_VR_RK4_MAX_STEP];
+    if (!(h / max_step <= MAX_INTERNAL_STEPS)) {
+        log_error(comp, "%s at t = %.17g s: rk4_max_step = %g s would take %.3g internal "
+                  "steps in this step of %g s; at most %g are taken, so give rk4_max_step "
+                  ">= %g s.", function, t, max_step, ceil(h / max_step), h,
+                  MAX_INTERNAL_STEPS, h / MAX_INTERNAL_STEPS);
+        return STATUS_ERROR;
+    }
     gather_states(comp, comp->x);
-    rk4_advance(model_derivatives, comp->v, MODEL_N_STATES, comp->x, h,
-                comp->v[MODEL_VR_RK4_MAX_STEP], comp->rk4_scratch);
+    rk4_advance(model_derivatives, comp->v, MODEL_N_STATES, comp->x, h, max_step,
+                comp->rk4_scratch);
     for (int i = 0; i < MODEL_N_STATES; i++) {
         if (!isfinite(comp->x[i])) {
             log_error(comp, "%s: state '%s' became %g in the step from t = %.17g s; the model "

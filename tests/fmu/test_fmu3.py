@@ -256,10 +256,8 @@ def test_a_bad_parameter_is_refused_with_the_fmus_reason(two_mass3, faults3):
                                                 r"Mode.*\[Error\] fault_kind 1 needs a fault_time "
                                                 r"> 0 s, got 0 s"):
         open_loop(plant)
-    plant = Fmu3Block("plant", two_mass3, start_values={"mass2": 1.0})
     with pytest.raises(FmuError, match=r"plant: TwoMass3 has no variable 'mass2'"):
-        plant.initialize(H, 1)
-    plant.close()
+        Fmu3Block("plant", two_mass3, start_values={"mass2": 1.0})  # refused when made
 
 
 @pytest.mark.parametrize("kind, message", [

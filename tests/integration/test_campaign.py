@@ -296,6 +296,33 @@ def test_a_grid_is_every_combination(tmp_path):
      r"\[design\] key 'Rr' is unknown; valid keys: D2, R, block"),
     ('"design.R" = { choice = [1e-6] }\n[design]\nmodel = "nope.json"',
      r"\[design\] model = 'nope.json': .*nope.json"),
+    # static values that would fail every sample on the cluster are refused here
+    ('"couplingfoo" = { choice = ["jacobi"] }', r'\[vary\] "couplingfoo": a path starts with'),
+    ('"blocks.plant.parameters.acc_gravity" = { uniform = [0, 1] }',
+     r"'acc_gravity' = 0.0; its type is Boolean, give true or false"),
+    ('"blocks.plant.parameters.m2" = { choice = ["heavy"] }',
+     r"'m2' = 'heavy'; its type is Real, give a number"),
+    ('"blocks.plant.parameters.m2" = { choice = [-1.0, 2.0] }',  # refused by the FMU itself
+     r"(?s)\[vary\] \"blocks.plant.parameters.m2\": .*'m2' = -1 kg is out of range"),
+    ('"blocks.plant.parameters.rk4_max_step" = { choice = [1e-300] }',  # at the first step
+     r"rk4_max_step = 1e-300 s would take 1e\+296 internal steps"),
+    ('"blocks.plant.parameters.acc_noise_seed" = { choice = [4294967312] }',
+     r"'acc_noise_seed' = 4294967312; its type is Integer, give a whole number from "
+     r"-2147483648 to 2147483647"),
+    ('"blocks.plant.parameters.m2.x" = { uniform = [1, 2] }',
+     r'\[vary\] "blocks.plant.parameters.m2.x": .*m2'),
+    ('"design.R" = { choice = [[1e-6, 1e-6]] }\n[design]\nmodel = "TwoBarLinkage"',
+     r'\[vary\] "design.R": value = \[1e-06, 1e-06\]; valid: a positive number'),
+    ('"design.R" = { normal = [1e-6, 1e-7] }\n[design]\nmodel = "TwoBarLinkage"',
+     r'\[vary\] "design.R": a normal draws any number, but R must be a positive number'),
+    ('"design.R" = { choice = [1e-6] }\n[design]\nmodel = "TwoBarLinkage"\ntiming = "bogus"',
+     r"\[design\] timing = 'bogus'; valid: 'delayed' or 'paper'"),
+    ('"design.R" = { choice = [1e-6] }\n[design]\nmodel = "TwoBarLinkage"\nts = -1',
+     r"\[design\] ts = -1; valid: a positive number of seconds"),
+    ('"design.R" = { choice = [1e-6] }\n[design]\nmodel = "TwoBarLinkage"\nblock = "plant"',
+     r"\[design\] block = 'plant'; valid: a state_space block of .*: controller"),
+    ('"design.ts" = { choice = [2e-4] }\n[design]\nmodel = "TwoBarLinkage"',
+     r'\[vary\] "design.ts": value = 0.0002; valid: 0.0001 s, the step_size of'),
 ])
 def test_bad_vary_entries_name_the_field(tmp_path, capsys, vary, message):
     import re
@@ -306,13 +333,14 @@ def test_bad_vary_entries_name_the_field(tmp_path, capsys, vary, message):
     assert not (tmp_path / "out").exists()  # refused before anything was made
 
 
-@pytest.mark.parametrize("samples", ["0", "-3", "2.5", "true"])
-def test_samples_must_be_a_positive_count(tmp_path, capsys, samples):
+@pytest.mark.parametrize("samples", ["0", "-3", "2.5", "true", "1e8", "1000001"])
+def test_samples_must_be_a_count_within_the_limit(tmp_path, capsys, samples):
     path = _campaign(tmp_path, VARY, samples=samples)
     assert main(["campaign", str(path), "-o", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
-    assert f"samples = {samples.replace('true', 'True')}; give the number of Monte Carlo " \
-           f"draws, a whole number >= 1" in err, err
+    assert f"samples = {samples.replace('true', 'True').replace('1e8', '100000000.0')}" in err
+    assert "a whole number from 1 to 1000000" in err or "at most 1000000 samples" in err, err
+    assert not (tmp_path / "out").exists()
 
 
 def test_an_unreachable_scheduler_times_out_with_a_clear_error(tmp_path, capsys):
@@ -332,7 +360,9 @@ def test_an_outdir_of_another_campaign_is_refused(tmp_path, capsys):
     from cosim.workflows import campaign
     from cosim.workflows.campaign_results import ResultsFolder
     path, out = _campaign(tmp_path, VARY, samples=2), tmp_path / "out"
-    ResultsFolder(out, campaign.load(path)).close()  # the folder, claimed, before any sample
+    claimed = ResultsFolder(out, campaign.load(path))  # the folder, claimed, before any sample
+    claimed.open()
+    claimed.close()
     path.write_text(path.read_text().replace("seed = 7", "seed = 8"))
     assert main(["campaign", str(path), "-o", str(out)]) == 2
     err = capsys.readouterr().err

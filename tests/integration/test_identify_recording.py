@@ -115,6 +115,72 @@ def test_too_few_samples_and_no_rest_are_refused(experiment, short_recording, tm
     assert out.returncode == 2 and "does not start at rest" in out.stderr
 
 
+def _identify_refused(argv, capsys):
+    """The last stderr line of `cosim identify ...` run here, which must exit 2 cleanly."""
+    from cosim.cli import main
+    try:
+        status = main(["identify", *map(str, argv)])
+    except SystemExit as e:  # argparse's own errors
+        status = e.code
+    err = capsys.readouterr().err
+    assert status == 2 and "Traceback" not in err, err
+    return err.strip().splitlines()[-1]
+
+
+@pytest.mark.parametrize("content", [b"", b"not a recording\n", "half"])
+def test_an_empty_text_or_cut_recording_gets_the_message_trace_info_gives(
+        short_recording, tmp_path, capsys, content):
+    path = tmp_path / "bad.mcap"
+    data = short_recording.read_bytes()
+    path.write_bytes(data[:len(data) // 2] if content == "half" else content)
+    last = _identify_refused(["--from-trace", path, *FIELDS, "-o", tmp_path / "m.json"], capsys)
+    from cosim.cli import main
+    assert main(["trace", "info", str(path)]) == 2
+    assert last == capsys.readouterr().err.strip().splitlines()[-1]
+    assert str(path) in last and not (tmp_path / "m.json").exists()
+
+
+@pytest.mark.parametrize("fields, words", [
+    (FIELDS[:5] + [FIELDS[4]], "the field /imu:linear_acceleration.x is given twice in "
+                               "--accelerations"),
+    (FIELDS[:6] + ["--positions", FIELDS[2]], "the field /joint_states:effort[1] is given twice "
+                                              "(--excite and --positions)"),
+])
+def test_a_field_given_twice_is_refused(short_recording, tmp_path, capsys, fields, words):
+    """Once the model silently had one output fewer."""
+    last = _identify_refused(["--from-trace", short_recording, *fields, "-o", tmp_path / "m.json"],
+                             capsys)
+    assert words in last, last
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--trace", "t.mcap"], "--trace is not used with --from-trace (--trace: no experiment runs"),
+    (["--bode", "b.png", "--seed", "3"], "--seed, --bode are not used with --from-trace"),
+    (["--set", "m2=2"], "--set is not used with --from-trace"),
+])
+def test_options_a_recording_does_not_take_are_refused(short_recording, tmp_path, capsys, argv,
+                                                        words):
+    last = _identify_refused(["--from-trace", short_recording, *FIELDS, "-o", tmp_path / "m.json",
+                              *argv], capsys)
+    assert words in last, last
+
+
+def test_recording_options_without_a_recording_are_refused(tmp_path, capsys):
+    last = _identify_refused(["TwoMass", "--excite", "/a:b", "-o", tmp_path / "m.json"], capsys)
+    assert "--excite is not used without --from-trace REC.mcap" in last
+
+
+def test_an_imu_rate_that_does_not_divide_the_hold_is_refused(experiment, tmp_path, capsys):
+    """The inputs are held 100 steps, the IMU samples every 3rd: the held value changes
+    between IMU samples.  Once this identified at a wrong sample time and wrote the model."""
+    path = tmp_path / "imu3.mcap"
+    write_recording(path, _head(experiment, 0.1), imu_every=3)
+    last = _identify_refused(["--from-trace", path, *FIELDS, "-o", tmp_path / "m.json"], capsys)
+    assert "/joint_states:effort[0]: its value changes at t = " in last
+    assert "between two instants of the common grid of 0.0003 s" in last
+    assert not (tmp_path / "m.json").exists()
+
+
 def test_traces_read_decodes_another_tools_recording(experiment, tmp_path):
     """`traces.read` (so `cosim trace info|plot|export|compare`) takes the ROS 2 bag too:
     one field per numeric leaf of the nested messages, by its path."""

@@ -334,6 +334,8 @@ def test_export_ssp_of_a_loaded_package_round_trips(tmp_path, two_mass):
      r"connector 'x9' is not a variable of its FMU TwoMass"),
     (lambda ssd: ssd.replace('stopTime="0.5"', 'stopTime="soon"'),
      r"DefaultExperiment stopTime = 'soon'; give a number of seconds"),
+    (lambda ssd: ssd.replace('stopTime="0.5"', 'stopTime="1e308"'),
+     r"stop_time = 1e\+308 s is too many steps of 0.0001 s"),
 ])
 def test_a_bad_package_is_refused_naming_the_element(tmp_path, two_mass, change, message):
     ssd = _HAND_SSD.format(u1_type="Real", annotations=_OSP_STEP)
@@ -342,6 +344,38 @@ def test_a_bad_package_is_refused_naming_the_element(tmp_path, two_mass, change,
     with pytest.raises(SystemFileError, match=message) as e:
         ssp.load(package)
     assert str(package) in str(e.value)
+
+
+@pytest.mark.parametrize("value, message", [
+    ('<ssv:Boolean value="yes"/>', r"parameter 'm1' = 'yes' is not a valid Boolean \(true, false, "
+                                   r"1 or 0\)"),
+    ('<ssv:Boolean value="true"/>', r"'m1' = True; its type is Real, give a number"),
+    ('"acc_noise_seed"><ssv:Integer value="4294967312"/>',
+     r"'acc_noise_seed' = 4294967312; its type is Integer, give a whole number from "
+     r"-2147483648 to 2147483647"),
+])
+def test_a_parameter_value_of_the_wrong_type_is_refused(tmp_path, two_mass, value, message):
+    """An SSV value is read by its own type and must fit the FMU variable's: "yes" is no
+    XML boolean (it was read as false), a Boolean is no mass (it ran as 1 kg), and an
+    Integer beyond 32 bits is not wrapped (4294967312 ran as 16)."""
+    old = '"m1"><ssv:Real value="1.5"/>' if value.startswith('"') else '<ssv:Real value="1.5"/>'
+    package = _package(tmp_path, _HAND_SSD.format(u1_type="Real", annotations=_OSP_STEP),
+                       [("resources/TwoMass.fmu", two_mass)], ssv=_SSV.replace(old, value))
+    with pytest.raises(SystemFileError, match=message) as e:
+        ssp.load(package).build()
+    assert str(package) in str(e.value)
+
+
+def test_an_ssp_member_with_damaged_bytes_is_refused_by_name(tmp_path, two_mass):
+    package = _hand(tmp_path, two_mass)
+    with zipfile.ZipFile(package) as z:
+        offset = z.getinfo(ssp.SSD_NAME).header_offset + 30 + len(ssp.SSD_NAME)
+    data = bytearray(package.read_bytes())
+    data[offset + 40:offset + 80] = b"\xff" * 40  # inside the deflated SSD
+    package.write_bytes(bytes(data))
+    with pytest.raises(SystemFileError, match=r"hand.ssp: (member SystemStructure.ssd is "
+                                              r"damaged|SystemStructure.ssd is not)"):
+        ssp.load(package)
 
 
 def _renamed(tmp_path, two_mass, name):
