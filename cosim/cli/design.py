@@ -44,6 +44,7 @@ def cmd_design(args):
                                    commands=args.commands)
     controller.save(args.out)
     rep = robustness_report.of(controller)
+    _warn_unstable(rep)
     if args.plot:
         curves = {}
         if args.mixed:
@@ -68,6 +69,17 @@ def cmd_design(args):
     if args.plot:
         print(f"plot: {args.plot}")
     return 0
+
+
+def _warn_unstable(rep):
+    """Loudly, on stderr: the couplings under which the design's own analysis finds the
+    loop unstable (never the timing's own: ``lqg.design`` refuses that design)."""
+    for coupling, loop in rep.couplings.items():
+        if not loop.stable:
+            print(f"cosim: warning: by its own analysis this design is UNSTABLE under {coupling} "
+                  f"coupling (rho(A_cl) = 1 + {loop.closed_loop_spectral_radius - 1:.3g}): a "
+                  f"run coupled that way diverges. It is made for {rep.nominal_coupling} "
+                  f"coupling ('{rep.timing}' timing); run it only there.", file=sys.stderr)
 
 
 def _print_noise(noise):

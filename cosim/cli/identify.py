@@ -125,7 +125,7 @@ def cmd_identify(args):
     check_outputs({"-o": args.out, "--trace": args.trace, "--plot": args.plot,
                    "--bode": args.bode}, [args.plant])
     start = time.perf_counter()
-    if args.plant in studies.plants() and not Path(args.plant).exists():
+    if studies.is_plant_name(args.plant):
         return _identify_plant(args, start)
     try:
         path = resolve_system(args.plant)

@@ -96,11 +96,11 @@ def load(path):
         connections = [_connection(package, c, blocks, connectors, units)
                        for c in system.iter(tag("ssd", "Connection"))]
         step, stop, coupling = _experiment(package, root)
+        loaded = System(path, package.text(SSD_NAME), step, stop, connections, blocks, {},
+                        coupling, {})
     except BaseException:
         shutil.rmtree(folder, ignore_errors=True)
         raise
-    loaded = System(path, package.text(SSD_NAME), step, stop, connections, blocks, {}, coupling,
-                    {})
     weakref.finalize(loaded, shutil.rmtree, folder, True)  # the FMUs live as long as the System
     return loaded
 

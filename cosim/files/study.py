@@ -167,6 +167,22 @@ def plants():
     return [s.plant for s in bundled()]
 
 
+def is_plant_name(text, folder="."):
+    """Whether ``text`` means a bundled plant (True) or a file in ``folder`` (False).
+
+    A bare word (no folder, no suffix) that is both a plant's name and a file there is
+    refused with ValueError: which was meant cannot be told, and taking either silently
+    would run the wrong thing."""
+    path = Path(folder) / text
+    if text not in plants():
+        return False
+    if path.is_file():
+        raise ValueError(f"{text} is both a bundled plant and the file {path.resolve()}; give "
+                         f"the file as ./{text} (or its full path), or the plant from a "
+                         f"folder without that file.")
+    return True
+
+
 def for_plant(name):
     """The bundled study of the plant ``name`` (its FMU's name without .fmu)."""
     studies = bundled()

@@ -39,7 +39,8 @@ p and reference port r (the plant starts at rest, so p(0) is its equilibrium):
 - ``tracking.<p>``: RMS(e) / RMS(r) over the last M = round(last / step_size)
   recorded steps, k = N - M + 1 .. N (N = stop_time / step_size) [1];
 - ``finished``: the run reached stop_time; ``stopped_at_s`` [s]; ``message``: why
-  not (the FMU's log, e.g. a diverged state), or why the sample was refused;
+  not (the FMU's log, e.g. a diverged state), or why the sample was refused (e.g. a
+  design its own analysis finds unstable under the system's coupling: it is not run);
 - ``stable``: finished and every ``tracking`` below ``stable_below``;
 - ``max_abs.<port>``: max |value| over the recorded steps (the controller's torques
   [N.m] by default);
@@ -347,13 +348,12 @@ def _design_table(path, table, system, vary):
         raise CampaignFileError(f"{path}: [design] has no model; give a model file (relative "
                                 f"to the campaign file) or a bundled plant name, e.g. "
                                 f"model = \"TwoBarLinkage\" (its true linear model).")
-    model = path.parent / str(design["model"])
-    design["model"] = str(model) if model.is_file() else str(design["model"])
     from controllers.model import load as load_model
 
-    from ..files.study import plants
+    from ..files.study import is_plant_name
     try:  # once here, so that a wrong model is one message, not a refused row per sample
-        if design["model"] not in plants():  # a plant's true model is made on the workers
+        if not is_plant_name(design["model"], path.parent):  # made on the workers
+            design["model"] = str(path.parent / design["model"])
             load_model(design["model"])
     except (ValueError, OSError) as e:
         raise CampaignFileError(f"{path}: [design] model = {table['model']!r}: {e}") from None
@@ -553,6 +553,7 @@ def _run(campaign, system, controller, diagram, trace):
     """Simulate the built ``diagram`` and measure."""
     out = {}
     if controller is not None:
+        _refuse_unstable(controller, system.coupling)
         out.update(_tolerance(controller, system.coupling))
     try:
         result = simulate(diagram, system.step_size, campaign.stop_time, keep="all", trace=trace,
@@ -600,6 +601,17 @@ def tracking_errors(result, tracking, step_size):
     m = int(round(tracking["last"] / step_size))
     return [float(tracking_ratio((result[p] - result[p][0]) - result[r], result[r], m))
             for p, r in zip(tracking["positions"], tracking["references"])]
+
+
+def _refuse_unstable(controller, coupling):
+    """A design whose own analysis finds the loop unstable under the system's ``coupling``
+    is refused (its run would only diverge): ValueError, the sample's "refused" row."""
+    from controllers import robustness_report
+    loop = robustness_report.of(controller).couplings[coupling]
+    if not loop.stable:
+        raise ValueError(f"the design's own analysis finds the loop unstable under {coupling} "
+                         f"coupling, the system's (rho(A_cl) = 1 + "
+                         f"{loop.closed_loop_spectral_radius - 1:.3g}); a run would diverge.")
 
 
 def _tolerance(controller, coupling):

@@ -9,16 +9,16 @@ from controllers import weights
 from controllers.model import load as load_model
 from controllers.timing import DEFAULT_TIMING
 
-from ..files.study import plants
+from ..files.study import is_plant_name, plants
 from .linearize import true_model
 
 
 def model_for(spec, ts):
     """(model, description): a model file, or a bundled plant's true model at ``ts`` [s]."""
+    if is_plant_name(str(spec)):
+        return true_model(spec, ts), f"true model of {spec} at ts = {ts} s"
     if Path(spec).exists():
         return load_model(spec), str(spec)
-    if spec in plants():
-        return true_model(spec, ts), f"true model of {spec} at ts = {ts} s"
     raise ValueError(f"{spec}: no such model file, and not a bundled plant name "
                      f"({', '.join(plants())}).")
 

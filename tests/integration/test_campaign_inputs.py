@@ -154,3 +154,18 @@ def test_a_manifest_that_is_no_manifest_is_refused(tmp_path, capsys, manifest):
     (out / "campaign.json").write_bytes(manifest)
     last = _refused(["campaign", str(path), "-o", str(out)], capsys)
     assert f"{out / 'campaign.json'} is not a campaign manifest" in last
+
+
+def test_a_design_unstable_under_the_systems_coupling_is_refused_not_run(tmp_path):
+    """The delayed design at R = 2e-7 is unstable under the Gauss-Seidel loop of the
+    system by its own analysis: its sample is a refused row, and never runs."""
+    from cosim.workflows import campaign
+    vary = ['"design.R" = { choice = [2e-7, 1e-6] }',
+            '[design]', 'model = "TwoBarLinkage"', 'timing = "delayed"']
+    loaded = campaign.load(_campaign(tmp_path, vary, samples=1))
+    rows = [campaign.run_sample(loaded, 0, {"design.R": R}) for R in (2e-7, 1e-6)]
+    assert rows[0]["message"].startswith("refused: the design's own analysis finds the loop "
+                                         "unstable under gauss-seidel coupling, the system's")
+    assert rows[0]["stopped_at_s"] == 0.0 and not rows[0]["finished"]
+    assert rows[1]["finished"] and rows[1]["message"] is None
+

@@ -2,6 +2,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from controllers import analysis, h2, lqg
 from controllers.controller_file import load
@@ -48,6 +49,41 @@ def test_refusal_is_a_clear_error(tmp_path, capsys):
     assert main(["design", "TwoMass", "-o", str(tmp_path / "c.json"), "--eps", "1e-6"]) == 2
     assert "increase eps" in capsys.readouterr().err
     assert not (tmp_path / "c.json").exists()
+
+
+@pytest.mark.parametrize("R, unstable", [("2e-7", "gauss-seidel"), ("1e-6", None)])
+def test_a_design_unstable_under_the_other_coupling_says_so_loudly(tmp_path, capsys, R,
+                                                                    unstable):
+    """R = 2e-7 with the delayed timing: stable under Jacobi, which it is made for, but its
+    own analysis finds the loop unstable under Gauss-Seidel, cosim run's default.  The
+    default R is stable under both.  (Unstable under its own timing's coupling, a design
+    is refused by lqg.design, as the eps case above.)"""
+    out = tmp_path / "c.json"
+    assert main(["design", "TwoBarLinkage", "-o", str(out), "--R", R]) == 0
+    captured = capsys.readouterr()
+    warning = f"warning: by its own analysis this design is UNSTABLE under {unstable} coupling"
+    assert (warning in captured.err) == (unstable is not None), captured.err
+    assert ("UNSTABLE" in captured.out) == (unstable is not None)
+    report = json.loads(out.read_text())["provenance"]["robustness"]["couplings"]
+    assert report["jacobi"]["stable"] and report["gauss-seidel"]["stable"] == (unstable is None)
+
+
+@pytest.mark.parametrize("command", [["design", "TwoBarLinkage", "-o", "c.json"],
+                                     ["identify", "TwoBarLinkage", "-o", "m.json"]])
+def test_a_file_named_like_a_plant_does_not_shadow_it_silently(tmp_path, capsys, monkeypatch,
+                                                                command):
+    """A file 'TwoBarLinkage' in the working folder: the bare name is refused as ambiguous,
+    naming both; ./TwoBarLinkage is the file."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "TwoBarLinkage").write_text("not a model")
+    assert main(command) == 2
+    err = capsys.readouterr().err
+    assert f"TwoBarLinkage is both a bundled plant and the file {tmp_path / 'TwoBarLinkage'}" \
+           in err, err
+    assert main([command[0], "./TwoBarLinkage", *command[2:]]) == 2
+    err = capsys.readouterr().err
+    assert "both a bundled plant" not in err and "TwoBarLinkage" in err, err
+    assert not (tmp_path / command[3]).exists()
 
 
 def test_design_from_a_model_file_does_not_import_python_control(tmp_path):

@@ -9,6 +9,7 @@ import json
 import re
 import subprocess
 import sys
+import tempfile
 import textwrap
 import zipfile
 
@@ -336,14 +337,22 @@ def test_export_ssp_of_a_loaded_package_round_trips(tmp_path, two_mass):
      r"DefaultExperiment stopTime = 'soon'; give a number of seconds"),
     (lambda ssd: ssd.replace('stopTime="0.5"', 'stopTime="1e308"'),
      r"stop_time = 1e\+308 s is too many steps of 0.0001 s"),
+    (lambda ssd: ssd.replace('baseStepSize="1e-4"', 'baseStepSize="1e-300"'),
+     r"stop_time = 0.5 s is too many steps of 1e-300 s"),
 ])
-def test_a_bad_package_is_refused_naming_the_element(tmp_path, two_mass, change, message):
+def test_a_bad_package_is_refused_naming_the_element(tmp_path, two_mass, change, message,
+                                                      monkeypatch):
+    """... and leaves no extracted FMU behind (once a refused step size did)."""
+    temp = tmp_path / "temp"
+    temp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))
     ssd = _HAND_SSD.format(u1_type="Real", annotations=_OSP_STEP)
     package = _package(tmp_path, change(textwrap.dedent(ssd)), [("resources/TwoMass.fmu", two_mass)],
                        ssv=_SSV)
     with pytest.raises(SystemFileError, match=message) as e:
         ssp.load(package)
     assert str(package) in str(e.value)
+    assert list(temp.iterdir()) == []
 
 
 @pytest.mark.parametrize("value, message", [
