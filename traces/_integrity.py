@@ -72,7 +72,9 @@ def check_footer(path, f, size):
         raise TraceError(f"{path} is too short ({size} bytes) to be a finished MCAP file.")
     f.seek(size - len(MAGIC) - _FOOTER.size)
     opcode, length, summary_start, offset_start, crc = _FOOTER.unpack(f.read(_FOOTER.size))
-    if opcode != Opcode.FOOTER or length != 20 or not summary_start <= offset_start <= size:
+    # 0 is "none" for both offsets: a file may have a summary without summary offsets
+    if opcode != Opcode.FOOTER or length != 20 or summary_start > size or (
+            offset_start and not summary_start <= offset_start <= size):
         raise TraceError(f"{path}: the footer is damaged (opcode {opcode:#x}, summary at "
                          f"{summary_start}); {_recover_hint(path)}.")
     if summary_start and crc:

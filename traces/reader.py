@@ -16,22 +16,34 @@ from pathlib import Path
 import numpy as np
 from mcap.exceptions import McapError
 
-from traces._chunks import NotIndexed, payload_columns
+from traces._chunks import NotIndexed, Selection, payload_columns
 from traces._integrity import TraceError, check_data_section, open_mcap
 from traces.files import note_input
 from traces.naming import split_port
-from traces.recording import columns
+from traces._layout import layout, walk
+from traces.recording import columns, decoder, decoded_columns
 
 
 @dataclass
 class Channel:
-    """One topic: ``time_ns`` (N,) int64 [ns] as recorded, ``time`` = time_ns / 1e9 [s],
-    and one (N,) float64 array per field."""
+    """One topic: ``time_ns`` (N,) int64 [ns] as recorded, in log-time order (messages
+    of equal times in file order), ``time`` = time_ns / 1e9 [s], and one (N,) float64
+    array per field."""
 
     topic: str
     time_ns: np.ndarray
     fields: dict = field(default_factory=dict)
     units: dict = field(default_factory=dict)
+    #: why the messages' fields are not read (an encoding no decoder reads), or None
+    note: str = None
+
+    def __post_init__(self):
+        # in log-time order, as the official indexed reader gives them, whatever order
+        # the file holds them in (the specification allows any)
+        if len(self.time_ns) > 1 and np.any(np.diff(self.time_ns) < 0):
+            order = np.argsort(self.time_ns, kind="stable")
+            self.time_ns = self.time_ns[order]
+            self.fields = {k: v[order] for k, v in self.fields.items()}
 
     @property
     def time(self):
@@ -41,8 +53,9 @@ class Channel:
         try:
             return self.fields[name]
         except KeyError:
-            raise KeyError(f"{self.topic} has no field '{name}'; fields: "
-                           f"{', '.join(self.fields)}.") from None
+            why = f" ({self.note})" if self.note else ""
+            raise KeyError(f"{self.topic} has no field '{name}'{why}; fields: "
+                           f"{', '.join(self.fields) or 'none'}.") from None
 
 
 @dataclass
@@ -52,6 +65,9 @@ class Trace:
     path: Path
     channels: dict
     metadata: dict
+    #: the attachment records (``traces._layout.AttachmentInfo``: name, media type,
+    #: times, size), in file order; ``attachment_data`` reads one's bytes
+    attachments: list = field(default_factory=list)
 
     def __getitem__(self, topic):
         try:
@@ -59,6 +75,15 @@ class Trace:
         except KeyError:
             raise KeyError(f"{self.path} has no channel '{topic}'; channels: "
                            f"{', '.join(self.channels)}.") from None
+
+    def attachment_data(self, name):
+        """The bytes of the first attachment called ``name``, CRC checked."""
+        from traces._layout import read_attachment
+        for info in self.attachments:
+            if info.name == name:
+                return read_attachment(self.path, info)
+        raise KeyError(f"{self.path} has no attachment '{name}'; attachments: "
+                       f"{', '.join(a.name for a in self.attachments) or 'none'}.")
 
     def unit(self, name):
         """The unit of a field (as ``series`` names it), or '' if the trace does not say."""
@@ -152,36 +177,78 @@ def read(path, channels=None):
     note_input(path)
     with open(path, "rb") as f:
         summary_start, reader, summary = open_mcap(path, f)
-        if summary is None:
-            raise TraceError(f"{path} has no summary section; run `cosim trace recover {path} "
-                             f"recovered.mcap` to index it.")
-        known = {c.metadata.get("topic", c.topic): c for c in summary.channels.values()}
+        found = layout(path, f, summary_start, summary)
+        walked = None if found.indexed else walk(path, f, found)
+        known = {c.metadata.get("topic", c.topic): c for c in found.topics().values()}
         wanted = list(known) if channels is None else list(channels)
-        names, decoded = {}, []
-        for topic in wanted:
-            if topic not in known:
-                raise TraceError(f"{path} has no channel '{topic}'; channels: "
-                                 f"{', '.join(known)}.")
-            names[topic] = _flat_fields(summary.schemas.get(known[topic].schema_id),
-                                        known[topic].message_encoding)
-            if names[topic] is None:  # another tool's messages: the official decoders
-                if known[topic].message_encoding not in ("cdr", "protobuf", "json"):
-                    raise TraceError(f"{path}: channel {topic} is encoded as "
-                                     f"{known[topic].message_encoding!r}; 'cdr', 'protobuf' "
-                                     f"and 'json' can be read.")
-                decoded.append(topic)
-        flat = [t for t in wanted if t not in decoded]
+        names, notes = _fields_of(path, found, known, wanted)
+        flat = [t for t in wanted if names[t] is not None]
+        if walked is not None:
+            arrays = {t: _walked_flat(path, walked, t, known[t].id, names[t]) for t in flat}
+            messages = {t: walked.messages(known[t].id) for t in wanted if t not in flat}
+            times = {t: messages[t][0] for t in notes}
+        else:
+            try:
+                arrays = _from_indexes(path, f, summary, {t: (known[t].id, len(names[t]))
+                                                          for t in flat})
+            except NotIndexed:
+                arrays = _one_by_one(path, reader, {known[t].topic: t for t in flat}, names)
+            times = _log_times(path, reader, {known[t].topic: t for t in notes})
+            check_data_section(path, f, summary_start)  # last: a damaged chunk is named above
+    out = {t: _channel(t, known[t].metadata, names[t], *arrays[t]) for t in flat}
+    out.update({t: Channel(t, np.asarray(times[t], dtype=np.int64), note=notes[t])
+                for t in notes})
+    decoded = [t for t in wanted if names[t] is None and t not in notes]
+    got = ({known[t].topic: decoded_columns(path, found, known[t].topic, *messages[t])
+            for t in decoded} if walked is not None
+           else columns(path, [known[t].topic for t in decoded]) if decoded else {})
+    for topic, (time_ns, fields) in got.items():
+        out[topic] = Channel(topic, time_ns, fields)
+    return Trace(path, {t: out[t] for t in wanted}, dict(found.metadata), found.attachments)
+
+
+def _walked_flat(path, walked, topic, channel_id, names):
+    """(time_ns, values) of a flat float64 channel of a file without indexes: its whole
+    payloads gathered as the indexed path gathers them."""
+    got = walked.gathered(channel_id, lambda _, payload: Selection(
+        np.arange(len(payload)), np.arange(0)))
+    if got is None:  # no messages, or payloads of several sizes: the message says which
+        return _payloads(path, topic, names, *walked.messages(channel_id))
+    return _payloads_of_one_size(path, topic, names, got.time_ns, got.rows)
+
+
+def _log_times(path, reader, wanted):
+    """{name: log times [ns]} of the messages of the topics ``wanted`` ({topic: name})."""
+    times = {name: [] for name in wanted.values()}
+    if wanted:
         try:
-            arrays = _from_indexes(path, f, summary, {t: (known[t].id, len(names[t]))
-                                                      for t in flat})
-        except NotIndexed:
-            arrays = _one_by_one(path, reader, {known[t].topic: t for t in flat}, names)
-        metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-        check_data_section(path, f, summary_start)  # last: a damaged chunk is named above
-    channels = {t: _channel(t, known[t].metadata, names[t], *arrays[t]) for t in flat}
-    for topic, (time_ns, fields) in columns(path, decoded).items():
-        channels[topic] = Channel(topic, time_ns, fields)
-    return Trace(path, {t: channels[t] for t in wanted}, metadata)
+            for _, channel, message in reader.iter_messages(topics=list(wanted)):
+                times[wanted[channel.topic]].append(message.log_time)
+        except (McapError, ValueError, EOFError, KeyError, struct.error) as e:
+            raise TraceError(f"{path}: a chunk is damaged ({type(e).__name__}: {e}); "
+                             f"`cosim trace recover {path} recovered.mcap` keeps the intact "
+                             f"chunks.") from None
+    return times
+
+
+def _fields_of(path, found, known, wanted):
+    """({topic: its flat float64 field names, or None for a channel the official
+    decoders read}, {topic: why its fields are not read} for channels no decoder reads),
+    after checking each wanted topic exists."""
+    names, notes = {}, {}
+    for topic in wanted:
+        if topic not in known:
+            raise TraceError(f"{path} has no channel '{topic}'; channels: "
+                             f"{', '.join(known) or 'none'}.")
+        channel = known[topic]
+        schema = found.schemas.get(channel.schema_id)
+        names[topic] = _flat_fields(schema, channel.message_encoding)
+        if names[topic] is None:
+            try:
+                decoder(path, channel, schema)
+            except TraceError as e:  # the specification allows any encoding: keep the times
+                notes[topic] = str(e).removeprefix(f"{path}: ")
+    return names, notes
 
 
 def _flat_fields(schema, encoding):
@@ -263,4 +330,14 @@ def _payloads(path, topic, names, times, payloads):
                          f"{len(payloads[bad[0]])} bytes, expected {width} (a CDR header and "
                          f"{len(names)} float64 fields).")
     raw = np.frombuffer(b"".join(payloads), dtype=np.uint8).reshape(-1, width)
-    return np.array(times, dtype=np.int64), _cdr_values(path, topic, raw)
+    return _payloads_of_one_size(path, topic, names, times, raw)
+
+
+def _payloads_of_one_size(path, topic, names, times, raw):
+    """(time_ns, values) of payloads (N, L) uint8, which must be a CDR header and the
+    ``names``' float64s."""
+    if raw.shape[1] != 4 + 8 * len(names) and len(raw):
+        raise TraceError(f"{path}: channel {topic}: its messages have {raw.shape[1]} bytes, "
+                         f"expected {4 + 8 * len(names)} (a CDR header and {len(names)} "
+                         f"float64 fields).")
+    return np.asarray(times, dtype=np.int64), _cdr_values(path, topic, raw)

@@ -25,6 +25,7 @@ import numpy as np
 from traces.cdr_columns import Layout, LayoutError
 from traces._chunks import ROW_GAP, NotIndexed, Selection, payload_columns
 from traces._integrity import TraceError, open_mcap
+from traces._layout import layout, walk
 from traces.files import note_input
 
 _PATH = re.compile(r"^[A-Za-z_]\w*(\[\d+\])*(\.[A-Za-z_]\w*(\[\d+\])*)*$")
@@ -106,44 +107,59 @@ def columns(path, topics, keep=None, progress=None):
     """
     note_input(path)
     with open(path, "rb") as f:
-        summary = open_mcap(path, f)[2]
-        present = sorted({c.topic for c in summary.channels.values()}) if summary else None
-        missing = [t for t in topics if present is not None and t not in present]
-        if missing:
-            raise TraceError(f"{path}: no topic {', '.join(missing)}; its topics: "
-                             f"{', '.join(present)}.")
-        indexed = summary is not None and summary.chunk_indexes
-        out = (_indexed_columns(path, f, summary, topics, keep or {}, progress) if indexed
-               else {})
-    slow = [t for t in topics if t not in out]
-    out.update(decoded_channels(path, slow, progress) if slow else {})
+        summary_start, _, summary = open_mcap(path, f)
+        found = layout(path, f, summary_start, summary)
+        if found.indexed:
+            _check_topics(path, topics, found)
+            out = _cdr_columns(found, topics, keep or {}, lambda ids, select: payload_columns(
+                path, f, summary, ids, select, progress))
+            slow = [t for t in topics if t not in out]
+            out.update(decoded_channels(path, slow, progress) if slow else {})
+        else:  # one walk over every record reads any layout
+            walked = walk(path, f, found)
+            _check_topics(path, topics, found)
+            out = _cdr_columns(found, topics, keep or {}, lambda ids, select: {
+                i: got for i in ids if (got := walked.gathered(i, select)) is not None})
+            by_topic = found.topics()
+            out.update({t: decoded_columns(path, found, t, *walked.messages(by_topic[t].id))
+                        for t in topics if t not in out})
     if keep:
         out = {t: (time_ns, {p: v for p, v in leaves.items() if p in keep.get(t, leaves)
                              or p in _STAMP}) for t, (time_ns, leaves) in out.items()}
     return out
 
 
-def _indexed_columns(path, f, summary, topics, keep, progress):
-    """``columns`` of the CDR channels whose messages share one layout, gathered through
-    the message indexes; the other topics are left out."""
+def _check_topics(path, topics, found):
+    present = sorted(found.topics())
+    missing = [t for t in topics if t not in present]
+    if missing:
+        raise TraceError(f"{path}: no topic {', '.join(missing)}; its topics: "
+                         f"{', '.join(present) or 'none'}.")
+
+
+def _cdr_columns(found, topics, keep, gather):
+    """``columns`` of the CDR channels whose messages share one layout, from the bytes
+    ``gather(channel ids, select)`` returns ({id: ChannelPayloads}: the indexed path,
+    or a walk of a file without indexes); the other topics are left out."""
     from mcap_ros2.decoder import DecoderFactory
-    by_topic = {c.topic: c for c in summary.channels.values()}
+    by_topic = found.topics()
     wanted = {by_topic[t].id: t for t in topics
-              if t in by_topic and by_topic[t].message_encoding == "cdr"}
-    schemas = {c: summary.schemas[by_topic[t].schema_id] for c, t in wanted.items()}
+              if t in by_topic and by_topic[t].message_encoding == "cdr"
+              and by_topic[t].schema_id in found.schemas}
+    schemas = {c: found.schemas[by_topic[t].schema_id] for c, t in wanted.items()}
     layouts = {}
 
     def select(channel_id, payload):
         layouts[channel_id] = _narrowed(schemas[channel_id], payload, keep.get(wanted[channel_id]))
         return layouts[channel_id][0]
     try:
-        payloads = payload_columns(path, f, summary, list(wanted), select, progress)
+        payloads = gather(list(wanted), select)
     except NotIndexed:
         return {}
     factory, out = DecoderFactory(), {}
     for channel_id, topic in wanted.items():
-        got = payloads[channel_id]
-        if not len(got.time_ns) or layouts[channel_id][1] is None or got.differing:
+        got = payloads.get(channel_id)
+        if got is None or not len(got.time_ns) or layouts[channel_id][1] is None or got.differing:
             continue  # no messages, no layout, or not one layout: message by message
         try:
             out[topic] = _layout_columns(layouts[channel_id][1], got,
@@ -234,13 +250,14 @@ def _stamps(log_time_ns, leaves):
 def decoded_channels(path, topics, progress=None):
     """{topic: (log time [ns] (N,), {field path: values (N,)})} of channels the flat
     float64 reader cannot take (nested ROS 2 messages, other field types, protobuf,
-    JSON), through the official decoders.  The fields are every numeric leaf of the
-    first message, named as ``TOPIC:PATH`` takes them (``linear_acceleration.x``,
-    ``effort[0]``); a later message without one gives NaN there.  ``progress(done,
-    total)`` (optional) receives the bytes of the file read."""
+    JSON), through the official decoders and the summary's indexes (``columns`` streams
+    files without them).  The fields are every numeric leaf of the first message,
+    named as ``TOPIC:PATH`` takes them (``linear_acceleration.x``, ``effort[0]``); a
+    later message without one gives NaN there.  ``progress(done, total)`` (optional)
+    receives the bytes of the file read."""
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
-    times, rows, leaves = {t: [] for t in topics}, {t: [] for t in topics}, {}
+    flat = _Flattened(topics)
     progress = progress or (lambda done, total: None)
     note_input(path)
     with open(path, "rb") as f:
@@ -249,19 +266,62 @@ def decoded_channels(path, topics, progress=None):
         try:
             for _, channel, message, decoded in reader.iter_decoded_messages(topics=list(topics)):
                 progress(min(f.tell(), size), size)
-                topic = channel.topic
-                if topic not in leaves:
-                    leaves[topic] = [FieldPath(f"{topic}:{p}", topic, steps)
-                                     for p, steps in _leaves(decoded)]
-                times[topic].append(message.log_time)
-                rows[topic].append([_leaf(field.value(decoded)) for field in leaves[topic]])
+                flat.add(channel.topic, message.log_time, decoded)
         except McapError as e:
             raise TraceError(f"{path}: {e}") from None
     progress(size, size)
-    return {t: (np.asarray(times[t], dtype=np.int64),
-                dict(zip((f.text.partition(":")[2] for f in leaves.get(t, [])),
-                         np.asarray(rows[t], float).reshape(len(rows[t]), -1).T)))
-            for t in topics}
+    return flat.columns()
+
+
+def decoded_columns(path, found, topic, log_times, payloads):
+    """(log time [ns] (N,), {field path: values (N,)}) of one topic's messages (their log
+    times and payloads, e.g. ``traces._layout.Walked.messages``), decoded one by one by
+    the official decoders."""
+    channel = found.topics()[topic]
+    schema = found.schemas.get(channel.schema_id)
+    decode = decoder(path, channel, schema)
+    flat = _Flattened([topic])
+    for log_time, payload in zip(log_times, payloads):
+        try:
+            flat.add(topic, log_time, decode(payload))
+        except Exception as e:  # noqa: BLE001 - a decoder's own error, whatever its class
+            raise TraceError(f"{path}: a message of {topic} at log time {log_time} ns does "
+                             f"not decode ({type(e).__name__}: {e}).") from None
+    return flat.columns()[topic]
+
+
+def decoder(path, channel, schema):
+    """The official decoder of ``channel``'s messages, or TraceError naming the encoding
+    when none reads it (the specification lets a writer name any encoding)."""
+    for factory in _decoders():
+        found = factory.decoder_for(channel.message_encoding, schema)
+        if found is not None:
+            return found
+    schema_text = f"schema encoding {schema.encoding!r}" if schema else "no schema"
+    raise TraceError(f"{path}: channel {channel.topic} is encoded as "
+                     f"{channel.message_encoding!r} ({schema_text}); no decoder reads it: "
+                     f"'cdr' (ros2msg), 'protobuf' and 'json' can be read.")
+
+
+class _Flattened:
+    """Decoded messages, per topic, as one column per numeric leaf of its first message."""
+
+    def __init__(self, topics):
+        self.times, self.rows = {t: [] for t in topics}, {t: [] for t in topics}
+        self.leaves = {}
+
+    def add(self, topic, log_time, decoded):
+        if topic not in self.leaves:
+            self.leaves[topic] = [FieldPath(f"{topic}:{p}", topic, steps)
+                                  for p, steps in _leaves(decoded)]
+        self.times[topic].append(log_time)
+        self.rows[topic].append([_leaf(field.value(decoded)) for field in self.leaves[topic]])
+
+    def columns(self):
+        return {t: (np.asarray(self.times[t], dtype=np.int64),
+                    dict(zip((f.text.partition(":")[2] for f in self.leaves.get(t, [])),
+                             np.asarray(self.rows[t], float).reshape(len(self.rows[t]), -1).T)))
+                for t in self.times}
 
 
 def _leaves(value, prefix="", steps=()):

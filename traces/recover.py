@@ -6,8 +6,8 @@ The file is walked record by record from the start.  Each chunk is checked
 chunk that fails is skipped and listed, and the walk goes on with the next
 record.  Where a record's framing itself is damaged (a length pointing past the
 file), the walk resumes at the next chunk that checks out, so every intact
-chunk after the damage is kept.  Schemas, channels, metadata and the messages
-of the intact chunks are parsed by the ``mcap`` library's stream reader and
+chunk after the damage is kept.  Schemas, channels, metadata, attachments and the
+messages of the intact chunks are parsed by the ``mcap`` library's stream reader and
 written anew with its writer, which adds the summary and the indexes.  The
 output is written beside the target and renamed into place only when complete.
 """
@@ -18,7 +18,7 @@ from pathlib import Path
 
 from mcap.exceptions import EndOfFile, McapError
 from mcap.opcode import Opcode
-from mcap.records import Channel, Message, Metadata, Schema
+from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
@@ -38,7 +38,8 @@ def recover(source, target):
     Returns
     -------
     dict
-        ``messages`` recovered, ``end_time_s`` of the last one, ``stopped``, why
+        ``messages`` and ``attachments`` recovered, ``end_time_s`` of the last
+        message, ``stopped``, why
         reading stopped (``"end of file"`` for a whole file), and ``lost``, one line
         per skipped part (``"chunk at byte 1234 (t = 0.1 to 0.2 s): CRC fails"``).
     """
@@ -54,8 +55,8 @@ def recover(source, target):
         rebuild = _Rebuild(out)
         stopped, lost = _walk(f, source.stat().st_size, rebuild)
         rebuild.writer.finish()
-    return {"messages": rebuild.count, "end_time_s": rebuild.end * 1e-9, "stopped": stopped,
-            "lost": lost}
+    return {"messages": rebuild.count, "attachments": rebuild.attachments,
+            "end_time_s": rebuild.end * 1e-9, "stopped": stopped, "lost": lost}
 
 
 class _Rebuild:
@@ -65,6 +66,7 @@ class _Rebuild:
         self.writer = Writer(out, compression=CompressionType.ZSTD)
         self.writer.start(profile="ros2", library="linkage-cosim recover")
         self.schemas, self.channels, self.count, self.end = {}, {}, 0, 0
+        self.attachments = 0
 
     def add(self, records):
         """Add the records in ``records`` (bytes of whole records, no magic)."""
@@ -83,6 +85,10 @@ class _Rebuild:
                 dict(record.metadata))
         elif isinstance(record, Metadata):
             self.writer.add_metadata(record.name, dict(record.metadata))
+        elif isinstance(record, Attachment):
+            self.writer.add_attachment(record.create_time, record.log_time, record.name,
+                                       record.media_type, record.data)
+            self.attachments += 1
         elif isinstance(record, Message) and record.channel_id in self.channels:
             self.writer.add_message(self.channels[record.channel_id], record.log_time,
                                     record.data, record.publish_time, record.sequence)

@@ -65,10 +65,14 @@ def cmd_info(args):
     for topic, channel in trace.channels.items():
         t = channel.time
         span = f"{t[0]:.6g} .. {t[-1]:.6g} s" if t.size else "empty"
-        print(f"  {topic}: {t.size} messages, {span}")
+        print(f"  {topic}: {t.size} messages, {span}"
+              + (f"; fields not read: {channel.note}" if channel.note else ""))
         for name in channel.fields:
             unit = channel.units.get(name, "")
             print(f"      {name}" + (f" [{unit}]" if unit else ""))
+    for a in trace.attachments:
+        print(f"  attachment '{a.name}': {a.size} bytes, {a.media_type or 'no media type'}, "
+              f"log time {a.log_time_ns / 1e9:.9g} s")
     for name, entries in trace.metadata.items():
         print(f"  metadata '{name}':")
         for key, value in entries.items():

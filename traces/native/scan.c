@@ -252,3 +252,41 @@ EXPORT int scan_chunk(const uint8_t *records, uint64_t size, Index *indexes, int
     free(bounds);
     return status;
 }
+
+/* The records of a file or a chunk without indexes, for traces/_layout.py: from
+ * *position, while below stop and at most capacity of them, each record's opcode, first
+ * byte and length field go into the arrays.  A DataEnd record (0x0F) is the last one
+ * taken: the summary after it is not data.  Returns how many were taken, *position
+ * then being after the last; or -1 when the record at *position runs past stop. */
+EXPORT int64_t walk_records(const uint8_t *buffer, uint64_t stop, uint64_t *position,
+                            uint8_t *opcodes, uint64_t *starts, uint64_t *lengths,
+                            int64_t capacity) {
+    int64_t n = 0;
+    uint64_t at = *position;
+    while (n < capacity && at + RECORD_HEAD <= stop) {
+        uint64_t length = u64(buffer + at + 1);
+        if (length > stop - at - RECORD_HEAD)
+            return -1;
+        opcodes[n] = buffer[at];
+        starts[n] = at;
+        lengths[n] = length;
+        n++;
+        at += RECORD_HEAD + length;
+        *position = at;
+        if (buffer[starts[n - 1]] == 0x0F)
+            break;
+    }
+    return n;
+}
+
+/* For traces/_layout.py: the kept bytes of n payloads of one size, at starts[i] in
+ * buffer, into rows of ``width`` bytes: each run of consecutive kept bytes copied at
+ * once (the numpy fallback indexes every byte). */
+EXPORT void gather_payloads(const uint8_t *buffer, const int64_t *starts, int64_t n,
+                            const Run *runs, int64_t run_count, uint8_t *rows,
+                            int64_t width) {
+    for (int64_t i = 0; i < n; i++)
+        for (int64_t r = 0; r < run_count; r++)
+            copy(rows + i * width + runs[r].column, buffer + starts[i] + runs[r].first,
+                 runs[r].length);
+}
