@@ -11,6 +11,11 @@ import numpy as np
 from traces.files import atomic_output, note_input
 
 
+#: JSON's names of the Python types ``json.loads`` gives back, for the messages.
+_JSON_KINDS = {list: "an array", str: "a string", int: "a number", float: "a number",
+               bool: "a boolean", type(None): "null"}
+
+
 def read(path, required, optional, build, what):
     """``build(**entries)`` from the JSON file ``path``.
 
@@ -28,12 +33,15 @@ def read(path, required, optional, build, what):
         raise ValueError(f"{what} file not found: {path}")
     note_input(path)
     try:
-        d = json.loads(path.read_text())
+        d = json.loads(path.read_text(encoding="utf-8"))  # JSON is UTF-8, whatever the locale
+    except UnicodeDecodeError as e:
+        raise ValueError(f"{path}: not a {what} file: it is not UTF-8 text ({e}).") from None
     except json.JSONDecodeError as e:
         raise ValueError(f"{path}: not valid JSON ({e}).") from None
     if not isinstance(d, dict):
         raise ValueError(f"{path}: a {what} file is a JSON object with {', '.join(required)}; "
-                         f"this one holds {type(d).__name__} {str(d)[:40]}.")
+                         f"this one holds {_JSON_KINDS.get(type(d), type(d).__name__)}"
+                         f"{'' if d is None else ' ' + json.dumps(d)[:40]}.")
     missing = [k for k in required if k not in d]
     if missing:
         raise ValueError(f"{path}: {what} file lacks {', '.join(missing)}; a {what} needs "

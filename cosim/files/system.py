@@ -43,6 +43,7 @@ are relative to the system file's folder.  Every error names the file, the
 block and the valid choices.
 """
 import contextlib
+import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -347,6 +348,7 @@ def _fmu_block(system, name, spec, file):
         raise SystemFileError(f"{system.path}: blocks.{name}: {file} offers no Co-Simulation "
                               f"interface (only Model Exchange); the master needs a Co-Simulation FMU.")
     _check_step(system, name, md, file)
+    _check_fmu_keys(system, name, spec)
     _check_parameters(system, name, md, spec.get("parameters", {}))
     mapping = {port: mapping_entry(system, name, port, m)
                for port, m in spec.get("mapping", {}).items()}
@@ -386,6 +388,22 @@ BLOCK_TYPES = {
 }
 
 
+def _check_fmu_keys(system, name, spec):
+    """The shapes of an FMU block's tables: ``parameters`` and ``mapping`` are tables,
+    ``inputs`` and ``outputs`` lists of port names."""
+    where = f"{system.path}: blocks.{name}"
+    for key, kind in (("parameters", "a table of start values, { m2 = 2.0 }"),
+                      ("mapping", "a table of port = variable or { variable, scale, "
+                                  "offset, unit }")):
+        if key in spec and not isinstance(spec[key], dict):
+            raise SystemFileError(f"{where}.{key} = {spec[key]!r}; give {kind}.")
+    for key in ("inputs", "outputs"):
+        names = spec.get(key, [])
+        if not isinstance(names, list) or not all(isinstance(n, str) and n for n in names):
+            raise SystemFileError(f"{where}.{key} = {names!r}; give a list of port names, "
+                                  f"e.g. [\"u1\", \"u2\"].")
+
+
 def _check_parameters(system, name, md, parameters):
     """Names of start values must be parameters or inputs of the FMU (with close matches)."""
     for key in parameters:
@@ -413,9 +431,19 @@ def mapping_entry(system, name, port, entry):
     if not isinstance(entry, dict) or "variable" not in entry:
         raise SystemFileError(f"{system.path}: blocks.{name}.mapping.{port} must be a variable "
                               f"name or a table with variable, and optionally scale, offset and unit.")
+    where = f"{system.path}: blocks.{name}.mapping.{port}"
     no_unknown_keys(system.path, f"blocks.{name}.mapping.{port}", entry,
-                     {"variable", "scale", "offset", "unit"})
-    base = (entry["variable"], float(entry.get("scale", 1.0)), float(entry.get("offset", 0.0)))
+                    {"variable", "scale", "offset", "unit"})
+    scale, offset = entry.get("scale", 1.0), entry.get("offset", 0.0)
+    for key, value in (("scale", scale), ("offset", offset)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(
+                value) or (key == "scale" and value == 0):
+            raise SystemFileError(f"{where}: {key} = {value!r}; give a finite number"
+                                  + (", not 0" if key == "scale" else "") + ".")
+    for key in ("variable", "unit"):
+        if key in entry and not (isinstance(entry[key], str) and entry[key]):
+            raise SystemFileError(f"{where}: {key} = {entry[key]!r}; give a name.")
+    base = (entry["variable"], float(scale), float(offset))
     return base + ((entry["unit"],) if "unit" in entry else ())
 
 

@@ -44,12 +44,19 @@ def folder(tmp_path_factory):
         "endless.toml": system.replace("stop_time = 5.0", "stop_time = 1e308"),
         "twice.toml": system.replace('"controller.u2 -> plant.u2",',
                                      '"controller.u2 -> plant.u2", "controller.u1 -> plant.u2",'),
+        "params_list.toml": system.replace('[blocks.plant]\n', '[blocks.plant]\nparameters = [1, 2]\n'),
+        "mapping_str.toml": system.replace('[blocks.plant]\n', '[blocks.plant]\nmapping = "x1"\n'),
+        "inputs_nums.toml": system.replace('[blocks.plant]\n', '[blocks.plant]\ninputs = [1, 2]\n'),
+        "scale_big.toml": system.replace('[blocks.plant]\n', '[blocks.plant]\nmapping = { x1 = '
+                                         '{ variable = "x1", scale = "big" } }\n'),
+        "null.json": "null",
         "nolinux.toml": system.replace('file = "TwoMass.fmu"', 'file = "NoLinux.fmu"'),
         "model5.json": "5",
         "not_json.json": "{",
     }
     for name, text in files.items():
         (d / name).write_text(text)
+    (d / "binary.json").write_bytes(bytes(range(128, 256)))
     with zipfile.ZipFile(fmus.path("TwoMass")) as z, zipfile.ZipFile(d / "NoLinux.fmu", "w") as o:
         for info in z.infolist():
             if "binaries/" not in info.filename:
@@ -79,6 +86,14 @@ CASES = [
     ("run {d}/huge.toml --trace {d}/huge.mcap", "GB free"),
     ("run {d}/endless.toml", "stop_time = 1e+308 s is too many steps of 0.0001 s"),
     ("run {d}/twice.toml", "Input 'plant.u2' is connected twice"),
+    ("run {d}/params_list.toml", "blocks.plant.parameters = [1, 2]; give a table of start values"),
+    ("run {d}/mapping_str.toml", "blocks.plant.mapping = 'x1'; give a table of port = variable"),
+    ("run {d}/inputs_nums.toml", "blocks.plant.inputs = [1, 2]; give a list of port names"),
+    ("run {d}/scale_big.toml", "blocks.plant.mapping.x1: scale = 'big'; give a finite number"),
+    ("design {d}/null.json -o {d}/C.json", "null.json: a model file is a JSON object with ts, A, B,"
+                                           " C_acc, D_acc, C_pos; this one holds null."),
+    ("analyse {d}/binary.json --plant TwoMass", "binary.json: not a controller file: it is not "
+                                                "UTF-8 text"),
     ("run {d}/s.toml --stop-time 1e7", "--stop-time = 1e+07 s is too many steps of 0.0001 s"),
     ("run {d}/nolinux.toml --stop-time 0.01", "binaries/linux64/TwoMass"),
     ("run {d}/s.toml --stop-time inf", "--stop-time: inf"),
