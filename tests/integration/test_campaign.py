@@ -3,7 +3,6 @@ the `dask scheduler` / `dask worker` commands; each row checked against a direct
 `cosim run` of its sample's system; resume after a rerun and after a kill; a diverging
 sample; bad input."""
 import json
-import shutil
 import signal
 import socket
 import subprocess
@@ -15,11 +14,11 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
-from cosim.files.examples import EXAMPLES
 from traces.reader import read as read_trace
 
+from support.campaigns import LAST, STOP, VARY, campaign_file as _campaign
+
 DASK = Path(sys.executable).parent / "dask"
-STOP, LAST = 0.3, 0.1  # [s] per sample, and the window of the tracking RMS
 
 
 def _stop(process):
@@ -63,21 +62,6 @@ def scheduler(tmp_path_factory):
             _stop(process)
 
 
-def _campaign(folder, vary, samples=6, stop=STOP, extra=""):
-    """A campaign of the bundled linkage closed loop, copied into ``folder``."""
-    shutil.copy(EXAMPLES / "linkage_closed_loop.toml", folder / "loop.toml")
-    shutil.copy(EXAMPLES / "linkage_controller.json", folder)
-    path = folder / "campaign.toml"
-    lines = ['system = "loop.toml"', f"stop_time = {stop}", "seed = 7", extra]
-    if samples is not None:
-        lines.append(f"samples = {samples}")
-    lines += ["[vary]", *vary, "[metrics]",
-              'tracking = { positions = ["plant.X", "plant.Y"], references = ["reference.r1", '
-              f'"reference.r2"], last = {LAST} }}']
-    path.write_text("\n".join(lines) + "\n")
-    return path
-
-
 def _rows(out):
     from cosim.workflows.campaign_results import read
     return read(out).to_pylist()
@@ -112,8 +96,6 @@ def _direct(folder, row, stop=STOP, controller=None):
     return ratios
 
 
-VARY = ['"blocks.plant.parameters.m2" = { uniform = [1.8, 2.2] }',
-        '"blocks.plant.parameters.acc_n_scale_error" = { normal = [0.0, 0.03] }']
 
 
 @pytest.mark.slow

@@ -10,7 +10,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from cosim.cli import main
-from tests.integration.test_campaign import VARY, _campaign
+from support.campaigns import VARY, campaign_file as _campaign
 
 
 def _refused(argv, capsys):

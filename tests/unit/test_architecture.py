@@ -114,3 +114,18 @@ def test_the_checker_sees_every_kind_of_import(monkeypatch, source, expected):
     fake = ROOT / "cosim" / "_checked_example.py"
     monkeypatch.setattr(Path, "read_text", lambda self, *a, **k: source)
     assert _imports(fake) == expected
+
+
+def test_test_modules_do_not_import_each_other():
+    """Shared test code lives in tests/support (on the path as ``support``) or in
+    conftest.py fixtures: a test module importing another runs that module's fixtures and
+    depends on ``tests`` being importable, which a clean clone's pytest is not."""
+    offenders = []
+    for path in sorted((ROOT / "tests").rglob("test_*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            offenders += [f"{path.relative_to(ROOT)}: {n}" for n in names
+                          if n == "tests" or n.startswith("tests.")
+                          or n.rpartition(".")[2].startswith("test_")]
+    assert offenders == []
