@@ -46,6 +46,9 @@ def read(path, required, optional, build, what):
     if missing:
         raise ValueError(f"{path}: {what} file lacks {', '.join(missing)}; a {what} needs "
                          f"{', '.join(required)}.")
+    if "provenance" in d and not isinstance(d["provenance"], dict):
+        raise ValueError(f"{path}: provenance holds {_JSON_KINDS.get(type(d['provenance']))}; "
+                         f"it is a JSON object (or leave it out).")
     try:
         return build(**{k: d[k] for k in required}, **{k: d[k] for k in optional if k in d})
     except (ValueError, TypeError) as e:

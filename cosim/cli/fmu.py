@@ -46,10 +46,10 @@ def cmd_info(args):
 def cmd_validate(args):
     from fmpy.validation import validate_fmu
     path = _resolve(args.fmu)
+    md = read_fmu(path, versions=("2.0", "3.0"))  # a clear error for a file that is no FMU
     problems = validate_fmu(str(path))
     for p in problems:
         print(f"  problem: {p}")
-    md = read_fmu(path, versions=("2.0", "3.0"))
     fmi3 = md.fmiVersion.startswith("3.")
     offered = [i for i, kind in (("CoSimulation", md.coSimulation),
                                  ("ModelExchange", md.modelExchange)) if kind is not None]

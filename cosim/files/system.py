@@ -207,6 +207,7 @@ def identification_table(path, table, blocks, where="[identification]"):
         raise SystemFileError(f"{path}: {where} needs excite (the input ports the "
                               f"experiment drives) and accelerations (the measured output "
                               f"ports), as lists of \"block.port\".")
+    _check_settings(path, where, table)
     for key in ("excite", "accelerations", "positions"):
         ports = table.get(key, [])
         if not isinstance(ports, list) or not all(isinstance(p, str) for p in ports) or (
@@ -219,6 +220,35 @@ def identification_table(path, table, blocks, where="[identification]"):
                 raise SystemFileError(f"{path}: {where} {key}: {port!r} is not "
                                       f"\"block.port\" of a block in the file ({', '.join(blocks)}).")
     return dict(table)
+
+
+def _number(low, above=False, whole=False):
+    """A check of a finite number (a whole one with ``whole``) >= ``low`` (> with
+    ``above``), booleans excluded."""
+    def check(v):
+        return (not isinstance(v, bool) and isinstance(v, int if whole else (int, float))
+                and math.isfinite(v) and (v > low if above else v >= low))
+    return check
+
+
+#: The [identification] settings that are numbers or flags: their check, and what is valid.
+_SETTINGS = {"amplitude": (_number(0, above=True), "a positive number (the excited ports' unit)"),
+             "duration": (_number(0, above=True), "a positive number of seconds"),
+             "rest": (_number(0), "a number of seconds >= 0"),
+             "noise": (_number(0), "a number >= 0 (relative to each channel's std)"),
+             "hold": (_number(1, whole=True), "a whole number of steps >= 1"),
+             "seed": (_number(0, whole=True), "a whole number >= 0"),
+             "order": (_number(1, whole=True), "a whole number >= 1"),
+             "horizon": (_number(1, whole=True), "a whole number >= 1"),
+             "integral": (lambda v: isinstance(v, bool), "true or false"),
+             "frequencies": (lambda v: isinstance(v, list) and v and all(
+                 _number(0, above=True)(f) for f in v), "a list of positive numbers [Hz]")}
+
+
+def _check_settings(path, where, table):
+    for key, (check, valid) in _SETTINGS.items():
+        if key in table and not check(table[key]):
+            raise SystemFileError(f"{path}: {where} {key} = {table[key]!r}; give {valid}.")
 
 
 def coupling_warnings(system):

@@ -50,6 +50,11 @@ def folder(tmp_path_factory):
         "scale_big.toml": system.replace('[blocks.plant]\n', '[blocks.plant]\nmapping = { x1 = '
                                          '{ variable = "x1", scale = "big" } }\n'),
         "null.json": "null",
+        "ident_seed.toml": (EXAMPLES / "two_mass_identification.toml").read_text().replace(
+            "[identification]\n", "[identification]\nseed = 1.5\n"),
+        "provenance_str.json": json.dumps({**json.loads(
+            (EXAMPLES / "two_mass_controller.json").read_text()), "provenance": "mine"}),
+        "not_a_zip.fmu": "not a zip",
         "nolinux.toml": system.replace('file = "TwoMass.fmu"', 'file = "NoLinux.fmu"'),
         "model5.json": "5",
         "not_json.json": "{",
@@ -86,6 +91,11 @@ CASES = [
     ("run {d}/huge.toml --trace {d}/huge.mcap", "GB free"),
     ("run {d}/endless.toml", "stop_time = 1e+308 s is too many steps of 0.0001 s"),
     ("run {d}/twice.toml", "Input 'plant.u2' is connected twice"),
+    ("identify {d}/ident_seed.toml -o {d}/m.json", "[identification] seed = 1.5; give a whole "
+                                                   "number >= 0"),
+    ("analyse {d}/provenance_str.json --plant TwoMass", "provenance holds a string; it is a JSON "
+                                                        "object"),
+    ("fmu validate {d}/not_a_zip.fmu", "not_a_zip.fmu is not a readable FMU: it is not a zip"),
     ("run {d}/params_list.toml", "blocks.plant.parameters = [1, 2]; give a table of start values"),
     ("run {d}/mapping_str.toml", "blocks.plant.mapping = 'x1'; give a table of port = variable"),
     ("run {d}/inputs_nums.toml", "blocks.plant.inputs = [1, 2]; give a list of port names"),
