@@ -18,6 +18,7 @@ from traces.writer import COMPRESSORS
 from ..files import system as systems
 from ..master.blocks import SignalBlock, controller_block
 from ..master.diagram import COUPLINGS, Diagram
+from ..fmi.errors import FmuTerminated
 from ..master.simulator import SimulationStopped, interrupted_status, simulate, step_count
 from ..files.examples import EXAMPLES, STUDIES, load_system, resolve_system
 
@@ -125,10 +126,14 @@ def cmd_run(args):
             # refused before the first step: a setting of the file, not a failed run
             raise systems.SystemFileError(f"{path}: the run could not start: {e.__cause__}") from None
         result = e.result
-        status = interrupted_status(e.__cause__) if isinstance(e.__cause__, KeyboardInterrupt) \
-            else 1
-        summary["error"] = str(e)
-        print(f"cosim: {e}", file=sys.stderr)
+        if isinstance(e.__cause__, FmuTerminated):  # the FMU's own end: a complete run
+            status, summary["terminated"] = 0, str(e.__cause__)
+            print(f"cosim: {e.__cause__}", file=sys.stderr)
+        else:
+            status = interrupted_status(e.__cause__) if isinstance(
+                e.__cause__, KeyboardInterrupt) else 1
+            summary["error"] = str(e)
+            print(f"cosim: {e}", file=sys.stderr)
     progress.finish()
     wall = time.perf_counter() - start
     steps = int(round(result.time[-1] / system.step_size)) if len(result.time) else 0

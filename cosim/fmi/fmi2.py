@@ -6,8 +6,9 @@ import shutil
 
 import fmpy
 import numpy as np
-from fmpy.fmi2 import FMU2Model, FMU2Slave
+from fmpy.fmi2 import FMU2Model, FMU2Slave, fmi2Terminated
 
+from .errors import FmuTerminated
 from .base import (_PORT_TYPES, FmuBlockBase, FmuError, FmuLog, InstanceBase, _variable,
                    declares_feedthrough, load_binary, read_fmu, start_value, variable)
 
@@ -143,11 +144,22 @@ class FmuBlock(FmuBlockBase):
         self._c = self.instance.fmu.component
 
     def _fail(self, what, k, status):
+        if what == "fmi2DoStep" and status == 2 and self._terminated():
+            raise FmuTerminated(f"{self.name}: the FMU ended the simulation at t = "
+                                f"{k * self._h:.6g} s (fmi2DoStep returned fmi2Discard with "
+                                f"fmi2Terminated); the run ends there, that step's row the last.")
         log = self.instance.log.text()
         hint = (f" The FMU logged no reason; it may not accept the step size {self._h} s (check "
                 f"its documentation)." if what == "fmi2DoStep" and k == 0 and not log else "")
         raise FmuError(f"{self.name}: {what} returned status {status} at t = {k * self._h:.6g} s."
                        f"{hint} The run stopped there; the trace so far is kept.\n{log}")
+
+    def _terminated(self):
+        """Whether the FMU's fmi2Terminated status is true (False where it cannot say)."""
+        try:
+            return bool(self.instance.fmu.getBooleanStatus(fmi2Terminated))
+        except Exception:  # noqa: BLE001 - an FMU without the status call: not terminated
+            return False
 
     def _write_ops(self, program):
         if self.typed_inputs:

@@ -25,6 +25,7 @@ from fmpy.fmi3 import FMU3Slave
 
 from .base import FmuBlockBase
 from .base import FmuError, FmuLog, InstanceBase, load_binary, read_fmu, start_value, variable
+from .errors import FmuTerminated
 
 _STATUS = ["fmi3OK", "fmi3Warning", "fmi3Discard", "fmi3Error", "fmi3Fatal"]
 
@@ -214,11 +215,12 @@ class Fmu3Block(FmuBlockBase):
     def _stopped(self, k, status):
         """Raise the error for a step that failed or did not reach the communication point."""
         start, end = k * self._h, (k + 1) * self._h
+        if self._terminate.value and status <= 2:  # OK, Warning or Discard: a clean end
+            raise FmuTerminated(f"{self.name}: the FMU ended the simulation (fmi3DoStep's "
+                                f"terminateSimulation) in the step from t = {start:.6g} s to "
+                                f"{end:.6g} s; the run ends there, that step's row the last.")
         if status > 1:
             self._fail("fmi3DoStep", k, status)
-        if self._terminate.value:
-            self._stop(f"fmi3DoStep asked to end the simulation (terminateSimulation) in the "
-                       f"step from t = {start:.6g} s to {end:.6g} s")
         self._stop(f"fmi3DoStep returned early (earlyReturn) at lastSuccessfulTime = "
                    f"{self._last_time.value:.9g} s, short of the step from t = {start:.6g} s to "
                    f"{end:.6g} s; early return was not allowed, and the master needs every "

@@ -25,6 +25,11 @@ import numpy as np
 from controllers import excitation, matrix_file, rotation
 
 
+class EndRequested(RuntimeError):
+    """Raised by a block that asks to end the run cleanly at the step it was advancing
+    (an FMU's terminateSimulation): that step's outputs were read and are kept."""
+
+
 class Block:
     """Base class: names, port buffers, and the no-op life cycle.
 

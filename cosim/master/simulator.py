@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from . import native
-from .blocks import chunk_rows
+from .blocks import EndRequested, chunk_rows
 from .program import PythonSteps, column_slices, initial_program, step_program
 
 
@@ -149,6 +149,8 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
                     progress(_durable_step(writer, k - 1, h), n_steps)
     except (KeyboardInterrupt, Exception) as e:
         k = stepper.k if stepper else 0
+        if isinstance(e, EndRequested) and k < n_steps:
+            k += 1  # the ending step's outputs were read before its advance: keep its row
         if k > done:  # the complete steps of the chunk in progress
             hand_on(done, k)
         if writer and k == 0:  # refused before its first step: an existing trace stays

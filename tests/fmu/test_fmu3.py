@@ -24,6 +24,7 @@ from cosim.fmi.fmi2 import FmuBlock
 from cosim.master.blocks import SignalBlock, StateSpaceBlock
 from cosim.master.diagram import Diagram
 from cosim.fmi.base import FmuError, read_fmu
+from cosim.fmi.errors import FmuTerminated
 from cosim.fmi.fmi3 import Fmu3Block, Instance3
 from cosim.files.examples import EXAMPLES
 from cosim.master.simulator import SimulationStopped, simulate
@@ -260,21 +261,23 @@ def test_a_bad_parameter_is_refused_with_the_fmus_reason(two_mass3, faults3):
         Fmu3Block("plant", two_mass3, start_values={"mass2": 1.0})  # refused when made
 
 
-@pytest.mark.parametrize("kind, message", [
+@pytest.mark.parametrize("kind, message, last", [
     (FAULT_ERROR, r"(?s)plant: fmi3DoStep returned fmi3Error at t = 0.05 s. The run stopped there.*"
-                  r"\[Error\] Injected fault: fmi3DoStep fails in the step past fault_time"),
-    (FAULT_TERMINATE, r"plant: fmi3DoStep asked to end the simulation \(terminateSimulation\) in "
-                      r"the step from t = 0.05 s to 0.0501 s"),
+                  r"\[Error\] Injected fault: fmi3DoStep fails in the step past fault_time", 0.0499),
+    # the FMU's own end: clean, and the row of the ending step (read before it) is kept
+    (FAULT_TERMINATE, r"plant: the FMU ended the simulation \(fmi3DoStep's terminateSimulation\) "
+                      r"in the step from t = 0.05 s to 0.0501 s", 0.05),
     (FAULT_EARLY_RETURN, r"plant: fmi3DoStep returned early \(earlyReturn\) at lastSuccessfulTime "
-                         r"= 0.05005 s, short of the step from t = 0.05 s to 0.0501 s"),
+                         r"= 0.05005 s, short of the step from t = 0.05 s to 0.0501 s", 0.0499),
 ])
-def test_a_step_that_fails_or_stops_short_ends_the_run(faults3, kind, message):
+def test_a_step_that_fails_or_stops_short_ends_the_run(faults3, kind, message, last):
     # fault_time mid-step, so the step it falls in (k = 500) does not depend on rounding
     plant = Fmu3Block("plant", faults3, start_values={"fault_kind": kind, "fault_time": 0.05005})
     with pytest.raises(SimulationStopped, match=message) as stopped:
         open_loop(plant)
     assert isinstance(stopped.value.__cause__, FmuError)
-    assert stopped.value.result.time[-1] == pytest.approx(0.0499)  # the steps before are kept
+    assert isinstance(stopped.value.__cause__, FmuTerminated) == (kind == FAULT_TERMINATE)
+    assert stopped.value.result.time[-1] == pytest.approx(last)  # the steps before are kept
 
 
 def run_system(path, plant_table):
