@@ -166,6 +166,17 @@ def atomic_output(path, option="the output"):
         raise
 
 
+def write_csv(path, header, table):
+    """A CSV of ``header`` (names) and the rows of ``table`` (N, len(header)), 17
+    significant digits (a float64 round-trips), through ``atomic_output``."""
+    import csv
+
+    import numpy as np
+    with atomic_output(path) as tmp, open(tmp, "w", newline="") as f:
+        csv.writer(f).writerow(header)
+        np.savetxt(f, table, fmt="%.17g", delimiter=",")
+
+
 def save_figure(fig, path, dpi=120):
     """Save a matplotlib figure as PNG through ``atomic_output``."""
     with atomic_output(path) as tmp:

@@ -11,8 +11,10 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from .arguments import COUNT, NONNEGATIVE, POSITIVE
-from traces.files import check_outputs
+from traces.files import check_outputs, write_csv
 from traces.writer import COMPRESSORS
 
 from ..files import system as systems
@@ -20,6 +22,7 @@ from ..master.blocks import SignalBlock, controller_block
 from ..master.diagram import COUPLINGS, Diagram
 from ..fmi.errors import FmuTerminated
 from ..master.simulator import SimulationStopped, interrupted_status, simulate, step_count
+from ..files import fmu_alone
 from ..files.examples import EXAMPLES, STUDIES, load_system, resolve_system
 
 
@@ -28,9 +31,18 @@ def register(sub):
     p = sub.add_parser("examples")
     p.set_defaults(func=cmd_examples)
     p = sub.add_parser("run")
-    p.add_argument("system", help="a system file (TOML), a bundled example name, or an SSP "
-                                  "package (.ssp)")
-    p.add_argument("--stop-time", type=POSITIVE, help="[s] (default: the file's stop_time)")
+    p.add_argument("system", help="a system file (TOML), a bundled example name, an SSP "
+                                  "package (.ssp), or an FMU (.fmu) to run alone")
+    p.add_argument("--stop-time", type=POSITIVE, help="[s] (default: the file's stop_time; "
+                                                      "an FMU's DefaultExperiment stopTime)")
+    p.add_argument("--step-size", type=POSITIVE,
+                   help="[s] an FMU run alone: the communication step (default: its "
+                        "DefaultExperiment stepSize, else 10^(round(log10(stop)) - 3))")
+    p.add_argument("--start-values", nargs="+", metavar="NAME VALUE", default=None,
+                   help="an FMU run alone: parameter and start values, as pairs")
+    p.add_argument("--output-file", metavar="CSV",
+                   help="write time and every output (named as the FMU's variables for an "
+                        "FMU run alone) as CSV, 17 significant digits")
     p.add_argument("--coupling", choices=list(COUPLINGS),
                    help="when a block sees this step's outputs: gauss-seidel (within the step) "
                         "or jacobi (the next step, as libcosim and ecos); default: the file's "
@@ -92,15 +104,40 @@ class Progress:
             self.stream.write("\n")
 
 
+def _system(args, path):
+    """The System to run: a system file, an SSP package, or an FMU alone."""
+    alone = {"--step-size": args.step_size, "--start-values": args.start_values}
+    if path.suffix == ".fmu":
+        values = args.start_values or []
+        if len(values) % 2:
+            raise ValueError(f"--start-values {' '.join(values)}: give NAME VALUE pairs.")
+        return fmu_alone.load(path, args.stop_time, args.step_size,
+                              dict(zip(values[0::2], values[1::2])))
+    given = [option for option, value in alone.items() if value is not None]
+    if given:
+        raise ValueError(f"{', '.join(given)}: only for an FMU run alone (cosim run MODEL.fmu); "
+                         f"a system file sets these in the file.")
+    return load_system(path)
+
+
+def _write_outputs(csv_path, result, fmu_alone_run):
+    """Time and every column of ``result`` as CSV; an FMU run alone names its outputs as the
+    FMU's variables (``time,h,v``, as fmpy writes them), other runs ``block.port``."""
+    columns = [c for c in result.columns if not c.startswith(f"{fmu_alone.INPUTS}.")]
+    header = [c.partition(".")[2] if fmu_alone_run else c for c in columns]
+    table = np.column_stack([result.time] + [result[c] for c in columns])
+    write_csv(csv_path, ["time"] + header, table)
+
+
 def cmd_run(args):
     path = resolve_system(args.system)
-    system = load_system(path)
+    system = _system(args, path)
     if args.coupling:
         system.coupling = args.coupling
     stop = system.stop_time if args.stop_time is None else args.stop_time
     step_count(stop, system.step_size, "--stop-time")  # before any FMU is loaded
     trace = args.trace or system.trace.get("path")
-    check_outputs({"--trace": trace}, system.input_files())
+    check_outputs({"--trace": trace, "--output-file": args.output_file}, system.input_files())
     for warning in systems.coupling_warnings(system):
         print(f"cosim: warning: {warning}", file=sys.stderr)
     diagram = system.build()
@@ -115,7 +152,8 @@ def cmd_run(args):
         # keep=None: only the last row stays in memory, so a run of any length fits
         result = simulate(diagram, system.step_size, stop, trace=trace, progress=progress,
                           metadata={"system_file": system.text, "system_path": str(path)},
-                          use_native=not args.python_loop, keep=None, trace_every=every,
+                          use_native=not args.python_loop,
+                          keep="all" if args.output_file else None, trace_every=every,
                           trace_channels=channels,
                           trace_compression=args.trace_compression
                           or system.trace.get("compression", "lz4"))
@@ -135,6 +173,8 @@ def cmd_run(args):
             summary["error"] = str(e)
             print(f"cosim: {e}", file=sys.stderr)
     progress.finish()
+    if args.output_file:
+        _write_outputs(args.output_file, result, path.suffix == ".fmu")
     wall = time.perf_counter() - start
     steps = int(round(result.time[-1] / system.step_size)) if len(result.time) else 0
     summary.update(complete=result.complete, loop=result.loop, steps=steps,

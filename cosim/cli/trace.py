@@ -7,7 +7,6 @@
                         [--allow-subset] [--allow-other-system]
     cosim trace recover cut.mcap fixed.mcap
 """
-import csv
 import json
 import sys
 from pathlib import Path
@@ -16,7 +15,7 @@ import numpy as np
 
 from .arguments import NONNEGATIVE
 from traces.compare import compare, overlay_plot
-from traces.files import atomic_output, check_folder, refuse_inputs, save_figure
+from traces.files import check_folder, refuse_inputs, save_figure, write_csv
 from traces.reader import TraceError, read
 from traces.recover import recover
 
@@ -122,9 +121,7 @@ def cmd_export(args):
             raise TraceError(f"{name} is sampled at other times than {names[0]}; export fields "
                              f"of one time base at a time.")
     table = np.column_stack([time] + [v for _, v in series])
-    with atomic_output(args.csv) as tmp, open(tmp, "w", newline="") as f:
-        csv.writer(f).writerow(["time [s]"] + [trace.label(n) for n in names])
-        np.savetxt(f, table, fmt="%.17g", delimiter=",")  # 17 digits: float64 round-trips
+    write_csv(args.csv, ["time [s]"] + [trace.label(n) for n in names], table)
     print(f"wrote {args.csv}: {time.size} rows, {len(names)} fields")
     return 0
 

@@ -55,3 +55,27 @@ def test_a_reference_fmu_alone_equals_its_reference_output(tmp_path, capsys, ver
         assert ours.time[-1] == pytest.approx(8.8) and ours["counter"][-1] == 9
     else:
         assert ours.time[-1] == pytest.approx(times[-1])
+
+
+@pytest.mark.parametrize("version, model", CASES, ids=[f"{v}-{m}" for v, m in CASES])
+def test_cosim_run_of_the_fmu_alone_writes_what_fmpy_simulate_gives(tmp_path, capsys, version,
+                                                                     model):
+    """`cosim run MODEL.fmu --output-file out.csv`, with fmpy's defaults (times from the
+    DefaultExperiment), against fmpy.simulate_fmu of the same FMU at every row: another
+    master, the peer users come from."""
+    from fmpy import simulate_fmu
+    fmu = DATA / version / f"{model}.fmu"
+    out = tmp_path / "out.csv"
+    assert main(["run", str(fmu), "--output-file", str(out)]) == 0, capsys.readouterr().err
+    with open(out) as f:
+        rows = list(csv.reader(f))
+    ours = np.array(rows[1:], dtype=float)
+    theirs = simulate_fmu(str(fmu), fmi_type="CoSimulation", output_interval=float(
+        read_model_description(str(fmu)).defaultExperiment.stepSize))
+    assert rows[0] == ["time", *[n for n in theirs.dtype.names if n != "time"]]
+    n = min(len(ours), len(theirs))  # Stair: fmpy also keeps the state after its last step
+    assert len(theirs) - n <= 1 and n > 10
+    np.testing.assert_allclose(ours[:n, 0], theirs["time"][:n], rtol=0, atol=1e-9)
+    for i, name in enumerate(rows[0][1:], start=1):
+        np.testing.assert_allclose(ours[:n, i], theirs[name][:n], rtol=1e-12, atol=1e-12,
+                                   err_msg=f"{model} {name}")

@@ -7,6 +7,7 @@ import re
 import shutil
 import tempfile
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -62,6 +63,8 @@ def folder(tmp_path_factory):
     for name, text in files.items():
         (d / name).write_text(text)
     (d / "binary.json").write_bytes(bytes(range(128, 256)))
+    shutil.copy(Path(__file__).resolve().parents[1] / "data" / "reference_fmus" / "fmi2"
+                / "Dahlquist.fmu", d)
     with zipfile.ZipFile(fmus.path("TwoMass")) as z, zipfile.ZipFile(d / "NoLinux.fmu", "w") as o:
         for info in z.infolist():
             if "binaries/" not in info.filename:
@@ -96,6 +99,10 @@ CASES = [
     ("analyse {d}/provenance_str.json --plant TwoMass", "provenance holds a string; it is a JSON "
                                                         "object"),
     ("fmu validate {d}/not_a_zip.fmu", "not_a_zip.fmu is not a readable FMU: it is not a zip"),
+    ("run {d}/Dahlquist.fmu --start-values k", "--start-values k: give NAME VALUE pairs"),
+    ("run {d}/Dahlquist.fmu --start-values k big", "k 'big': k is a Real variable; give a number"),
+    ("run {d}/Dahlquist.fmu --start-values kk 1", "Dahlquist has no variable 'kk'"),
+    ("run {d}/s.toml --step-size 1", "--step-size: only for an FMU run alone"),
     ("run {d}/params_list.toml", "blocks.plant.parameters = [1, 2]; give a table of start values"),
     ("run {d}/mapping_str.toml", "blocks.plant.mapping = 'x1'; give a table of port = variable"),
     ("run {d}/inputs_nums.toml", "blocks.plant.inputs = [1, 2]; give a list of port names"),
