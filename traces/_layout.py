@@ -107,7 +107,7 @@ def _walk_data_section(path, f, summary_start, found):
         if opcode == Opcode.CHUNK:
             chunks.add(position)
         elif opcode in _PARSED:
-            _PARSED[opcode](found, _record(path, f, position, length), position)
+            _parse(path, opcode, found, _record(path, f, position, length), position, position)
         position = body + length
     return chunks, False
 
@@ -144,6 +144,18 @@ def _add_metadata(found, stream, position):
 #: The data-section records ``layout`` reads, by opcode.
 _PARSED = {Opcode.SCHEMA: _add_schema, Opcode.CHANNEL: _add_channel,
            Opcode.METADATA: _add_metadata, Opcode.ATTACHMENT: _attachment}
+
+
+def _parse(path, opcode, found, stream, offset, where):
+    """Parse one schema, channel, metadata or attachment record into ``found`` (``offset``:
+    its position in the file, None inside a chunk); a damaged one is a TraceError naming
+    where it is (``where``: its byte, or its chunk's)."""
+    try:
+        _PARSED[opcode](found, stream, offset)
+    except (McapError, ValueError, EOFError, KeyError, struct.error) as e:
+        raise TraceError(f"{path}: the {Opcode(opcode).name.lower()} record at byte {where} is "
+                         f"damaged ({type(e).__name__}: {e}); `cosim trace recover {path} "
+                         f"recovered.mcap` keeps the intact chunks.") from None
 
 
 def read_attachment(path, info):
@@ -229,8 +241,9 @@ class Walked:
             if opcode == Opcode.CHUNK and top:
                 self._chunk(self.buffers[b][position:end], position, found)
             elif opcode in _PARSED:
-                _PARSED[opcode](found, ReadDataStream(io.BytesIO(
-                    self.buffers[b][position + _RECORD_HEAD.size:end])), position if top else None)
+                _parse(self.path, opcode, found, ReadDataStream(io.BytesIO(
+                    self.buffers[b][position + _RECORD_HEAD.size:end])),
+                    position if top else None, position if top else at)
             elif opcode == Opcode.DATA_END and top:
                 return position
         return None
