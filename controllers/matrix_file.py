@@ -4,6 +4,7 @@ One place for what both share: plain JSON (nested lists, row-major), errors
 that name the file and the missing keys, and numpy values made JSON-ready.
 """
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +47,11 @@ def read(path, required, optional, build, what):
     if missing:
         raise ValueError(f"{path}: {what} file lacks {', '.join(missing)}; a {what} needs "
                          f"{', '.join(required)}.")
+    ts = d.get("ts")
+    if "ts" in required and (isinstance(ts, bool) or not isinstance(ts, (int, float))
+                             or not math.isfinite(ts) or not ts > 0):
+        raise ValueError(f"{path}: ts = {json.dumps(ts)}; give the sample time, a positive "
+                         f"number of seconds.")
     if "provenance" in d and not isinstance(d["provenance"], dict):
         raise ValueError(f"{path}: provenance holds {_JSON_KINDS.get(type(d['provenance']))}; "
                          f"it is a JSON object (or leave it out).")

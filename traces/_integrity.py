@@ -41,6 +41,17 @@ def _recover_hint(path):
     return f"`cosim trace recover {path} recovered.mcap` keeps the intact chunks"
 
 
+def existing(path):
+    """``path`` as a Path, or TraceError when it is no file (missing, or a folder)."""
+    from pathlib import Path
+    path = Path(path)
+    if path.is_dir():
+        raise TraceError(f"{path} is a folder; give a trace file (.mcap).")
+    if not path.is_file():
+        raise TraceError(f"Trace file not found: {path}")
+    return path
+
+
 def open_mcap(path, f):
     """(summary start [bytes], reader, summary or None) of the MCAP file open as ``f``,
     checked first: TraceError if it does not start with the MCAP magic, is unfinished

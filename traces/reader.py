@@ -17,7 +17,7 @@ import numpy as np
 from mcap.exceptions import McapError
 
 from traces._chunks import NotIndexed, Selection, payload_columns
-from traces._integrity import TraceError, check_data_section, open_mcap
+from traces._integrity import TraceError, check_data_section, existing, open_mcap
 from traces.files import note_input
 from traces.naming import split_port
 from traces._layout import layout, walk
@@ -171,9 +171,7 @@ def read(path, channels=None):
         ``cosim trace recover``), damaged (a CRC or an index fails: the message
         names the chunk), or a channel is not float64 CDR.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise TraceError(f"Trace file not found: {path}")
+    path = existing(path)
     note_input(path)
     with open(path, "rb") as f:
         summary_start, reader, summary = open_mcap(path, f)

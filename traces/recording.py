@@ -24,7 +24,7 @@ import numpy as np
 
 from traces.cdr_columns import Layout, LayoutError
 from traces._chunks import ROW_GAP, NotIndexed, Selection, payload_columns
-from traces._integrity import TraceError, open_mcap
+from traces._integrity import TraceError, existing, open_mcap
 from traces._layout import layout, walk
 from traces.files import note_input
 
@@ -105,6 +105,7 @@ def columns(path, topics, keep=None, progress=None):
     each pass over it.  A topic the file's summary does not list is a TraceError
     that names the topics it does.
     """
+    path = existing(path)
     note_input(path)
     with open(path, "rb") as f:
         summary_start, _, summary = open_mcap(path, f)

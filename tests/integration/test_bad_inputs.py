@@ -56,6 +56,7 @@ def folder(tmp_path_factory):
         "provenance_str.json": json.dumps({**json.loads(
             (EXAMPLES / "two_mass_controller.json").read_text()), "provenance": "mine"}),
         "not_a_zip.fmu": "not a zip",
+        "ts_big.json": json.dumps({**true_model("TwoMass", 1e-4).to_dict(), "ts": "big"}),
         "nolinux.toml": system.replace('file = "TwoMass.fmu"', 'file = "NoLinux.fmu"'),
         "model5.json": "5",
         "not_json.json": "{",
@@ -141,6 +142,10 @@ CASES = [
     ("export-controller {d}/two_mass_controller.json -o {d}/bad-name.fmu", "C identifier"),
     ("trace info {d}/s.toml", "not an MCAP file"),
     ("trace info {d}/nothere.mcap", "Trace file not found"),
+    ("trace info {d}", "is a folder; give a trace file (.mcap)"),
+    ("identify --from-trace {d}/nothere.mcap --excite /a:b --accelerations /a:c -o {d}/m.json",
+     "Trace file not found"),
+    ("design {d}/ts_big.json -o {d}/C.json", 'ts_big.json: ts = "big"; give the sample time'),
     ("trace compare {d}/ok.mcap {d}/ok.mcap --tol -1", "--tol: -1"),
     ("trace compare {d}/ok.mcap {d}/ok.mcap --atol nan", "--atol: nan"),
     ("trace export {d}/ok.mcap --csv {d}/ok.mcap", "is the input file"),
