@@ -106,6 +106,9 @@ def _print_effect(effect):
 
 
 def cmd_analyse(args):
+    if args.before and not args.plot:
+        raise ValueError("analyse: --before draws a second controller in --plot's figure; "
+                         "give --plot too, or leave --before out.")
     check_outputs({"--plot": args.plot}, [args.controller, args.plant, args.before])
     controller = load_controller(args.controller)
     plant, source = model_for(args.plant, controller.ts)

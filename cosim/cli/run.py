@@ -137,6 +137,11 @@ def cmd_run(args):
     stop = system.stop_time if args.stop_time is None else args.stop_time
     step_count(stop, system.step_size, "--stop-time")  # before any FMU is loaded
     trace = args.trace or system.trace.get("path")
+    unused = [o for o, v in (("--trace-every", args.trace_every), ("--trace-channels",
+              args.trace_channels), ("--trace-compression", args.trace_compression)) if v]
+    if unused and not trace:
+        raise ValueError(f"{', '.join(unused)}: there is no trace to apply them to; give "
+                         f"--trace FILE (or a [trace] path in the system file).")
     check_outputs({"--trace": trace, "--output-file": args.output_file}, system.input_files())
     for warning in systems.coupling_warnings(system):
         print(f"cosim: warning: {warning}", file=sys.stderr)

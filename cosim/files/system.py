@@ -298,7 +298,7 @@ def _check_trace_options(path, trace, blocks):
 
 
 def _positive(path, key, value):
-    if not isinstance(value, (int, float)) or not value > 0:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
         raise SystemFileError(f"{path}: {key} = {value!r}; it must be a positive number of seconds.")
     return float(value)
 

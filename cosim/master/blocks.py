@@ -319,9 +319,13 @@ def _number(where, value, minimum=-np.inf, above=False):
         raise ValueError(f"{where} = {value!r}; give a finite number{bound}.")
 
 
-def _whole(where, value, minimum):
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ValueError(f"{where} = {value!r}; give a whole number >= {minimum}.")
+def _whole(where, value, minimum, maximum=2**62):
+    """A whole number from ``minimum`` to ``maximum`` (a seed, a hold, a register length:
+    beyond 2^62 nothing this master runs is that long, and numpy's integers end)."""
+    if isinstance(value, bool) or not isinstance(value, int) or not (
+            minimum <= value <= maximum):
+        raise ValueError(f"{where} = {value!r}; give a whole number from {minimum} to "
+                         f"{maximum}.")
 
 
 def _numbers(where, values, minimum=-np.inf):
@@ -367,7 +371,8 @@ _RULES = {
     "amplitude": _number, "offset": _number, "value": _number, "time": _number,
     "f0": lambda w, v: _number(w, v, 0.0), "f1": lambda w, v: _number(w, v, 0.0),
     "duration": lambda w, v: _number(w, v, 0.0, above=True),
-    "seed": lambda w, v: _whole(w, v, 0), "hold": lambda w, v: _whole(w, v, 1),
+    # a hold longer than the longest run (MAX_STEPS) holds nothing
+    "seed": lambda w, v: _whole(w, v, 0), "hold": lambda w, v: _whole(w, v, 1, 10**10),
     "values": _numbers,
     "band": _band, "lines": lambda w, v: _whole(w, v, 1),
     "period": lambda w, v: _number(w, v, 0.0, above=True),

@@ -86,7 +86,12 @@ def run(args):
         raise ValueError(f"paper: two studies have the same key ({', '.join(keys)}); each "
                          f"study's key names its files.")
     out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"-o {out}: is a file; give a folder for the report (new or "
+                         f"existing).")
+    if not out.parent.is_dir():
+        raise ValueError(f"-o {out}: the folder {out.parent} does not exist.")
+    out.mkdir(exist_ok=True)
     say = Log()
     say(f"cosim paper ({'quick' if args.quick else 'full'} preset, seed {args.seed}) -> {out}/")
     results = {"preset": "quick" if args.quick else "full", "seed": args.seed,

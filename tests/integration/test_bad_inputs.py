@@ -56,6 +56,10 @@ def folder(tmp_path_factory):
         "provenance_str.json": json.dumps({**json.loads(
             (EXAMPLES / "two_mass_controller.json").read_text()), "provenance": "mine"}),
         "not_a_zip.fmu": "not a zip",
+        "stop_true.toml": system.replace("stop_time = 5.0", "stop_time = true"),
+        "hold_huge.toml": system.replace(
+            'r2 = { kind = "sines", amplitudes = [1e-3], frequencies = [2.0], unit = "m" }',
+            'r2 = { kind = "white", std = 1.0, hold = 1000000000000000000 }'),
         "ts_big.json": json.dumps({**true_model("TwoMass", 1e-4).to_dict(), "ts": "big"}),
         "nolinux.toml": system.replace('file = "TwoMass.fmu"', 'file = "NoLinux.fmu"'),
         "model5.json": "5",
@@ -143,6 +147,14 @@ CASES = [
     ("trace info {d}/s.toml", "not an MCAP file"),
     ("trace info {d}/nothere.mcap", "Trace file not found"),
     ("trace info {d}", "is a folder; give a trace file (.mcap)"),
+    ("run {d}/stop_true.toml", "stop_time = True; it must be a positive number of seconds"),
+    ("run {d}/hold_huge.toml --stop-time 0.01", "hold = 1000000000000000000; give a whole "
+                                                 "number from 1 to 10000000000"),
+    ("run {d}/s.toml --stop-time 0.01 --trace-every 2", "--trace-every: there is no trace"),
+    ("analyse {d}/two_mass_controller.json --plant TwoMass --before {d}/two_mass_controller.json",
+     "--before draws a second controller in --plot's figure"),
+    ("paper --quick -o {d}/s.toml", "s.toml: is a file; give a folder"),
+    ("paper --quick -o {d}/no/such/folder", "the folder"),
     ("identify --from-trace {d}/nothere.mcap --excite /a:b --accelerations /a:c -o {d}/m.json",
      "Trace file not found"),
     ("design {d}/ts_big.json -o {d}/C.json", 'ts_big.json: ts = "big"; give the sample time'),
