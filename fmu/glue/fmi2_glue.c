@@ -95,7 +95,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
                                fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     BEGIN(fmi2SetupExperiment);
     (void)toleranceDefined, (void)tolerance, (void)stopTimeDefined, (void)stopTime;
-    comp->time = startTime;
+    comp->time = comp->start_time = startTime;
     return fmi2OK;
 }
 

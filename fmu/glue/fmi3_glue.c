@@ -122,7 +122,7 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
                                        fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
     BEGIN(fmi3EnterInitializationMode);
     (void)toleranceDefined, (void)tolerance, (void)stopTimeDefined, (void)stopTime;
-    comp->time = startTime;
+    comp->time = comp->start_time = startTime;
     comp->state = STATE_INITIALIZATION;
     return fmi3OK;
 }

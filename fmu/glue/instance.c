@@ -229,7 +229,7 @@ void terminate(ModelInstance *comp) {
 }
 
 void instance_reset(ModelInstance *comp) {
-    comp->time = 0.0;
+    comp->time = comp->start_time = 0.0;
     comp->state = STATE_INSTANTIATED;
     load_start_values(comp);
 }
@@ -385,18 +385,35 @@ void free_fmu_state(void **state) {
 /* ----------------------------------------------------------- Co-Simulation */
 
 #ifdef SAMPLE_TIME
-/* A step of h runs h / SAMPLE_TIME samples; any other h is refused rather than
- * rounded, since a controller sampled off its design rate is a different controller. */
+/* How far, in sample times, a step's end may lie from a sample instant.  A master
+ * that keeps time as a running float sum (t += h, as OMSimulator does) ends its
+ * steps off the grid by 8.7e-6 samples after a minute at 10 kHz (7.2e-5 with steps
+ * of h (1 +- 1e-7)), and may cut its last step to reach the stop time; a master
+ * sampling at another rate is off by a large fraction of a sample at once. */
+#define SAMPLE_PHASE_TOLERANCE 1e-3
+
+/* The sample instants are start_time + k * SAMPLE_TIME, counted from the master's
+ * time, never from a sum of steps, so no drift accumulates.  A step from t to t + h
+ * runs the samples k(t) ... k(t + h) - 1, its inputs held: none for a residual
+ * step far below the sample time.  A step that does not end on a sample instant is
+ * refused rather than rounded, since a controller sampled off its design rate is a
+ * different controller. */
+static double sample_index(const ModelInstance *comp, double t) {
+    return (t - comp->start_time) / SAMPLE_TIME;
+}
+
 static Status advance(ModelInstance *comp, const char *function, double t, double h) {
-    const double samples = h / SAMPLE_TIME;
-    const long n = (long)floor(samples + 0.5);
-    if (n < 1 || fabs(samples - (double)n) > 1e-9 * (double)n) {
-        log_error(comp, "%s at t = %.17g s: communicationStepSize %.17g s is not a whole "
-                  "multiple of the sample time %.17g s of " MODEL_IDENTIFIER "; step by "
-                  "n * %.17g s with n = 1, 2, ...", function, t, h, SAMPLE_TIME, SAMPLE_TIME);
+    const double end = sample_index(comp, t + h);
+    const double n = floor(end + 0.5) - floor(sample_index(comp, t) + 0.5);
+    if (fabs(end - floor(end + 0.5)) > SAMPLE_PHASE_TOLERANCE || n < 0) {
+        log_error(comp, "%s at t = %.17g s: the step of %.17g s ends at %.17g s, %.3g sample "
+                  "times from the nearest sample instant of " MODEL_IDENTIFIER " (start time "
+                  "+ k * %.17g s; at most %g allowed); step by n * %.17g s with n = 1, 2, ...",
+                  function, t, h, t + h, fabs(end - floor(end + 0.5)), SAMPLE_TIME,
+                  SAMPLE_PHASE_TOLERANCE, SAMPLE_TIME);
         return STATUS_ERROR;
     }
-    for (long i = 0; i < n; i++) {
+    for (long i = 0; i < (long)n; i++) {
         comp->outputs_stale = 1;
         if (model_update(comp) != STATUS_OK) return fail(comp);
     }

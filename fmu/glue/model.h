@@ -89,6 +89,7 @@ struct ModelInstance {
     double *v;               /* all variables, indexed by value reference */
     double *x, *rk4_scratch; /* the states while stepping (n_states), RK4 stages (5 n_states) */
     double time;             /* s */
+    double start_time;       /* s, of the experiment: sample instants count from it */
     InterfaceType type;
     MachineState state;
     int outputs_stale;       /* outputs must be recomputed before a read */

@@ -207,7 +207,7 @@ def test_a_step_runs_whole_samples_and_refuses_fractions(exported, controller):
             b.fmu.doStep(k * H, H)
         assert a.get(["u1", "u2"]) == b.get(["u1", "u2"])
         assert a.get(["u1", "u2"]) != [0.0, 0.0]
-        with pytest.raises(FmuError, match="not a whole multiple of the sample time"):
+        with pytest.raises(FmuError, match="from the nearest sample instant"):
             with a.errors("half a sample"):
                 a.fmu.doStep(3 * H, 1.5 * H)
 
