@@ -40,6 +40,8 @@ def run(args):
     except RuntimeError as e:  # the compiler failed, or an unsupported platform
         print(f"cosim export-controller: error: {e}", file=sys.stderr)
         return 2
+    for warning in result.warnings:
+        print(f"cosim: warning: {warning}", file=sys.stderr)
     print(f"{result.path}: {result.model_identifier}, {result.n_states} states, sample time "
           f"{result.ts:g} s, built in {time.perf_counter() - start:.2f} s\n"
           f"  inputs:  {', '.join(result.inputs)}\n  outputs: {', '.join(result.outputs)}")

@@ -1,9 +1,9 @@
 """An FMU run alone, as ``fmpy simulate`` runs it: ``cosim run MODEL.fmu``.
 
 The System has one block, the FMU (named after its model), with every output
-recorded; each Real or Float64 input is held at its start value by a constant signal
-block (``<input>`` of the block ``inputs``), as fmpy holds an input it is given no
-signal for.  The times follow fmpy's defaults:
+recorded; each scalar input (Real, Integer, Boolean, ...) is held at its start value
+by a constant signal block (``<input>`` of the block ``inputs``), as fmpy holds an
+input it is given no signal for (a String input keeps its start value).  The times follow fmpy's defaults:
 
 - ``stop_time``: the DefaultExperiment's stopTime, else 1 s;
 - ``step_size``: the DefaultExperiment's stepSize where it is given and positive,
@@ -33,20 +33,23 @@ def load(path, stop_time=None, step_size=None, start_values=None):
     given = float(experiment.stepSize) if experiment and experiment.stepSize else 0.0
     step = step_size or (given if given > 0 else 10 ** (round(math.log10(stop)) - 3))
     name = md.modelName if md.modelName.isidentifier() else "fmu"
-    inputs = [v for v in md.modelVariables if v.causality == "input"]
-    other = [f"{v.name} ({v.type})" for v in inputs if v.type not in _REAL]
-    if other:
-        raise SystemFileError(f"{path}: inputs {', '.join(other)} are not Real; cosim run holds "
-                              f"only Real inputs at their start values. Run the FMU from a "
-                              f"system file that connects them.")
+    # String, Binary and Clock inputs cannot be ports: they keep their start values
+    inputs = [v for v in md.modelVariables if v.causality == "input"
+              and v.type not in ("String", "Binary", "Clock") and not v.dimensions]
     blocks = {name: {"type": "fmu", "file": str(path.resolve()), "parameters": {
         key: _typed(path, md, key, text) for key, text in (start_values or {}).items()}}}
     connections = [(f"{INPUTS}.{v.name}", f"{name}.{v.name}") for v in inputs]
     if inputs:
         blocks[INPUTS] = {"type": "signal", **{
-            v.name: {"kind": "constant", "value": float(v.start or 0.0)} for v in inputs}}
+            v.name: {"kind": "constant", "value": _number(v.start)} for v in inputs}}
     text = f"# {path.name} run alone (cosim.files.fmu_alone)\n"
     return System(path, text, step, stop, connections, blocks, {}, "gauss-seidel", {})
+
+
+def _number(start):
+    """An input's start value (text in the model description) as a port value."""
+    text = str(start or 0).strip().lower()
+    return {"true": 1.0, "false": 0.0}.get(text, float(text) if text else 0.0)
 
 
 def _typed(path, md, name, text):

@@ -14,8 +14,11 @@ another tool into a ``cosim.files.system.System``, so ``cosim run``, ``replay`` 
   FMU's unit names read by ``cosim.fmi.units``) are converted linearly, and
   connectors of other dimensions are refused;
 - ``DefaultExperiment``: the stop time, and the step size from the OSP
-  ``FixedStepAlgorithm`` annotation or our own (``MASTER_ANNOTATION``, which also
-  gives the coupling).  Without a coupling, Jacobi, as SSP tools couple.
+  ``FixedStepAlgorithm`` annotation (libcosim's), OMSimulator's ``FixedStepMaster``
+  or our own (``MASTER_ANNOTATION``, which also gives the coupling); where several
+  are given they must agree.  Without a coupling, Jacobi, as libcosim and FMPy
+  couple (OMSimulator propagates within a step in dependency order, as our
+  ``gauss-seidel`` does).
 
 Anything else that changes the meaning of the system (nested systems, signal
 dictionaries, parameter mappings, other transformations, Model Exchange or
@@ -43,12 +46,15 @@ NAMESPACES = {
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
     "lc": "urn:linkage-cosim:ssp",
+    "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
 }
 #: The SSD's name at the package root, as the standard fixes it.
 SSD_NAME = "SystemStructure.ssd"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
-#: Annotation types: libcosim's fixed-step algorithm, and our master's step and coupling.
+#: Annotation types: libcosim's fixed-step algorithm, OMSimulator's fixed-step master (on
+#: the ssd:System), and our master's step and coupling.
 OSP_ANNOTATION = "com.opensimulationplatform"
+OMS_ANNOTATION = "org.openmodelica"
 MASTER_ANNOTATION = "org.linkage-cosim.master"
 #: SSP value types our master's FMU blocks take as start values.
 def _xs_boolean(text):
@@ -350,15 +356,27 @@ def _map_input(block, port, factor, offset):
     block["mapping"][port] = {"variable": port, "scale": 1.0 / factor, "offset": -offset / factor}
 
 
+#: Where a package may give its step size [s]: libcosim's, OMSimulator's and our own annotation.
+_STEP_ANNOTATIONS = [("osp", "FixedStepAlgorithm", "baseStepSize"),
+                     ("oms", "FixedStepMaster", "stepSize"), ("lc", "Master", "stepSize")]
+
+
 def _experiment(package, root):
     """(step size [s], stop time [s], coupling) from the DefaultExperiment."""
     experiment = root.find(tag("ssd", "DefaultExperiment"))
     stop = _seconds(package, experiment, "stopTime", 1.0)
-    step = _seconds(package, root.find(f".//{tag('osp', 'FixedStepAlgorithm')}"), "baseStepSize")
+    steps = {f"{prefix}:{name} {attribute}": _seconds(package, root.find(f".//{tag(prefix, name)}"),
+                                                     attribute)
+             for prefix, name, attribute in _STEP_ANNOTATIONS}
+    given = {where: value for where, value in steps.items() if value is not None}
+    if len(set(given.values())) > 1:
+        package.fail("its step sizes differ: " + ", ".join(f"{w} = {v!r} s" for w, v in
+                                                            given.items()))
+    step = next(iter(given.values()), None)
     coupling = "jacobi"
     ours = root.find(f".//{tag('lc', 'Master')}")
     if ours is not None:
-        step, coupling = _seconds(package, ours, "stepSize", step), ours.get("coupling", coupling)
+        coupling = ours.get("coupling", coupling)
         if coupling not in COUPLINGS:
             package.fail(f"lc:Master coupling = {coupling!r}; valid: {', '.join(COUPLINGS)}")
     if step is None:

@@ -20,7 +20,9 @@ Any other block type is refused by name.  In the SSD:
   typed as the FMU declares the variable;
 - ``DefaultExperiment`` carries the stop time and the step size twice: as the OSP
   ``FixedStepAlgorithm`` annotation libcosim reads, and as our own annotation
-  that also gives the system's coupling (``cosim.files.ssp``).
+  that also gives the system's coupling (``cosim.files.ssp``); the ``ssd:System``
+  carries it a third time, as the ``oms:FixedStepMaster`` annotation OMSimulator
+  reads (it reads no other, and runs at its default 1e-3 s without it).
 """
 import dataclasses
 import shutil
@@ -161,10 +163,20 @@ def _description(system, models, resources, notes):
         connections = ET.SubElement(top, ssp.tag("ssd", "Connections"))
         for src, dst in system.connections:
             _connection(connections, system, models, src, dst, notes)
+    _omsimulator_master(top, system)
     _units(root, models)
     _default_experiment(root, system)
     ET.indent(root)
     return ET.tostring(root, encoding="unicode", xml_declaration=True) + "\n"
+
+
+def _omsimulator_master(top, system):
+    annotations = ET.SubElement(top, ssp.tag("ssd", "Annotations"))
+    oms = ET.SubElement(annotations, ssp.tag("ssc", "Annotation"), {"type": ssp.OMS_ANNOTATION})
+    information = ET.SubElement(ET.SubElement(oms, ssp.tag("oms", "Annotations")),
+                                ssp.tag("oms", "SimulationInformation"))
+    ET.SubElement(information, ssp.tag("oms", "FixedStepMaster"),
+                  {"description": "oms-ma", "stepSize": repr(system.step_size)})
 
 
 def _units(root, models):

@@ -322,6 +322,56 @@ class FmuBlockBase(Block):
                                f"{md.modelName}: {', '.join(valid)}.")
             self._check_port_type(port, name, var)
 
+    #: The type whose ports go through the fast raw calls ("Real" or "Float64"), and
+    #: {FMI type: fmpy getter/setter suffix} of the port types that go through fmpy's calls.
+    FAST_TYPE, TYPED_PORTS = None, {}
+
+    def _typed(self, md, ports):
+        """{fmpy type: (port indices, value references)} of the ``ports`` not of FAST_TYPE."""
+        groups = {}
+        for i, port in enumerate(ports):
+            kind = _variable(md, self.variable_name(port), self.name).type
+            if kind != self.FAST_TYPE:
+                indices, vrs = groups.setdefault(self.TYPED_PORTS[kind], ([], []))
+                indices.append(i)
+                vrs.append(self.instance.vr(self.variable_name(port)))
+        return {kind: (np.array(i), vrs) for kind, (i, vrs) in groups.items()}
+
+    @staticmethod
+    def _fast_ports(ports, typed, values):
+        """(indices of the FAST_TYPE ports, the buffer the raw calls use): ``values``
+        itself when every port is of FAST_TYPE."""
+        other = {int(i) for indices, _ in typed.values() for i in indices}
+        fast = [i for i in range(len(ports)) if i not in other]
+        return fast, values if not other else np.zeros(len(fast))
+
+    def _write_typed(self, k):
+        """The typed inputs through fmpy's setters; the fast ones into their buffer."""
+        self._u_buffer[:] = self._u_fmu[self._u_fast]
+        for kind, (indices, vrs) in self.typed_inputs.items():
+            values = self._u_fmu[indices]
+            self._typed_call(kind, k, vrs, [bool(v) for v in values] if kind == "Boolean"
+                             else [float(v) for v in values] if kind.startswith("Float")
+                             else [int(round(v)) for v in values])
+
+    def _read_typed(self, k):
+        """The fast outputs from their buffer; the typed ones through fmpy's getters."""
+        self._y_fmu[self._y_fast] = self._y_buffer
+        for kind, (indices, vrs) in self.typed_outputs.items():
+            self._y_fmu[indices] = self._typed_call(kind, k, vrs)
+
+    def _typed_call(self, kind, k, vrs, values=None):
+        """fmpy's get or set of one type's values (as float64 when read); a status above
+        Warning stops the run as the fast calls do."""
+        direction = "get" if values is None else "set"
+        try:
+            if values is None:
+                return np.array(getattr(self.instance.fmu, f"get{kind}")(vrs), dtype=float)
+            getattr(self.instance.fmu, f"set{kind}")(vrs, values)
+        except Exception as e:  # fmpy raises FMICallException, carrying the status
+            self._fail(f"{self.FMI_PREFIX}{direction.capitalize()}{kind}", k,
+                       getattr(e, "status", 3))
+
     def _write_ops(self, program):
         """_u_fmu to the FMU (the version's set calls)."""
         raise NotImplementedError

@@ -28,7 +28,7 @@ import numpy as np
 
 from traces.files import atomic_output, check_folder, refuse_inputs
 
-from controllers import rotation
+from controllers import robustness_report, rotation
 from controllers.controller_file import Controller, load
 
 #: The linkage's raw outputs that replace (y_acc1, y_acc2) with ``rotation=True``.
@@ -61,6 +61,8 @@ class Exported:
     outputs: list
     n_states: int
     ts: float
+    warnings: list  # what would go wrong in other masters, for the user to read
+
 
 
 def source_folder():
@@ -353,7 +355,35 @@ def export(controller, output, rotation=False):
                              controller.ts, feedthrough=bool(np.any(controller.D)))
     inputs, _ = fmu_ports(controller, rotation)
     return Exported(output, output.stem, guid, [n for n, _, _ in inputs],
-                    list(controller.outputs), controller.n_states, controller.ts)
+                    list(controller.outputs), controller.n_states, controller.ts,
+                    master_warnings(controller, source_name))
+
+
+#: Which masters couple so, and the design timing that fits them.
+_COUPLING_HINTS = {"jacobi": "libcosim, ecos and FMPy couple so; `cosim design --timing "
+                             "delayed` fits them.",
+                   "gauss-seidel": "our master and OMSimulator couple so; `cosim design "
+                                   "--timing paper` fits them."}
+
+
+def master_warnings(controller, source_name):
+    """Where the FMU's design timing does not fit a master's coupling, with the numbers of
+    the design's own analysis (its robustness report) where the file holds one.
+
+    A 'paper' design samples y(k) after the plant's step, as Gauss-Seidel masters (ours,
+    OMSimulator) couple; libcosim, ecos and FMPy couple Jacobi-style, a sample older."""
+    report = robustness_report.of(controller, source_name)
+    unstable = {c: v for c, v in (report.couplings.items() if report else ()) if not v.stable}
+    out = [f"{source_name}: its design analysis finds the loop UNSTABLE under {coupling} "
+           f"coupling (rho(A_cl) = {verdict.closed_loop_spectral_radius:.4g}); "
+           + _COUPLING_HINTS[coupling] for coupling, verdict in unstable.items()]
+    if controller.timing == "paper" and "jacobi" not in unstable:
+        out.append(f"{source_name} has 'paper' timing: it fits Gauss-Seidel masters (ours, "
+                   f"OMSimulator) only; libcosim, ecos and FMPy couple Jacobi-style, where "
+                   f"such designs are usually unstable" + ("" if report else
+                                                          " (check with `cosim analyse`)")
+                   + ". `cosim design --timing delayed` fits them.")
+    return out
 
 
 def _zipped(stage):

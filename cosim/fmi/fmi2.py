@@ -5,12 +5,12 @@ The parts FMI 2.0 and 3.0 share are ``cosim.fmi.base``'s; FMI 3.0's own are ``co
 import shutil
 
 import fmpy
-import numpy as np
 from fmpy.fmi2 import FMU2Model, FMU2Slave, fmi2Terminated
 
 from .errors import FmuTerminated
-from .base import (_PORT_TYPES, FmuBlockBase, FmuError, FmuLog, InstanceBase, _variable,
+from .base import (_PORT_TYPES, FmuBlockBase, FmuError, FmuLog, InstanceBase,
                    declares_feedthrough, load_binary, read_fmu, start_value, variable)
+
 
 class Instance(InstanceBase):
     """One instantiated FMU (Co-Simulation or Model Exchange) with its log.
@@ -97,6 +97,8 @@ class FmuBlock(FmuBlockBase):
     Parameters: those of ``FmuBlockBase``.
     """
 
+    FAST_TYPE, TYPED_PORTS, FMI_PREFIX = "Real", _PORT_TYPES, "fmi2"
+
     def _open(self, path, name):
         return Instance(path, "CoSimulation", instance_name=name)
 
@@ -113,30 +115,12 @@ class FmuBlock(FmuBlockBase):
                                                  for ports in (self.inputs, self.outputs))
         self.feedthrough = declares_feedthrough(md, [self.variable_name(p) for p in self.outputs])
         # fmi2Get/SetReal take the Real ports only: with typed ones, through a buffer of them
-        self._u_real, self._u_buffer = self._real_ports(self.inputs, self.typed_inputs, self._u_fmu)
-        self._y_real, self._y_buffer = self._real_ports(self.outputs, self.typed_outputs, self._y_fmu)
-        self._u_vr = self._references([self.inputs[i] for i in self._u_real])
-        self._y_vr = self._references([self.outputs[i] for i in self._y_real])
+        self._u_fast, self._u_buffer = self._fast_ports(self.inputs, self.typed_inputs, self._u_fmu)
+        self._y_fast, self._y_buffer = self._fast_ports(self.outputs, self.typed_outputs, self._y_fmu)
+        self._u_vr = self._references([self.inputs[i] for i in self._u_fast])
+        self._y_vr = self._references([self.outputs[i] for i in self._y_fast])
         dll = self.instance.fmu.dll
         self._set, self._get, self._step = dll.fmi2SetReal, dll.fmi2GetReal, dll.fmi2DoStep
-
-    def _typed(self, md, ports):
-        groups = {}
-        for i, port in enumerate(ports):
-            kind = _variable(md, self.variable_name(port), self.name).type
-            if kind != "Real":
-                indices, vrs = groups.setdefault(_PORT_TYPES[kind], ([], []))
-                indices.append(i)
-                vrs.append(self.instance.vr(self.variable_name(port)))
-        return {kind: (np.array(i), vrs) for kind, (i, vrs) in groups.items()}
-
-    @staticmethod
-    def _real_ports(ports, typed, values):
-        """(indices of the Real ports, the buffer fmi2Get/SetReal use): ``values`` itself
-        when every port is Real."""
-        other = {int(i) for indices, _ in typed.values() for i in indices}
-        real = [i for i in range(len(ports)) if i not in other]
-        return real, values if not other else np.zeros(len(real))
 
     def initialize(self, h, n_steps):
         self._h = h
@@ -164,11 +148,11 @@ class FmuBlock(FmuBlockBase):
     def _write_ops(self, program):
         if self.typed_inputs:
             program.call(self._write_typed)
-        program.add("SET_REAL", len(self._u_real), src=self._u_buffer, vr=self._u_vr, c=self._c,
+        program.add("SET_REAL", len(self._u_fast), src=self._u_buffer, vr=self._u_vr, c=self._c,
                     fn=self._set, failure=(self._fail, "fmi2SetReal"))
 
     def _read_ops(self, program):
-        program.add("GET_REAL", len(self._y_real), dst=self._y_buffer, vr=self._y_vr, c=self._c,
+        program.add("GET_REAL", len(self._y_fast), dst=self._y_buffer, vr=self._y_vr, c=self._c,
                     fn=self._get, failure=(self._fail, "fmi2GetReal"))
         if self.typed_outputs:
             program.call(self._read_typed)
@@ -176,31 +160,3 @@ class FmuBlock(FmuBlockBase):
     def _step_ops(self, program):
         program.add("DO_STEP", c=self._c, fn=self._step, failure=(self._fail, "fmi2DoStep"))
 
-    def _write_typed(self, k):
-        """The typed inputs through fmpy's setters; the Real ones into their buffer."""
-        self._u_buffer[:] = self._u_fmu[self._u_real]
-        for kind, (indices, vrs) in self.typed_inputs.items():
-            values = self._u_fmu[indices]
-            self._typed_call(kind, k, vrs, [int(round(v)) for v in values]
-                             if kind == "Integer" else [bool(v) for v in values])
-
-    def _read_typed(self, k):
-        """The Real outputs from their buffer; the typed ones through fmpy's getters."""
-        self._y_fmu[self._y_real] = self._y_buffer
-        for kind, (indices, vrs) in self.typed_outputs.items():
-            self._y_fmu[indices] = self._typed_call(kind, k, vrs)
-
-    def _typed_call(self, kind, k, vrs, values=None):
-        """fmpy's get/set of Integer or Boolean values (as float64 when read); a status above
-        fmi2Warning stops the run as the Real calls do."""
-        direction = "get" if values is None else "set"
-        try:
-            if values is None:
-                return np.array(getattr(self.instance.fmu, f"get{kind}")(vrs), dtype=float)
-            getattr(self.instance.fmu, f"set{kind}")(vrs, values)
-        except Exception as e:  # fmpy raises FMICallException, carrying the status
-            self._fail(f"fmi2{direction.capitalize()}{kind}", k, getattr(e, "status", e))
-
-
-#: FMI 2.0 port types besides Real, by the name of their getter and setter (an
-#: Enumeration goes through the Integer functions).

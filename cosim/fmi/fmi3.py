@@ -4,10 +4,13 @@
 constructor, ports, start values, mapping (``port = scale * variable +
 offset``), units and error messages.  The differences are FMI's own:
 
-- ports are scalar ``Float64`` variables (FMI 2.0: ``Real``);
+- ports are scalar variables of a numeric, Boolean or Enumeration type; the
+  ``Float64`` ones go through the fast raw calls, the others through fmpy's
+  typed getters and setters, as float64 port values (FMI 2.0: ``Real``, and
+  Integer, Enumeration, Boolean through fmpy);
 - a step is ``fmi3DoStep``, whose out-arguments can ask the master to stop
-  (``terminateSimulation``) or report a step cut short (``earlyReturn``).  The
-  master has no use for either, so both end the run with an error.
+  (``terminateSimulation``, a clean end of the run) or report a step cut short
+  (``earlyReturn``, an error: the master needs every full step).
 
 The instance is created without Event Mode and without early return, so an
 FMU handles its events inside ``fmi3DoStep``; ``eventHandlingNeeded`` is then
@@ -33,6 +36,10 @@ _STATUS = ["fmi3OK", "fmi3Warning", "fmi3Discard", "fmi3Error", "fmi3Fatal"]
 _SETTERS = {t: f"set{t}" for t in ("Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16",
                                    "Int32", "UInt32", "Int64", "UInt64", "Boolean", "String")}
 _SETTERS["Enumeration"] = "setInt64"  # FMI 3.0 passes enumerations as Int64
+#: FMI 3.0 port types besides Float64, by the suffix of fmpy's getter and setter
+_TYPED_PORTS = {t: t for t in ("Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32",
+                               "Int64", "UInt64", "Boolean")}
+_TYPED_PORTS["Enumeration"] = "Int64"
 
 
 class Fmu3Log(FmuLog):
@@ -118,7 +125,7 @@ class Fmu3Block(FmuBlockBase):
     ``FmuBlock``; only the FMI calls differ.
 
     Parameters: those of ``cosim.fmi.base.FmuBlockBase``; each port must map to a
-    scalar Float64 variable of its causality.
+    scalar variable of its causality, of type Float64 or one of ``_TYPED_PORTS``.
 
     Raises
     ------
@@ -129,14 +136,17 @@ class Fmu3Block(FmuBlockBase):
         time and hold the FMU's log.
     """
 
+    FAST_TYPE, TYPED_PORTS, FMI_PREFIX = "Float64", _TYPED_PORTS, "fmi3"
+
     def _open(self, path, name):
         return Instance3(path, instance_name=name)
 
     def _check_port_type(self, port, name, var):
-        if var.type != "Float64" or var.dimensions:
+        if (var.type != "Float64" and var.type not in _TYPED_PORTS) or var.dimensions:
             kind = "an array" if var.dimensions else var.type
             raise FmuError(f"{self.name}: port '{port}' ('{name}') is {kind}; ports must be "
-                           f"scalar Float64.")
+                           f"scalars of type Float64, {', '.join(_TYPED_PORTS)} (a String "
+                           f"is a start value).")
 
     def _bind(self, md):
         """Value references, pointers to the FMU-side buffers, and the three per-step
@@ -146,14 +156,22 @@ class Fmu3Block(FmuBlockBase):
         without argtypes: ctypes then passes the prebuilt arguments as they are,
         where fmpy's argtypes convert every argument at every call (2-3x the cost
         of the call, see docs/fmi3.md).  The tuples follow the fmi3 prototypes.
+        Ports of other types are grouped by type (``typed_inputs``, ``typed_outputs``:
+        {fmpy type: (port indices, value references)}) and go through fmpy's calls.
         """
-        self._u_vr = self._references(self.inputs)
-        self._y_vr = self._references(self.outputs)
-        self._u_ptr = self._u_fmu.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
-        self._y_ptr = self._y_fmu.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        self.typed_inputs, self.typed_outputs = (self._typed(md, ports)
+                                                 for ports in (self.inputs, self.outputs))
+        self._u_fast, self._u_buffer = self._fast_ports(self.inputs, self.typed_inputs,
+                                                        self._u_fmu)
+        self._y_fast, self._y_buffer = self._fast_ports(self.outputs, self.typed_outputs,
+                                                        self._y_fmu)
+        self._u_vr = self._references([self.inputs[i] for i in self._u_fast])
+        self._y_vr = self._references([self.outputs[i] for i in self._y_fast])
+        self._u_ptr = self._u_buffer.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        self._y_ptr = self._y_buffer.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
         dll = self.instance.fmu.dll
         instance = ctypes.c_void_p(self.instance.fmu.component)
-        n_u, n_y = ctypes.c_size_t(len(self.inputs)), ctypes.c_size_t(len(self.outputs))
+        n_u, n_y = ctypes.c_size_t(len(self._u_fast)), ctypes.c_size_t(len(self._y_fast))
         # dll[name] makes a new function object (restype int, the fmi3Status), so
         # fmpy's own calls keep their argtypes.
         self._set_float64, self._get_float64, self._do_step = (
@@ -197,6 +215,8 @@ class Fmu3Block(FmuBlockBase):
         program.call(self._step_fmu)
 
     def _write_inputs(self, k):
+        if self.typed_inputs:
+            self._write_typed(k)
         status = self._set_float64(*self._set_args)
         if status > 1:
             self._fail("fmi3SetFloat64", k, status)
@@ -205,6 +225,8 @@ class Fmu3Block(FmuBlockBase):
         status = self._get_float64(*self._get_args)
         if status > 1:
             self._fail("fmi3GetFloat64", k, status)
+        if self.typed_outputs:
+            self._read_typed(k)
 
     def _step_fmu(self, k):
         self._time.value = k * self._h

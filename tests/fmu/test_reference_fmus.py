@@ -16,10 +16,10 @@ from cosim.cli import main
 from traces.reader import read
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "reference_fmus"
-#: (FMI version, model): ours against the reference at each of our rows.  FMI 3.0's
-#: Stair has an Int32 output, which our FMI 3.0 block does not take as a port yet.
-CASES = [(v, m) for v in ("fmi2", "fmi3") for m in ("BouncingBall", "Dahlquist", "VanDerPol")]
-CASES.append(("fmi2", "Stair"))
+#: (FMI version, model): ours against the reference at each of our rows.  Stair's
+#: output is an Integer (FMI 2.0) or Int32 (FMI 3.0), through fmpy's typed calls.
+CASES = [(v, m) for v in ("fmi2", "fmi3")
+         for m in ("BouncingBall", "Dahlquist", "Stair", "VanDerPol")]
 
 
 def _reference(model):
@@ -50,8 +50,9 @@ def test_a_reference_fmu_alone_equals_its_reference_output(tmp_path, capsys, ver
         np.testing.assert_allclose(ours[name], reference[rows, i], rtol=1e-12, atol=1e-12,
                                    err_msg=f"{model} {name}")
     if model == "Stair":
-        assert "the FMU ended the simulation at t = 8.8 s (fmi2DoStep returned fmi2Discard " \
-               "with fmi2Terminated)" in err
+        assert ("the FMU ended the simulation at t = 8.8 s (fmi2DoStep returned fmi2Discard "
+                "with fmi2Terminated)" if version == "fmi2" else "the FMU ended the simulation "
+                "(fmi3DoStep's terminateSimulation) in the step from t = 8.8 s to 9 s") in err
         assert ours.time[-1] == pytest.approx(8.8) and ours["counter"][-1] == 9
     else:
         assert ours.time[-1] == pytest.approx(times[-1])

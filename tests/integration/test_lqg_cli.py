@@ -99,3 +99,23 @@ def test_design_from_a_model_file_does_not_import_python_control(tmp_path):
             "print(status, sorted(m for m in ('control', 'matplotlib', 'scipy.signal') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.splitlines()[-1] == "0 []"
+
+
+@pytest.mark.parametrize("timing", ["paper", "delayed"])
+def test_export_controller_warns_where_other_masters_couple_against_the_design(
+        tmp_path, capsys, timing):
+    """The design's own analysis decides: a 'paper' design is unstable under Jacobi
+    coupling (libcosim, ecos, FMPy), so its FMU's export says so; a 'delayed' one is
+    stable under both couplings, and its export is quiet."""
+    design = tmp_path / f"{timing}.json"
+    assert main(["design", "TwoMass", "-o", str(design), "--timing", timing, "--json"]) == 0
+    verdicts = json.loads(capsys.readouterr().out)["robustness"]["couplings"]
+    assert main(["export-controller", str(design), "-o", str(tmp_path / "C.fmu")]) == 0
+    err = capsys.readouterr().err
+    if verdicts["jacobi"]["stable"]:
+        assert timing == "delayed" and "warning" not in err
+    else:
+        assert timing == "paper"
+        assert (f"warning: {design.name}: its design analysis finds the loop UNSTABLE under "
+                f"jacobi coupling (rho(A_cl) = ") in err
+        assert "libcosim, ecos and FMPy couple so; `cosim design --timing delayed`" in err

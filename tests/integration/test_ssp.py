@@ -14,6 +14,7 @@ import textwrap
 import zipfile
 
 from pathlib import Path
+from xml.etree import ElementTree
 
 import numpy as np
 import pytest
@@ -295,6 +296,51 @@ def test_a_hand_written_package_runs_in_libcosim_and_our_master_alike(tmp_path, 
     for i, port in enumerate(record):
         assert np.max(np.abs(ours[port])) > 1e-7  # the offset moves the pair
         assert np.max(np.abs(theirs[:, i] - ours[port])) <= 1e-9, port
+
+
+_OMS_STEP = """
+        <ssd:Annotations>
+          <ssc:Annotation type="org.openmodelica">
+            <oms:Annotations><oms:SimulationInformation>
+              <oms:FixedStepMaster description="oms-ma" stepSize="{step}"/>
+            </oms:SimulationInformation></oms:Annotations>
+          </ssc:Annotation>
+        </ssd:Annotations>"""
+
+
+def _with_oms_step(ssd, step):
+    """The SSD with OMSimulator's step annotation on its ssd:System, as OMSimulator writes it."""
+    ssd = ssd.replace("<ssd:SystemStructureDescription", "<ssd:SystemStructureDescription "
+                      f'xmlns:oms="{ssp.NAMESPACES["oms"]}"', 1)
+    return ssd.replace("</ssd:Connections>", "</ssd:Connections>" + _OMS_STEP.format(step=step), 1)
+
+
+def test_export_writes_omsimulator_s_step_annotation(linkage_package):
+    """OMSimulator reads only its own annotation; without it, it runs at 1e-3 s."""
+    system, package = linkage_package
+    root = ElementTree.fromstring(zipfile.ZipFile(package).read(ssp.SSD_NAME))
+    top = root.find(ssp.tag("ssd", "System"))
+    master = top.find(f"./{ssp.tag('ssd', 'Annotations')}/{ssp.tag('ssc', 'Annotation')}"
+                      f"[@type='org.openmodelica']//{ssp.tag('oms', 'FixedStepMaster')}")
+    assert float(master.get("stepSize")) == system.step_size
+
+
+def test_a_package_with_omsimulator_s_step_alone_reads_it(tmp_path, two_mass):
+    ssd = _with_oms_step(textwrap.dedent(_HAND_SSD.format(u1_type="Real", annotations="")),
+                         "2e-4")
+    package = _package(tmp_path, ssd, [("resources/TwoMass.fmu", two_mass)], ssv=_SSV)
+    xmlschema.XMLSchema(str(SCHEMA)).validate(zipfile.ZipFile(package).read(ssp.SSD_NAME).decode())
+    assert ssp.load(package).step_size == 2e-4
+
+
+def test_step_annotations_that_disagree_are_refused(tmp_path, two_mass):
+    ssd = _with_oms_step(textwrap.dedent(_HAND_SSD.format(u1_type="Real", annotations=_OSP_STEP)),
+                         "1e-3")
+    package = _package(tmp_path, ssd, [("resources/TwoMass.fmu", two_mass)], ssv=_SSV)
+    with pytest.raises(SystemFileError, match=r"its step sizes differ: osp:FixedStepAlgorithm "
+                                              r"baseStepSize = 0.0001 s, oms:FixedStepMaster "
+                                              r"stepSize = 0.001 s"):
+        ssp.load(package)
 
 
 def test_export_ssp_of_a_loaded_package_round_trips(tmp_path, two_mass):
