@@ -82,12 +82,13 @@ def export(system, output):
 
 
 def _warnings(system):
-    """Other SSP tools couple Jacobi-style: what would go wrong there."""
+    """libcosim and FMPy couple Jacobi-style: what would go wrong there.  (OMSimulator
+    propagates in dependency order, as our gauss-seidel coupling does.)"""
     out = []
     if system.coupling != "jacobi":
         out.append(f"{system.path}: coupling is {system.coupling!r}; the package records it for "
-                   f"our master, but other SSP tools (libcosim, FMPy) run Jacobi coupling. "
-                   f"Check it first: cosim run {system.path} --coupling jacobi")
+                   f"our master, and OMSimulator couples so too, but libcosim and FMPy run "
+                   f"Jacobi coupling. Check it first: cosim run {system.path} --coupling jacobi")
     return out + coupling_warnings(dataclasses.replace(system, coupling="jacobi"))
 
 

@@ -19,7 +19,7 @@ from cosim.cli import main
 from cosim.master.diagram import Diagram
 from cosim.master.simulator import simulate
 from support import DATA
-from support.external_masters import run_ecos, run_libcosim
+from support.external_masters import omsimulator, run_ecos, run_libcosim, run_omsimulator
 
 H = 1e-4
 STOP = 5.0
@@ -56,11 +56,11 @@ def loop(fmu_set, controller="controller"):
             "reference": fmu_set["reference"]}
 
 
-def ours(fmu_set, coupling):
+def ours(fmu_set, coupling, controller="controller"):
     """Our master on the same three FMUs and wires, recording RECORD."""
     blocks = [FmuBlock(name, path, start_values={k.split(".")[1]: v for k, v in COMMANDS.items()}
                        if name == "reference" else None)
-              for name, path in loop(fmu_set).items()]
+              for name, path in loop(fmu_set, controller).items()]
     result = simulate(Diagram(blocks, [(s, d) for s, d in WIRES], coupling), H, STOP)
     return np.column_stack([result[q] for q in RECORD])
 
@@ -109,3 +109,21 @@ def test_paper_timing_controller_fmu_fails_in_libcosim_with_the_fmu_message(fmu_
     with pytest.raises(RuntimeError, match="libcosim stopped at t = 0.00[0-9]+ s: .*became"):
         run_libcosim(loop(fmu_set, "paper_controller"), WIRES, H, int(round(0.1 / H)), RECORD,
                      start_values=COMMANDS)
+
+
+@pytest.mark.skipif(omsimulator() is None, reason="no OMSimulator executable on the PATH "
+                    "(docs/ssp.md, 'OMSimulator': how to build one)")
+@pytest.mark.parametrize("controller", ["controller", "paper_controller"])
+def test_controller_fmu_tracks_in_omsimulator_as_under_gauss_seidel(fmu_set, tmp_path,
+                                                                    controller):
+    """OMSimulator's fixed-step master propagates the outputs within a step in dependency
+    order: our Gauss-Seidel loop, where the paper's timing holds, so both designs track.
+    Its time is a running sum with a cut last step, which the sampled FMUs take."""
+    n = int(round(STOP / H))
+    theirs = run_omsimulator(loop(fmu_set, controller), WIRES, H, n, RECORD,
+                             start_values=COMMANDS, folder=tmp_path)
+    assert theirs.shape == (n + 1, 4) and np.all(np.isfinite(theirs))
+    same = ours(fmu_set, "gauss-seidel", controller)
+    assert np.max(np.abs(theirs - same)) <= 1e-9  # m; measured 1e-12 m (closing note)
+    assert np.all(np.abs(tracking(theirs) - tracking(same)) <= 0.005)
+    assert np.all(tracking(theirs) < 0.10)

@@ -31,7 +31,7 @@ from cosim.files.ssp_export import export
 from cosim.files.ssp_fmus import rotation_fmu, signal_fmu
 from cosim.files.system import SystemFileError, fmu_block
 from support import DATA
-from support.external_masters import run_libcosim_ssp
+from support.external_masters import omsimulator, run_libcosim_ssp, run_omsimulator_ssp
 
 SCHEMA = DATA / "ssp_schema" / "SystemStructureDescription.xsd"
 EXAMPLES = Path(systems.__file__).with_name("examples")
@@ -116,6 +116,19 @@ def test_fmpy_ssp_runs_the_package_as_our_master_jacobi(linkage_package):
     n = int(round(stop / H))
     for port in TIP:
         assert np.max(np.abs(theirs[port][:n] - ours[port][1:n + 1])) <= 1e-9, port
+
+
+@pytest.mark.skipif(omsimulator() is None, reason="no OMSimulator executable on the PATH "
+                    "(docs/ssp.md, 'OMSimulator': how to build one)")
+def test_omsimulator_runs_the_package_as_our_master_gauss_seidel(linkage_package, tmp_path):
+    """OMSimulator reads the step from its own annotation only, and the stop time from
+    its command line only; it propagates within a step in dependency order."""
+    system, package = linkage_package
+    n = int(round(system.stop_time / H))  # 5 s: its time is a sum, its last step cut
+    theirs = run_omsimulator_ssp(package, H, n, TIP, folder=tmp_path)
+    ours = _ours(system, system.stop_time, "gauss-seidel")
+    for i, port in enumerate(TIP):
+        assert np.max(np.abs(theirs[:, i] - ours[port])) <= 1e-9, port
 
 
 def test_a_parameter_binding_changes_libcosim_and_our_master_alike(tmp_path):

@@ -1,22 +1,32 @@
-"""Two independent FMI masters the tests run our FMUs in, with plain connections only.
+"""Three independent FMI masters the tests run our FMUs in, with plain connections only.
 
 - libcosim (DNV, C++; PyPI ``libcosimpy``): its fixed-step algorithm, Jacobi; also
   from an SSP package (``run_libcosim_ssp``).
 - ecos (C++; PyPI ``ecospy``): its fixed-step algorithm, Jacobi.
+- OMSimulator (OpenModelica, C++; built from its sources, the ``OMSimulator``
+  executable on the PATH): a weakly coupled system with its fixed-step master
+  ``oms-ma``, through a Lua script (``run_omsimulator``) or from an SSP package
+  (``run_omsimulator_ssp``).  It keeps time as a running sum and cuts the last
+  step to reach the stop time.
 
-Both read every FMU's outputs at t_k, after its previous ``fmi2DoStep``, set
-the connected inputs from them, and step every FMU to t_k + h.  Nothing moves a
-value by hand.  Each runner takes ``{instance: fmu path}``, connections
-``[("a.out", "b.in")]``, start values ``{"instance.variable": value}`` and the
-variables to record, and returns their values at t_k = k h, k = 0..N, as an
-array (N + 1, len(record)).  An FMU error raises ``RuntimeError`` with the FMU's
-message.
+libcosim and ecos read every FMU's outputs at t_k, after its previous
+``fmi2DoStep``, set the connected inputs from them, and step every FMU to t_k + h.
+OMSimulator propagates the outputs through the connections in dependency order
+within a step, as our Gauss-Seidel coupling does.  Nothing moves a value by hand.
+Each runner takes ``{instance: fmu path}``, connections ``[("a.out", "b.in")]``, start
+values ``{"instance.variable": value}`` and the variables to record, and returns their
+values at t_k = k h, k = 0..N, as an array (N + 1, len(record)).  An FMU error raises
+``RuntimeError`` with the FMU's message.
 """
 import contextlib
+import csv
 import ctypes
 import os
+import shutil
+import subprocess
 import sys
 import tempfile
+from pathlib import Path
 
 import numpy as np
 
@@ -174,3 +184,71 @@ def _stdout_log():
         os.dup2(saved, 1)
         os.close(saved)
         log.close()
+
+
+def omsimulator():
+    """The path of the OMSimulator executable on the PATH, or None."""
+    return shutil.which("OMSimulator")
+
+
+def run_omsimulator(fmus, connections, h, n_steps, record, start_values=None, folder=None):
+    """The FMUs as a weakly coupled system ``model.root`` of OMSimulator, stepped by its
+    fixed-step master at h to n_steps h, through its Lua scripting."""
+    folder = Path(folder or tempfile.mkdtemp(prefix="oms-"))
+    root = "model.root"
+    lines = ['oms_setCommandLineOption("--suppressPath=true")', 'oms_newModel("model")',
+             f'oms_addSystem("{root}", oms_system_wc)']
+    lines += [f'oms_addSubModel("{root}.{name}", "{Path(path).resolve()}")'
+              for name, path in fmus.items()]
+    lines += [f'oms_addConnection("{root}.{a}", "{root}.{b}")' for a, b in connections]
+    lines += [f'oms_setFixedStepSize("{root}", {h!r})', f'oms_setStopTime("model", {n_steps * h!r})',
+              'oms_setResultFile("model", "result.csv")', 'oms_instantiate("model")']
+    lines += [f'oms_setReal("{root}.{q}", {float(v)!r})' for q, v in (start_values or {}).items()]
+    lines += ['oms_initialize("model")', 'oms_simulate("model")', 'oms_terminate("model")',
+              'oms_delete("model")']
+    (folder / "run.lua").write_text("\n".join(lines) + "\n")
+    _omsimulator(["run.lua"], folder)
+    return _omsimulator_rows(folder / "result.csv", f"{root}.", record, n_steps)
+
+
+def run_omsimulator_ssp(package, h, n_steps, record, folder=None):
+    """An SSP package run by ``OMSimulator package.ssp --stopTime=...``, its step from the
+    package's ``oms:FixedStepMaster`` annotation.  The stop time must be given: the
+    command line's (default 1 s) replaces the package's DefaultExperiment."""
+    folder = Path(folder or tempfile.mkdtemp(prefix="oms-"))
+    stop = n_steps * h
+    _omsimulator([str(Path(package).resolve()), f"--stopTime={stop!r}",
+                  "--resultFile=result.csv"], folder)
+    return _omsimulator_rows(folder / "result.csv", f"{Path(package).stem}.", record, n_steps,
+                             nested=True)
+
+
+def _omsimulator(arguments, folder):
+    """Run OMSimulator in ``folder``; RuntimeError with its log when it reports an error."""
+    result = subprocess.run([omsimulator(), *arguments], cwd=folder, capture_output=True,
+                            text=True, timeout=1800)
+    log = result.stdout + result.stderr
+    if result.returncode != 0 or "error:" in log:
+        raise RuntimeError(f"OMSimulator {' '.join(arguments)} failed (exit "
+                           f"{result.returncode}):\n{log[-4000:]}")
+
+
+def _omsimulator_rows(path, prefix, record, n_steps, nested=False):
+    """The recorded variables at t_k, k = 0..n_steps, from OMSimulator's result CSV.
+
+    It writes two rows at a communication point (before and after the step's
+    propagation); the last of each time holds the point's values."""
+    with open(path) as f:
+        rows = csv.reader(f)
+        header = [name.strip('"') for name in next(rows)]
+        values = np.array([[float(x) for x in row] for row in rows])
+    # a package's root system is named after the package too: "<model>.<system>.<var>"
+    names = {(n.split(".", 2)[2] if nested else n.removeprefix(prefix)): i
+             for i, n in enumerate(header) if n != "time"}
+    time = values[:, 0]
+    last = np.r_[time[1:] != time[:-1], True]
+    values = values[last]
+    if len(values) != n_steps + 1:
+        raise RuntimeError(f"{path}: {len(values)} communication points, expected "
+                           f"{n_steps + 1} (OMSimulator ended at t = {values[-1, 0]} s)")
+    return np.column_stack([values[:, names[q]] for q in record])
