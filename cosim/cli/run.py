@@ -21,7 +21,7 @@ from ..files import system as systems
 from ..master.blocks import SignalBlock, controller_block
 from ..master.diagram import COUPLINGS, Diagram
 from ..fmi.errors import FmuTerminated
-from ..master.simulator import SimulationStopped, interrupted_status, simulate, step_count
+from ..master.simulator import SimulationStopped, check_times, interrupted_status, simulate
 from ..files import fmu_alone
 from ..files.examples import EXAMPLES, STUDIES, load_system, resolve_system
 
@@ -33,6 +33,9 @@ def register(sub):
     p = sub.add_parser("run")
     p.add_argument("system", help="a system file (TOML), a bundled example name, an SSP "
                                   "package (.ssp), or an FMU (.fmu) to run alone")
+    p.add_argument("--start-time", type=NONNEGATIVE,
+                   help="[s] t_0 (default: the file's start_time, else 0; an FMU's "
+                        "DefaultExperiment startTime)")
     p.add_argument("--stop-time", type=POSITIVE, help="[s] (default: the file's stop_time; "
                                                       "an FMU's DefaultExperiment stopTime)")
     p.add_argument("--step-size", type=POSITIVE,
@@ -40,6 +43,10 @@ def register(sub):
                         "DefaultExperiment stepSize, else 10^(round(log10(stop)) - 3))")
     p.add_argument("--start-values", nargs="+", metavar="NAME VALUE", default=None,
                    help="an FMU run alone: parameter and start values, as pairs")
+    p.add_argument("--input-file", metavar="CSV",
+                   help="an FMU run alone: its inputs, a 'time' column and one column per "
+                        "input (FMPy's convention: continuous Real inputs interpolated, the "
+                        "others held, a repeated time an event)")
     p.add_argument("--output-file", metavar="CSV",
                    help="write time and every output (named as the FMU's variables for an "
                         "FMU run alone) as CSV, 17 significant digits")
@@ -106,13 +113,15 @@ class Progress:
 
 def _system(args, path):
     """The System to run: a system file, an SSP package, or an FMU alone."""
-    alone = {"--step-size": args.step_size, "--start-values": args.start_values}
+    alone = {"--step-size": args.step_size, "--start-values": args.start_values,
+             "--input-file": args.input_file}
     if path.suffix == ".fmu":
         values = args.start_values or []
         if len(values) % 2:
             raise ValueError(f"--start-values {' '.join(values)}: give NAME VALUE pairs.")
         return fmu_alone.load(path, args.stop_time, args.step_size,
-                              dict(zip(values[0::2], values[1::2])))
+                              dict(zip(values[0::2], values[1::2])), args.start_time,
+                              args.input_file)
     given = [option for option, value in alone.items() if value is not None]
     if given:
         raise ValueError(f"{', '.join(given)}: only for an FMU run alone (cosim run MODEL.fmu); "
@@ -135,7 +144,10 @@ def cmd_run(args):
     if args.coupling:
         system.coupling = args.coupling
     stop = system.stop_time if args.stop_time is None else args.stop_time
-    step_count(stop, system.step_size, "--stop-time")  # before any FMU is loaded
+    begin = system.start_time if args.start_time is None else args.start_time
+    check_times(begin, stop, system.step_size,  # before any FMU is loaded
+                ("--start-time" if args.start_time is not None else "start_time",
+                 "--stop-time" if args.stop_time is not None else "stop_time"))
     trace = args.trace or system.trace.get("path")
     unused = [o for o, v in (("--trace-every", args.trace_every), ("--trace-channels",
               args.trace_channels), ("--trace-compression", args.trace_compression)) if v]
@@ -148,7 +160,8 @@ def cmd_run(args):
     diagram = system.build()
     progress = Progress(system.step_size)
     start = time.perf_counter()
-    summary = {"system": str(path), "step_size_s": system.step_size, "stop_time_s": stop,
+    summary = {"system": str(path), "step_size_s": system.step_size, "start_time_s": begin,
+               "stop_time_s": stop,
                "coupling": system.coupling, "trace": trace}
     every = args.trace_every if args.trace_every is not None else system.trace.get("every", 1)
     channels = (args.trace_channels.split(",") if args.trace_channels
@@ -161,7 +174,7 @@ def cmd_run(args):
                           keep="all" if args.output_file else None, trace_every=every,
                           trace_channels=channels,
                           trace_compression=args.trace_compression
-                          or system.trace.get("compression", "lz4"))
+                          or system.trace.get("compression", "lz4"), start_time=begin)
         status = 0
     except SimulationStopped as e:
         progress.finish()
@@ -181,7 +194,7 @@ def cmd_run(args):
     if args.output_file:
         _write_outputs(args.output_file, result, path.suffix == ".fmu")
     wall = time.perf_counter() - start
-    steps = int(round(result.time[-1] / system.step_size)) if len(result.time) else 0
+    steps = int(round((result.time[-1] - begin) / system.step_size)) if len(result.time) else 0
     summary.update(complete=result.complete, loop=result.loop, steps=steps,
                    simulated_s=steps * system.step_size,
                    wall_s=wall, us_per_step=1e6 * wall / max(steps, 1),

@@ -1,55 +1,126 @@
 """An FMU run alone, as ``fmpy simulate`` runs it: ``cosim run MODEL.fmu``.
 
-The System has one block, the FMU (named after its model), with every output
-recorded; each scalar input (Real, Integer, Boolean, ...) is held at its start value
-by a constant signal block (``<input>`` of the block ``inputs``), as fmpy holds an
-input it is given no signal for (a String input keeps its start value).  The times follow fmpy's defaults:
+The System has one block, the FMU (named after its model), with every output that can
+be a port recorded (not String ones).  Each scalar input (Real, Integer, Boolean, ...)
+is fed by a signal block (``<input>`` of the block ``inputs``): a ``table`` of its column
+of the input file (``cosim.files.input_csv``), else a constant at its start value, as
+fmpy holds an input it is given no signal for.  A String input keeps its start value,
+or the one value its column holds.  The times follow fmpy's defaults:
 
+- ``start_time``: the DefaultExperiment's startTime, else 0 s;
 - ``stop_time``: the DefaultExperiment's stopTime, else 1 s;
-- ``step_size``: the DefaultExperiment's stepSize where it is given and positive,
-  else 10^(round(log10(stop_time)) - 3) s (fmpy's step for a run without one).
+- ``step_size``: the Co-Simulation ``fixedInternalStepSize``, else the
+  DefaultExperiment's stepSize, doubled until the run has at most 1000 steps; without
+  either, ``fmpy.util.auto_interval`` of the run's length (500 to 1000 steps of a
+  round number of seconds).
 
-The run starts at t = 0, as every run of the master does.  ``start_values``
-({name: value}) set parameters and start values, checked as a system file's are.
+``start_values`` ({name: value}) set parameters and start values, checked as a system
+file's are.
 """
-import math
 from pathlib import Path
 
+from fmpy.util import auto_interval
+
 from ..fmi.base import read_fmu, variable
+from . import input_csv
 from .system import System, SystemFileError
 
-#: The block name of the constant inputs.
+#: The block name of the input signals.
 INPUTS = "inputs"
 _REAL = ("Real", "Float64")
+#: Types no port of our master takes: their variables keep start values.
+_NOT_PORTS = ("String", "Binary", "Clock")
 
 
-def load(path, stop_time=None, step_size=None, start_values=None):
+def load(path, stop_time=None, step_size=None, start_values=None, start_time=None,
+         input_file=None):
     """The System of the FMU at ``path`` run alone (module docstring)."""
     path = Path(path)
     md = read_fmu(path, versions=("2.0", "3.0"))
     experiment = md.defaultExperiment
-    stop = stop_time or (float(experiment.stopTime) if experiment and experiment.stopTime
-                         else 1.0)
-    given = float(experiment.stepSize) if experiment and experiment.stepSize else 0.0
-    step = step_size or (given if given > 0 else 10 ** (round(math.log10(stop)) - 3))
+    start = start_time if start_time is not None else _given(experiment, "startTime", 0.0)
+    stop = stop_time or _given(experiment, "stopTime", 1.0)
+    step = step_size or _fmpy_step(md, stop - start)
     name = md.modelName if md.modelName.isidentifier() else "fmu"
-    # String, Binary and Clock inputs cannot be ports: they keep their start values
-    inputs = [v for v in md.modelVariables if v.causality == "input"
-              and v.type not in ("String", "Binary", "Clock") and not v.dimensions]
-    blocks = {name: {"type": "fmu", "file": str(path.resolve()), "parameters": {
-        key: _typed(path, md, key, text) for key, text in (start_values or {}).items()}}}
-    connections = [(f"{INPUTS}.{v.name}", f"{name}.{v.name}") for v in inputs]
-    if inputs:
-        blocks[INPUTS] = {"type": "signal", **{
-            v.name: {"kind": "constant", "value": _number(v.start)} for v in inputs}}
+    table = input_csv.read(input_file) if input_file else None
+    parameters = {key: _typed(path, md, key, text) for key, text in (start_values or {}).items()}
+    inputs = [v for v in md.modelVariables if v.causality == "input" and not v.dimensions]
+    if table:
+        parameters.update(_string_inputs(table, inputs))
+        _check_columns(table, inputs)
+    ports = [v for v in inputs if v.type not in _NOT_PORTS]
+    outputs = [v.name for v in md.modelVariables if v.causality == "output"
+               and v.type not in _NOT_PORTS and not v.dimensions]
+    blocks = {name: {"type": "fmu", "file": str(path.resolve()), "parameters": parameters,
+                     "inputs": [v.name for v in ports], "outputs": outputs}}
+    if ports:
+        blocks[INPUTS] = {"type": "signal", **{v.name: _signal(v, table) for v in ports}}
+    connections = [(f"{INPUTS}.{v.name}", f"{name}.{v.name}") for v in ports]
     text = f"# {path.name} run alone (cosim.files.fmu_alone)\n"
-    return System(path, text, step, stop, connections, blocks, {}, "gauss-seidel", {})
+    return System(path, text, step, stop, connections, blocks, {}, "jacobi", {}, start)
+
+
+def _given(experiment, key, default):
+    value = getattr(experiment, key, None) if experiment else None
+    return float(value) if value else default
+
+
+def _fmpy_step(md, duration):
+    """fmpy simulate's communication step [s] for a run of ``duration`` [s]."""
+    fixed = md.coSimulation.fixedInternalStepSize if md.coSimulation else None
+    given = fixed or (md.defaultExperiment.stepSize if md.defaultExperiment else None)
+    if not given or float(given) <= 0:
+        return float(auto_interval(duration))
+    step = float(given)
+    while duration / step > 1000:
+        step *= 2
+    return step
+
+
+def _signal(v, table):
+    """The signal of input ``v``: its column of the input file, else its start value."""
+    if table is None or v.name not in table.columns:
+        return {"kind": "constant", "value": _number(v.start)}
+    hold = v.type not in ("Real", "Float32", "Float64") or v.variability in ("discrete",
+                                                                              "tunable")
+    return table.signal(v.name, hold)
+
+
+def _string_inputs(table, inputs):
+    """String inputs' columns as start values: a column must hold one value throughout."""
+    values = {}
+    for v in inputs:
+        column = table.columns.get(v.name)
+        if v.type != "String" or column is None:
+            continue
+        if len(set(map(str, column))) > 1:
+            raise SystemFileError(f"{table.path}: column '{v.name}' changes its text "
+                                  f"({', '.join(dict.fromkeys(map(str, column)))}); a String "
+                                  f"input is not a port of this master, so it can only hold "
+                                  f"one value for the run. Give one value, or drop the column.")
+        values[v.name] = str(column[0])
+    return values
+
+
+def _check_columns(table, inputs):
+    by_name = {v.name: v for v in inputs}
+    unknown = [c for c in table.columns if c not in by_name]
+    if unknown:
+        raise SystemFileError(f"{table.path}: column(s) {', '.join(unknown)} are not inputs of "
+                              f"the FMU; its inputs: {', '.join(by_name) or 'none'}.")
+    text = [c for c, values in table.columns.items() if isinstance(values, list)
+            and by_name[c].type != "String"]
+    if text:
+        raise SystemFileError(f"{table.path}: column(s) {', '.join(text)} hold text that is "
+                              f"not a number, but the inputs are "
+                              f"{', '.join(by_name[c].type for c in text)}.")
 
 
 def _number(start):
     """An input's start value (text in the model description) as a port value."""
     text = str(start or 0).strip().lower()
-    return {"true": 1.0, "false": 0.0}.get(text, float(text) if text else 0.0)
+    words = {"true": 1.0, "false": 0.0, "": 0.0}
+    return words[text] if text in words else float(text)
 
 
 def _typed(path, md, name, text):

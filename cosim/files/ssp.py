@@ -101,9 +101,9 @@ def load(path):
         units = _units(package, root)
         connections = [_connection(package, c, blocks, connectors, units)
                        for c in system.iter(tag("ssd", "Connection"))]
-        step, stop, coupling = _experiment(package, root)
+        step, start, stop, coupling = _experiment(package, root)
         loaded = System(path, package.text(SSD_NAME), step, stop, connections, blocks, {},
-                        coupling, {})
+                        coupling, {}, start)
     except BaseException:
         shutil.rmtree(folder, ignore_errors=True)
         raise
@@ -362,8 +362,9 @@ _STEP_ANNOTATIONS = [("osp", "FixedStepAlgorithm", "baseStepSize"),
 
 
 def _experiment(package, root):
-    """(step size [s], stop time [s], coupling) from the DefaultExperiment."""
+    """(step size [s], start time [s], stop time [s], coupling) from the DefaultExperiment."""
     experiment = root.find(tag("ssd", "DefaultExperiment"))
+    start = _seconds(package, experiment, "startTime", 0.0)
     stop = _seconds(package, experiment, "stopTime", 1.0)
     steps = {f"{prefix}:{name} {attribute}": _seconds(package, root.find(f".//{tag(prefix, name)}"),
                                                      attribute)
@@ -386,7 +387,7 @@ def _experiment(package, root):
     if not step > 0 or not stop > 0:
         package.fail(f"DefaultExperiment: step size {step} s and stop time {stop} s must be "
                      f"positive")
-    return step, stop, coupling
+    return step, start, stop, coupling
 
 
 def _seconds(package, element, attribute, default=None):

@@ -132,8 +132,8 @@ def _rotation_fmu(system, name, spec, resources):
 
 def _signal_fmu(system, name, spec, resources):
     target = resources / f"Signal_{_identifier(name)}.fmu"
-    block = SignalBlock(name, {k: v for k, v in spec.items() if k != "type"})
-    signal_fmu(block, target, system.step_size, system.stop_time)
+    signal_fmu(SignalBlock(name, system.signals(name)), target, system.step_size,
+               system.stop_time, system.start_time)
     return target
 
 
@@ -264,7 +264,8 @@ def _endpoint(system, endpoint):
 
 def _default_experiment(root, system):
     experiment = ET.SubElement(root, ssp.tag("ssd", "DefaultExperiment"),
-                               {"startTime": "0", "stopTime": repr(system.stop_time)})
+                               {"startTime": repr(system.start_time),
+                                "stopTime": repr(system.stop_time)})
     annotations = ET.SubElement(experiment, ssp.tag("ssd", "Annotations"))
     osp = ET.SubElement(annotations, ssp.tag("ssc", "Annotation"), {"type": ssp.OSP_ANNOTATION})
     ET.SubElement(ET.SubElement(osp, ssp.tag("osp", "Algorithm")),

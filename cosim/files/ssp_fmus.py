@@ -46,7 +46,7 @@ def _numbers(values):
     return ", ".join(f"{float(x):.17g}" for x in values) or "0"
 
 
-def signal_header(block, step_size, stop_time):
+def signal_header(block, step_size, stop_time, start_time=0.0):
     """The text of ``signal.h`` for the SignalBlock ``block``.
 
     Parameters
@@ -54,13 +54,13 @@ def signal_header(block, step_size, stop_time):
     block : SignalBlock
     step_size : float
         [s], the system's step: t = k step_size.
-    stop_time : float
-        [s], how long the tabulated signals (noise, samples) last.
+    stop_time, start_time : float
+        [s], the run the tabulated signals (noise, samples, tables) are drawn for.
     """
     if STEP_INDEX in block.outputs:
         raise ValueError(f"{block.name}: a signal named '{STEP_INDEX}' clashes with the signal "
                          f"FMU's step counter; rename the signal.")
-    n_steps = int(round(stop_time / step_size))
+    n_steps = int(round((stop_time - start_time) / step_size))
     kinds, constants, first, table_outputs = [], [], [0], []
     for out, spec in zip(block.outputs, block.specs):
         if spec["kind"] in _FORMULAS:
@@ -71,7 +71,7 @@ def signal_header(block, step_size, stop_time):
             constants.append(len(table_outputs))
             table_outputs.append(out)
         first.append(len(constants))
-    table = _table(block, table_outputs, step_size, n_steps)
+    table = _table(block, table_outputs, step_size, n_steps, start_time)
     variables = [f"OUTPUT({c_string(out)}, {_unit(block, out)}, {c_string(_describe(spec))})"
                  for out, spec in zip(block.outputs, block.specs)]
     variables.append(f'LOCAL("{STEP_INDEX}", NULL, "Step index k: the outputs are the signals at '
@@ -92,13 +92,13 @@ def signal_header(block, step_size, stop_time):
         "#define VAR_TABLE \\\n    " + ", \\\n    ".join(variables), ""])
 
 
-def _table(block, outputs, step_size, n_steps):
+def _table(block, outputs, step_size, n_steps, start_time):
     """Rows k = 0..n_steps of the tabulated outputs, drawn by a SignalBlock as in a run."""
     if not outputs:
         return np.zeros((0, 0))
     specs = dict(zip(block.outputs, block.specs))
     source = SignalBlock(block.name, {out: specs[out] for out in outputs})
-    source.initialize(step_size, n_steps)
+    source.initialize(step_size, n_steps, start_time)
     return source.values(0, n_steps + 1)
 
 
@@ -110,11 +110,11 @@ def _describe(spec):
     return f"'{spec['kind']}' signal" + (f" [{spec['unit']}]" if "unit" in spec else "")
 
 
-def signal_fmu(block, output, step_size, stop_time):
+def signal_fmu(block, output, step_size, stop_time, start_time=0.0):
     """Compile the SignalBlock ``block`` into the FMU ``output``; returns the GUID."""
     model_c = (source_folder() / "Signal" / "model.c").read_text()
     return build_sampled_fmu({"model.c": model_c,
-                              "signal.h": signal_header(block, step_size, stop_time)},
+                              "signal.h": signal_header(block, step_size, stop_time, start_time)},
                              output, step_size, feedthrough=False)
 
 

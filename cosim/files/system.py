@@ -3,6 +3,7 @@
 A user swaps our plant for a vendor's by editing only this file.  Example::
 
     step_size = 1e-4                      # [s], the master's step
+    start_time = 0.0                      # [s], optional; the FMUs' t_0 (signals count from it)
     stop_time = 10.0                      # [s], default for `cosim run`
     coupling = "gauss-seidel"             # or "jacobi", as libcosim and ecos (cosim.master.diagram)
     connections = ["reference.r1 -> controller.r1", "plant.acc_n -> rotation.acc_n"]
@@ -52,12 +53,14 @@ from ..fmi import fmus
 from ..fmi.fmi2 import FmuBlock
 from ..master.blocks import SignalBlock, accelerometer_rotation, controller_block
 from ..master.diagram import COUPLINGS, Diagram
-from ..master.simulator import step_count
+from ..master.simulator import check_times
 from ..fmi.base import FmuError, read_fmu, variable
 from ..fmi.fmi3 import Fmu3Block
 from traces.files import note_input
 
-_TOP_KEYS = {"step_size", "stop_time", "coupling", "connections", "blocks", "trace",
+from . import input_csv
+
+_TOP_KEYS = {"step_size", "start_time", "stop_time", "coupling", "connections", "blocks", "trace",
              "identification"}
 #: The [identification] table: the ports the experiment drives and measures (lists of
 #: "block.port"), the excitation (cosim.files.excitations), the experiment's and the
@@ -86,10 +89,12 @@ class System:
     coupling: str = "gauss-seidel"
     #: the [identification] table, checked for its keys and port lists ({} if none)
     identification: dict = None
+    #: [s] t_0 of a run: the FMUs are given start_time + k step_size
+    start_time: float = 0.0
 
     def __post_init__(self):
         try:  # the one check of a run's length, whichever file format gave it
-            step_count(self.stop_time, self.step_size)
+            check_times(self.start_time, self.stop_time, self.step_size)
         except ValueError as e:
             raise SystemFileError(f"{self.path}: {e}") from None
 
@@ -101,7 +106,30 @@ class System:
             if "file" in spec:
                 with contextlib.suppress(SystemFileError):  # reported when the block is built
                     files.append(self.file_of(name))
+            if spec["type"] == "signal":
+                files += [self._table_file(name, signal, s) for signal, s in spec.items()
+                          if _is_table_file(s)]
         return files
+
+    def signals(self, name):
+        """The signal specs of the signal block ``name``, each ``table`` with a ``file`` and
+        ``column`` read into its ``times`` and ``values`` (``cosim.files.input_csv``)."""
+        out = {}
+        for signal, spec in self.blocks[name].items():
+            if signal == "type":
+                continue
+            if _is_table_file(spec):
+                spec = _table_from_file(self._table_file(name, signal, spec), spec,
+                                        f"{self.path}: blocks.{name}.{signal}")
+            out[signal] = spec
+        return out
+
+    def _table_file(self, name, signal, spec):
+        file = spec["file"]
+        if not isinstance(file, str) or "column" not in spec:
+            raise SystemFileError(f"{self.path}: blocks.{name}.{signal}: a table from a file "
+                                  f"needs file = \"in.csv\" and column = \"<its name>\".")
+        return (self.path.parent / file).resolve()
 
     def file_of(self, name):
         """The file of block ``name``: its path (relative to this file's folder), or a
@@ -142,6 +170,7 @@ def load(path):
                           f"step_size = 1e-4.")
     step = _positive(path, "step_size", data["step_size"])
     stop = _positive(path, "stop_time", data.get("stop_time", 1.0))
+    start = _time(path, "start_time", data.get("start_time", 0.0))
     blocks = data.get("blocks", {})
     if not isinstance(blocks, dict):
         raise SystemFileError(f"{path}: blocks = {blocks!r}; blocks are tables, "
@@ -175,7 +204,8 @@ def load(path):
         trace["path"] = str(path.parent / trace["path"])
     _check_trace_options(path, trace, blocks)
     identification = identification_table(path, data.get("identification", {}), blocks)
-    return System(path, text, step, stop, connections, blocks, trace, coupling, identification)
+    return System(path, text, step, stop, connections, blocks, trace, coupling, identification,
+                  start)
 
 
 def read_toml(path, what):
@@ -297,6 +327,13 @@ def _check_trace_options(path, trace, blocks):
                                   f"block names from: {', '.join(blocks)}.")
 
 
+def _time(path, key, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
+        raise SystemFileError(f"{path}: {key} = {value!r}; it must be a number of seconds, "
+                              f">= 0.")
+    return float(value)
+
+
 def _positive(path, key, value):
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
         raise SystemFileError(f"{path}: {key} = {value!r}; it must be a positive number of seconds.")
@@ -355,7 +392,26 @@ def _build_block(system, name):
 
 
 def _signal_block(system, name, spec, file):
-    return SignalBlock(name, {k: v for k, v in spec.items() if k != "type"})
+    return SignalBlock(name, system.signals(name))
+
+
+def _is_table_file(spec):
+    return isinstance(spec, dict) and spec.get("kind") == "table" and "file" in spec
+
+
+def _table_from_file(path, spec, where):
+    """A ``table`` signal's times and values from its ``column`` of the input file ``path``."""
+    if not path.is_file():
+        raise SystemFileError(f"{where}: file '{spec['file']}' not found (relative paths start "
+                              f"at the system file's folder).")
+    table = input_csv.read(path)
+    column = spec["column"]
+    if column not in table.columns or isinstance(table.columns[column], list):
+        numbers = [c for c, v in table.columns.items() if not isinstance(v, list)]
+        raise SystemFileError(f"{where}: {path.name} has no column of numbers named "
+                              f"{column!r}; its columns: {', '.join(numbers) or 'none'}.")
+    rest = {k: v for k, v in spec.items() if k not in ("file", "column")}
+    return {**rest, "times": table.times.tolist(), "values": table.columns[column].tolist()}
 
 
 def _rotation_block(system, name, spec, file):

@@ -266,7 +266,11 @@ class FmuBlockBase(Block):
         except FmuError:
             self.instance.close()  # a refused block leaves no instance or unzipped copy behind
             raise
-        self._h = 0.0
+        self._h, self._t0 = 0.0, 0.0
+
+    def _time(self, k):
+        """t_k [s]: the time of step k, start_time + k h, as the FMU is given it."""
+        return self._t0 + k * self._h
 
     def _checked_start_values(self, md):
         """The start values, each checked for its variable (``start_value``) when the
@@ -350,9 +354,25 @@ class FmuBlockBase(Block):
         self._u_buffer[:] = self._u_fmu[self._u_fast]
         for kind, (indices, vrs) in self.typed_inputs.items():
             values = self._u_fmu[indices]
+            if kind in _INTEGER_RANGES:
+                self._check_integers(kind, k, indices, values)
             self._typed_call(kind, k, vrs, [bool(v) for v in values] if kind == "Boolean"
                              else [float(v) for v in values] if kind.startswith("Float")
                              else [int(round(v)) for v in values])
+
+    def _check_integers(self, kind, k, indices, values):
+        """Refuse a port value its integer type cannot hold, rather than let the cast wrap
+        it (a float64 port carries integers exactly up to 2^53)."""
+        low, high = _INTEGER_RANGES[kind]
+        bad = [i for i, v in enumerate(values.tolist())  # as Python ints: exact at 2^63
+               if not np.isfinite(v) or not low <= int(round(v)) <= high]
+        if bad:
+            i = bad[0]
+            port = self.inputs[int(indices[i])]
+            raise FmuError(f"{self.name}: input '{port}' = {float(values[i])!r} at t = "
+                           f"{self._time(k):.6g} s is outside {kind}'s range [{low}, {high}] "
+                           f"(ports carry float64 values). The run stopped there; the trace "
+                           f"so far is kept.")
 
     def _read_typed(self, k):
         """The fast outputs from their buffer; the typed ones through fmpy's getters."""
@@ -417,6 +437,11 @@ class FmuBlockBase(Block):
 
 _PORT_TYPES = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer",
                "Boolean": "Boolean"}
+#: The values each integer type (by fmpy's name) holds; 2^63 and 2^64 are floats' nearest.
+_INTEGER_RANGES = {"Integer": (-2**31, 2**31 - 1), "Int8": (-2**7, 2**7 - 1), "UInt8": (0, 2**8 - 1),
+                   "Int16": (-2**15, 2**15 - 1), "UInt16": (0, 2**16 - 1),
+                   "Int32": (-2**31, 2**31 - 1), "UInt32": (0, 2**32 - 1),
+                   "Int64": (-2**63, 2**63 - 1), "UInt64": (0, 2**64 - 1)}
 
 
 def declares_feedthrough(md, output_variables):

@@ -122,20 +122,20 @@ class FmuBlock(FmuBlockBase):
         dll = self.instance.fmu.dll
         self._set, self._get, self._step = dll.fmi2SetReal, dll.fmi2GetReal, dll.fmi2DoStep
 
-    def initialize(self, h, n_steps):
-        self._h = h
-        self.instance.initialize(self.start_values)
+    def initialize(self, h, n_steps, start_time=0.0):
+        self._h, self._t0 = h, start_time
+        self.instance.initialize(self.start_values, start_time=start_time)
         self._c = self.instance.fmu.component
 
     def _fail(self, what, k, status):
         if what == "fmi2DoStep" and status == 2 and self._terminated():
             raise FmuTerminated(f"{self.name}: the FMU ended the simulation at t = "
-                                f"{k * self._h:.6g} s (fmi2DoStep returned fmi2Discard with "
+                                f"{self._time(k):.6g} s (fmi2DoStep returned fmi2Discard with "
                                 f"fmi2Terminated); the run ends there, that step's row the last.")
         log = self.instance.log.text()
         hint = (f" The FMU logged no reason; it may not accept the step size {self._h} s (check "
                 f"its documentation)." if what == "fmi2DoStep" and k == 0 and not log else "")
-        raise FmuError(f"{self.name}: {what} returned status {status} at t = {k * self._h:.6g} s."
+        raise FmuError(f"{self.name}: {what} returned status {status} at t = {self._time(k):.6g} s."
                        f"{hint} The run stopped there; the trace so far is kept.\n{log}")
 
     def _terminated(self):
@@ -158,5 +158,6 @@ class FmuBlock(FmuBlockBase):
             program.call(self._read_typed)
 
     def _step_ops(self, program):
-        program.add("DO_STEP", c=self._c, fn=self._step, failure=(self._fail, "fmi2DoStep"))
+        program.add("DO_STEP", c=self._c, fn=self._step, failure=(self._fail, "fmi2DoStep"),
+                    t0=self._t0)
 

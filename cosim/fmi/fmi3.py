@@ -180,25 +180,25 @@ class Fmu3Block(FmuBlockBase):
         self._get_args = (instance, self._y_vr, n_y, self._y_ptr, n_y)
         # fmi3DoStep(instance, t, h, noSetFMUStatePriorToCurrentPoint, eventHandlingNeeded,
         #            terminateSimulation, earlyReturn, lastSuccessfulTime)
-        self._time, self._step_size = ctypes.c_double(), ctypes.c_double()
+        self._t, self._step_size = ctypes.c_double(), ctypes.c_double()
         # _event (eventHandlingNeeded) is information only without Event Mode
         self._event, self._terminate, self._early = (ctypes.c_bool() for _ in range(3))
         self._last_time = ctypes.c_double()
-        self._step_args = (instance, self._time, self._step_size, ctypes.c_bool(True),
+        self._step_args = (instance, self._t, self._step_size, ctypes.c_bool(True),
                            *(ctypes.pointer(x) for x in (self._event, self._terminate,
                                                          self._early, self._last_time)))
 
-    def initialize(self, h, n_steps):
-        self._h = h
+    def initialize(self, h, n_steps, start_time=0.0):
+        self._h, self._t0 = h, start_time
         self._step_size.value = h
         try:
-            self.instance.initialize(self.start_values)
+            self.instance.initialize(self.start_values, start_time=start_time)
         except FmuError as e:
             raise FmuError(f"{self.name}: {e}") from None
 
     def _fail(self, what, k, status):
         name = _STATUS[status] if 0 <= status < len(_STATUS) else f"status {status}"
-        self._stop(f"{what} returned {name} at t = {k * self._h:.6g} s")
+        self._stop(f"{what} returned {name} at t = {self._time(k):.6g} s")
 
     def _stop(self, problem):
         raise FmuError(f"{self.name}: {problem}. The run stopped there; the trace so far is "
@@ -229,14 +229,14 @@ class Fmu3Block(FmuBlockBase):
             self._read_typed(k)
 
     def _step_fmu(self, k):
-        self._time.value = k * self._h
+        self._t.value = self._time(k)
         status = self._do_step(*self._step_args)
         if status > 1 or self._terminate.value or self._early.value:
             self._stopped(k, status)
 
     def _stopped(self, k, status):
         """Raise the error for a step that failed or did not reach the communication point."""
-        start, end = k * self._h, (k + 1) * self._h
+        start, end = self._time(k), self._time(k + 1)
         if self._terminate.value and status <= 2:  # OK, Warning or Discard: a clean end
             raise FmuTerminated(f"{self.name}: the FMU ended the simulation (fmi3DoStep's "
                                 f"terminateSimulation) in the step from t = {start:.6g} s to "

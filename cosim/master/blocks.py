@@ -56,8 +56,11 @@ class Block:
         self.u = np.zeros(len(self.inputs))
         self.y = np.zeros(len(self.outputs))
 
-    def initialize(self, h, n_steps):
-        """Prepare for ``n_steps`` steps of ``h`` seconds."""
+    def initialize(self, h, n_steps, start_time=0.0):
+        """Prepare for ``n_steps`` steps of ``h`` seconds from ``start_time`` [s].
+
+        Blocks of the master count their steps k from the run's start (a signal's
+        t is k h); FMUs are given the time itself, start_time + k h."""
 
     def prepare(self, k0, k1):
         """Get ready for the chunk of steps k0 <= k < k1 (e.g. compute its source values)."""
@@ -127,7 +130,7 @@ class StateSpaceBlock(Block):
         self.y = self._w[n:]
         self._x0 = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float)
 
-    def initialize(self, h, n_steps):
+    def initialize(self, h, n_steps, start_time=0.0):
         if abs(h - self.ts) > 1e-12 * self.ts:
             raise ValueError(f"{self.name}: sample time {self.ts} s differs from the diagram's "
                              f"step {h} s; resample the controller or change the step.")
@@ -221,6 +224,12 @@ class SignalBlock(Block):
         - ``"chirp"``: ``amplitude``, ``f0``, ``f1`` [Hz], ``duration`` [s] (linear sweep)
         - ``"constant"``: ``value``
         - ``"samples"``: ``values``, one per step from k = 0 (e.g. a recorded signal)
+        - ``"table"``: ``times`` [s] (non-decreasing; a repeated time is an event) and
+          ``values``, optional ``interpolation``: ``"linear"`` (default) or ``"hold"``.
+          The rules of FMPy's input files in Co-Simulation, at the run's time t_0 + k h:
+          before the first time the first value, after the last the last; a row counts
+          from its time on, so at an event the value after it; ``linear`` interpolates
+          between rows, ``hold`` keeps the last row's value (``table_values``).
 
         Any spec may give a ``unit`` (e.g. ``"m"``), which the trace records.  The noise
         and periodic kinds take ``start`` [s]: zero before it, and the signal's own time
@@ -242,11 +251,11 @@ class SignalBlock(Block):
         self.specs = [dict(spec) for spec in signals.values()]
         self._table, self._h, self._sources = np.zeros((0, len(self.outputs))), 0.0, []
 
-    def initialize(self, h, n_steps):
+    def initialize(self, h, n_steps, start_time=0.0):
         self._h = h
         self._table = np.zeros((min(n_steps + 1, chunk_rows(h)), len(self.outputs)))
-        self._sources = [_source(spec, n_steps, h, f"{self.name}.{out}")  # fresh noise streams
-                         for out, spec in zip(self.outputs, self.specs)]
+        self._sources = [_source(spec, n_steps, h, f"{self.name}.{out}",  # fresh noise streams
+                                 start_time) for out, spec in zip(self.outputs, self.specs)]
 
     def values(self, k0, k1):
         """The signals at steps k0 <= k < k1, shape (k1 - k0, outputs); calls must go forward."""
@@ -272,6 +281,7 @@ _KEYS = {
     "chirp": ({"amplitude", "f0", "f1", "duration"}, set()),
     "constant": ({"value"}, set()),
     "samples": ({"values"}, set()),
+    "table": ({"times", "values"}, {"interpolation"}),
 }
 
 
@@ -304,11 +314,25 @@ def _check_spec(block, out, spec):
         raise ValueError(f"{where}: phases = {spec['phases']!r}; a 'sines' signal takes a list "
                          f"of phases [rad], a 'multisine' one of "
                          f"{', '.join(excitation.PHASES)}.")
+    if kind == "table":
+        _check_table(where, spec["times"], spec["values"])
     if kind == "sines":
         lengths = {k: len(spec[k]) for k in ("amplitudes", "frequencies", "phases") if k in spec}
         if len(set(lengths.values())) > 1:
             raise ValueError(f"{where}: a 'sines' signal needs as many of each as of the "
                              f"others; it has {', '.join(f'{n} {k}' for k, n in lengths.items())}.")
+
+
+def _check_table(where, times, values):
+    if len(times) != len(values):
+        raise ValueError(f"{where}: a 'table' signal needs one value per time; it has "
+                         f"{len(times)} times and {len(values)} values.")
+    back = np.flatnonzero(np.diff(np.asarray(times, float)) < 0)
+    if back.size:
+        i = int(back[0]) + 1
+        raise ValueError(f"{where}: times[{i}] = {times[i]!r} s comes before times[{i - 1}] = "
+                         f"{times[i - 1]!r} s; a table's times must not decrease (a repeated "
+                         f"time is an event).")
 
 
 def _number(where, value, minimum=-np.inf, above=False):
@@ -380,6 +404,7 @@ _RULES = {
     "spacing": _choice(excitation.SPACINGS), "bits": _choice(list(excitation.MLS_TAPS)),
     "channel": lambda w, v: _whole(w, v, 0), "channels": lambda w, v: _whole(w, v, 1),
     "start": lambda w, v: _number(w, v, 0.0),
+    "times": _numbers, "interpolation": _choice(["linear", "hold"]),
 }
 
 
@@ -401,9 +426,14 @@ class _HeldNoise:
         return held[k0 - j0 * self.hold:k1 - j0 * self.hold]
 
 
-def _source(spec, n_steps, h, where):
-    """f(k0, k1, t) -> the values of ``spec`` at steps k0..k1-1 (times t [s]), step h [s]."""
+def _source(spec, n_steps, h, where, start_time=0.0):
+    """f(k0, k1, t) -> the values of ``spec`` at steps k0..k1-1 (times t [s] from the run's
+    start), step h [s]; a table's times are the run's, start_time + t."""
     kind = spec["kind"]
+    if kind == "table":
+        times, values = np.asarray(spec["times"], float), np.asarray(spec["values"], float)
+        hold = spec.get("interpolation", "linear") == "hold"
+        return lambda k0, k1, t: table_values(times, values, start_time + t, hold)
     if kind == "multisine" or (kind == "prbs" and "bits" in spec):
         steps = _started(_periodic(_period(spec, h, where)), _start_step(spec, h))
         return lambda k0, k1, t: steps(k0, k1)
@@ -469,6 +499,24 @@ _FUNCTIONS = {
         2 * np.pi * (s["f0"] * t + 0.5 * (s["f1"] - s["f0"]) / s["duration"] * t**2)),
     "constant": lambda s, t: np.full(t.size, float(s["value"])),
 }
+
+
+def table_values(times, values, t, hold=False):
+    """A table signal (``times`` [s], ``values``) at the times ``t`` [s], by the rules fmpy
+    applies an input file with in Co-Simulation (``Input.apply`` after events): a row
+    counts from its time on, and a time within 1e-9 (relative) of a row's counts as it."""
+    if times.size < 2:
+        return np.full(t.shape, values[0] if values.size else 0.0)
+    i = np.searchsorted(times, t + 1e-9 * np.abs(t), side="right")  # rows up to t: i
+    inside = np.clip(i, 1, times.size - 1)
+    if hold:
+        out = values[inside - 1]
+    else:  # between the last row at or before t and the first after it
+        t0, t1 = times[inside - 1], times[inside]
+        w0 = (t1 - t) / np.where(t1 > t0, t1 - t0, 1.0)
+        out = w0 * values[inside - 1] + (1 - w0) * values[inside]
+    # at or before the first time, the first row (also before an event there), as fmpy
+    return np.where(t <= times[0], values[0], np.where(i == times.size, values[-1], out))
 
 
 def _samples(values, n):

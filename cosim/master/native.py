@@ -50,7 +50,7 @@ class Op(ctypes.Structure):
     _fields_ = [("kind", ctypes.c_int32), ("n", ctypes.c_int32), ("rows", ctypes.c_int64),
                 ("stride", ctypes.c_int64), ("dst", ctypes.c_void_p), ("src", ctypes.c_void_p),
                 ("a", ctypes.c_void_p), ("b", ctypes.c_void_p), ("vr", ctypes.c_void_p),
-                ("c", ctypes.c_void_p), ("fn", ctypes.c_void_p)]
+                ("c", ctypes.c_void_p), ("fn", ctypes.c_void_p), ("t0", ctypes.c_double)]
 
 
 class _Unsupported(Exception):
@@ -225,7 +225,7 @@ class _Packed:
         fn = op.fn if op.fn is None or isinstance(op.fn, int) else _function(op.fn)
         return Op(kind=op_kind(kind), n=op.n, rows=rows, stride=stride,
                   dst=self._address(op.dst), src=self._address(op.src), a=self._address(op.a),
-                  b=self._address(op.b), vr=self._address(op.vr), c=op.c, fn=fn)
+                  b=self._address(op.b), vr=self._address(op.vr), c=op.c, fn=fn, t0=op.t0)
 
     def _address(self, x):
         if x is None:

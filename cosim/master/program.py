@@ -24,7 +24,7 @@ AFFINE      dst = src * a + b (a mapped port's scale and offset), in that order
 SET_REAL    fmi2SetReal(c, vr, n, src) through ``fn``; a status above
             fmi2Warning calls ``failure``
 GET_REAL    fmi2GetReal(c, vr, n, dst), the same way
-DO_STEP     fmi2DoStep(c, k h, h, fmi2True), the same way
+DO_STEP     fmi2DoStep(c, t0 + k h, h, fmi2True), the same way
 GEMV        dst = a @ src, as ``numpy.dot(a, src, out=dst)``
 TABLE       dst = src[k - k0]: this chunk's row of a table (a signal)
 RECORD      dst[k - k0] = src: outputs into the chunk's row of the recorded values
@@ -56,6 +56,7 @@ class Op(NamedTuple):
     fn: Any = None             # the FMI function fmpy loaded
     failure: Any = None        # (fail, what): ``fail(what, k, status)`` raises the block's error
     call: Callable = None      # CALL: call(k)
+    t0: float = 0.0            # DO_STEP: the run's start time [s]; the step is from t0 + k h
 
 
 class Program:
@@ -138,6 +139,11 @@ def initial_program(diagram):
     program = Program()
     if diagram.coupling == "jacobi":
         copies = [(dst, i, src, j) for (dst, i), (src, j) in diagram.sources.items()]
+        # the outputs first, so that no input is set before a value reached it (an FMU
+        # may refuse a 0 its input's range or enumeration does not allow)
+        for block in diagram.order:
+            program.describe(block, "output")
+        _copies(program, copies)
         for _ in diagram.order:
             for block in diagram.order:
                 block.initial_ops(program)
@@ -254,7 +260,7 @@ def _fmi(op, h):
         args = (component, t, ctypes.c_double(h), ctypes.c_int(1))
 
         def step(k, k0):
-            t.value = k * h
+            t.value = op.t0 + k * h
             status = function(*args)
             if status > 1:
                 fail(what, k, status)

@@ -65,11 +65,14 @@ class SimulationStopped(RuntimeError):
 
 def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
              use_native=True, keep="all", trace_every=1, trace_channels=None,
-             trace_compression="lz4"):
-    """Run ``diagram`` at step ``h`` [s] from 0 to ``stop_time`` [s].
+             trace_compression="lz4", start_time=0.0):
+    """Run ``diagram`` at step ``h`` [s] from ``start_time`` to ``stop_time`` [s].
 
     Parameters
     ----------
+    start_time : float
+        t_0 [s], >= 0 (a trace's timestamps are unsigned); the FMUs are given
+        t_k = start_time + k h, the master's own blocks count k from 0.
     trace : str or Path, optional
         Write an MCAP trace there: one channel ``/<block>/outputs`` per block,
         one message per recorded step.
@@ -97,7 +100,7 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
     Returns
     -------
     Result
-        The kept rows at t_k = k h, N = stop_time / h.
+        The kept rows at t_k = start_time + k h, N = (stop_time - start_time) / h.
 
     Raises
     ------
@@ -108,10 +111,11 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
     blocks = diagram.order
     columns = [f"{b.name}.{p}" for b in blocks for p in b.outputs]
     try:  # the run owns the blocks: a refused start closes them too
-        n_steps = step_count(stop_time, h)
-        kept = _Kept(keep, n_steps, len(columns), h)
+        n_steps = check_times(start_time, stop_time, h)
+        kept = _Kept(keep, n_steps, len(columns), h, start_time)
         traced = _traced_blocks(blocks, trace_channels, trace_every)
-        writer = _open_trace(trace, diagram, h, n_steps, traced, trace_every, metadata,
+        writer = _open_trace(trace, diagram, h, n_steps, traced, trace_every,
+                             {"start_time_s": repr(float(start_time)), **(metadata or {})},
                              trace_compression)
     except Exception:
         for b in blocks:
@@ -124,7 +128,7 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
 
     def hand_on(k0, k1):
         """Steps k0..k1-1, in rows 0.. of values, to the trace and the kept rows."""
-        rows, time = values[:k1 - k0], np.arange(k0, k1) * h
+        rows, time = values[:k1 - k0], start_time + np.arange(k0, k1) * h
         if writer:
             every = slice((-k0) % trace_every, None, trace_every)
             writer.write(time[every], [rows[every, cols] for cols in traced_columns])
@@ -133,7 +137,7 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
     try:
         with sigterm_as_interrupt():
             for b in blocks:
-                b.initialize(h, n_steps)
+                b.initialize(h, n_steps, start_time)
             program = step_program(diagram, values)  # after initialize: it points into buffers
             stepper = ((use_native and native.build(program, n_steps, h))
                        or PythonSteps(program, n_steps, h))
@@ -146,7 +150,7 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
                 stepper(k, k1)
                 done = k = hand_on(k, k1)
                 if progress:
-                    progress(_durable_step(writer, k - 1, h), n_steps)
+                    progress(_durable_step(writer, k - 1, h, start_time), n_steps)
     except (KeyboardInterrupt, Exception) as e:
         k = stepper.k if stepper else 0
         if isinstance(e, EndRequested) and k < n_steps:
@@ -157,7 +161,7 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
             writer.discard()
         reason = ("terminated (SIGTERM)" if isinstance(e, Terminated) else "interrupted"
                   if isinstance(e, KeyboardInterrupt) else str(e))
-        raise SimulationStopped(f"Run stopped at t = {k * h:.6g} s: {reason}",
+        raise SimulationStopped(f"Run stopped at t = {start_time + k * h:.6g} s: {reason}",
                                 kept.result(columns, False, _loop_name(stepper))) from e
     finally:
         for b in blocks:
@@ -167,18 +171,30 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
     return kept.result(columns, True, _loop_name(stepper))
 
 
-def _durable_step(writer, k, h):
+def check_times(start_time, stop_time, h, names=("start_time", "stop_time")):
+    """The number of steps of ``h`` [s] from ``start_time`` to ``stop_time`` [s]; ValueError
+    naming the time that is wrong, as ``names`` call them (``step_count``'s checks, and a
+    start time >= 0 s, since a trace's timestamps are unsigned, and before the stop time)."""
+    if isinstance(start_time, bool) or not (np.isfinite(start_time) and 0 <= start_time
+                                            < stop_time):
+        raise ValueError(f"{names[0]} = {start_time!r} s: give a time >= 0 s (a trace's "
+                         f"timestamps are unsigned) and before {names[1]} = {stop_time} s.")
+    return step_count(stop_time - start_time, h,
+                      names[1] if start_time == 0 else f"{names[1]} - {names[0]}")
+
+
+def _durable_step(writer, k, h, start_time):
     """Step k, or with a trace the last step whose rows are on disk (not past k)."""
     if writer is None:
         return k
     stored = writer.stored_time_s
-    return -1 if stored is None else min(k, int(round(stored / h)))
+    return -1 if stored is None else min(k, int(round((stored - start_time) / h)))
 
 
 class _Kept:
     """The rows a run keeps for its Result: all, a ring of the last seconds, or the last."""
 
-    def __init__(self, keep, n_steps, n_columns, h):
+    def __init__(self, keep, n_steps, n_columns, h, start_time):
         if keep == "all":
             rows = n_steps + 1
         elif keep is None:
@@ -194,7 +210,7 @@ class _Kept:
                              f"{n_columns} columns = {need / 1e9:.3g} GB, more than the "
                              f"{free / 1e9:.3g} GB of memory available; keep the last seconds "
                              f"(keep = 10.0) or only the last row (keep = None).")
-        self.h, self.values, self.count = h, np.empty((rows, n_columns)), 0
+        self.h, self.t0, self.values, self.count = h, start_time, np.empty((rows, n_columns)), 0
 
     def add(self, k0, rows):
         """Steps k0 .. k0 + len(rows) - 1 (k0 is the next step after the last added)."""
@@ -207,7 +223,7 @@ class _Kept:
         size = len(self.values)
         start = max(0, self.count - size)
         order = np.arange(start, self.count) % size
-        return Result(np.arange(start, self.count) * self.h, self.values[order], columns,
+        return Result(self.t0 + np.arange(start, self.count) * self.h, self.values[order], columns,
                       complete=complete, loop=loop)
 
 

@@ -237,6 +237,10 @@ def _system_path(path, data):
 
 
 def _stop_time(path, data, system):
+    if system.start_time != 0:
+        raise CampaignFileError(f"{path}: its system {system.path.name} has start_time = "
+                                f"{system.start_time:g} s; a campaign's samples run from t = 0 "
+                                f"(stop_time is the simulated time of each), so remove it.")
     stop = data.get("stop_time", system.stop_time)
     if isinstance(stop, bool) or not isinstance(stop, (int, float)):
         raise CampaignFileError(f"{path}: stop_time = {stop!r}; give the simulated time of each "

@@ -62,8 +62,8 @@ def test_a_reference_fmu_alone_equals_its_reference_output(tmp_path, capsys, ver
 def test_cosim_run_of_the_fmu_alone_writes_what_fmpy_simulate_gives(tmp_path, capsys, version,
                                                                      model):
     """`cosim run MODEL.fmu --output-file out.csv`, with fmpy's defaults (times from the
-    DefaultExperiment), against fmpy.simulate_fmu of the same FMU at every row: another
-    master, the peer users come from."""
+    DefaultExperiment, the step by fmpy's rule), against fmpy.simulate_fmu of the same FMU
+    with its defaults, at every row: another master, the peer users come from."""
     from fmpy import simulate_fmu
     fmu = DATA / version / f"{model}.fmu"
     out = tmp_path / "out.csv"
@@ -71,8 +71,7 @@ def test_cosim_run_of_the_fmu_alone_writes_what_fmpy_simulate_gives(tmp_path, ca
     with open(out) as f:
         rows = list(csv.reader(f))
     ours = np.array(rows[1:], dtype=float)
-    theirs = simulate_fmu(str(fmu), fmi_type="CoSimulation", output_interval=float(
-        read_model_description(str(fmu)).defaultExperiment.stepSize))
+    theirs = simulate_fmu(str(fmu), fmi_type="CoSimulation")  # fmpy's own default step
     assert rows[0] == ["time", *[n for n in theirs.dtype.names if n != "time"]]
     n = min(len(ours), len(theirs))  # Stair: fmpy also keeps the state after its last step
     assert len(theirs) - n <= 1 and n > 10
@@ -80,3 +79,44 @@ def test_cosim_run_of_the_fmu_alone_writes_what_fmpy_simulate_gives(tmp_path, ca
     for i, name in enumerate(rows[0][1:], start=1):
         np.testing.assert_allclose(ours[:n, i], theirs[name][:n], rtol=1e-12, atol=1e-12,
                                    err_msg=f"{model} {name}")
+
+
+@pytest.mark.parametrize("version", ["fmi2", "fmi3"])
+@pytest.mark.parametrize("model", ["Dahlquist", "VanDerPol", "BouncingBall"])
+def test_a_run_from_a_start_time_equals_fmpy_s(tmp_path, capsys, version, model):
+    """--start-time 0.5 (fmpy simulate's --start-time): the FMUs are given t = 0.5 + k h,
+    and the rows are at those times."""
+    from fmpy import simulate_fmu
+    fmu = DATA / version / f"{model}.fmu"
+    out = tmp_path / "out.csv"
+    assert main(["run", str(fmu), "--start-time", "0.5", "--output-file", str(out)]) == 0, \
+        capsys.readouterr().err
+    with open(out) as f:
+        rows = list(csv.reader(f))
+    ours = np.array(rows[1:], dtype=float)
+    theirs = simulate_fmu(str(fmu), fmi_type="CoSimulation", start_time=0.5)
+    assert ours[0, 0] == 0.5 and len(ours) == len(theirs)
+    np.testing.assert_allclose(ours[:, 0], theirs["time"], rtol=0, atol=1e-9)
+    for i, name in enumerate(rows[0][1:], start=1):
+        np.testing.assert_allclose(ours[:, i], theirs[name], rtol=1e-12, atol=1e-12,
+                                   err_msg=f"{model} {name}")
+
+
+@pytest.mark.parametrize("loop", [[], ["--python-loop"]], ids=["C", "Python"])
+def test_a_system_file_s_start_time_reaches_the_fmu_and_the_trace(tmp_path, capsys, loop):
+    """Our TwoMass FMU refuses a doStep whose time is not its own (the glue checks every
+    currentCommunicationPoint against the startTime it was set up with plus its steps),
+    so a run that ends cleanly was given t_k = start_time + k h by either executor."""
+    system = tmp_path / "s.toml"
+    system.write_text('step_size = 1e-3\nstart_time = 0.75\nstop_time = 1.0\n'
+                      'connections = ["f.u1 -> m.u1", "f.u2 -> m.u2"]\n'
+                      '[blocks.m]\nfile = "TwoMass.fmu"\n'
+                      '[blocks.f]\ntype = "signal"\nu1 = { kind = "constant", value = 1.0 }\n'
+                      'u2 = { kind = "constant", value = 0.0 }\n')
+    trace = tmp_path / "run.mcap"
+    assert main(["run", str(system), "--trace", str(trace), *loop]) == 0, \
+        capsys.readouterr().err
+    run = read(trace)
+    np.testing.assert_allclose(run["/m/outputs"].time, 0.75 + 1e-3 * np.arange(251), rtol=0,
+                               atol=1e-12)
+    assert run.metadata["cosim"]["start_time_s"] == "0.75"

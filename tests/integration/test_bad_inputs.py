@@ -57,6 +57,11 @@ def folder(tmp_path_factory):
             (EXAMPLES / "two_mass_controller.json").read_text()), "provenance": "mine"}),
         "not_a_zip.fmu": "not a zip",
         "stop_true.toml": system.replace("stop_time = 5.0", "stop_time = true"),
+        "start_late.toml": "start_time = 9.0\n" + system,
+        "start_late2.toml": "start_time = 1.0\n" + system,
+        "start_text.toml": 'start_time = "soon"\n' + system,
+        "camp_start.toml": 'system = "start_late2.toml"\nstop_time = 2.0\nsamples = 1\n'
+                           '[vary]\n"blocks.plant.parameters.m2" = { uniform = [1.8, 2.2] }\n',
         "hold_huge.toml": system.replace(
             'r2 = { kind = "sines", amplitudes = [1e-3], frequencies = [2.0], unit = "m" }',
             'r2 = { kind = "white", std = 1.0, hold = 1000000000000000000 }'),
@@ -122,6 +127,15 @@ CASES = [
     ("run {d}/s.toml --stop-time nan", "--stop-time: nan"),
     ("run {d}/s.toml --stop-time 0", "--stop-time: 0"),
     ("run {d}/s.toml --stop-time 0.00005", "whole multiple of the step"),
+    ("run {d}/s.toml --start-time 5", "--start-time = 5.0 s: give a time >= 0 s (a trace's "
+                                      "timestamps are unsigned) and before stop_time = 5.0 s"),
+    ("run {d}/s.toml --start-time -1", "--start-time: -1"),
+    ("run {d}/start_late.toml", "start_late.toml: start_time = 9.0 s: give a time >= 0 s"),
+    ("run {d}/start_text.toml", "start_text.toml: start_time = 'soon'; it must be a number of "
+                                "seconds, >= 0"),
+    ("campaign {d}/camp_start.toml --sample 0", "camp_start.toml: its system start_late2.toml "
+                                                "has start_time = 1 s; a campaign's samples run "
+                                                "from t = 0"),
     ("run {d}/s.toml --trace-every 0", "--trace-every: 0"),
     ("run {d}/s.toml --trace-channels nope --trace {d}/x.mcap", "no block 'nope'"),
     ("run {d}/s.toml --trace {d}/s.toml", "is the input file"),

@@ -32,7 +32,7 @@
     X(AFFINE)   /* dst[i] = src[i] * a[i] + b[i]: a mapped port's scale and offset */       \
     X(SET_REAL) /* fn = fmi2SetReal(c, vr, n, src) */                                      \
     X(GET_REAL) /* fn = fmi2GetReal(c, vr, n, dst) */                                      \
-    X(DO_STEP)  /* fn = fmi2DoStep(c, k h, h, fmi2True) */                                 \
+    X(DO_STEP)  /* fn = fmi2DoStep(c, t0 + k h, h, fmi2True) */                            \
     X(GEMV64)   /* dst = a src, a of rows x n, row-major: fn = cblas_dgemv, 64-bit ints */  \
     X(GEMV32)   /* the same with 32-bit ints */                                            \
     X(TABLE)    /* dst[i] = src[(k - k0) stride + i]: this chunk's row of a SignalBlock */  \
@@ -57,6 +57,7 @@ typedef struct {
     const fmi2ValueReference *vr;
     fmi2Component c;
     void *fn;
+    double t0; /* DO_STEP: the run's start time [s] */
 } Op;
 
 /* The op kinds' names in their order, separated by spaces, and the size of Op
@@ -109,7 +110,7 @@ static fmi2Status run_op(const Op *op, int64_t k, int64_t k0, double h) {
     case OP_GET_REAL:
         return ((fmi2GetRealTYPE *)op->fn)(op->c, op->vr, (size_t)op->n, op->dst);
     case OP_DO_STEP:
-        return ((fmi2DoStepTYPE *)op->fn)(op->c, (double)k * h, h, fmi2True);
+        return ((fmi2DoStepTYPE *)op->fn)(op->c, op->t0 + (double)k * h, h, fmi2True);
     case OP_GEMV64:
     case OP_GEMV32:
         gemv(op);
