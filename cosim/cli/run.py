@@ -43,6 +43,15 @@ def register(sub):
                         "DefaultExperiment stepSize, else 10^(round(log10(stop)) - 3))")
     p.add_argument("--start-values", nargs="+", metavar="NAME VALUE", default=None,
                    help="an FMU run alone: parameter and start values, as pairs")
+    p.add_argument("--fmi-type", choices=["CoSimulation", "ModelExchange"],
+                   help="an FMU run alone: its interface (default: Co-Simulation where it "
+                        "offers it)")
+    p.add_argument("--solver", choices=["cvode", "rk4"], default="cvode",
+                   help="an FMU run alone as Model Exchange: fmpy's CVODE (default), or "
+                        "fixed-step RK4 (bits that repeat)")
+    p.add_argument("--relative-tolerance", type=POSITIVE, metavar="RTOL",
+                   help="an FMU run alone with CVODE (default: its DefaultExperiment's "
+                        "tolerance, else 1e-5)")
     p.add_argument("--input-file", metavar="CSV",
                    help="an FMU run alone: its inputs, a 'time' column and one column per "
                         "input (FMPy's convention: continuous Real inputs interpolated, the "
@@ -114,14 +123,17 @@ class Progress:
 def _system(args, path):
     """The System to run: a system file, an SSP package, or an FMU alone."""
     alone = {"--step-size": args.step_size, "--start-values": args.start_values,
-             "--input-file": args.input_file}
+             "--input-file": args.input_file, "--fmi-type": args.fmi_type,
+             "--solver": None if args.solver == "cvode" else args.solver,
+             "--relative-tolerance": args.relative_tolerance}
     if path.suffix == ".fmu":
         values = args.start_values or []
         if len(values) % 2:
             raise ValueError(f"--start-values {' '.join(values)}: give NAME VALUE pairs.")
         return fmu_alone.load(path, args.stop_time, args.step_size,
                               dict(zip(values[0::2], values[1::2])), args.start_time,
-                              args.input_file)
+                              args.input_file, args.fmi_type, args.solver,
+                              args.relative_tolerance)
     given = [option for option, value in alone.items() if value is not None]
     if given:
         raise ValueError(f"{', '.join(given)}: only for an FMU run alone (cosim run MODEL.fmu); "

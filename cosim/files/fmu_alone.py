@@ -9,14 +9,21 @@ or the one value its column holds.  The times follow fmpy's defaults:
 
 - ``start_time``: the DefaultExperiment's startTime, else 0 s;
 - ``stop_time``: the DefaultExperiment's stopTime, else 1 s;
-- ``step_size``: the Co-Simulation ``fixedInternalStepSize``, else the
+- ``step_size``: in Co-Simulation the ``fixedInternalStepSize``, else the
   DefaultExperiment's stepSize, doubled until the run has at most 1000 steps; without
   either, ``fmpy.util.auto_interval`` of the run's length (500 to 1000 steps of a
-  round number of seconds).
+  round number of seconds).  In Model Exchange 10^(round(log10(length)) - 3) s,
+  doubled until the run has at most 1000 steps.
+
+The interface is Co-Simulation where the FMU offers it, else Model Exchange
+(``cosim.fmi.model_exchange``), or as ``fmi_type`` says; Model Exchange integrates with
+``solver`` ("cvode", at ``rtol``: the DefaultExperiment's tolerance, else 1e-5, as
+fmpy; or "rk4").
 
 ``start_values`` ({name: value}) set parameters and start values, checked as a system
 file's are.
 """
+import math
 from pathlib import Path
 
 from fmpy.util import auto_interval
@@ -33,14 +40,16 @@ _NOT_PORTS = ("String", "Binary", "Clock")
 
 
 def load(path, stop_time=None, step_size=None, start_values=None, start_time=None,
-         input_file=None):
+         input_file=None, fmi_type=None, solver="cvode", rtol=None):
     """The System of the FMU at ``path`` run alone (module docstring)."""
     path = Path(path)
     md = read_fmu(path, versions=("2.0", "3.0"))
     experiment = md.defaultExperiment
     start = start_time if start_time is not None else _given(experiment, "startTime", 0.0)
     stop = stop_time or _given(experiment, "stopTime", 1.0)
-    step = step_size or _fmpy_step(md, stop - start)
+    interface = fmi_type or ("CoSimulation" if md.coSimulation else "ModelExchange")
+    step = step_size or (_fmpy_step(md, stop - start) if interface == "CoSimulation"
+                         else _doubled(10 ** (round(math.log10(stop - start)) - 3), stop - start))
     name = md.modelName if md.modelName.isidentifier() else "fmu"
     table = input_csv.read(input_file) if input_file else None
     parameters = {key: _typed(path, md, key, text) for key, text in (start_values or {}).items()}
@@ -52,7 +61,10 @@ def load(path, stop_time=None, step_size=None, start_values=None, start_time=Non
     outputs = [v.name for v in md.modelVariables if v.causality == "output"
                and v.type not in _NOT_PORTS and not v.dimensions]
     blocks = {name: {"type": "fmu", "file": str(path.resolve()), "parameters": parameters,
-                     "inputs": [v.name for v in ports], "outputs": outputs}}
+                     "inputs": [v.name for v in ports], "outputs": outputs,
+                     "interface": interface}}
+    if interface == "ModelExchange":
+        blocks[name].update(solver=solver, rtol=rtol or _given(experiment, "tolerance", 1e-5))
     if ports:
         blocks[INPUTS] = {"type": "signal", **{v.name: _signal(v, table) for v in ports}}
     connections = [(f"{INPUTS}.{v.name}", f"{name}.{v.name}") for v in ports]
@@ -71,7 +83,11 @@ def _fmpy_step(md, duration):
     given = fixed or (md.defaultExperiment.stepSize if md.defaultExperiment else None)
     if not given or float(given) <= 0:
         return float(auto_interval(duration))
-    step = float(given)
+    return _doubled(float(given), duration)
+
+
+def _doubled(step, duration):
+    """``step`` [s] doubled until ``duration`` [s] takes at most 1000 steps, as fmpy does."""
     while duration / step > 1000:
         step *= 2
     return step

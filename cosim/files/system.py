@@ -56,6 +56,7 @@ from ..master.diagram import COUPLINGS, Diagram
 from ..master.simulator import check_times
 from ..fmi.base import FmuError, read_fmu, variable
 from ..fmi.fmi3 import Fmu3Block
+from ..fmi.model_exchange import FmuMeBlock, Solver
 from traces.files import note_input
 
 from . import input_csv
@@ -430,11 +431,10 @@ def _state_space_block(system, name, spec, file):
 
 def _fmu_block(system, name, spec, file):
     md = read_fmu(file, versions=("2.0", "3.0"))
-    if md.coSimulation is None:
-        raise SystemFileError(f"{system.path}: blocks.{name}: {file} offers no Co-Simulation "
-                              f"interface (only Model Exchange); the master needs a Co-Simulation FMU.")
-    _check_step(system, name, md, file)
     _check_fmu_keys(system, name, spec)
+    solver = _model_exchange(system, name, spec, md, file)
+    if solver is None:
+        _check_step(system, name, md, file)
     _check_parameters(system, name, md, spec.get("parameters", {}))
     mapping = {port: mapping_entry(system, name, port, m)
                for port, m in spec.get("mapping", {}).items()}
@@ -443,9 +443,40 @@ def _fmu_block(system, name, spec, file):
     def ports(causality):
         return [renamed.get(v.name, v.name) for v in md.modelVariables
                 if v.causality == causality]
-    return fmu_block(name, file, md, inputs=spec.get("inputs", ports("input")),
-                     outputs=spec.get("outputs", ports("output")),
-                     start_values=spec.get("parameters", {}), mapping=mapping)
+    options = dict(inputs=spec.get("inputs", ports("input")),
+                   outputs=spec.get("outputs", ports("output")),
+                   start_values=spec.get("parameters", {}), mapping=mapping)
+    if solver is not None:
+        return FmuMeBlock(name, file, solver=solver, **options)
+    return fmu_block(name, file, md, **options)
+
+
+#: The keys of an FMU block that choose Model Exchange and its solver.
+_ME_KEYS = ("solver", "rtol", "max_step")
+
+
+def _model_exchange(system, name, spec, md, file):
+    """The ``Solver`` of an FMU block run as Model Exchange, or None for Co-Simulation:
+    ``interface = "ModelExchange"``, or an FMU that offers Model Exchange only."""
+    where = f"{system.path}: blocks.{name}"
+    interface = spec.get("interface", "CoSimulation" if md.coSimulation else "ModelExchange")
+    offered = {"CoSimulation": md.coSimulation, "ModelExchange": md.modelExchange}
+    if interface not in offered:
+        raise SystemFileError(f"{where}.interface = {interface!r}; valid: CoSimulation, "
+                              f"ModelExchange.")
+    if offered[interface] is None:
+        raise SystemFileError(f"{where}: {file.name} offers no {interface} interface.")
+    given = [k for k in _ME_KEYS if k in spec]
+    if interface == "CoSimulation":
+        if given:
+            raise SystemFileError(f"{where}: {', '.join(given)}: keys of a Model Exchange "
+                                  f"solver, but the block runs as Co-Simulation; add "
+                                  f"interface = \"ModelExchange\" or remove them.")
+        return None
+    try:
+        return Solver(spec.get("solver", "cvode"), **{k: spec[k] for k in given if k != "solver"})
+    except ValueError as e:
+        raise SystemFileError(f"{where}: {e}") from None
 
 
 def fmu_block(name, file, md=None, **options):
@@ -466,8 +497,8 @@ class BlockType:
 
 #: Every block type a system file may name; a new type is a block class and one line here.
 BLOCK_TYPES = {
-    "fmu": BlockType(frozenset({"type", "file", "parameters", "mapping", "inputs", "outputs"}),
-                     _fmu_block, file=True),
+    "fmu": BlockType(frozenset({"type", "file", "parameters", "mapping", "inputs", "outputs",
+                                "interface", *_ME_KEYS}), _fmu_block, file=True),
     "state_space": BlockType(frozenset({"type", "file"}), _state_space_block, file=True),
     "rotation": BlockType(frozenset({"type"}), _rotation_block),
     "signal": BlockType(None, _signal_block),

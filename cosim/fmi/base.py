@@ -330,6 +330,16 @@ class FmuBlockBase(Block):
     #: {FMI type: fmpy getter/setter suffix} of the port types that go through fmpy's calls.
     FAST_TYPE, TYPED_PORTS = None, {}
 
+    def _bind_typed(self, md):
+        """The ports not of FAST_TYPE by type (``typed_inputs``, ``typed_outputs``), and the
+        indices and buffers of the FAST_TYPE ones (``_u_fast``, ``_u_buffer``, ...)."""
+        self.typed_inputs, self.typed_outputs = (self._typed(md, ports)
+                                                 for ports in (self.inputs, self.outputs))
+        self._u_fast, self._u_buffer = self._fast_ports(self.inputs, self.typed_inputs,
+                                                        self._u_fmu)
+        self._y_fast, self._y_buffer = self._fast_ports(self.outputs, self.typed_outputs,
+                                                        self._y_fmu)
+
     def _typed(self, md, ports):
         """{fmpy type: (port indices, value references)} of the ``ports`` not of FAST_TYPE."""
         groups = {}
@@ -357,7 +367,7 @@ class FmuBlockBase(Block):
             if kind in _INTEGER_RANGES:
                 self._check_integers(kind, k, indices, values)
             self._typed_call(kind, k, vrs, [bool(v) for v in values] if kind == "Boolean"
-                             else [float(v) for v in values] if kind.startswith("Float")
+                             else [float(v) for v in values] if kind in _FLOAT_KINDS
                              else [int(round(v)) for v in values])
 
     def _check_integers(self, kind, k, indices, values):
@@ -437,6 +447,8 @@ class FmuBlockBase(Block):
 
 _PORT_TYPES = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer",
                "Boolean": "Boolean"}
+#: fmpy's names of the floating-point port types
+_FLOAT_KINDS = ("Real", "Float32", "Float64")
 #: The values each integer type (by fmpy's name) holds; 2^63 and 2^64 are floats' nearest.
 _INTEGER_RANGES = {"Integer": (-2**31, 2**31 - 1), "Int8": (-2**7, 2**7 - 1), "UInt8": (0, 2**8 - 1),
                    "Int16": (-2**15, 2**15 - 1), "UInt16": (0, 2**16 - 1),

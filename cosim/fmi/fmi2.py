@@ -111,12 +111,9 @@ class FmuBlock(FmuBlockBase):
         #: {FMI type: (port indices, value references)} of the ports that are not Real,
         #: read and written through their own getters as float64 port values (a CALL op:
         #: with any, the block steps in the Python executor)
-        self.typed_inputs, self.typed_outputs = (self._typed(md, ports)
-                                                 for ports in (self.inputs, self.outputs))
+        self._bind_typed(md)
         self.feedthrough = declares_feedthrough(md, [self.variable_name(p) for p in self.outputs])
         # fmi2Get/SetReal take the Real ports only: with typed ones, through a buffer of them
-        self._u_fast, self._u_buffer = self._fast_ports(self.inputs, self.typed_inputs, self._u_fmu)
-        self._y_fast, self._y_buffer = self._fast_ports(self.outputs, self.typed_outputs, self._y_fmu)
         self._u_vr = self._references([self.inputs[i] for i in self._u_fast])
         self._y_vr = self._references([self.outputs[i] for i in self._y_fast])
         dll = self.instance.fmu.dll

@@ -24,7 +24,7 @@ import ctypes
 import shutil
 
 import fmpy
-from fmpy.fmi3 import FMU3Slave
+from fmpy.fmi3 import FMU3Model, FMU3Slave
 
 from .base import FmuBlockBase
 from .base import FmuError, FmuLog, InstanceBase, load_binary, read_fmu, start_value, variable
@@ -40,6 +40,8 @@ _SETTERS["Enumeration"] = "setInt64"  # FMI 3.0 passes enumerations as Int64
 _TYPED_PORTS = {t: t for t in ("Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32",
                                "Int64", "UInt64", "Boolean")}
 _TYPED_PORTS["Enumeration"] = "Int64"
+#: every FMI 3.0 port type through fmpy's calls (a Model Exchange block's ports)
+_FLOAT64_AND_TYPED = {"Float64": "Float64", **_TYPED_PORTS}
 
 
 class Fmu3Log(FmuLog):
@@ -54,7 +56,7 @@ class Fmu3Log(FmuLog):
 
 
 class Instance3(InstanceBase):
-    """One instantiated FMI 3.0 Co-Simulation FMU with its log.
+    """One instantiated FMI 3.0 FMU (Co-Simulation or Model Exchange) with its log.
 
     The interface of ``cosim.fmi.fmi2.Instance`` (``md``, ``log``, ``fmu``, ``vr``,
     ``set``, ``initialize``, ``close``), for FMI 3.0.
@@ -65,21 +67,28 @@ class Instance3(InstanceBase):
         The ``.fmu`` file.
     instance_name : str, optional
         Default: the model name.
+    interface : str
+        "CoSimulation" (default) or "ModelExchange".
     """
 
-    def __init__(self, path, instance_name=None):
+    def __init__(self, path, instance_name=None, interface="CoSimulation"):
         self.md = read_fmu(path, versions=("3.0",))
-        if self.md.coSimulation is None:
-            raise FmuError(f"{path} does not offer CoSimulation.")
+        offered = {"CoSimulation": self.md.coSimulation,
+                   "ModelExchange": self.md.modelExchange}[interface]
+        if offered is None:
+            raise FmuError(f"{path} does not offer {interface}.")
         self.log = Fmu3Log()
-        self.unzip_dir, self.fmu = load_binary(path, self.md, FMU3Slave,
-                                               self.md.coSimulation.modelIdentifier,
+        cls = FMU3Slave if interface == "CoSimulation" else FMU3Model
+        self.unzip_dir, self.fmu = load_binary(path, self.md, cls, offered.modelIdentifier,
                                                fmpy.platform_tuple, instance_name)
         try:
-            # No Event Mode and no early return: the FMU steps on its own between
-            # communication points, which is what a fixed-step master needs.
-            self.fmu.instantiate(loggingOn=False, eventModeUsed=False, earlyReturnAllowed=False,
-                                 logMessage=self.log.message)
+            if interface == "ModelExchange":
+                self.fmu.instantiate(loggingOn=False, logMessage=self.log.message)
+            else:
+                # No Event Mode and no early return: the FMU steps on its own between
+                # communication points, which is what a fixed-step master needs.
+                self.fmu.instantiate(loggingOn=False, eventModeUsed=False,
+                                     earlyReturnAllowed=False, logMessage=self.log.message)
         except Exception:
             self.fmu.freeLibrary()
             shutil.rmtree(self.unzip_dir, ignore_errors=True)
@@ -159,12 +168,7 @@ class Fmu3Block(FmuBlockBase):
         Ports of other types are grouped by type (``typed_inputs``, ``typed_outputs``:
         {fmpy type: (port indices, value references)}) and go through fmpy's calls.
         """
-        self.typed_inputs, self.typed_outputs = (self._typed(md, ports)
-                                                 for ports in (self.inputs, self.outputs))
-        self._u_fast, self._u_buffer = self._fast_ports(self.inputs, self.typed_inputs,
-                                                        self._u_fmu)
-        self._y_fast, self._y_buffer = self._fast_ports(self.outputs, self.typed_outputs,
-                                                        self._y_fmu)
+        self._bind_typed(md)
         self._u_vr = self._references([self.inputs[i] for i in self._u_fast])
         self._y_vr = self._references([self.outputs[i] for i in self._y_fast])
         self._u_ptr = self._u_buffer.ctypes.data_as(ctypes.POINTER(ctypes.c_double))

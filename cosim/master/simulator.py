@@ -319,6 +319,10 @@ def run_metadata(diagram, h):
             meta[f"fmu.{b.name}.guid"] = b.instance.md.guid
             meta[f"fmu.{b.name}.path"] = str(b.path)
             meta[f"fmu.{b.name}.start_values"] = repr(b.start_values)
+            solver = getattr(b, "solver", None)  # a Model Exchange block: how it integrates
+            meta[f"fmu.{b.name}.interface"] = "ModelExchange" if solver else "CoSimulation"
+            if solver:
+                meta[f"fmu.{b.name}.solver"] = solver.describe()
     meta["version.linkage-cosim"] = _own_version()
     for package in ("fmpy", "numpy", "scipy", "control", "lz4", "zstandard"):
         meta[f"version.{package}"] = _version(package)

@@ -175,11 +175,19 @@ def test_a_connection_into_an_output_or_a_missing_input_is_refused(tmp_path):
         load(path)
 
 
-def test_an_fmu_without_co_simulation_is_refused(tmp_path, linkage):
+def test_an_fmu_without_co_simulation_is_integrated_as_its_own_co_simulation_steps(
+        tmp_path, linkage, baseline):
+    """The linkage offered as Model Exchange only: the master's RK4 at the FMU's own
+    internal step (1e-4 s, one step per communication step) is a second implementation
+    of its Co-Simulation interface's RK4, so the two runs agree to rounding (sensor noise
+    off: Model Exchange outputs are noise-free)."""
     rewrite_fmu(linkage, tmp_path / "MeOnly.fmu",
                 lambda t: re.sub(r"<CoSimulation.*?</CoSimulation>", "", t, flags=re.S))
-    with pytest.raises(SystemFileError, match="offers no Co-Simulation interface"):
-        load(open_loop(tmp_path, '[blocks.plant]\nfile = "MeOnly.fmu"\n')).build()
+    result = run(open_loop(tmp_path, '[blocks.plant]\nfile = "MeOnly.fmu"\nsolver = "rk4"\n'
+                                     'max_step = 1e-4\n'))
+    for port in ("plant.theta1", "plant.theta2"):
+        assert np.max(np.abs(baseline[port])) > 1e-4  # the excitation moves the arm
+        assert np.max(np.abs(result[port] - baseline[port])) <= 1e-12, port
 
 
 def test_a_step_the_fmu_cannot_take_is_refused_before_the_run(tmp_path, linkage):

@@ -109,7 +109,10 @@ def test_the_rest_reading_is_the_1_g_pickup_and_the_rotated_bias(chain):
     assert min(holdout["position_fit_percent"]) > 95.0, holdout
 
 
-def test_an_fmu_without_co_simulation_is_refused_by_name(tmp_path):
+def test_a_model_exchange_description_over_a_co_simulation_binary_is_refused(tmp_path):
+    """The vendor arm's description rewritten to offer Model Exchange only: the master
+    would integrate it (test_model_exchange.py), but its binary has no Model Exchange
+    functions, which the load names."""
     fmu = vendor_arm.build(tmp_path)
     text = re.sub(r"<CoSimulation [^>]*/>", '<ModelExchange modelIdentifier="VendorArm"/>',
                   (SOURCES / "modelDescription.xml").read_text())
@@ -123,7 +126,8 @@ def test_an_fmu_without_co_simulation_is_refused_by_name(tmp_path):
     out = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(system)],
                          capture_output=True, text=True, cwd=tmp_path)
     assert out.returncode == 2 and "Traceback" not in out.stderr
-    assert "blocks.plant" in out.stderr and "offers no Co-Simulation interface" in out.stderr
+    assert "blocks.plant" in out.stderr and "cannot load its linux64 binary" in out.stderr
+    assert "undefined symbol: fmi2" in out.stderr
 
 
 @pytest.mark.slow  # the vendor chain: identify, design, export, run (~25 s)
