@@ -5,9 +5,9 @@ The parts FMI 2.0 and 3.0 share are ``cosim.fmi.base``'s; FMI 3.0's own are ``co
 import shutil
 
 import fmpy
-from fmpy.fmi2 import FMU2Model, FMU2Slave, fmi2Terminated
+from fmpy.fmi2 import FMU2Model, FMU2Slave, fmi2LastSuccessfulTime, fmi2Terminated
 
-from .errors import FmuTerminated
+from .errors import FmuTerminated, end_message, reached
 from .base import (_PORT_TYPES, FmuBlockBase, FmuError, FmuLog, InstanceBase,
                    declares_feedthrough, load_binary, read_fmu, start_value, variable)
 
@@ -126,14 +126,22 @@ class FmuBlock(FmuBlockBase):
 
     def _fail(self, what, k, status):
         if what == "fmi2DoStep" and status == 2 and self._terminated():
-            raise FmuTerminated(f"{self.name}: the FMU ended the simulation at t = "
-                                f"{self._time(k):.6g} s (fmi2DoStep returned fmi2Discard with "
-                                f"fmi2Terminated); the run ends there, that step's row the last.")
+            end = reached(self._last_successful_time(k), self._time(k + 1))
+            raise FmuTerminated(end_message(
+                self.name, "fmi2DoStep returned fmi2Discard with fmi2Terminated",
+                self._time(k), self._time(k + 1), end), reached_end=end)
         log = self.instance.log.text()
         hint = (f" The FMU logged no reason; it may not accept the step size {self._h} s (check "
                 f"its documentation)." if what == "fmi2DoStep" and k == 0 and not log else "")
         raise FmuError(f"{self.name}: {what} returned status {status} at t = {self._time(k):.6g} s."
                        f"{hint} The run stopped there; the trace so far is kept.\n{log}")
+
+    def _last_successful_time(self, k):
+        """fmi2LastSuccessfulTime [s], or the step's start where the FMU cannot say."""
+        try:
+            return float(self.instance.fmu.getRealStatus(fmi2LastSuccessfulTime))
+        except Exception:  # noqa: BLE001 - an FMU without the status call
+            return self._time(k)
 
     def _terminated(self):
         """Whether the FMU's fmi2Terminated status is true (False where it cannot say)."""

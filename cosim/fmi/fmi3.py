@@ -28,7 +28,7 @@ from fmpy.fmi3 import FMU3Model, FMU3Slave
 
 from .base import FmuBlockBase
 from .base import FmuError, FmuLog, InstanceBase, load_binary, read_fmu, start_value, variable
-from .errors import FmuTerminated
+from .errors import FmuTerminated, end_message, reached
 
 _STATUS = ["fmi3OK", "fmi3Warning", "fmi3Discard", "fmi3Error", "fmi3Fatal"]
 
@@ -242,9 +242,9 @@ class Fmu3Block(FmuBlockBase):
         """Raise the error for a step that failed or did not reach the communication point."""
         start, end = self._time(k), self._time(k + 1)
         if self._terminate.value and status <= 2:  # OK, Warning or Discard: a clean end
-            raise FmuTerminated(f"{self.name}: the FMU ended the simulation (fmi3DoStep's "
-                                f"terminateSimulation) in the step from t = {start:.6g} s to "
-                                f"{end:.6g} s; the run ends there, that step's row the last.")
+            done = reached(self._last_time.value, end) and not self._early.value
+            raise FmuTerminated(end_message(self.name, "fmi3DoStep's terminateSimulation",
+                                            start, end, done), reached_end=done)
         if status > 1:
             self._fail("fmi3DoStep", k, status)
         self._stop(f"fmi3DoStep returned early (earlyReturn) at lastSuccessfulTime = "

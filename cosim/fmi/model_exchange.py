@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .base import FmuBlockBase, FmuError, declares_feedthrough, read_fmu
-from .errors import FmuTerminated
+from .errors import FmuTerminated, end_message, reached
 
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 
@@ -104,6 +104,7 @@ class FmuMeBlock(FmuBlockBase):
         self._h, self._t0 = h, start_time
         self.instance.initialize(self.start_values, start_time=start_time)
         fmu = self.instance.fmu
+        self._step = (start_time, start_time + h)
         self._discrete_iteration(start_time, "initialization")
         fmu.enterContinuousTimeMode()
         self._integrator = _INTEGRATORS[self.solver.kind](self, start_time)
@@ -124,7 +125,7 @@ class FmuMeBlock(FmuBlockBase):
 
     def _integrate(self, k):
         """Integrate from t_k to t_k+1 with the inputs held, handling every event."""
-        t, end = self._time(k), self._time(k + 1)
+        t, end = self._step = self._time(k), self._time(k + 1)
         fmu = self.instance.fmu
         with self.instance.errors(f"{self.name}: integrating from t = {t:.6g} s"):
             while end - t > 1e-12 * max(1.0, abs(end)):
@@ -156,8 +157,9 @@ class FmuMeBlock(FmuBlockBase):
         self._next_event = next_time if defined else None
 
     def _terminated(self, t, what):
-        raise FmuTerminated(f"{self.name}: the FMU ended the simulation at t = {t:.6g} s (in "
-                            f"{what}); the run ends there, that step's row the last.")
+        start, end = self._step
+        raise FmuTerminated(end_message(self.name, f"at t = {t:.6g} s, in {what}", start, end,
+                                        reached(t, end)), reached_end=reached(t, end))
 
     def close(self):
         self._integrator = None  # CVODE's memory before the instance

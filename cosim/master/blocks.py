@@ -26,8 +26,9 @@ from controllers import excitation, matrix_file, rotation
 
 
 class EndRequested(RuntimeError):
-    """Raised by a block that asks to end the run cleanly at the step it was advancing
-    (an FMU's terminateSimulation): that step's outputs were read and are kept."""
+    """Raised by a block that asks to end the run cleanly in the step it was advancing
+    (an FMU's terminateSimulation): the step is finished for the other blocks and the
+    outputs at its end are read and kept, the run's last row."""
 
 
 class Block:

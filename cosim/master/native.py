@@ -145,7 +145,7 @@ class NativeSteps:
     def __init__(self, lib, packed, n_steps, h):
         self._run, self._packed = lib.cosim_run, packed
         self._k_failed, self._status = ctypes.c_int64(), ctypes.c_int32()
-        self.n_steps, self.h, self.k = n_steps, h, 0
+        self.n_steps, self.h, self.k, self.op = n_steps, h, 0, 0
 
     def __call__(self, k0, k1):
         if not 0 <= k0 <= k1 <= self.n_steps + 1:
@@ -160,7 +160,7 @@ class NativeSteps:
         failed = self._run(packed.ops, len(packed.ops), packed.n_output, k0, k1, self.n_steps,
                            self.h, ctypes.byref(self._k_failed), ctypes.byref(self._status))
         if failed >= 0:
-            self.k = self._k_failed.value
+            self.k, self.op = self._k_failed.value, failed
             fail, what = packed.failures[failed]
             fail(what, self.k, self._status.value)  # raises the Python executor's error
         self.k = k1

@@ -176,14 +176,23 @@ class PythonSteps:
     def __init__(self, program, n_steps, h):
         every = _functions(program.ops, h)
         self._output, self._all = every[:program.n_output], every
-        self.n_steps, self.k = n_steps, 0
+        self.n_steps, self.k, self.op = n_steps, 0, 0
 
     def __call__(self, k0, k1):
         for k in range(k0, k1):
             self.k = k
-            for run in (self._all if k < self.n_steps else self._output):
+            for i, run in enumerate(self._all if k < self.n_steps else self._output):
+                self.op = i  # the op in progress: a block that ends the run names it
                 run(k, k0)
         self.k = k1
+
+    def finish(self, k, k0, after):
+        """Step k's ops after op ``after`` (the rest of a step a block ended), then step
+        k + 1's outputs, recorded as the first row of a chunk at k + 1."""
+        for run in self._all[after + 1:]:
+            run(k, k0)
+        for run in self._output:
+            run(k + 1, k + 1)
 
 
 def _copy(op, h):

@@ -152,16 +152,19 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
                 if progress:
                     progress(_durable_step(writer, k - 1, h, start_time), n_steps)
     except (KeyboardInterrupt, Exception) as e:
-        k = stepper.k if stepper else 0
+        k = at = stepper.k if stepper else 0
         if isinstance(e, EndRequested) and k < n_steps:
             k += 1  # the ending step's outputs were read before its advance: keep its row
         if k > done:  # the complete steps of the chunk in progress
-            hand_on(done, k)
+            done = hand_on(done, k)
+        if (isinstance(e, EndRequested) and getattr(e, "reached_end", True) and k <= n_steps
+                and stepper is not None):
+            k = _finish_ended_step(diagram, program, stepper, k - 1, h, n_steps, hand_on)
         if writer and k == 0:  # refused before its first step: an existing trace stays
             writer.discard()
         reason = ("terminated (SIGTERM)" if isinstance(e, Terminated) else "interrupted"
                   if isinstance(e, KeyboardInterrupt) else str(e))
-        raise SimulationStopped(f"Run stopped at t = {start_time + k * h:.6g} s: {reason}",
+        raise SimulationStopped(f"Run stopped at t = {start_time + at * h:.6g} s: {reason}",
                                 kept.result(columns, False, _loop_name(stepper))) from e
     finally:
         for b in blocks:
@@ -169,6 +172,20 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
         if writer:
             writer.close()  # after discard, nothing to do
     return kept.result(columns, True, _loop_name(stepper))
+
+
+def _finish_ended_step(diagram, program, stepper, k, h, n_steps, hand_on):
+    """After a block ended the run in step k: the rest of step k, and the row at its end
+    (k + 1), as the last row; returns the number of rows kept.  A failure there keeps the
+    rows up to k and says why in the log of the error it raises, so the end stays clean."""
+    steps = stepper if isinstance(stepper, PythonSteps) else PythonSteps(program, n_steps, h)
+    for b in diagram.order:
+        b.prepare(k + 1, k + 2)
+    try:
+        steps.finish(k, k, stepper.op)
+    except (Exception, KeyboardInterrupt):  # noqa: BLE001 - the run ends either way
+        return k + 1
+    return hand_on(k + 1, k + 2)
 
 
 def check_times(start_time, stop_time, h, names=("start_time", "stop_time")):

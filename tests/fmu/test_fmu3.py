@@ -264,9 +264,10 @@ def test_a_bad_parameter_is_refused_with_the_fmus_reason(two_mass3, faults3):
 @pytest.mark.parametrize("kind, message, last", [
     (FAULT_ERROR, r"(?s)plant: fmi3DoStep returned fmi3Error at t = 0.05 s. The run stopped there.*"
                   r"\[Error\] Injected fault: fmi3DoStep fails in the step past fault_time", 0.0499),
-    # the FMU's own end: clean, and the row of the ending step (read before it) is kept
+    # the FMU's own end after a full step: clean, and the row at that step's end is kept
     (FAULT_TERMINATE, r"plant: the FMU ended the simulation \(fmi3DoStep's terminateSimulation\) "
-                      r"in the step from t = 0.05 s to 0.0501 s", 0.05),
+                      r"in the step from t = 0.05 s to 0.0501 s; the run ends with the row at "
+                      r"that step's end", 0.0501),
     (FAULT_EARLY_RETURN, r"plant: fmi3DoStep returned early \(earlyReturn\) at lastSuccessfulTime "
                          r"= 0.05005 s, short of the step from t = 0.05 s to 0.0501 s", 0.0499),
 ])
@@ -277,7 +278,7 @@ def test_a_step_that_fails_or_stops_short_ends_the_run(faults3, kind, message, l
         open_loop(plant)
     assert isinstance(stopped.value.__cause__, FmuError)
     assert isinstance(stopped.value.__cause__, FmuTerminated) == (kind == FAULT_TERMINATE)
-    assert stopped.value.result.time[-1] == pytest.approx(last)  # the steps before are kept
+    assert stopped.value.result.time[-1] == pytest.approx(last)  # the complete steps are kept
 
 
 def run_system(path, plant_table):

@@ -116,7 +116,7 @@ def test_a_time_event_that_ends_the_simulation_ends_the_run_cleanly():
         run("fmi3", "Stair", CVODE, 0.2, 10.0)
     assert isinstance(stopped.value.__cause__, FmuTerminated)
     result = stopped.value.result
-    assert result.time[-1] == pytest.approx(8.8)
+    assert result.time[-1] == pytest.approx(9.0)  # the row at the ending event, kept
     np.testing.assert_array_equal(result["m.counter"], 1 + np.floor(result.time + 1e-9))
 
 

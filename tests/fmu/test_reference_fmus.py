@@ -3,8 +3,8 @@ run alone by `cosim run` through a one-block system file at its DefaultExperimen
 against the reference output the repository ships (which fmpy reproduces exactly).
 
 Stair ends the simulation itself (at t = 9 s its counter reaches 10): FMI 2.0's
-fmi2DoStep returns fmi2Discard with fmi2Terminated, which ends the run cleanly, exit 0,
-with every row before that step."""
+fmi2DoStep returns fmi2Discard with fmi2Terminated (FMI 3.0: terminateSimulation), which
+ends the run cleanly, exit 0, with the row at that step's end the last."""
 import csv
 from pathlib import Path
 
@@ -50,10 +50,11 @@ def test_a_reference_fmu_alone_equals_its_reference_output(tmp_path, capsys, ver
         np.testing.assert_allclose(ours[name], reference[rows, i], rtol=1e-12, atol=1e-12,
                                    err_msg=f"{model} {name}")
     if model == "Stair":
-        assert ("the FMU ended the simulation at t = 8.8 s (fmi2DoStep returned fmi2Discard "
-                "with fmi2Terminated)" if version == "fmi2" else "the FMU ended the simulation "
-                "(fmi3DoStep's terminateSimulation) in the step from t = 8.8 s to 9 s") in err
-        assert ours.time[-1] == pytest.approx(8.8) and ours["counter"][-1] == 9
+        how = ("fmi2DoStep returned fmi2Discard with fmi2Terminated" if version == "fmi2"
+               else "fmi3DoStep's terminateSimulation")
+        assert (f"the FMU ended the simulation ({how}) in the step from t = 8.8 s to 9 s; the "
+                f"run ends with the row at that step's end") in err
+        assert ours.time[-1] == pytest.approx(9.0) and ours["counter"][-1] == 10  # its row
     else:
         assert ours.time[-1] == pytest.approx(times[-1])
 
@@ -73,8 +74,8 @@ def test_cosim_run_of_the_fmu_alone_writes_what_fmpy_simulate_gives(tmp_path, ca
     ours = np.array(rows[1:], dtype=float)
     theirs = simulate_fmu(str(fmu), fmi_type="CoSimulation")  # fmpy's own default step
     assert rows[0] == ["time", *[n for n in theirs.dtype.names if n != "time"]]
-    n = min(len(ours), len(theirs))  # Stair: fmpy also keeps the state after its last step
-    assert len(theirs) - n <= 1 and n > 10
+    n = len(theirs)
+    assert len(ours) == n and n > 10  # Stair: both keep the row after its last step
     np.testing.assert_allclose(ours[:n, 0], theirs["time"][:n], rtol=0, atol=1e-9)
     for i, name in enumerate(rows[0][1:], start=1):
         np.testing.assert_allclose(ours[:n, i], theirs[name][:n], rtol=1e-12, atol=1e-12,
