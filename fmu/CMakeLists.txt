@@ -138,7 +138,7 @@ else()
   set(SOURCE_INSTALL_DIR "share/linkage-cosim/fmu_sources" CACHE STRING
       "Where `cmake --install` puts the C sources of the controller export")
 endif()
-install(FILES "${GLUE}/fmi2_glue.c" "${GLUE}/instance.c" "${GLUE}/instance.h" "${GLUE}/md_gen.c"
+install(FILES "${GLUE}/fmi2_glue.c" "${GLUE}/fmi3_glue.c" "${GLUE}/instance.c" "${GLUE}/instance.h" "${GLUE}/md_gen.c"
               "${GLUE}/model.h" "${GLUE}/rotation.h"
         DESTINATION "${SOURCE_INSTALL_DIR}/glue")
 # the templates compiled at export time: the controller, and the signal and

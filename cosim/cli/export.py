@@ -17,6 +17,9 @@ def register(subparsers):
     p.add_argument("-o", "--output", default="LqgController.fmu",
                    help="the FMU to write; its name is the model identifier "
                         "(default: LqgController.fmu)")
+    p.add_argument("--fmi-version", type=int, choices=[2, 3], default=2,
+                   help="the FMU's FMI version: 2 (default) or 3, Co-Simulation, from the same "
+                        "C")
     p.add_argument("--rotation", action="store_true",
                    help="build the accelerometer rotation (6.14) in: the inputs y_acc1, y_acc2 "
                         "become TwoBarLinkage's acc_n, acc_t, theta1, theta2")
@@ -36,13 +39,15 @@ def run(args):
     from ..fmi.export import export
     start = time.perf_counter()
     try:
-        result = export(args.controller, args.output, rotation=args.rotation)
+        result = export(args.controller, args.output, rotation=args.rotation,
+                        fmi_version=args.fmi_version)
     except RuntimeError as e:  # the compiler failed, or an unsupported platform
         print(f"cosim export-controller: error: {e}", file=sys.stderr)
         return 2
     for warning in result.warnings:
         print(f"cosim: warning: {warning}", file=sys.stderr)
-    print(f"{result.path}: {result.model_identifier}, {result.n_states} states, sample time "
+    print(f"{result.path}: {result.model_identifier}, FMI {args.fmi_version}.0 "
+          f"Co-Simulation, {result.n_states} states, sample time "
           f"{result.ts:g} s, built in {time.perf_counter() - start:.2f} s\n"
           f"  inputs:  {', '.join(result.inputs)}\n  outputs: {', '.join(result.outputs)}")
     return 0

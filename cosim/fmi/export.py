@@ -1,4 +1,4 @@
-"""Export a controller file as an FMI 2.0 Co-Simulation FMU, compiled from C.
+"""Export a controller file as an FMI 2.0 or 3.0 Co-Simulation FMU, compiled from C.
 
 The FMU is the controller template ``fmu/LqgController/model.c`` on the plants'
 shared FMI glue (``fmu/glue``).  Export writes ``controller.h`` (sizes, the
@@ -39,10 +39,11 @@ _FLAGS = ["-O2", "-Wall", "-Wextra",
           # numpy's elementwise arithmetic, on every compiler and CPU
           "-ffp-contract=off"]
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.\[\]]*$")
-#: The FMI 2.0 glue a sampled-data FMU is compiled from (fmu/glue; no rk4.c, as it
-#: has no continuous states), and the headers its sources/ need besides the model's.
-GLUE_SOURCES = ("fmi2_glue.c", "instance.c")
+#: The glue a sampled-data FMU is compiled from, per FMI version (fmu/glue; no rk4.c, as
+#: it has no continuous states), and the headers its sources/ need besides the model's.
+GLUE_SOURCES = {2: ("fmi2_glue.c", "instance.c"), 3: ("fmi3_glue.c", "instance.c")}
 GLUE_HEADERS = ("model.h", "instance.h", "rotation.h")
+FMI_VERSIONS = (2, 3)
 #: FMU bytes by the digest of all that goes into them (see ``_digest``): a process
 #: compiles each distinct FMU once, as export-ssp makes the same Signal and Rotation
 #: FMUs for every variant of a system. The oldest go first beyond _BUILT_KEPT.
@@ -108,14 +109,16 @@ def compiler():
     return [found, *command[1:]]
 
 
-def _platform():
-    """FMI 2.0 platform folder and shared-library suffix of this machine."""
+def _platform(fmi_version=2):
+    """The binaries/ platform folder of FMI ``fmi_version`` and the shared-library suffix
+    of this machine (FMI 2.0: linux64; FMI 3.0: x86_64-linux)."""
     bits = struct.calcsize("P") * 8
     system = platform.system()
-    if system == "Linux":
-        return f"linux{bits}", ".so"
-    if system == "Darwin":
-        return f"darwin{bits}", ".dylib"
+    arch = {"amd64": "x86_64", "x64": "x86_64", "arm64": "aarch64"}.get(
+        platform.machine().lower(), platform.machine().lower())
+    if system in ("Linux", "Darwin"):
+        os_name, suffix = ("linux", ".so") if system == "Linux" else ("darwin", ".dylib")
+        return (f"{os_name}{bits}" if fmi_version == 2 else f"{arch}-{os_name}"), suffix
     raise RuntimeError(f"export-controller compiles with a Unix C compiler; {system} is not "
                        "supported. Rebuild the FMU there from its sources/ folder.")
 
@@ -235,28 +238,31 @@ def _compile_objects(cc, args, c_files, folder):
     return [str(o) for o in objects]
 
 
-def _compile_stage(stage, cc, headers, tmp, folder, library):
+def _compile_stage(stage, cc, headers, tmp, folder, library, fmi_version):
     """Compile ``stage/sources`` into ``stage/binaries/FOLDER/LIBRARY`` and have the
-    generator write ``stage/modelDescription.xml``."""
+    generator write ``stage/modelDescription.xml`` (FMI 3.0: and the build description)."""
     src, sources = stage / "sources", source_folder()
     includes = ["-I", str(src), "-I", str(headers)]
-    c_files = [src / name for name in GLUE_SOURCES + ("model.c",)]
+    glue = GLUE_SOURCES[fmi_version]
+    c_files = [src / name for name in glue + ("model.c",)]
     # one set of objects for both the generator and the FMU's library, so the
     # model description is written by the very code the FMU runs
-    objects = _compile_objects(cc, [*_FLAGS, "-fPIC", "-fvisibility=hidden", *includes],
+    objects = _compile_objects(cc, [*_FLAGS, f"-DFMI_VERSION={fmi_version}", "-fPIC",
+                                    "-fvisibility=hidden", *includes],
                                [sources / "glue" / "md_gen.c", *c_files], tmp)
     md_gen = tmp / "md_gen"
     _compile(cc, [*objects, "-o", str(md_gen), "-lm"], "the model-description generator")
     binary = stage / "binaries" / folder / library
     binary.parent.mkdir(parents=True)
     _compile(cc, ["-shared", *objects[1:], "-o", str(binary), "-lm"], library)
-    subprocess.run([str(md_gen), str(stage / "modelDescription.xml"), *GLUE_SOURCES,
+    extra = [str(src / "buildDescription.xml")] if fmi_version == 3 else []
+    subprocess.run([str(md_gen), str(stage / "modelDescription.xml"), *extra, *glue,
                     "model.c"], check=True)
 
 
-def _digest(src, cc):
+def _digest(src, cc, fmi_version):
     """SHA-256 of the compiler command, the flags and every staged source file."""
-    h = hashlib.sha256(repr((cc, _FLAGS)).encode())
+    h = hashlib.sha256(repr((cc, _FLAGS, fmi_version)).encode())
     for path in sorted(src.iterdir()):
         h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
     return h.hexdigest()
@@ -272,7 +278,7 @@ def _check_output(output):
     return output
 
 
-def build_sampled_fmu(model_files, output, sample_time, feedthrough):
+def build_sampled_fmu(model_files, output, sample_time, feedthrough, fmi_version=2):
     """Compile a sampled-data model on the shared glue into the FMU ``output``.
 
     Parameters
@@ -285,6 +291,8 @@ def build_sampled_fmu(model_files, output, sample_time, feedthrough):
         [s], SAMPLE_TIME of the glue (see fmu/glue/model.h).
     feedthrough : bool
         Whether the outputs depend directly on the inputs.
+    fmi_version : int
+        2 (FMI 2.0) or 3 (FMI 3.0), Co-Simulation either way.
 
     Returns
     -------
@@ -292,24 +300,27 @@ def build_sampled_fmu(model_files, output, sample_time, feedthrough):
         The GUID.
     """
     output = _check_output(output)
+    if fmi_version not in FMI_VERSIONS:
+        raise ValueError(f"fmi_version = {fmi_version!r}; valid: 2, 3.")
     identifier = output.stem
     sources, headers, cc = source_folder(), fmi_headers(), compiler()
-    folder, suffix = _platform()
+    folder, suffix = _platform(fmi_version)
     md_gen_c = (sources / "glue" / "md_gen.c").read_text()
     guid = _guid(identifier, *(model_files[name] for name in sorted(model_files)), md_gen_c)
     with tempfile.TemporaryDirectory(prefix="export-controller-") as tmp:
         stage = Path(tmp) / "stage"
         src = stage / "sources"
         src.mkdir(parents=True)
-        for name in GLUE_SOURCES + GLUE_HEADERS:
+        for name in GLUE_SOURCES[fmi_version] + GLUE_HEADERS:
             shutil.copy(sources / "glue" / name, src / name)
         for name, text in model_files.items():
             (src / name).write_text(text)
         (src / "config.h").write_text(
             _config_header(sources, identifier, guid, sample_time, feedthrough))
-        key = _digest(src, cc)
+        key = _digest(src, cc, fmi_version)
         if key not in _BUILT:
-            _compile_stage(stage, cc, headers, Path(tmp), folder, identifier + suffix)
+            _compile_stage(stage, cc, headers, Path(tmp), folder, identifier + suffix,
+                           fmi_version)
             _BUILT[key] = _zipped(stage)
             while len(_BUILT) > _BUILT_KEPT:
                 _BUILT.pop(next(iter(_BUILT)))
@@ -317,7 +328,7 @@ def build_sampled_fmu(model_files, output, sample_time, feedthrough):
     return guid
 
 
-def export(controller, output, rotation=False):
+def export(controller, output, rotation=False, fmi_version=2):
     """Compile ``controller`` into the FMU file ``output``.
 
     Parameters
@@ -328,6 +339,8 @@ def export(controller, output, rotation=False):
         The ``.fmu`` to write; its stem is the model identifier.
     rotation : bool
         Build (6.14) in: the inputs y_acc1, y_acc2 become acc_n, acc_t, theta1, theta2.
+    fmi_version : int
+        2 (FMI 2.0, default) or 3 (FMI 3.0): the same C, the same bits.
 
     Returns
     -------
@@ -352,7 +365,8 @@ def export(controller, output, rotation=False):
     model_c = (source_folder() / "LqgController" / "model.c").read_text()
     header = controller_header(controller, rotation, description)
     guid = build_sampled_fmu({"model.c": model_c, "controller.h": header}, output,
-                             controller.ts, feedthrough=bool(np.any(controller.D)))
+                             controller.ts, feedthrough=bool(np.any(controller.D)),
+                             fmi_version=fmi_version)
     inputs, _ = fmu_ports(controller, rotation)
     return Exported(output, output.stem, guid, [n for n, _, _ in inputs],
                     list(controller.outputs), controller.n_states, controller.ts,

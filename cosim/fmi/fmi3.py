@@ -26,7 +26,7 @@ import shutil
 import fmpy
 from fmpy.fmi3 import FMU3Model, FMU3Slave
 
-from .base import FmuBlockBase
+from .base import FmuBlockBase, declares_feedthrough
 from .base import FmuError, FmuLog, InstanceBase, load_binary, read_fmu, start_value, variable
 from .errors import FmuTerminated, end_message, reached
 
@@ -169,6 +169,7 @@ class Fmu3Block(FmuBlockBase):
         {fmpy type: (port indices, value references)}) and go through fmpy's calls.
         """
         self._bind_typed(md)
+        self.feedthrough = declares_feedthrough(md, [self.variable_name(p) for p in self.outputs])
         self._u_vr = self._references([self.inputs[i] for i in self._u_fast])
         self._y_vr = self._references([self.outputs[i] for i in self._y_fast])
         self._u_ptr = self._u_buffer.ctypes.data_as(ctypes.POINTER(ctypes.c_double))

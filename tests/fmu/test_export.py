@@ -112,14 +112,19 @@ def numpy_run(c, v):
 
 
 def fmu_run(path, inputs, names):
-    """Set the inputs of step k, read the outputs, step H; rows of outputs u1, u2."""
-    with Instance(path) as inst:
+    """Set the inputs of step k, read the outputs, step H; rows of outputs u1, u2.  FMI 2.0
+    or 3.0 (fmi3SetFloat64, fmi3GetFloat64, fmi3DoStep), by the FMU's version."""
+    from cosim.fmi.fmi3 import Instance3
+    fmi2 = read_fmu(path, versions=("2.0", "3.0")).fmiVersion == "2.0"
+    with (Instance(path) if fmi2 else Instance3(path)) as inst:
         inst.initialize()
+        put, get = ((inst.fmu.setReal, inst.fmu.getReal) if fmi2 else
+                    (inst.fmu.setFloat64, inst.fmu.getFloat64))
         vr_in, vr_out = [inst.vr(n) for n in names], [inst.vr("u1"), inst.vr("u2")]
         out = np.empty((len(inputs), 2))
         for k, row in enumerate(inputs):
-            inst.fmu.setReal(vr_in, list(row))
-            out[k] = inst.fmu.getReal(vr_out)
+            put(vr_in, list(row))
+            out[k] = get(vr_out)
             with inst.errors(f"step {k}"):
                 inst.fmu.doStep(k * H, H)
     return out
@@ -194,6 +199,20 @@ def test_feedthrough_controller_declares_it(controller, tmp_path):
     v = np.random.default_rng(3).standard_normal((50, 4))
     expected = numpy_run(c, v)
     assert np.max(np.abs(fmu_run(path, v, c.inputs) - expected)) <= 1e-12 * np.max(np.abs(expected))
+
+
+@pytest.mark.parametrize("rotation", [False, True], ids=["plain", "rotation"])
+def test_the_fmi3_fmu_gives_the_fmi2_fmu_s_bits(controller, tmp_path, rotation):
+    """`--fmi-version 3`: the same C on the FMI 3.0 glue, in an FMI 3.0 importer, gives the
+    FMI 2.0 FMU's bits in an FMI 2.0 importer; both pass fmpy's validation."""
+    two = export(controller, tmp_path / "Two.fmu", rotation=rotation).path
+    three = export(controller, tmp_path / "Three.fmu", rotation=rotation, fmi_version=3).path
+    assert read_fmu(three, versions=("3.0",)).fmiVersion == "3.0"
+    assert validate_fmu(str(three)) == []
+    names = RAW if rotation else controller.inputs
+    v = np.random.default_rng(8).standard_normal((300, len(names)))
+    expected = fmu_run(two, v, names)
+    assert np.abs(expected).max() > 0 and np.array_equal(fmu_run(three, v, names), expected)
 
 
 def test_a_step_runs_whole_samples_and_refuses_fractions(exported, controller):

@@ -14,7 +14,7 @@ import pytest
 
 from cosim.fmi.export import build_sampled_fmu
 from cosim.fmi import fmus
-from cosim.fmi.fmi2 import FmuBlock
+from cosim.files.system import fmu_block
 from cosim.cli import main
 from cosim.master.diagram import Diagram
 from cosim.master.simulator import simulate
@@ -58,8 +58,8 @@ def loop(fmu_set, controller="controller"):
 
 def ours(fmu_set, coupling, controller="controller"):
     """Our master on the same three FMUs and wires, recording RECORD."""
-    blocks = [FmuBlock(name, path, start_values={k.split(".")[1]: v for k, v in COMMANDS.items()}
-                       if name == "reference" else None)
+    blocks = [fmu_block(name, path, start_values={k.split(".")[1]: v for k, v in COMMANDS.items()}
+                        if name == "reference" else None)
               for name, path in loop(fmu_set, controller).items()]
     result = simulate(Diagram(blocks, [(s, d) for s, d in WIRES], coupling), H, STOP)
     return np.column_stack([result[q] for q in RECORD])
@@ -127,3 +127,16 @@ def test_controller_fmu_tracks_in_omsimulator_as_under_gauss_seidel(fmu_set, tmp
     assert np.max(np.abs(theirs - same)) <= 1e-9  # m; measured 1e-12 m (closing note)
     assert np.all(np.abs(tracking(theirs) - tracking(same)) <= 0.005)
     assert np.all(tracking(theirs) < 0.10)
+
+
+def test_the_fmi3_controller_fmu_closes_the_loop_with_the_fmi2_fmu_s_bits(fmu_set, tmp_path,
+                                                                         gauss_seidel):
+    """`cosim export-controller --fmi-version 3` of the same design: our master steps it
+    as an FMI 3.0 block (fmi3DoStep), and the 5 s loop equals the FMI 2.0 FMU's."""
+    three = tmp_path / "Lqg3.fmu"
+    design = tmp_path / "delayed.json"
+    assert main(["design", "TwoBarLinkage", "-o", str(design)]) == 0
+    assert main(["export-controller", str(design), "-o", str(three), "--rotation",
+                 "--fmi-version", "3"]) == 0
+    rows = ours({**fmu_set, "controller3": three}, "gauss-seidel", "controller3")
+    assert np.array_equal(rows, gauss_seidel)
