@@ -110,6 +110,23 @@ def schema_text(fields):
     return "".join(f"float64 {f}\n" for f in fields)
 
 
+def ros_channels(channels):
+    """(ROS 2 topic, message type, {port: ROS 2 field}) of each (topic, fields, units)."""
+    ros_topics = topic_names([topic for topic, _, _ in channels])
+    types = message_names(list(ros_topics.values()))
+    return [(ros_topics[topic], types[ros_topics[topic]], field_names(fields))
+            for topic, fields, _ in channels]
+
+
+def channel_metadata(channel, ros_fields):
+    """A channel's metadata, which keeps the original topic, port names and units
+    (module docstring): [(key, value)], sorted."""
+    topic, fields, units = channel
+    meta = [("topic", topic)] + [(f"field.{ros_fields[f]}", f) for f in fields]
+    meta += [(f"unit.{ros_fields[f]}", str(units[f])) for f in fields if units.get(f)]
+    return sorted(meta)
+
+
 def _message_dtype(n_fields):
     """A packed numpy record laying out one Message record with its CDR payload."""
     return np.dtype([("op", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
@@ -154,10 +171,7 @@ class TraceWriter:
                              f"{', '.join(map(repr, COMPRESSORS))}.")
         self.channels = [(c[0], list(c[1]), dict(c[2]) if len(c) > 2 else {}) for c in channels]
         self._check_unique()
-        ros_topics = topic_names([topic for topic, _, _ in self.channels])
-        types = message_names(list(ros_topics.values()))
-        self._names = [(ros_topics[topic], types[ros_topics[topic]], field_names(fields))
-                       for topic, fields, _ in self.channels]
+        self._names = ros_channels(self.channels)
         # One step's records, a message per channel, packed; its constant fields are set
         # once, in a buffer the writer thread reuses for every chunk.
         self._step = np.dtype([(f"m{i}", _message_dtype(len(f)))
@@ -237,12 +251,9 @@ class TraceWriter:
                        _string(schema_text(fields.values())))
 
     def _channel_record(self, i):
-        topic, fields, units = self.channels[i]
         ros_topic, _, ros_fields = self._names[i]
-        meta = [("topic", topic)] + [(f"field.{ros_fields[f]}", f) for f in fields]
-        meta += [(f"unit.{ros_fields[f]}", str(units[f])) for f in fields if units.get(f)]
         return _record("channel", struct.pack("<HH", i + 1, i + 1) + _string(ros_topic) +
-                       _string("cdr") + _map(sorted(meta)))
+                       _string("cdr") + _map(channel_metadata(self.channels[i], ros_fields)))
 
     def chunk_rows(self):
         """Rows per chunk that keep a chunk near ``CHUNK_BYTES`` uncompressed."""

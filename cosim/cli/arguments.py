@@ -32,6 +32,8 @@ NONNEGATIVE = number(0.0)
 POSITIVE = number(0.0, above=True)
 COUNT = number(1, whole=True)
 NONNEGATIVE_WHOLE = number(0, whole=True)
+#: a TCP port; 0 lets the system choose a free one
+PORT = number(0, whole=True, maximum=65535)
 
 
 def commands(text):

@@ -6,6 +6,7 @@
               [--trace-compression lz4|zstd] [--json]
     cosim replay run.mcap --block controller=controller.json [--tol 1e-9] [--json]
 """
+import dataclasses
 import json
 import sys
 import time
@@ -13,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .arguments import COUNT, NONNEGATIVE, POSITIVE
+from .arguments import COUNT, NONNEGATIVE, PORT, POSITIVE
 from traces.files import check_outputs, write_csv
 from traces.writer import COMPRESSORS
 
@@ -72,6 +73,16 @@ def register(sub):
     p.add_argument("--trace-compression", choices=list(COMPRESSORS), default=None,
                    help="chunk compression: lz4 (fast) or zstd (smaller); default: the file's "
                         "[trace] compression, else lz4")
+    p.add_argument("--live", action="store_true",
+                   help="stream the run to Foxglove or Lichtblick (Open connection, "
+                        "ws://127.0.0.1:PORT) on the trace's channels")
+    p.add_argument("--port", type=PORT, default=8765,
+                   help="--live: the WebSocket server's port (default 8765; 0: a free one)")
+    p.add_argument("--live-rate", type=POSITIVE, default=60.0, metavar="HZ",
+                   help="--live: frames per second of simulated time (default 60)")
+    p.add_argument("--realtime", type=POSITIVE, nargs="?", const=1.0, default=None,
+                   metavar="FACTOR",
+                   help="--live: pace the run at FACTOR times wall-clock speed (default 1)")
     p.add_argument("--json", action="store_true", help="print a summary as JSON on stdout")
     p.add_argument("--python-loop", action="store_true",
                    help="step in Python even where the C loop could (for comparison)")
@@ -141,6 +152,31 @@ def _system(args, path):
     return load_system(path)
 
 
+def _check_live_options(args):
+    given = [o for o, v in (("--port", args.port != 8765), ("--live-rate",
+                                                           args.live_rate != 60.0),
+                            ("--realtime", args.realtime is not None)) if v]
+    if given and not args.live:
+        raise ValueError(f"{', '.join(given)}: only for a live run; add --live.")
+
+
+def _live(args, h):
+    """The live stream's factory for ``simulate``, which opens it on the trace's channels."""
+    if not args.live:
+        return None
+
+    def open_stream(channels):
+        from traces.live import LiveStream
+        stream = LiveStream(channels, h, args.live_rate, args.port, args.realtime)
+        print(f"live: {stream.report.url}: open it in Foxglove or Lichtblick (Open "
+              f"connection, Foxglove WebSocket), {len(channels)} channels at "
+              f"{1 / (stream.every * h):g} Hz"
+              + (f", paced at {args.realtime:g}x real time" if args.realtime else ""),
+              file=sys.stderr)
+        return stream
+    return open_stream
+
+
 def _write_outputs(csv_path, result, fmu_alone_run):
     """Time and every column of ``result`` as CSV; an FMU run alone names its outputs as the
     FMU's variables (``time,h,v``, as fmpy writes them), other runs ``block.port``."""
@@ -166,6 +202,7 @@ def cmd_run(args):
     if unused and not trace:
         raise ValueError(f"{', '.join(unused)}: there is no trace to apply them to; give "
                          f"--trace FILE (or a [trace] path in the system file).")
+    _check_live_options(args)
     check_outputs({"--trace": trace, "--output-file": args.output_file}, system.input_files())
     for warning in systems.coupling_warnings(system):
         print(f"cosim: warning: {warning}", file=sys.stderr)
@@ -186,7 +223,8 @@ def cmd_run(args):
                           keep="all" if args.output_file else None, trace_every=every,
                           trace_channels=channels,
                           trace_compression=args.trace_compression
-                          or system.trace.get("compression", "lz4"), start_time=begin)
+                          or system.trace.get("compression", "lz4"), start_time=begin,
+                          live=_live(args, system.step_size))
         status = 0
     except SimulationStopped as e:
         progress.finish()
@@ -203,6 +241,9 @@ def cmd_run(args):
             summary["error"] = str(e)
             print(f"cosim: {e}", file=sys.stderr)
     progress.finish()
+    if result.live is not None:
+        summary["live"] = dataclasses.asdict(result.live)
+        print(result.live.text(), file=sys.stderr)
     if args.output_file:
         _write_outputs(args.output_file, result, path.suffix == ".fmu")
     wall = time.perf_counter() - start

@@ -47,6 +47,8 @@ class Result:
     complete: bool = True
     #: which stepping loop ran: "C" (cosim.master.native) or "Python"
     loop: str = "Python"
+    #: what a live stream did (``traces.live.LiveReport``), None without one
+    live: object = None
 
     def __getitem__(self, column):
         try:
@@ -65,7 +67,7 @@ class SimulationStopped(RuntimeError):
 
 def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
              use_native=True, keep="all", trace_every=1, trace_channels=None,
-             trace_compression="lz4", start_time=0.0):
+             trace_compression="lz4", start_time=0.0, live=None):
     """Run ``diagram`` at step ``h`` [s] from ``start_time`` to ``stop_time`` [s].
 
     Parameters
@@ -73,6 +75,10 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
     start_time : float
         t_0 [s], >= 0 (a trace's timestamps are unsigned); the FMUs are given
         t_k = start_time + k h, the master's own blocks count k from 0.
+    live : callable(channels) -> traces.live.LiveStream, optional
+        Opens a live stream on the trace's channels (``trace_channels``, [(topic, fields,
+        units)]); the run sends it every chunk's rows and closes it at its end, and
+        ``Result.live`` holds its report.
     trace : str or Path, optional
         Write an MCAP trace there: one channel ``/<block>/outputs`` per block,
         one message per recorded step.
@@ -110,16 +116,19 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
     """
     blocks = diagram.order
     columns = [f"{b.name}.{p}" for b in blocks for p in b.outputs]
+    stream = None
     try:  # the run owns the blocks: a refused start closes them too
         n_steps = check_times(start_time, stop_time, h)
         kept = _Kept(keep, n_steps, len(columns), h, start_time)
         traced = _traced_blocks(blocks, trace_channels, trace_every)
+        stream = live(output_channels(traced)) if live else None
         writer = _open_trace(trace, diagram, h, n_steps, traced, trace_every,
                              {"start_time_s": repr(float(start_time)), **(metadata or {})},
                              trace_compression)
     except Exception:
         for b in blocks:
             b.close()
+        _closed(stream)
         raise
     chunk = chunk_rows(h)
     values = np.empty((min(chunk, n_steps + 1), len(columns)))
@@ -132,6 +141,8 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
         if writer:
             every = slice((-k0) % trace_every, None, trace_every)
             writer.write(time[every], [rows[every, cols] for cols in traced_columns])
+        if stream:
+            stream.write(time, [rows[:, cols] for cols in traced_columns], k0)
         kept.add(k0, rows)
         return k1
     try:
@@ -165,13 +176,24 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
         reason = ("terminated (SIGTERM)" if isinstance(e, Terminated) else "interrupted"
                   if isinstance(e, KeyboardInterrupt) else str(e))
         raise SimulationStopped(f"Run stopped at t = {start_time + at * h:.6g} s: {reason}",
-                                kept.result(columns, False, _loop_name(stepper))) from e
+                                kept.result(columns, False, _loop_name(stepper),
+                                            _closed(stream))) from e
     finally:
         for b in blocks:
             b.close()
         if writer:
             writer.close()  # after discard, nothing to do
-    return kept.result(columns, True, _loop_name(stepper))
+    return kept.result(columns, True, _loop_name(stepper), _closed(stream))
+
+
+def output_channels(blocks):
+    """The trace's and the live stream's channels of ``blocks``: [(topic, ports, units)]."""
+    return [(f"/{b.name}/outputs", b.outputs, b.units) for b in blocks]
+
+
+def _closed(stream):
+    """A live stream closed (once: its report is kept), or None."""
+    return stream.close() if stream else None
 
 
 def _finish_ended_step(diagram, program, stepper, k, h, n_steps, hand_on):
@@ -236,12 +258,12 @@ class _Kept:
         self.values[np.arange(first, end) % size] = rows[first - k0:]
         self.count = end
 
-    def result(self, columns, complete, loop):
+    def result(self, columns, complete, loop, live=None):
         size = len(self.values)
         start = max(0, self.count - size)
         order = np.arange(start, self.count) % size
         return Result(self.t0 + np.arange(start, self.count) * self.h, self.values[order], columns,
-                      complete=complete, loop=loop)
+                      complete=complete, loop=loop, live=live)
 
 
 def _available_memory():
@@ -319,7 +341,7 @@ def _open_trace(path, diagram, h, n_steps, traced, every, metadata, compression)
         return None
     from traces.writer import TraceWriter, step_bytes
     _check_disk(path, n_steps // every + 1, step_bytes([len(b.outputs) for b in traced]))
-    channels = [(f"/{b.name}/outputs", b.outputs, b.units) for b in traced]
+    channels = output_channels(traced)
     options = {"trace_every": str(every), "trace_channels": ", ".join(b.name for b in traced)}
     return TraceWriter(path, channels, {**run_metadata(diagram, h), **options, **(metadata or {})},
                        compression=compression)

@@ -1,0 +1,125 @@
+"""A live run (``cosim run --live``, ``traces.live``) watched by a WebSocket client of our
+own that speaks the Foxglove protocol (subprotocol ``foxglove.sdk.v1``: serverInfo,
+advertise, subscribe, binary MessageData), not the SDK's.  What arrives is decoded by
+the official ROS 2 CDR decoder (``mcap_ros2``) and compared with the run's MCAP trace at
+the same instants: the live stream and the trace are one set of values.
+"""
+import asyncio
+import json
+import struct
+import threading
+
+import numpy as np
+import pytest
+from mcap.records import Schema
+from mcap_ros2.decoder import DecoderFactory
+
+from cosim.cli import main
+from cosim.files.examples import load_system, resolve_system
+from cosim.master.simulator import simulate
+from traces.live import LiveStream
+from traces.reader import read
+
+websockets = pytest.importorskip("websockets")
+H = 1e-4
+MESSAGE_DATA = 0x01  # the server's binary opcode of a message
+
+
+def live_run(tmp_path, stop, rate_hz=60.0, realtime=4.0, client=None):
+    """The bundled linkage loop traced and streamed, a client run against it while it
+    runs; returns (trace path, stream report, what the client returned)."""
+    system = load_system(resolve_system("linkage_closed_loop"))
+    opened, box = threading.Event(), {}
+
+    def factory(channels):
+        box["stream"] = LiveStream(channels, H, rate_hz, port=0, realtime=realtime)
+        opened.set()
+        return box["stream"]
+    trace = tmp_path / "run.mcap"
+    run = threading.Thread(target=lambda: box.update(result=simulate(
+        system.build(), H, stop, trace=trace, live=factory, keep=None)))
+    run.start()
+    assert opened.wait(30)
+    got = asyncio.run(client(box["stream"].port, run)) if client else None
+    run.join(120)
+    assert not run.is_alive()
+    return trace, box["result"].live, got
+
+
+async def subscribe_all(ws):
+    """serverInfo, then advertise: subscribe to every channel; {subscription: channel}."""
+    channels = {}
+    while not channels:
+        message = json.loads(await asyncio.wait_for(ws.recv(), 10))
+        if message["op"] == "advertise":
+            channels = {i + 1: c for i, c in enumerate(message["channels"])}
+    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+        {"id": i, "channelId": c["id"]} for i, c in channels.items()]}))
+    return channels
+
+
+def reader(port, run):
+    """A client that reads every message until the run ends: [(channel, log_time, bytes)]."""
+    async def read_all(_, __):
+        async with websockets.connect(f"ws://127.0.0.1:{port}",
+                                      subprotocols=["foxglove.sdk.v1"]) as ws:
+            channels, got = await subscribe_all(ws), []
+            while run.is_alive() or got == []:
+                try:
+                    message = await asyncio.wait_for(ws.recv(), 1.0)
+                except (asyncio.TimeoutError, websockets.ConnectionClosed):
+                    if not run.is_alive():
+                        break
+                    continue
+                if isinstance(message, bytes) and message[0] == MESSAGE_DATA:
+                    subscription, log_time = struct.unpack_from("<IQ", message, 1)
+                    got.append((channels[subscription], log_time, message[13:]))
+            return got
+    return read_all(port, run)
+
+
+def test_a_live_client_sees_the_trace_s_values_at_the_display_instants(tmp_path):
+    trace, report, got = live_run(tmp_path, 3.0, client=reader)
+    recorded = read(trace)
+    every = report.every_steps
+    assert every == round(1 / (60 * H)) and report.frames == int(3.0 / H) // every + 1
+    assert len(got) >= 4 * report.frames // 3  # a quarter of the frames or more, 4 channels
+    decoders = {}
+    for channel, log_time, payload in got:
+        topic = channel["metadata"]["topic"]
+        assert channel["encoding"] == "cdr" and channel["schemaEncoding"] == "ros2msg"
+        decode = decoders.setdefault(topic, DecoderFactory().decoder_for("cdr", Schema(
+            id=1, name=channel["schemaName"], encoding="ros2msg",
+            data=channel["schema"].encode())))
+        message = decode(payload)
+        k = log_time / (H * 1e9)
+        assert abs(k - round(k)) < 1e-6 and round(k) % every == 0  # on the display grid
+        row = int(np.argmin(np.abs(recorded[topic].time - log_time * 1e-9)))
+        for key, port in channel["metadata"].items():
+            if key.startswith("field."):
+                assert getattr(message, key[len("field."):]) == recorded[topic][port][row], port
+
+
+def test_a_client_that_never_reads_does_not_hold_the_run(tmp_path):
+    """Subscribed, then silent: the SDK's bounded queue drops its frames; the run ends."""
+    async def stuck(port, run):
+        async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"],
+                                      max_queue=1, close_timeout=0.5) as ws:
+            await subscribe_all(ws)
+            while run.is_alive():
+                await asyncio.sleep(0.05)
+    _, report, _ = live_run(tmp_path, 2.0, rate_hz=1000.0, realtime=None, client=stuck)
+    assert report.frames == int(2.0 / H) // report.every_steps + 1
+
+
+def test_live_options_without_live_are_refused(capsys):
+    assert main(["run", "linkage_closed_loop", "--realtime", "2"]) == 2
+    assert "--realtime: only for a live run; add --live." in capsys.readouterr().err
+
+
+def test_cosim_run_live_reports_what_it_streamed(capsys):
+    assert main(["run", "two_mass_closed_loop", "--live", "--port", "0", "--stop-time",
+                 "0.5", "--live-rate", "20"]) == 0
+    err = capsys.readouterr().err
+    assert "open it in Foxglove or Lichtblick" in err
+    assert "live: 11 frames on ws://127.0.0.1:" in err and "(every 500 steps)" in err
