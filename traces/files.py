@@ -177,10 +177,14 @@ def write_csv(path, header, table):
         np.savetxt(f, table, fmt="%.17g", delimiter=",")
 
 
-def save_figure(fig, path, dpi=120):
-    """Save a matplotlib figure as PNG through ``atomic_output``."""
+def save_figure(fig, path, dpi=120, svg=False):
+    """Save a matplotlib figure as PNG through ``atomic_output``; with ``svg``, also as its
+    SVG twin beside it (``x.svg``), which an HTML report inlines."""
     with atomic_output(path) as tmp:
         fig.savefig(tmp, dpi=dpi, format="png")
+    if svg:
+        with atomic_output(Path(path).with_suffix(".svg")) as tmp:
+            fig.savefig(tmp, format="svg")
 
 
 def exclusive_lock(file, path):

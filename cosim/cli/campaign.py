@@ -10,7 +10,7 @@ and nothing is started (its workers need linkage-cosim and the campaign's files 
 the same paths).  Results go to OUTDIR as each sample finishes
 (``cosim.workflows.campaign_results``); a rerun with the same OUTDIR runs only the samples
 missing there.  Progress (done, failed, rate [samples/s], ETA [s]) is on stderr;
-OUTDIR/report.md and its figures are written at the end (``cosim.workflows.campaign_report``).
+OUTDIR/report.md, report.html and their figures are written at the end (``cosim.workflows.campaign_report``).
 """
 import json
 import sys

@@ -17,6 +17,7 @@ from collections import Counter
 
 import numpy as np
 
+from .html_report import write_html
 from traces.files import atomic_output, save_figure
 
 BINS = 8  # bins of a numeric varied value in the stability plot
@@ -31,10 +32,22 @@ def write_report(outdir, campaign, table):
     lines += _stability_section(outdir, campaign, rows)
     if campaign.design is not None and campaign.tracking:
         lines += _frontier_section(outdir, campaign, rows)
+    lines += _samples_section(campaign, rows)
     path = outdir / "report.md"
     with atomic_output(path) as tmp:
         tmp.write_text("\n".join(lines) + "\n")
+    write_html(path)
     return path
+
+
+def _samples_section(campaign, rows):
+    """Each sample's outcome and the command that reruns it, traced."""
+    lines = ["## Samples", "", "| sample | finished | stable | rerun it traced |",
+             "|---|---|---|---|"]
+    lines += [f"| {r['sample']} | {'yes' if r['finished'] else 'no'} | "
+              f"{'yes' if r['stable'] else 'no'} | `cosim campaign {campaign.path} --sample "
+              f"{r['sample']} --trace sample_{r['sample']}.mcap` |" for r in rows]
+    return lines + [""]
 
 
 def _head(campaign, rows):
@@ -86,7 +99,7 @@ def _tracking_section(outdir, campaign, rows):
                 ax.legend(title=group.split(".")[-1], fontsize="small")
         ax.set(xlabel=f"tracking error {p} [%]", ylabel="samples")
     fig.tight_layout()
-    save_figure(fig, outdir / "tracking.png")
+    save_figure(fig, outdir / "tracking.png", svg=True)
     return lines + ["", "![tracking](tracking.png)", ""]
 
 
@@ -125,7 +138,7 @@ def _stability_section(outdir, campaign, rows):
         if group:
             ax.legend(title=group.split(".")[-1], fontsize="small")
     fig.tight_layout()
-    save_figure(fig, outdir / "stability.png")
+    save_figure(fig, outdir / "stability.png", svg=True)
     return lines + ["", "![stability](stability.png)", ""]
 
 
@@ -185,7 +198,7 @@ def _frontier_section(outdir, campaign, rows):
            xscale=_scale(np.array([t for t, _, _ in points])))
     ax.legend(fontsize="small")
     fig.tight_layout()
-    save_figure(fig, outdir / "frontier.png")
+    save_figure(fig, outdir / "frontier.png", svg=True)
     return lines + ["", "![frontier](frontier.png)", ""]
 
 

@@ -5,6 +5,7 @@ with units, a legend on each.
 """
 import numpy as np
 
+from .html_report import write_html
 from traces.files import save_figure
 
 from ..files.study import port_names
@@ -65,7 +66,7 @@ def _fig4(run, positions, plant, path):
     fig.suptitle(f"Fig. 4: {plant}.fmu position tracking with LQG from accelerometers "
                  f"(co-simulation)")
     fig.tight_layout()
-    save_figure(fig, path, dpi=120)
+    save_figure(fig, path, dpi=120, svg=True)
     return path.name
 
 
@@ -99,7 +100,7 @@ def _fig8(truth, results, study, path, out):
     axes[1].legend(loc="lower right", fontsize=8)
     fig.suptitle(f"Fig. 8: sensitivities on the true linearization of {study.plant}.fmu")
     fig.tight_layout()
-    save_figure(fig, path, dpi=120)
+    save_figure(fig, path, dpi=120, svg=True)
     return path.name
 
 
@@ -126,7 +127,7 @@ def _fig9(runs, results, positions, path):
         ax.legend(loc="upper right", fontsize=8)
     fig.suptitle("Fig. 9: commanded and co-simulated tip paths, last second")
     fig.tight_layout()
-    save_figure(fig, path, dpi=120)
+    save_figure(fig, path, dpi=120, svg=True)
     return path.name
 
 
@@ -219,6 +220,7 @@ def write(results, out):
     lines += ["", "## Runtimes [s]", ""]
     lines += [f"- {k}: {v:.1f}" for k, v in results["runtime_s"].items()]
     (out / "report.md").write_text("\n".join(lines) + "\n")
+    write_html(out / "report.md")
 
 
 def real_sensor_table(key, real):

@@ -16,6 +16,7 @@ import pytest
 from cosim.cli import main
 from traces.reader import read as read_trace
 
+from support.html_pages import check_self_contained
 from support.campaigns import LAST, STOP, VARY, campaign_file as _campaign
 
 DASK = Path(sys.executable).parent / "dask"
@@ -201,6 +202,10 @@ def test_a_diverging_sample_is_a_failed_row_on_a_local_cluster(tmp_path, capsys)
     assert "diverged" in failed["message"]
     report = (out / "report.md").read_text()
     assert "1 x [Error] fmi2DoStep" in report and (out / "stability.png").is_file()
+    figures = report.count("![")
+    assert figures >= 2 and check_self_contained(out / "report.html") == figures
+    html = (out / "report.html").read_text()
+    assert f"cosim campaign {path} --sample 1 --trace sample_1.mcap" in html
     # the failed sample again, here, with a trace: the same row, and the run on record
     trace = tmp_path / "sample1.mcap"
     assert main(["campaign", str(path), "--sample", "1", "--trace", str(trace)]) == 1

@@ -8,6 +8,7 @@ import pytest
 
 from cosim.cli import main
 from traces.reader import read
+from support.html_pages import check_self_contained
 
 #: The bounds the issue sets for the paper's claims (RMS error / RMS command),
 #: written here rather than imported, so that loosening the code's does not loosen these.
@@ -38,6 +39,13 @@ def test_every_artifact_exists(paper):
         for d in results[key]["designs"].values():
             if "files" in d:
                 read(out / d["files"]["trace"])  # every closed loop left a finished trace
+
+
+def test_the_html_report_holds_every_figure_inline(paper):
+    _, out, _ = paper
+    figures = (out / "report.md").read_text().count("![")
+    assert figures >= 5 and check_self_contained(out / "report.html") == figures
+    assert (out / "fig9_xy_paths.svg").is_file()  # vector where the report draws it
 
 
 def test_the_paper_claims_hold(paper):
