@@ -33,21 +33,23 @@ from controllers import analysis
 from controllers.h2 import STABILITY_MARGIN, spectral_radius
 from controllers.robustness_report import (NO_MARGINS, SLOW_GROWTH_S, CouplingReport, DiskMargin,
                                            GainErrorRange, Peak, RobustnessReport)
-from controllers.timing import COUPLINGS
+from controllers.timing import SAMPLINGS
 
 GAIN_ERROR_LIMITS = (-0.99, 10.0)  # d is searched within these
 BISECTION_STEPS = 30
 
 
 def report(plant, controller):
-    """The robustness report of ``controller`` on ``plant``, under both couplings.
+    """The robustness report of ``controller`` on ``plant``, for each sample age
+    (``controllers.timing.SAMPLINGS``: both couplings, and Jacobi with the rotation as a
+    block of its own).
 
     Returns
     -------
     RobustnessReport
     """
     return RobustnessReport(spectral_radius(controller.A), controller.timing,
-                            {c: coupling_report(plant, controller, c) for c in COUPLINGS})
+                            {c: coupling_report(plant, controller, c) for c in SAMPLINGS})
 
 
 def stability(plant, controller, coupling="gauss-seidel"):

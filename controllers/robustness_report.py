@@ -11,13 +11,16 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from controllers.timing import COUPLINGS, NOMINAL_COUPLING, TIMINGS
+from controllers.timing import NOMINAL_COUPLING, SAMPLINGS, TIMINGS
 
 #: how each coupling is named in reports
-COUPLING_LABELS = {"gauss-seidel": "Gauss-Seidel coupling (our master's default; the sample "
-                                   "holds u(k))",
-                   "jacobi": "Jacobi coupling (libcosim, ecos, fmpy.ssp; the sample holds "
-                             "u(k-1))"}
+COUPLING_LABELS = {"gauss-seidel": "Gauss-Seidel coupling (our master's default, OMSimulator; "
+                                   "the sample is 0 steps old, it holds u(k))",
+                   "jacobi": "Jacobi coupling (libcosim, ecos, fmpy.ssp; the sample is 1 step "
+                             "old, it holds u(k-1))",
+                   "jacobi-rotation-block": "Jacobi coupling with the rotation as a block of "
+                                            "its own (system files, SSP packages; the sample "
+                                            "is 2 steps old)"}
 
 SLOW_GROWTH_S = 1000.0  # [s] the "fast" criterion tolerates growth slower than exp(t / this)
 #: where ``lqg.design`` stores the report's ``summary()`` in a controller's provenance
@@ -186,8 +189,8 @@ class RobustnessReport:
         timing = _entry(data, "timing", where, lambda v: isinstance(v, str) and v in TIMINGS,
                         f"one of {', '.join(TIMINGS)}")
         couplings = _entry(data, "couplings", where,
-                           lambda v: isinstance(v, dict) and set(v) <= set(COUPLINGS),
-                           f"an object with an entry per coupling of {', '.join(COUPLINGS)}")
+                           lambda v: isinstance(v, dict) and set(v) <= set(SAMPLINGS),
+                           f"an object with an entry per sampling of {', '.join(SAMPLINGS)}")
         return cls(_entry(data, "controller_spectral_radius", where, *_NUMBER), timing,
                    {c: CouplingReport.from_summary(rep, f"{where}.couplings.{c}")
                     for c, rep in couplings.items()})

@@ -21,6 +21,13 @@ Timings (what a design assumes) and couplings (what a master does):
 - timing ``"delayed"``: the design model is ``with_input_delay(model)``; exact
   under ``"jacobi"`` coupling, and the default;
 - timing ``"paper"``: (2.8) as printed; exact under ``"gauss-seidel"``.
+
+A sample can be older still.  Under Jacobi coupling every block between the plant and
+the controller adds a step: with the rotation (6.14) as a block or FMU of its own (as in
+the bundled system files and the SSP packages) the controller sees the rotation's output
+of the previous step, y_acc(k-1) = C_acc x(k-1) + D_acc u(k-2), 2 steps old
+(``with_output_delay``).  The analysis and the robustness report cover the three ages,
+``SAMPLINGS``: 0 (``"gauss-seidel"``), 1 (``"jacobi"``) and 2 (``"jacobi-rotation-block"``).
 """
 import numpy as np
 
@@ -31,6 +38,10 @@ from controllers.model import Model
 TS_PAPER = 1e-4
 TIMINGS = ("delayed", "paper")
 COUPLINGS = ("gauss-seidel", "jacobi")
+#: what the analysis covers: the couplings, and Jacobi with a block between the plant and
+#: the controller; by the age of the sample the controller sees [steps]
+SAMPLE_AGE = {"gauss-seidel": 0, "jacobi": 1, "jacobi-rotation-block": 2}
+SAMPLINGS = tuple(SAMPLE_AGE)
 DEFAULT_TIMING = "delayed"
 #: the coupling in which each timing's design model is exact
 NOMINAL_COUPLING = {"delayed": "jacobi", "paper": "gauss-seidel"}
@@ -67,11 +78,43 @@ def with_input_delay(model):
                                                                 "(controllers.timing)"})
 
 
+def with_output_delay(model):
+    """``model`` with its acceleration outputs one step older: z(k+1) = y_acc(k), the
+    controller sees z(k).  The positions (what tracking is measured on) are not delayed.
+
+    Parameters
+    ----------
+    model : controllers.model.Model
+        n states, m inputs, p accelerations, D_acc = 0 (a model ``with_input_delay``
+        made); the held sample adds p states.
+
+    Returns
+    -------
+    controllers.model.Model
+    """
+    if model.D_acc.any():
+        raise ValueError("with_output_delay: the model's accelerations depend directly on its "
+                         "inputs; delay its input first (with_input_delay).")
+    n, p = model.n_states, model.C_acc.shape[0]
+    A = np.block([[model.A, np.zeros((n, p))], [model.C_acc, np.zeros((p, p))]])
+    B = np.vstack([model.B, np.zeros((p, model.B.shape[1]))])
+    C_acc = np.hstack([np.zeros((p, n)), np.eye(p)])
+    C_pos = np.hstack([model.C_pos, np.zeros((model.C_pos.shape[0], p))])
+    return Model(model.ts, A, B, C_acc, np.zeros_like(model.D_acc), C_pos, inputs=model.inputs,
+                 outputs=model.outputs, positions=model.positions,
+                 acc_offset=model.acc_offset,
+                 provenance={**model.provenance, "output_delay": "the sample held one step "
+                                                                 "(controllers.timing)"})
+
+
 def as_sampled(model, coupling):
-    """The plant a controller sees under ``coupling``: ``model`` itself (Gauss-Seidel) or
-    ``with_input_delay(model)`` (Jacobi)."""
-    check(coupling, COUPLINGS, "coupling")
-    return model if coupling == "gauss-seidel" else with_input_delay(model)
+    """The plant a controller sees under ``coupling`` (one of ``SAMPLINGS``): ``model``
+    itself (Gauss-Seidel), ``with_input_delay(model)`` (Jacobi), or that with its sample
+    held one step more (Jacobi with the rotation as a block of its own)."""
+    age = SAMPLE_AGE[check(coupling, SAMPLINGS, "coupling")]
+    if age == 0:
+        return model
+    return with_input_delay(model) if age == 1 else with_output_delay(with_input_delay(model))
 
 
 def design_model(model, timing):

@@ -26,7 +26,7 @@ from controllers import analysis, lqg, robustness, robustness_report, sensor_noi
 from controllers import weights
 from controllers.controller_file import load as load_controller
 from controllers.matrix_file import plain
-from controllers.timing import COUPLINGS, DEFAULT_TIMING, TIMINGS
+from controllers.timing import DEFAULT_TIMING, SAMPLINGS, TIMINGS
 from .arguments import FINITE, NONNEGATIVE, POSITIVE, commands
 from traces.files import check_outputs
 
@@ -76,10 +76,11 @@ def _warn_unstable(rep):
     loop unstable (never the timing's own: ``lqg.design`` refuses that design)."""
     for coupling, loop in rep.couplings.items():
         if not loop.stable:
-            print(f"cosim: warning: by its own analysis this design is UNSTABLE under {coupling} "
-                  f"coupling (rho(A_cl) = 1 + {loop.closed_loop_spectral_radius - 1:.3g}): a "
-                  f"run coupled that way diverges. It is made for {rep.nominal_coupling} "
-                  f"coupling ('{rep.timing}' timing); run it only there.", file=sys.stderr)
+            print(f"cosim: warning: by its own analysis this design is UNSTABLE under "
+                  f"{robustness_report.COUPLING_LABELS[coupling]} (rho(A_cl) = 1 + "
+                  f"{loop.closed_loop_spectral_radius - 1:.3g}): a run sampled that way "
+                  f"diverges. It is made for {rep.nominal_coupling} coupling "
+                  f"('{rep.timing}' timing); run it only there.", file=sys.stderr)
 
 
 def _print_noise(noise):
@@ -125,7 +126,7 @@ def cmd_analyse(args):
             "amplitudes_m": amplitudes, "frequencies_hz": frequencies,
             "rms_error_over_rms_command": {
                 c: analysis.tracking_error(plant, controller, amplitudes, frequencies, c).tolist()
-                for c in COUPLINGS if rep.couplings[c].stable}}
+                for c in SAMPLINGS if rep.couplings[c].stable}}
     if args.plot:
         curves = {}
         if args.before:

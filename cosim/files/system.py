@@ -58,6 +58,7 @@ from ..fmi.base import FmuError, read_fmu, variable
 from ..fmi.fmi3 import Fmu3Block
 from ..fmi.model_exchange import FmuMeBlock, Solver
 from traces.files import note_input
+from traces.naming import split_port
 
 from . import input_csv
 
@@ -294,20 +295,39 @@ def coupling_warnings(system):
         file = _resolve_file(system, name, str(spec["file"]))
         controller = load_controller(file)
         report = robustness_report.of(controller, file)
-        verdict = report.couplings.get(system.coupling) if report else None
+        sampling = _sampling(system, name)
+        verdict = report.couplings.get(sampling) if report else None
         if verdict is not None and not verdict.stable:
             out.append(f"{system.path}: blocks.{name}: {file.name} has '{controller.timing}' "
                        f"timing; its design analysis finds the loop UNSTABLE under "
-                       f"{system.coupling} coupling (rho(A_cl) = "
+                       f"{robustness_report.COUPLING_LABELS[sampling]} (rho(A_cl) = "
                        f"{verdict.closed_loop_spectral_radius:.4g}): expect the run to "
-                       f"diverge. `cosim design --timing "
-                       f"{'delayed' if system.coupling == 'jacobi' else 'paper'}` fits this "
-                       f"coupling.")
+                       f"diverge. " + _SAMPLING_HINTS[sampling])
         elif verdict is None and controller.timing == "paper" and system.coupling == "jacobi":
             out.append(f"{system.path}: blocks.{name}: {file.name} has 'paper' timing and no "
                        f"analysis under jacobi coupling; such designs are usually unstable "
                        f"there (check with `cosim analyse`).")
     return out
+
+
+#: What fits each sampling, for a design found unstable there.
+_SAMPLING_HINTS = {"gauss-seidel": "`cosim design --timing paper` fits this coupling.",
+                   "jacobi": "`cosim design --timing delayed` fits this coupling.",
+                   "jacobi-rotation-block": "Choose a design stable at every sample age (`cosim "
+                                            "analyse` reports each; the default delayed design "
+                                            "of the bundled plants is), or Gauss-Seidel "
+                                            "coupling."}
+
+
+def _sampling(system, name):
+    """How the controller block ``name`` is sampled (``controllers.timing.SAMPLINGS``): by
+    the coupling, and under Jacobi a step older where a rotation block feeds it."""
+    if system.coupling != "jacobi":
+        return system.coupling
+    feeders = {split_port(src)[0] for src, dst in system.connections
+               if split_port(dst)[0] == name}
+    through = any(system.blocks.get(b, {}).get("type") == "rotation" for b in feeders)
+    return "jacobi-rotation-block" if through else "jacobi"
 
 
 def _check_trace_options(path, trace, blocks):

@@ -377,7 +377,10 @@ def export(controller, output, rotation=False, fmi_version=2):
 _COUPLING_HINTS = {"jacobi": "libcosim, ecos and FMPy couple so; `cosim design --timing "
                              "delayed` fits them.",
                    "gauss-seidel": "our master and OMSimulator couple so; `cosim design "
-                                   "--timing paper` fits them."}
+                                   "--timing paper` fits them.",
+                   "jacobi-rotation-block": "libcosim, ecos and FMPy see a 2-step-old sample "
+                                            "through a separate rotation FMU; export with "
+                                            "--rotation to keep it 1 step old."}
 
 
 def master_warnings(controller, source_name):

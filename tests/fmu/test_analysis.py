@@ -141,8 +141,8 @@ def summary(plant, controller):
     (lambda s: s.pop("timing"), r"^where lacks timing, one of delayed, paper\.$"),
     (lambda s: s.update(timing="late"), r"^where\.timing = 'late'; give one of delayed, paper"),
     (lambda s: s["couplings"].update(seidel={}),
-     r"^where\.couplings = .*; give an object with an entry per coupling of gauss-seidel, "
-     r"jacobi\.$"),
+     r"^where\.couplings = .*; give an object with an entry per sampling of gauss-seidel, "
+     r"jacobi, jacobi-rotation-block\.$"),
     (lambda s: s["couplings"]["gauss-seidel"].update(closed_loop_spectral_radius="0.5"),
      r"^where\.couplings\.gauss-seidel\.closed_loop_spectral_radius = '0\.5'; give a number"),
     (lambda s: s["couplings"]["gauss-seidel"]["acc_gain_error_range"].update(strict=[-0.5]),

@@ -21,10 +21,12 @@ from cosim.master.blocks import SignalBlock, accelerometer_rotation, controller_
 from cosim.cli import main
 from cosim.master.diagram import Diagram
 from cosim.master.simulator import SimulationStopped, simulate
+from cosim.files.examples import EXAMPLES
 
 TS = 1e-4
 TWO_MASS_COMMANDS = ([1e-3, 1e-3], [1.0, 2.0])
 COUPLINGS = ("gauss-seidel", "jacobi")
+SAMPLINGS = ("gauss-seidel", "jacobi", "jacobi-rotation-block")
 
 
 @pytest.fixture(scope="module")
@@ -51,15 +53,21 @@ def two_mass_loop(controller, coupling, stop=1.0, use_native=True, parameters=No
 
 def explicit_closed_loop(plant, controller, coupling, gain=1.0):
     """A_cl written out here: x(k+1) = A x + B u(k), u(k) = C_c x_c(k), and the sample
-    y(k) = g C_acc x(k) + g D_acc u(k) (Gauss-Seidel) or + g D_acc u(k-1) (Jacobi)."""
+    y(k) = g C_acc x(k) + g D_acc u(k) (Gauss-Seidel) or + g D_acc u(k-1) (Jacobi), or
+    under Jacobi through a block between plant and controller, the held z(k) = y(k-1)."""
     A, B, C, D = plant.A, plant.B, gain * plant.C_acc, gain * plant.D_acc
     Ac, By, Cc = controller.A, controller.B[:, :C.shape[0]], controller.C
-    n, m = A.shape[0], B.shape[1]
+    n, m, p, nc = A.shape[0], B.shape[1], C.shape[0], Ac.shape[0]
     if coupling == "gauss-seidel":
         return np.block([[A, B @ Cc], [By @ C, Ac + By @ D @ Cc]])
-    return np.block([[A, np.zeros((n, m)), B @ Cc],          # x
-                     [np.zeros((m, n + m)), Cc],              # u(k-1) remembered by the plant
-                     [By @ C, By @ D, Ac]])                   # x_c
+    if coupling == "jacobi":
+        return np.block([[A, np.zeros((n, m)), B @ Cc],          # x
+                         [np.zeros((m, n + m)), Cc],              # u(k-1) remembered by the plant
+                         [By @ C, By @ D, Ac]])                   # x_c
+    return np.block([[A, np.zeros((n, m + p)), B @ Cc],                          # x
+                     [np.zeros((m, n + m + p)), Cc],                             # u(k-1)
+                     [C, D, np.zeros((p, p + nc))],                              # z = y(k-1)
+                     [np.zeros((nc, n + m)), By, Ac]])                           # x_c
 
 
 def rho(M):
@@ -133,7 +141,8 @@ def test_default_design_tolerates_wide_gain_errors_in_both_couplings(plant, opti
                                                                      tmp_path, capsys):
     """-50 % .. +10 % accelerometer gain error (the robust mixed design: -20 % .. +5 %), from
     `cosim design` and `cosim analyse --json`, against an eigenvalue scan of the explicit
-    closed loop."""
+    closed loop, at each sample age: 0 (Gauss-Seidel), 1 (Jacobi) and 2 (Jacobi through a
+    rotation block)."""
     path = tmp_path / "c.json"
     assert main(["design", plant, "-o", str(path), *options]) == 0
     capsys.readouterr()
@@ -141,7 +150,7 @@ def test_default_design_tolerates_wide_gain_errors_in_both_couplings(plant, opti
     report = json.loads(capsys.readouterr().out)["robustness"]
     assert report["timing"] == "delayed" and report["controller_spectral_radius"] <= 1 + 1e-9
     model, controller = true_model(plant, TS), load_controller(path)
-    for coupling in COUPLINGS:
+    for coupling in SAMPLINGS:
         low, high = report["couplings"][coupling]["acc_gain_error_range"]["strict"]
         assert low <= bounds[0] and high >= bounds[1], (coupling, low, high)
         for d in np.linspace(*bounds, 25):
@@ -243,8 +252,63 @@ r2 = { kind = "constant", value = 0.0 }
 """)
     main(["run", str(tmp_path / "loop.toml")])
     err = capsys.readouterr().err
-    assert "warning" in err and "'paper' timing" in err and "UNSTABLE under jacobi" in err
+    assert "warning" in err and "'paper' timing" in err
+    assert f"UNSTABLE under {robustness_report.COUPLING_LABELS['jacobi']}" in err
     assert "rho(A_cl) = " in err
     capsys.readouterr()
     assert main(["run", str(tmp_path / "loop.toml"), "--coupling", "gauss-seidel"]) == 0
     assert "warning" not in capsys.readouterr().err
+
+
+def pass_through(name):
+    """A block that copies its two inputs to its outputs within the step (D = I): under
+    Jacobi coupling, as the rotation block, it makes the sample one step older."""
+    copy = Controller(TS, np.zeros((1, 1)), np.zeros((1, 2)), np.zeros((2, 1)), np.eye(2),
+                      inputs=["a1", "a2"], outputs=["b1", "b2"])
+    return controller_block(copy, name)
+
+
+def test_a_block_between_plant_and_controller_under_jacobi_is_the_two_step_loop(two_mass,
+                                                                                delayed):
+    """TwoMass.fmu -> a pass-through block -> the delayed controller, Jacobi: the error
+    follows the analysis's 2-step-old loop, not the 1-step one."""
+    blocks = [FmuBlock("plant", fmus.path("TwoMass"), inputs=["u1", "u2"],
+                       outputs=["x1", "x2", "acc1", "acc2"]),
+              pass_through("relay"), controller_block(delayed, "lqg"),
+              SignalBlock("ref", {f"r{i + 1}": {"kind": "sines", "amplitudes": [a],
+                                                "frequencies": [f]}
+                                  for i, (a, f) in enumerate(zip(*TWO_MASS_COMMANDS))})]
+    wires = [("plant.acc1", "relay.a1"), ("plant.acc2", "relay.a2"), ("relay.b1", "lqg.y_acc1"),
+             ("relay.b2", "lqg.y_acc2"), ("ref.r1", "lqg.r1"), ("ref.r2", "lqg.r2"),
+             ("lqg.u1", "plant.u1"), ("lqg.u2", "plant.u2")]
+    result = simulate(Diagram(blocks, wires, "jacobi"), TS, 1.0)
+    r = np.column_stack([result["ref.r1"], result["ref.r2"]])
+    e = np.column_stack([result["plant.x1"], result["plant.x2"]]) - r
+    two = analysis.error_response(two_mass, delayed, r, coupling="jacobi-rotation-block")
+    one = analysis.error_response(two_mass, delayed, r, coupling="jacobi")
+    assert np.max(np.abs(e - two)) <= 1e-9
+    assert np.max(np.abs(e - one)) > 1e-7
+    A_cl = analysis.closed_loop(two_mass, delayed, "jacobi-rotation-block", acc_gain=1.07)[0]
+    assert np.allclose(A_cl, explicit_closed_loop(two_mass, delayed, "jacobi-rotation-block",
+                                                  1.07), rtol=0, atol=1e-15)
+
+
+def test_a_design_unstable_two_steps_old_is_flagged_and_diverges_so(tmp_path, capsys):
+    """The issue's case: more sensor noise assumed (--d2 0.1) gives a design stable for a
+    1-step-old sample only; under Jacobi through the rotation block it diverges within
+    milliseconds, and `cosim run` says so before it starts."""
+    design = tmp_path / "noisy.json"
+    assert main(["design", "TwoBarLinkage", "-o", str(design), "--d2", "0.1"]) == 0
+    err = capsys.readouterr().err
+    assert "UNSTABLE under Jacobi coupling with the rotation as a block of its own" in err
+    assert not robustness_report.of(load_controller(design)).couplings[
+        "jacobi-rotation-block"].stable
+    text = (EXAMPLES / "linkage_closed_loop.toml").read_text()
+    system = tmp_path / "loop.toml"
+    system.write_text(text.replace('coupling = "gauss-seidel"', 'coupling = "jacobi"').replace(
+        'file = "linkage_controller.json"', f'file = "{design}"').replace(
+        'file = "TwoBarLinkage.fmu"', f'file = "{fmus.path("TwoBarLinkage")}"'))
+    assert main(["run", str(system), "--stop-time", "0.1"]) == 1
+    err = capsys.readouterr().err
+    assert "finds the loop UNSTABLE under Jacobi coupling with the rotation as a block" in err
+    assert "became" in err  # the FMU's own message: a state turned non-finite

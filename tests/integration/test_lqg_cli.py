@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from controllers import analysis, h2, lqg
+from controllers import analysis, h2, lqg, robustness_report
 from controllers.controller_file import load
 from cosim.workflows.linearize import true_model
 from cosim.cli import main
@@ -61,8 +61,10 @@ def test_a_design_unstable_under_the_other_coupling_says_so_loudly(tmp_path, cap
     out = tmp_path / "c.json"
     assert main(["design", "TwoBarLinkage", "-o", str(out), "--R", R]) == 0
     captured = capsys.readouterr()
-    warning = f"warning: by its own analysis this design is UNSTABLE under {unstable} coupling"
+    warning = "warning: by its own analysis this design is UNSTABLE under "
     assert (warning in captured.err) == (unstable is not None), captured.err
+    if unstable:
+        assert warning + robustness_report.COUPLING_LABELS[unstable] in captured.err
     assert ("UNSTABLE" in captured.out) == (unstable is not None)
     report = json.loads(out.read_text())["provenance"]["robustness"]["couplings"]
     assert report["jacobi"]["stable"] and report["gauss-seidel"]["stable"] == (unstable is None)
