@@ -72,10 +72,13 @@ class LiveStream:
         The WebSocket server's port (0: a free one, see ``url``); host 127.0.0.1.
     realtime : float or None
         Pace the frames at this multiple of wall-clock speed; None: as fast as the run.
+    scene : traces.scene.SceneSpec, optional
+        Add the mechanism in 3D: ``/tf`` (foxglove.FrameTransforms) and ``/scene``
+        (foxglove.SceneUpdate), one message each per frame.
     """
 
     def __init__(self, channels, h, rate_hz=DEFAULT_RATE_HZ, port=8765, realtime=None,
-                 host="127.0.0.1"):
+                 host="127.0.0.1", scene=None):
         import foxglove  # only a live run needs the SDK
         if not (rate_hz > 0 and np.isfinite(rate_hz)):
             raise ValueError(f"--live-rate = {rate_hz!r} Hz; give a positive rate.")
@@ -95,6 +98,14 @@ class LiveStream:
         self.report = LiveReport(f"ws://{host}:{self._server.port}", self.every)
         self._channels = [self._channel(foxglove, c, names)
                           for c, names in zip(channels, ros_channels(channels))]
+        self._scene = None
+        if scene is not None:
+            from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
+
+            from traces.scene import Scene
+            self._scene = (Scene(scene, channels, 1.0 / (self.every * h)),
+                           FrameTransformsChannel("/tf", context=self._context),
+                           SceneUpdateChannel("/scene", context=self._context))
         self._clock = None  # (wall time, run time) of the first frame
         self._queue, self._error = queue.Queue(QUEUE_CHUNKS), None
         self._thread = threading.Thread(target=self._send, name="live stream", daemon=True)
@@ -143,6 +154,11 @@ class LiveStream:
                     self._pace(times[i])
                     for channel, messages in zip(self._channels, payloads):
                         channel.log(messages[i], log_time=log_time)
+                    if self._scene:
+                        scene, tf, update = self._scene
+                        for channel, message in zip((tf, update),
+                                                    scene.messages(columns, i, log_time)):
+                            channel.log(message, log_time=log_time)
                 self.report.frames += times.size
                 self.report.unseen += 0 if seen else times.size
         except Exception as e:  # noqa: BLE001 - raised again in the stepping thread
@@ -171,7 +187,7 @@ class LiveStream:
         """Send what is queued, stop the server; returns the ``LiveReport``."""
         self._queue.put(None)
         self._thread.join()
-        for channel in self._channels:
+        for channel in self._channels + list(self._scene[1:] if self._scene else ()):
             channel.close()
         self._server.stop()
         return self.report

@@ -160,18 +160,21 @@ def _check_live_options(args):
         raise ValueError(f"{', '.join(given)}: only for a live run; add --live.")
 
 
-def _live(args, h):
-    """The live stream's factory for ``simulate``, which opens it on the trace's channels."""
+def _live(args, h, scene):
+    """The live stream's factory for ``simulate``, which opens it on the trace's channels,
+    with the system's 3D scene (a ``traces.scene.SceneSpec``, or None)."""
     if not args.live:
         return None
 
     def open_stream(channels):
         from traces.live import LiveStream
-        stream = LiveStream(channels, h, args.live_rate, args.port, args.realtime)
+        stream = LiveStream(channels, h, args.live_rate, args.port, args.realtime,
+                            scene=scene)
         print(f"live: {stream.report.url}: open it in Foxglove or Lichtblick (Open "
               f"connection, Foxglove WebSocket), {len(channels)} channels at "
               f"{1 / (stream.every * h):g} Hz"
-              + (f", paced at {args.realtime:g}x real time" if args.realtime else ""),
+              + (f", paced at {args.realtime:g}x real time" if args.realtime else "")
+              + (", the mechanism in 3D on /tf and /scene" if scene else ""),
               file=sys.stderr)
         return stream
     return open_stream
@@ -224,7 +227,8 @@ def cmd_run(args):
                           trace_channels=channels,
                           trace_compression=args.trace_compression
                           or system.trace.get("compression", "lz4"), start_time=begin,
-                          live=_live(args, system.step_size))
+                          live=_live(args, system.step_size,
+                                     system.scene_spec() if args.live else None))
         status = 0
     except SimulationStopped as e:
         progress.finish()

@@ -62,7 +62,7 @@ from traces.naming import split_port
 
 from . import input_csv
 
-_TOP_KEYS = {"step_size", "start_time", "stop_time", "coupling", "connections", "blocks", "trace",
+_TOP_KEYS = {"step_size", "start_time", "stop_time", "scene", "coupling", "connections", "blocks", "trace",
              "identification"}
 #: The [identification] table: the ports the experiment drives and measures (lists of
 #: "block.port"), the excitation (cosim.files.excitations), the experiment's and the
@@ -93,6 +93,30 @@ class System:
     identification: dict = None
     #: [s] t_0 of a run: the FMUs are given start_time + k step_size
     start_time: float = 0.0
+    #: the [scene] table: which ports and parameters draw the mechanism in 3D ({} if none)
+    scene: dict = None
+
+    def scene_spec(self):
+        """The ``traces.scene.SceneSpec`` of the [scene] table, its lengths read from the
+        blocks' parameters, else their FMUs' start values; None without a table."""
+        if not self.scene:
+            return None
+        from traces.scene import SceneSpec
+        where = f"{self.path}: [scene]"
+        lengths = []
+        for entry in self.scene["lengths"]:
+            block, _, name = entry.partition(".")
+            spec = self.blocks.get(block, {})
+            if spec.get("type") != "fmu":
+                raise SystemFileError(f"{where} lengths: {entry!r}; give block.parameter of an "
+                                      f"FMU block.")
+            value = spec.get("parameters", {}).get(name)
+            if value is None:
+                value = variable(read_fmu(self.file_of(block), versions=("2.0", "3.0")),
+                                 name).start
+            lengths.append(float(value))
+        return SceneSpec(tuple(self.scene["angles"]), tuple(lengths),
+                         tuple(self.scene.get("reference", ())))
 
     def __post_init__(self):
         try:  # the one check of a run's length, whichever file format gave it
@@ -207,7 +231,25 @@ def load(path):
     _check_trace_options(path, trace, blocks)
     identification = identification_table(path, data.get("identification", {}), blocks)
     return System(path, text, step, stop, connections, blocks, trace, coupling, identification,
-                  start)
+                  start, _scene_table(path, data.get("scene", {})))
+
+
+def _scene_table(path, table):
+    """The [scene] table, checked: angles and lengths, two "block.name" each; reference
+    optional, two more."""
+    if not isinstance(table, dict):
+        raise SystemFileError(f"{path}: scene = {table!r}; [scene] is a table with angles, "
+                              f"lengths and reference.")
+    if not table:
+        return {}
+    no_unknown_keys(path, "[scene]", table, {"angles", "lengths", "reference"})
+    for key in ("angles", "lengths", "reference"):
+        value = table.get(key, [] if key == "reference" else None)
+        if not (isinstance(value, list) and len(value) in ((0, 2) if key == "reference" else (2,))
+                and all(isinstance(v, str) and "." in v for v in value)):
+            raise SystemFileError(f"{path}: [scene] {key} = {value!r}; give two \"block.name\" "
+                                  f"strings, e.g. [\"plant.theta1\", \"plant.theta2\"].")
+    return dict(table)
 
 
 def read_toml(path, what):

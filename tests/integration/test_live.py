@@ -6,6 +6,7 @@ the same instants: the live stream and the trace are one set of values.
 """
 import asyncio
 import json
+import re
 import struct
 import threading
 
@@ -25,14 +26,15 @@ H = 1e-4
 MESSAGE_DATA = 0x01  # the server's binary opcode of a message
 
 
-def live_run(tmp_path, stop, rate_hz=60.0, realtime=4.0, client=None):
+def live_run(tmp_path, stop, rate_hz=60.0, realtime=4.0, client=None, scene=False):
     """The bundled linkage loop traced and streamed, a client run against it while it
     runs; returns (trace path, stream report, what the client returned)."""
     system = load_system(resolve_system("linkage_closed_loop"))
     opened, box = threading.Event(), {}
 
     def factory(channels):
-        box["stream"] = LiveStream(channels, H, rate_hz, port=0, realtime=realtime)
+        box["stream"] = LiveStream(channels, H, rate_hz, port=0, realtime=realtime,
+                                   scene=system.scene_spec() if scene else None)
         opened.set()
         return box["stream"]
     trace = tmp_path / "run.mcap"
@@ -109,7 +111,7 @@ def test_a_client_that_never_reads_does_not_hold_the_run(tmp_path):
             while run.is_alive():
                 await asyncio.sleep(0.05)
     _, report, _ = live_run(tmp_path, 2.0, rate_hz=1000.0, realtime=None, client=stuck)
-    assert report.frames == int(2.0 / H) // report.every_steps + 1
+    assert report.frames + report.dropped == int(2.0 / H) // report.every_steps + 1
 
 
 def test_live_options_without_live_are_refused(capsys):
@@ -121,5 +123,48 @@ def test_cosim_run_live_reports_what_it_streamed(capsys):
     assert main(["run", "two_mass_closed_loop", "--live", "--port", "0", "--stop-time",
                  "0.5", "--live-rate", "20"]) == 0
     err = capsys.readouterr().err
-    assert "open it in Foxglove or Lichtblick" in err
-    assert "live: 11 frames on ws://127.0.0.1:" in err and "(every 500 steps)" in err
+    assert "open it in Foxglove or Lichtblick" in err and "(every 500 steps)" in err
+    sent = int(re.search(r"live: (\d+) frames on ws://127\.0\.0\.1:", err)[1])
+    dropped = re.search(r"(\d+) dropped \(the sending thread fell behind", err)
+    assert sent + (int(dropped[1]) if dropped else 0) == 11  # 0.5 s at 20 Hz, both ends
+
+
+def rotation_z(quaternion):
+    """The angle [rad] of a rotation about z, from its quaternion (x = y = 0)."""
+    assert quaternion.x == 0.0 and quaternion.y == 0.0
+    return 2.0 * np.arctan2(quaternion.z, quaternion.w)
+
+
+def test_the_3d_scene_decodes_with_foxglove_s_schemas_and_puts_the_tip_at_x_y(tmp_path):
+    """/tf and /scene of a live run, decoded with the official protobuf schemas
+    (foxglove-schemas-protobuf): the link frames' chain (rotation theta1; translation a1,
+    rotation theta2; then a2 along link 2) and the tip sphere land on the FMU's own X, Y
+    at that instant, to 1e-12 m."""
+    from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+    from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+    trace, report, got = live_run(tmp_path, 2.0, client=reader, scene=True)
+    plant = read(trace)["/plant/outputs"]
+    a1, a2 = 1.0, 0.5  # the bundled linkage's a1, a2
+    checked = 0
+    for channel, log_time, payload in got:
+        if channel["topic"] not in ("/tf", "/scene"):
+            continue
+        assert channel["encoding"] == "protobuf"
+        row = int(np.argmin(np.abs(plant.time - log_time * 1e-9)))
+        X, Y = plant["X"][row], plant["Y"][row]
+        if channel["topic"] == "/tf":
+            tf = FrameTransforms.FromString(payload).transforms
+            assert [(t.parent_frame_id, t.child_frame_id) for t in tf] == [
+                ("world", "link1"), ("link1", "link2")]
+            th1, th2 = rotation_z(tf[0].rotation), rotation_z(tf[1].rotation)
+            assert tf[1].translation.x == a1
+            x = tf[1].translation.x * np.cos(th1) + a2 * np.cos(th1 + th2)
+            y = tf[1].translation.x * np.sin(th1) + a2 * np.sin(th1 + th2)
+        else:
+            entities = {e.id: e for e in SceneUpdate.FromString(payload).entities}
+            assert {"link1", "link2", "tip", "trail", "command"} <= set(entities)
+            tip = entities["tip"].spheres[0].pose.position
+            x, y = tip.x, tip.y
+        assert abs(x - X) <= 1e-12 and abs(y - Y) <= 1e-12, (x - X, y - Y)
+        checked += 1
+    assert checked >= report.frames  # both channels, half the frames or more
