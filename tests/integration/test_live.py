@@ -26,7 +26,7 @@ H = 1e-4
 MESSAGE_DATA = 0x01  # the server's binary opcode of a message
 
 
-def live_run(tmp_path, stop, rate_hz=60.0, realtime=4.0, client=None, scene=False):
+def live_run(tmp_path, stop, rate_hz=60.0, realtime=2.0, client=None, scene=False):
     """The bundled linkage loop traced and streamed, a client run against it while it
     runs; returns (trace path, stream report, what the client returned)."""
     system = load_system(resolve_system("linkage_closed_loop"))
