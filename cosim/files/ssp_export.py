@@ -22,7 +22,7 @@ Any other block type is refused by name.  In the SSD:
   ``FixedStepAlgorithm`` annotation libcosim reads, and as our own annotation
   that also gives the system's coupling (``cosim.files.ssp``); the ``ssd:System``
   carries it a third time, as the ``oms:FixedStepMaster`` annotation OMSimulator
-  reads (it reads no other, and runs at its default 1e-3 s without it).
+  reads (it reads no other; without it the command aborts, its Python API runs at 1e-3 s).
 """
 import dataclasses
 import shutil

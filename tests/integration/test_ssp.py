@@ -131,6 +131,25 @@ def test_omsimulator_runs_the_package_as_our_master_gauss_seidel(linkage_package
         assert np.max(np.abs(theirs[:, i] - ours[port])) <= 1e-9, port
 
 
+@pytest.mark.skipif(omsimulator() is None, reason="no OMSimulator executable on the PATH "
+                    "(docs/ssp.md, 'OMSimulator': how to build one)")
+def test_without_its_annotation_omsimulator_cannot_open_the_package(linkage_package, tmp_path):
+    """Why export writes oms:FixedStepMaster: the package without it, as export wrote it
+    before, aborts OMSimulator (the failure the users met)."""
+    _, package = linkage_package
+    bare = tmp_path / "bare.ssp"
+    with zipfile.ZipFile(package) as zin, zipfile.ZipFile(bare, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item)
+            if item.filename == ssp.SSD_NAME:
+                data = re.sub(rb"<ssd:Annotations>\s*<ssc:Annotation type=\"org.openmodelica\">"
+                              rb".*?</ssd:Annotations>", b"", data, count=1, flags=re.S)
+                assert b"FixedStepMaster" not in data
+            zout.writestr(item, data)
+    with pytest.raises(RuntimeError, match=r"\[NewSystem\] internal error"):
+        run_omsimulator_ssp(bare, H, 100, TIP, folder=tmp_path)
+
+
 def test_a_parameter_binding_changes_libcosim_and_our_master_alike(tmp_path):
     def heavier_tip(system):
         system.blocks["plant"].setdefault("parameters", {})["m2"] = 2.2
@@ -329,7 +348,8 @@ def _with_oms_step(ssd, step):
 
 
 def test_export_writes_omsimulator_s_step_annotation(linkage_package):
-    """OMSimulator reads only its own annotation; without it, it runs at 1e-3 s."""
+    """OMSimulator reads only its own annotation; without it, its command aborts with
+    "[NewSystem] internal error" (measured with v3.0.0-111) and its API runs at 1e-3 s."""
     system, package = linkage_package
     root = ElementTree.fromstring(zipfile.ZipFile(package).read(ssp.SSD_NAME))
     top = root.find(ssp.tag("ssd", "System"))
