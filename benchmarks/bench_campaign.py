@@ -58,7 +58,7 @@ def _half(args):
     """In a plain worker process: the samples ``indices`` of the campaign at ``path``;
     their wall time [s] (after a first sample, as on the Dask workers)."""
     path, indices = args
-    campaign = campaigns.load(path)
+    campaign = campaigns.load_campaign(path)
     samples = campaign.samples()
     campaigns.run_sample(campaign, 0, samples[0])
     start = time.perf_counter()
@@ -104,7 +104,7 @@ def main():
     with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
         folder = Path(tmp)
         path = write_campaign(folder, args.samples, args.stop_time)
-        campaign = campaigns.load(path)
+        campaign = campaigns.load_campaign(path)
         samples = campaign.samples()
         campaigns.run_sample(campaign, 0, samples[0])  # imports, first FMU load
         pool = stack.enter_context(multiprocessing.get_context("spawn").Pool(2))

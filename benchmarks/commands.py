@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 from cosim.files.examples import resolve
-from cosim.files.system import load as load_system
+from cosim.files.system import load_system_file
 from cosim.workflows.experiment import run_system_excitation
 from cosim.workflows.identification import estimate, estimator_options
 
@@ -52,7 +52,7 @@ def main():
     args = parser.parse_args()
     cosim = [sys.executable, "-m", "cosim.cli"]
     path = resolve(SYSTEM)
-    system = load_system(path)
+    system = load_system_file(path)
     with tempfile.TemporaryDirectory() as tmp:
         model = Path(tmp) / "model.json"
         identify = [*cosim, "identify", SYSTEM, "-o", str(model)]

@@ -36,7 +36,7 @@ from cosim.workflows.design import design_controller
 from cosim.workflows.identification import identify_experiment_of
 from cosim.workflows.linearize import true_model
 from cosim.master.simulator import SimulationStopped, simulate
-from cosim.files.system import load
+from cosim.files.system import load_system_file
 
 PLANTS = {"linkage": "TwoBarLinkage", "two_mass": "TwoMass"}
 SIGMAS = [0.0, 0.001, 0.003, 0.01, 0.02, 0.03, 0.1, 0.3]
@@ -59,7 +59,7 @@ def tracking(study, controller, folder, name, parameters):
     system = studies.closed_loop_system(study, path, 10.0, "jacobi", None, built_in,
                                         {**parameters, "acc_noise_seed": 7})
     file = studies.save(system, folder / f"{name}.toml", "benchmarks/real_sensor.py")
-    loaded = load(file)
+    loaded = load_system_file(file)
     try:
         result = simulate(loaded.build(), loaded.step_size, 10.0)
     except SimulationStopped:

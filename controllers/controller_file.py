@@ -73,7 +73,7 @@ class Controller:
         matrix_file.write(path, self.to_dict())
 
 
-def load(path):
+def load_controller(path):
     """Read a controller file; errors name the file and the missing or bad entry."""
     return matrix_file.read(path, ("ts", *_MATRICES),
                             ("inputs", "outputs", "timing", "input_offset", "provenance"),

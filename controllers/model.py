@@ -113,7 +113,7 @@ class Model:
         matrix_file.write(path, self.to_dict())
 
 
-def load(path):
+def load_model(path):
     """Read a model file; errors name the file and the missing or bad entry."""
     return matrix_file.read(path, ("ts", *_MATRICES),
                             ("inputs", "outputs", "positions", "acc_offset", "provenance",

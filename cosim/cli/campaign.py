@@ -52,7 +52,7 @@ def register(sub):
 def cmd_campaign(args):
     from ..workflows.campaign_results import ResultsFolder
     start = time.perf_counter()
-    campaign = campaigns.load(args.campaign)
+    campaign = campaigns.load_campaign(args.campaign)
     if args.sample is not None or args.trace:
         return cmd_sample(args, campaign)
     if not args.out:

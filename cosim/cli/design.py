@@ -24,7 +24,7 @@ from pathlib import Path
 
 from controllers import analysis, lqg, robustness, robustness_report, sensor_noise
 from controllers import weights
-from controllers.controller_file import load as load_controller
+from controllers.controller_file import load_controller
 from controllers.matrix_file import plain
 from controllers.timing import DEFAULT_TIMING, SAMPLINGS, TIMINGS
 from .arguments import FINITE, NONNEGATIVE, POSITIVE, commands

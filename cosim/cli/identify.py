@@ -64,7 +64,7 @@ def plant_from_system_file(path):
     Identification drives the plant with its own experiment, so only the
     plant, its parameters and the step are taken from the file.
     """
-    system = systems.load(path)
+    system = systems.load_system_file(path)
     known = studies.plants()
     plants = [(name, spec) for name, spec in system.blocks.items()
               if spec["type"] == "fmu" and Path(spec["file"]).stem in known
@@ -132,7 +132,7 @@ def cmd_identify(args):
     except systems.SystemFileError as e:
         raise ValueError(f"identify: unknown plant {args.plant!r}; known plants: "
                          f"{', '.join(studies.plants())}; or a system file. ({e})") from None
-    system = systems.load(path)
+    system = systems.load_system_file(path)
     if system.identification:
         return _identify_system(args, system, start)
     args.plant, parameters, step = plant_from_system_file(path)

@@ -141,7 +141,7 @@ def _system(args, path):
         values = args.start_values or []
         if len(values) % 2:
             raise ValueError(f"--start-values {' '.join(values)}: give NAME VALUE pairs.")
-        return fmu_alone.load(path, args.stop_time, args.step_size,
+        return fmu_alone.system_of(path, args.stop_time, args.step_size,
                               dict(zip(values[0::2], values[1::2])), args.start_time,
                               args.input_file, args.fmi_type, args.solver,
                               args.relative_tolerance)
@@ -330,8 +330,8 @@ def cmd_replay(args):
 
 def _fresh_block(name, file):
     if file.suffix == ".json":
-        from controllers.controller_file import load
-        return controller_block(load(file), name)
+        from controllers.controller_file import load_controller
+        return controller_block(load_controller(file), name)
     if file.suffix == ".fmu":
         return systems.fmu_block(name, file)
     if file.suffix in (".toml", ".ssp"):

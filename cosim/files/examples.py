@@ -36,4 +36,4 @@ def resolve_system(name):
 
 def load_system(path):
     """A system file (TOML) or an SSP package (.ssp, ``cosim.files.ssp``), loaded as a System."""
-    return ssp.load(path) if Path(path).suffix == ".ssp" else systems.load(path)
+    return ssp.load_package(path) if Path(path).suffix == ".ssp" else systems.load_system_file(path)

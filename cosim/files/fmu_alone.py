@@ -39,7 +39,7 @@ _REAL = ("Real", "Float64")
 _NOT_PORTS = ("String", "Binary", "Clock")
 
 
-def load(path, stop_time=None, step_size=None, start_values=None, start_time=None,
+def system_of(path, stop_time=None, step_size=None, start_values=None, start_time=None,
          input_file=None, fmi_type=None, solver="cvode", rtol=None):
     """The System of the FMU at ``path`` run alone (module docstring)."""
     path = Path(path)

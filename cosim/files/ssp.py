@@ -1,6 +1,6 @@
 """SSP 1.0 packages (System Structure and Parameterization) as systems of our master.
 
-``load("system.ssp")`` reads a package written by ``cosim export-ssp`` or by
+``load_package("system.ssp")`` reads a package written by ``cosim export-ssp`` or by
 another tool into a ``cosim.files.system.System``, so ``cosim run``, ``replay`` and
 ``export-ssp`` take it as they take a system file.  It reads:
 
@@ -80,7 +80,7 @@ def xml_value(kind, value):
     return repr(float(value)) if kind == "Real" else str(value)
 
 
-def load(path):
+def load_package(path):
     """Read the SSP package ``path`` into a System (see the module docstring)."""
     path = Path(path)
     package = _Package(path)

@@ -120,7 +120,7 @@ class Study:
                 for port in port_names(ports)]
 
 
-def load(path):
+def load_study(path):
     """Parse and check a study file and the system files it names (FMUs are not opened)."""
     path = Path(path)
     data = systems.read_toml(path, "Study file")[1]
@@ -159,7 +159,7 @@ def load(path):
 
 def bundled():
     """The studies shipped with the examples, in their ``order``."""
-    return sorted((load(p) for p in STUDIES.glob("*.toml")), key=lambda s: s.order)
+    return sorted((load_study(p) for p in STUDIES.glob("*.toml")), key=lambda s: s.order)
 
 
 def plants():
@@ -325,7 +325,7 @@ def _system(path, name, table):
     if not isinstance(file, str) or not file:
         raise SystemFileError(f"{path}: [{name}] needs system, the system file (relative to "
                               f"this file), e.g. system = \"two_mass_open_loop.toml\".")
-    return systems.load(path.parent / file)
+    return systems.load_system_file(path.parent / file)
 
 
 def _experiment(path, table):

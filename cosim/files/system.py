@@ -186,7 +186,7 @@ class System:
             raise SystemFileError(f"{where}: {e}") from None
 
 
-def load(path):
+def load_system_file(path):
     """Parse and check a system file (TOML); FMUs are opened only by ``System.build``."""
     path = Path(path)
     text, data = read_toml(path, "System file")
@@ -329,7 +329,7 @@ def coupling_warnings(system):
     """Warnings for controller files whose own analysis finds them unstable under the
     system's coupling (a paper-timing design in a Jacobi master), with the numbers."""
     from controllers import robustness_report
-    from controllers.controller_file import load as load_controller
+    from controllers.controller_file import load_controller
     out = []
     for name, spec in system.blocks.items():
         if spec["type"] != "state_space" or "file" not in spec:
@@ -482,7 +482,7 @@ def _rotation_block(system, name, spec, file):
 
 
 def _state_space_block(system, name, spec, file):
-    from controllers.controller_file import load as load_controller
+    from controllers.controller_file import load_controller
     controller = load_controller(file)
     if abs(controller.ts - system.step_size) > 1e-12 * system.step_size:
         raise SystemFileError(f"{system.path}: blocks.{name}: {file.name} has the sample time "

@@ -29,7 +29,7 @@ import numpy as np
 from traces.files import atomic_output, check_folder, refuse_inputs
 
 from controllers import robustness_report, rotation
-from controllers.controller_file import Controller, load
+from controllers.controller_file import Controller, load_controller
 
 #: The linkage's raw outputs that replace (y_acc1, y_acc2) with ``rotation=True``.
 RAW_INPUTS = list(rotation.INPUTS)
@@ -350,7 +350,7 @@ def export(controller, output, rotation=False, fmi_version=2):
     if not isinstance(controller, Controller):
         refuse_inputs(output, [controller], "-o")
         source_name = Path(controller).name
-        controller = load(controller)
+        controller = load_controller(controller)
     output = _check_output(output)
     if controller.n_states < 1:
         raise ValueError("controller: it has no states; a static gain needs no FMU.")

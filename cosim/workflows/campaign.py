@@ -176,7 +176,7 @@ class Campaign:
     def input_files(self):
         """The files a sample reads: the system file, its blocks' files, the design's
         model file."""
-        files = systems.load(self.system_path).input_files()
+        files = systems.load_system_file(self.system_path).input_files()
         if self.design and Path(self.design["model"]).is_file():
             files.append(Path(self.design["model"]))
         return files
@@ -197,7 +197,7 @@ def resolve(name):
     return examples.resolve(name, CAMPAIGNS, "Campaign file", CampaignFileError)
 
 
-def load(path):
+def load_campaign(path):
     """Parse and check a campaign file (a path or a bundled name); the system is built once
     per [vary] path to check it."""
     path = resolve(path).resolve()  # absolute: workers elsewhere (another cwd) find the files
@@ -207,7 +207,7 @@ def load(path):
     except systems.SystemFileError as e:
         raise CampaignFileError(str(e)) from None
     system_path = _system_path(path, data)
-    system = systems.load(system_path)
+    system = systems.load_system_file(system_path)
     kind = data.get("kind", "monte-carlo")
     if kind not in KINDS:
         raise CampaignFileError(f"{path}: kind = {kind!r}; valid: {', '.join(map(repr, KINDS))}.")
@@ -352,7 +352,7 @@ def _design_table(path, table, system, vary):
         raise CampaignFileError(f"{path}: [design] has no model; give a model file (relative "
                                 f"to the campaign file) or a bundled plant name, e.g. "
                                 f"model = \"TwoBarLinkage\" (its true linear model).")
-    from controllers.model import load as load_model
+    from controllers.model import load_model
 
     from ..files.study import is_plant_name
     try:  # once here, so that a wrong model is one message, not a refused row per sample
@@ -546,7 +546,7 @@ def run_sample(campaign, sample, values, trace=None):
 def prepare(campaign, values):
     """What a sample with ``values`` runs: (the system with them applied, the design
     options, the designed controller or None, the built diagram)."""
-    system = systems.load(campaign.system_path)
+    system = systems.load_system_file(campaign.system_path)
     apply(system, values)
     options = design_options(campaign, values)
     controller = _designed(**options) if options else None

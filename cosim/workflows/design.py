@@ -6,7 +6,7 @@ from pathlib import Path
 
 from controllers import lqg, sensor_noise
 from controllers import weights
-from controllers.model import load as load_model
+from controllers.model import load_model
 from controllers.timing import DEFAULT_TIMING
 
 from ..files.study import is_plant_name, plants

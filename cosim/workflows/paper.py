@@ -78,7 +78,7 @@ def run(args):
     from . import paper_report
     from .paper_steps import check, closed_loop_study, identification_study, real_sensor_study
     preset = PRESETS["quick" if args.quick else "full"]
-    chosen = [studies.load(p) for p in args.study] if args.study else studies.bundled()
+    chosen = [studies.load_study(p) for p in args.study] if args.study else studies.bundled()
     for study in chosen:
         check(study)
     keys = [s.key for s in chosen]

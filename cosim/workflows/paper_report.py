@@ -73,7 +73,7 @@ def _fig4(run, positions, plant, path):
 def _fig8(truth, results, study, path, out):
     """|S11| and |S22| on the true linearization: plain LQG dashed, mixed designs solid."""
     from controllers import analysis
-    from controllers.controller_file import load
+    from controllers.controller_file import load_controller
     from matplotlib.figure import Figure
     f = analysis.frequency_grid(truth.ts)
     fig = Figure(figsize=(11, 4.2))
@@ -85,7 +85,7 @@ def _fig8(truth, results, study, path, out):
         d = results["designs"].get(name, {})
         if "refused" in d or name not in results["designs"]:
             continue
-        controller = load(out / f"{study.key}_{name}_controller.json")
+        controller = load_controller(out / f"{study.key}_{name}_controller.json")
         G = analysis.frequency_response(analysis.closed_loop(truth, controller), f, truth.ts)
         for i, ax in enumerate(axes):
             ax.semilogx(f, 20 * np.log10(np.abs(G[:, i, i])), style, lw=1.1, label=label)

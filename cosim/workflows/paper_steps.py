@@ -13,7 +13,7 @@ from controllers.timing import NOMINAL_COUPLING
 from . import paper_report
 from ..files import study as studies
 from ..master.simulator import SimulationStopped, simulate
-from ..files.system import SystemFileError, load as load_system
+from ..files.system import SystemFileError, load_system_file
 
 #: The co-simulation is checked against the linear closed loop on the true model driven
 #: by the same commands from rest, as max_i |E_cosim,i - E_linear,i| <= the study's
@@ -142,7 +142,7 @@ def _co_simulate(study, name, truth, controller, coupling, preset, out, say,
                               f"{controller_file}, written by `cosim paper`")
         say(f"{plant} {name}: co-simulating {preset.tracking_s:g} s, {coupling} coupling"
             f"{', controller FMU with (6.14) built in' if built_in else ''} -> {trace.name}")
-        sim = load_system(system)
+        sim = load_system_file(system)
         simulate(sim.build(), sim.step_size, preset.tracking_s, trace=trace, keep=None,
                  metadata={"system_file": sim.text, "system_path": str(system)})
         return (*_tracking(study, truth, controller, trace, run_commands, coupling), system,

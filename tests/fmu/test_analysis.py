@@ -12,7 +12,7 @@ import pytest
 
 from controllers import analysis, h2, lqg, robustness, robustness_report
 from controllers import weights
-from controllers.controller_file import Controller, load as load_controller
+from controllers.controller_file import Controller, load_controller
 from controllers.model import Model
 from cosim.workflows.linearize import true_model
 from cosim.fmi import fmus

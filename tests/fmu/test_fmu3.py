@@ -28,7 +28,7 @@ from cosim.fmi.errors import FmuTerminated
 from cosim.fmi.fmi3 import Fmu3Block, Instance3
 from cosim.files.examples import EXAMPLES
 from cosim.master.simulator import SimulationStopped, simulate
-from cosim.files.system import load
+from cosim.files.system import load_system_file
 from support.faults3 import build
 from support.loops import AC, BC, CC, closed_loop_numpy
 
@@ -286,7 +286,7 @@ def run_system(path, plant_table):
     text = (EXAMPLES / "two_mass_open_loop.toml").read_text()
     path.write_text(re.sub(r"\[blocks\.plant\].*?(?=\n\[)", plant_table.strip(), text, flags=re.S)
                     .replace("stop_time = 5.0", "stop_time = 0.5"))
-    system = load(path)
+    system = load_system_file(path)
     diagram = system.build()
     return type(diagram.blocks["plant"]), simulate(diagram, system.step_size, system.stop_time)
 

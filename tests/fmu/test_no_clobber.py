@@ -201,9 +201,9 @@ def test_no_output_goes_into_the_installed_package(system, capsys):
 def test_a_python_session_may_read_a_trace_and_write_it_again(system, tmp_path):
     """Outside a command nothing is an input: a notebook reruns a cell that rewrites the
     trace it read."""
-    from cosim.files.system import load
+    from cosim.files.system import load_system_file
     from cosim.master.simulator import simulate
     path = tmp_path / "again.mcap"
     for _ in range(2):
-        simulate(load(system).build(), 1e-4, 0.01, trace=path)
+        simulate(load_system_file(system).build(), 1e-4, 0.01, trace=path)
         assert read(path).field_names()

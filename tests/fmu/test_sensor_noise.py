@@ -9,7 +9,7 @@ import pytest
 import scipy.signal
 
 from controllers import analysis, lqg, sensor_noise
-from controllers.model import load as load_model
+from controllers.model import load_model
 from cosim.cli import main
 from cosim.workflows.linearize import true_model
 

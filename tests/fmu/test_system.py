@@ -9,7 +9,7 @@ import pytest
 
 from cosim.files.examples import EXAMPLES
 from cosim.master.simulator import simulate
-from cosim.files.system import SystemFileError, load
+from cosim.files.system import SystemFileError, load_system_file
 
 #: The "vendor's" names for the linkage's variables (a renamed copy of our FMU).
 VENDOR_NAMES = {"u1": "tau[1]", "u2": "tau[2]", "theta1": "q[1]", "theta2": "q[2]",
@@ -43,7 +43,7 @@ def open_loop(tmp_path, plant_table):
 
 
 def run(path):
-    system = load(path)
+    system = load_system_file(path)
     return simulate(system.build(), system.step_size, system.stop_time)
 
 
@@ -80,7 +80,7 @@ X = { variable = "X", scale = 1000.0, offset = -5.0, unit = "mm" }
     np.testing.assert_array_equal(result["plant.Y"], baseline["plant.Y"])
     np.testing.assert_allclose(result["plant.X"], 1000.0 * baseline["plant.X"] - 5.0,
                                rtol=1e-15, atol=1e-12)
-    assert load(tmp_path / "scaled.toml").build(only=["plant"])["plant"].units["X"] == "mm"
+    assert load_system_file(tmp_path / "scaled.toml").build(only=["plant"])["plant"].units["X"] == "mm"
 
 
 def test_an_input_offset_is_taken_off_before_the_fmu(tmp_path, linkage, baseline):
@@ -121,7 +121,7 @@ u2 = { variable = "u2", offset = 0.25 }
 def test_bad_blocks_get_errors_that_list_the_valid_names(tmp_path, table, message):
     path = open_loop(tmp_path, f"[blocks.plant]\n{table}\n")
     with pytest.raises(SystemFileError, match=message) as error:
-        load(path).build()
+        load_system_file(path).build()
     assert str(error.value).count(str(path)) == 1  # the file named once, first
     assert str(error.value).startswith(str(path))
 
@@ -138,7 +138,7 @@ def test_bad_signals_are_refused_when_the_file_is_built(tmp_path, signal, messag
     line = next(l for l in text.splitlines() if l.startswith('u1 = { kind = "white"'))
     path.write_text(text.replace(line, f"u1 = {signal}"))
     with pytest.raises(SystemFileError, match=r"blocks.excitation: excitation.u1: " + message):
-        load(path).build()
+        load_system_file(path).build()
 
 
 def test_a_controller_at_another_sample_time_is_refused(tmp_path):
@@ -149,16 +149,16 @@ def test_a_controller_at_another_sample_time_is_refused(tmp_path):
     with pytest.raises(SystemFileError, match=r"blocks.controller: two_mass_controller.json has "
                                               r"the sample time 0.0001 s, but step_size is "
                                               r"0.0002 s"):
-        load(path).build()
+        load_system_file(path).build()
 
 
 def test_the_trace_table_takes_a_path_relative_to_the_file(tmp_path):
     path = open_loop(tmp_path, '[blocks.plant]\nfile = "TwoBarLinkage.fmu"\n')
     path.write_text(path.read_text() + '\n[trace]\npath = "run.mcap"\n')
-    assert load(path).trace["path"] == str(tmp_path / "run.mcap")
+    assert load_system_file(path).trace["path"] == str(tmp_path / "run.mcap")
     path.write_text(path.read_text().replace('path = "run.mcap"', 'pth = "run.mcap"'))
     with pytest.raises(SystemFileError, match=r"unknown key\(s\) pth in \[trace\]"):
-        load(path)
+        load_system_file(path)
 
 
 def test_a_connection_into_an_output_or_a_missing_input_is_refused(tmp_path):
@@ -166,13 +166,13 @@ def test_a_connection_into_an_output_or_a_missing_input_is_refused(tmp_path):
     text = path.read_text()
     path.write_text(text.replace('"excitation.u1 -> plant.u1"', '"excitation.u1 -> plant.X"'))
     with pytest.raises(SystemFileError, match=r"no input port 'X'. Its inputs: u1, u2"):
-        load(path).build()
+        load_system_file(path).build()
     path.write_text(text.replace('"excitation.u2 -> plant.u2",', ""))
     with pytest.raises(SystemFileError, match=r"Unconnected inputs: plant.u2"):
-        load(path).build()
+        load_system_file(path).build()
     path.write_text(text.replace('"excitation.u1 -> plant.u1"', '"excitation.u1 => plant.u1"'))
     with pytest.raises(SystemFileError, match=r"not of the form \"block.output -> block.input\""):
-        load(path)
+        load_system_file(path)
 
 
 def test_an_fmu_without_co_simulation_is_integrated_as_its_own_co_simulation_steps(
@@ -198,28 +198,28 @@ def test_a_step_the_fmu_cannot_take_is_refused_before_the_run(tmp_path, linkage)
     rewrite_fmu(linkage, tmp_path / "Fixed.fmu", fixed_step)
     with pytest.raises(SystemFileError, match=r"cannot vary its step.*0.001 s.*step_size is "
                                               r"0.0001 s. Set step_size = 0.001"):
-        load(open_loop(tmp_path, '[blocks.plant]\nfile = "Fixed.fmu"\n')).build()
+        load_system_file(open_loop(tmp_path, '[blocks.plant]\nfile = "Fixed.fmu"\n')).build()
 
 
 def test_top_level_errors(tmp_path):
     path = tmp_path / "s.toml"
     path.write_text('stop_time = 1.0\n[blocks.a]\ntype = "rotation"\n')
     with pytest.raises(SystemFileError, match="no step_size"):
-        load(path)
+        load_system_file(path)
     path.write_text('step_size = -1\n[blocks.a]\ntype = "rotation"\n')
     with pytest.raises(SystemFileError, match="step_size = -1; it must be a positive"):
-        load(path)
+        load_system_file(path)
     path.write_text('step_size = 1e-4\nstep = 1\n[blocks.a]\ntype = "rotation"\n')
     with pytest.raises(SystemFileError, match=r"unknown key\(s\) step in the top level"):
-        load(path)
+        load_system_file(path)
     path.write_text('step_size = 1e-4\n[blocks.a\n')
     with pytest.raises(SystemFileError, match="not valid TOML"):
-        load(path)
+        load_system_file(path)
 
 
 @pytest.mark.parametrize("example", sorted(p.stem for p in EXAMPLES.glob("*.toml")))
 def test_every_bundled_example_runs(example):
-    system = load(EXAMPLES / f"{example}.toml")
+    system = load_system_file(EXAMPLES / f"{example}.toml")
     result = simulate(system.build(), system.step_size, 0.05)
     assert result.complete and np.all(np.isfinite(result.values))
 
@@ -242,7 +242,7 @@ def test_cli_bad_settings_exit_2_with_the_file_named(tmp_path, capsys):
 
 
 def test_replay_refuses_a_controller_at_another_sample_time(tmp_path, capsys):
-    from controllers.controller_file import load as load_controller
+    from controllers.controller_file import load_controller
     from cosim.cli import main
     shutil.copy(EXAMPLES / "two_mass_controller.json", tmp_path)
     system = tmp_path / "closed.toml"

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from controllers import analysis, lqg, robustness_report
-from controllers.controller_file import Controller, load as load_controller
+from controllers.controller_file import Controller, load_controller
 from controllers.model import Model
 from cosim.workflows.linearize import true_model
 from controllers.timing import with_input_delay
@@ -211,8 +211,8 @@ def test_bad_offset_in_a_model_file_names_it(two_mass, tmp_path):
     path = tmp_path / "model.json"
     path.write_text(json.dumps({**two_mass.to_dict(), "acc_offset": [1.0, 2.0, 3.0]}))
     with pytest.raises(ValueError, match=r"model.json: model: acc_offset has 3 value\(s\) for 2"):
-        from controllers.model import load
-        load(path)
+        from controllers.model import load_model
+        load_model(path)
 
 
 def test_unknown_timing_is_a_clear_error(tmp_path, capsys):

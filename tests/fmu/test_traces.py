@@ -23,7 +23,7 @@ from mcap.stream_reader import StreamReader
 from controllers.controller_file import Controller
 from cosim.cli import main
 from cosim.master.simulator import SimulationStopped, simulate
-from cosim.files.system import load
+from cosim.files.system import load_system_file
 from support.loops import AC, BC, CC
 from traces.reader import TraceError, read
 from traces.recover import recover
@@ -63,7 +63,7 @@ def recorded(tmp_path_factory, request):
     folder = tmp_path_factory.mktemp("traced")
     system = two_mass_system(folder)
     trace = folder / "run.mcap"
-    result = simulate(load(system).build(), H, 1.0, trace=trace, trace_compression=request.param)
+    result = simulate(load_system_file(system).build(), H, 1.0, trace=trace, trace_compression=request.param)
     return system, trace, result
 
 
@@ -149,7 +149,7 @@ def test_a_cut_file_is_recovered_with_every_complete_chunk(recorded, tmp_path, f
 KILLED_RUN = """
 import os, signal, sys
 import traces.writer
-from cosim.files.system import load
+from cosim.files.system import load_system_file
 from cosim.master.simulator import simulate
 
 # Once past 2 s of simulated time, the process dies halfway through writing a chunk.
@@ -176,14 +176,14 @@ def dying(writer, time_s, columns, first_sequence):  # on the writer thread
 
 
 traces.writer.TraceWriter._store = dying
-system = load(sys.argv[1])
+system = load_system_file(sys.argv[1])
 simulate(system.build(), system.step_size, 10.0, trace=sys.argv[2])
 """
 
 KILLED_WHILE_QUEUED = """
 import os, signal, sys
 import traces.writer
-from cosim.files.system import load
+from cosim.files.system import load_system_file
 from cosim.master.simulator import simulate
 
 # Once past 2 s of simulated time, the stepping thread dies, whatever is still queued.
@@ -197,7 +197,7 @@ def dying(writer, time_s, columns):
 
 
 traces.writer.TraceWriter.write = dying
-system = load(sys.argv[1])
+system = load_system_file(sys.argv[1])
 simulate(system.build(), system.step_size, 10.0, trace=sys.argv[2])
 """
 
@@ -550,7 +550,7 @@ def _wait_for(condition, timeout=10.0):
 
 def _two_mass_trace(tmp_path, stop_time=0.5):
     path = tmp_path / "clean.mcap"
-    simulate(load(two_mass_system(tmp_path)).build(), H, stop_time, trace=path)
+    simulate(load_system_file(two_mass_system(tmp_path)).build(), H, stop_time, trace=path)
     return path
 
 

@@ -220,7 +220,7 @@ def test_analyse_exits_1_on_an_unstable_loop_and_says_why(folder, capsys):
 
 def test_the_degenerate_models_are_real_models(folder):
     """The refusals above are about meaning, not format: the same files load."""
-    from controllers.model import load
+    from controllers.model import load_model
     for name in ("no_acc", "no_b", "no_pos"):
-        m = load(folder / f"{name}.json")
+        m = load_model(folder / f"{name}.json")
         assert np.all(np.isfinite(m.A))

@@ -246,8 +246,8 @@ def test_draws_do_not_depend_on_the_sample_count_or_order(tmp_path):
     """Sample i's values come from its own child of SeedSequence(seed): a campaign of 3
     samples draws the first 3 of a campaign of 8, and every draw is in its range."""
     from cosim.workflows import campaign
-    small = campaign.load(_campaign(tmp_path, VARY, samples=3)).samples()
-    large = campaign.load(_campaign(tmp_path, VARY, samples=8)).samples()
+    small = campaign.load_campaign(_campaign(tmp_path, VARY, samples=3)).samples()
+    large = campaign.load_campaign(_campaign(tmp_path, VARY, samples=8)).samples()
     assert small == large[:3]
     assert all(1.8 <= s["blocks.plant.parameters.m2"] <= 2.2 for s in large)
     assert len({s["blocks.plant.parameters.acc_n_scale_error"] for s in large}) == 8
@@ -258,7 +258,7 @@ def test_a_grid_is_every_combination(tmp_path):
     vary = ['"blocks.plant.parameters.m2" = [1.9, 2.1]', '"design.R" = [1e-6, 1e-5, 1e-4]']
     path = _campaign(tmp_path, vary, samples=None, extra='kind = "grid"')
     path.write_text(path.read_text() + '[design]\nmodel = "TwoBarLinkage"\n')
-    samples = campaign.load(path).samples()
+    samples = campaign.load_campaign(path).samples()
     assert [(s["blocks.plant.parameters.m2"], s["design.R"]) for s in samples] == [
         (m, r) for m in (1.9, 2.1) for r in (1e-6, 1e-5, 1e-4)]
 
@@ -347,7 +347,7 @@ def test_an_outdir_of_another_campaign_is_refused(tmp_path, capsys):
     from cosim.workflows import campaign
     from cosim.workflows.campaign_results import ResultsFolder
     path, out = _campaign(tmp_path, VARY, samples=2), tmp_path / "out"
-    claimed = ResultsFolder(out, campaign.load(path))  # the folder, claimed, before any sample
+    claimed = ResultsFolder(out, campaign.load_campaign(path))  # the folder, claimed, before any sample
     claimed.open()
     claimed.close()
     path.write_text(path.read_text().replace("seed = 7", "seed = 8"))
@@ -362,9 +362,9 @@ def test_an_outdir_of_another_campaign_is_refused(tmp_path, capsys):
 
 def test_the_bundled_campaigns_load():
     from cosim.workflows import campaign
-    fragility = campaign.load("campaign_fragility")
+    fragility = campaign.load_campaign("campaign_fragility")
     assert fragility.design["model"] == "TwoBarLinkage" and fragility.n_samples >= 100
-    sweep = campaign.load("campaign_design_sweep")
+    sweep = campaign.load_campaign("campaign_design_sweep")
     assert sweep.kind == "grid" and sweep.n_samples == 27
 
 

@@ -106,7 +106,7 @@ def _claimed(tmp_path):
     from cosim.workflows import campaign
     from cosim.workflows.campaign_results import ResultsFolder
     path, out = _campaign(tmp_path, VARY, samples=2), tmp_path / "out"
-    folder = ResultsFolder(out, campaign.load(path))
+    folder = ResultsFolder(out, campaign.load_campaign(path))
     folder.open()
     folder.write([{"sample": 0, "finished": True, "stable": True, "stopped_at_s": 0.3}])
     folder.close()
@@ -162,7 +162,7 @@ def test_a_design_unstable_under_the_systems_coupling_is_refused_not_run(tmp_pat
     from cosim.workflows import campaign
     vary = ['"design.R" = { choice = [2e-7, 1e-6] }',
             '[design]', 'model = "TwoBarLinkage"', 'timing = "delayed"']
-    loaded = campaign.load(_campaign(tmp_path, vary, samples=1))
+    loaded = campaign.load_campaign(_campaign(tmp_path, vary, samples=1))
     rows = [campaign.run_sample(loaded, 0, {"design.R": R}) for R in (2e-7, 1e-6)]
     assert rows[0]["message"].startswith("refused: the design's own analysis finds the loop "
                                          "unstable under gauss-seidel coupling, the system's")

@@ -15,7 +15,7 @@ from controllers.analysis import frequency_response
 from controllers.identify import (compliance_exact, compliance_printed, identify_experiment,
                                   interval_average, output_map_from_average, to_fast_rate,
                                   zero_dc_inertance)
-from controllers.model import load
+from controllers.model import load_model
 from controllers.zoh import c2d
 from cosim.master.blocks import accelerometer_rotation
 from cosim.master.program import BlockSteps
@@ -84,7 +84,7 @@ def test_linkage_held_path_gets_modes_and_compliance(linkage_held, tmp_path):
     assert report.compliance.at["6.36 Hz"] <= 0.01
     path = tmp_path / "model.json"
     model.save(path)
-    again = load(path)
+    again = load_model(path)
     assert np.array_equal(again.A, model.A) and np.array_equal(again.C_pos, model.C_pos)
     prov = json.loads(path.read_text())["provenance"]
     assert prov["experiment"]["hold"] == 100 and len(prov["singular_values"]) == 80
@@ -200,7 +200,7 @@ def test_cli_writes_model_plots_and_json(tmp_path, capsys):
     assert code == 0
     report = json.loads(capsys.readouterr().out)
     assert report["order"] == 4 and report["inertance"]["hinf_relative"] < 1e-3
-    model = load(out)
+    model = load_model(out)
     assert model.provenance["path"].startswith("multi-rate")
     assert model.provenance["validation"]["compliance"]["hinf_relative"] < 1e-3
     assert sv.stat().st_size > 1000 and bode.stat().st_size > 1000
@@ -224,7 +224,7 @@ def test_cli_takes_plant_and_parameters_from_a_system_file(tmp_path, capsys):
     # Validated against the linearization with m2 = 3 kg: its modes moved, and match.
     assert report["inertance"]["hinf_relative"] < 1e-3
     assert report["modes"][0]["f_true_hz"] < 1.4904 - 0.05
-    assert load(out).provenance["experiment"]["start_values"] == {"m2": 3.0}
+    assert load_model(out).provenance["experiment"]["start_values"] == {"m2": 3.0}
 
 
 @pytest.mark.parametrize("plant", ["TwoMass", "TwoBarLinkage"])

@@ -16,7 +16,7 @@ from mcap_ros2.writer import Writer
 
 from controllers import identify as ident
 from controllers.analysis import frequency_response
-from controllers.model import load as load_model
+from controllers.model import load_model
 from cosim.workflows.experiment import run_excitation
 from cosim.cli.recording import HOLDOUT_FRACTION, _head
 from support.rig import FIELDS, IMU_EVERY, JOINT_STATE, header, write_recording

@@ -8,7 +8,7 @@ import pytest
 
 from cosim.cli import main
 from cosim.workflows.identification import identify, identify_system
-from cosim.files.system import SystemFileError, load
+from cosim.files.system import SystemFileError, load_system_file
 
 SYSTEM = """
 step_size = 1e-4
@@ -49,12 +49,12 @@ def test_the_system_route_equals_the_bundled_route(system):
     the per-step ones by an ulp), hence the same model to rounding."""
     from controllers.experiment import cartesian_accelerations
     from cosim.workflows.experiment import run_excitation, run_system_excitation
-    ours = run_system_excitation(load(system), duration=1.0)
+    ours = run_system_excitation(load_system_file(system), duration=1.0)
     theirs = run_excitation("TwoBarLinkage", 1.0, 0.1, seed=1, hold=100)
     np.testing.assert_array_equal(ours.u, theirs.u)
     np.testing.assert_allclose(cartesian_accelerations(ours), cartesian_accelerations(theirs),
                                rtol=0, atol=4 * np.finfo(float).eps * 10.0)  # |y_acc| < 10
-    model, _, fit = identify_system(load(system))
+    model, _, fit = identify_system(load_system_file(system))
     reference, _ = identify("TwoBarLinkage", excitation="white", duration=10.0, hold=100,
                             amplitude=0.1, seed=1)
     for key in ("A", "B", "C_acc", "D_acc", "C_pos"):
@@ -110,7 +110,7 @@ def test_the_exact_model_is_in_the_mapped_ports_units(system, tmp_path):
         'file = "TwoBarLinkage.fmu"\n[blocks.plant.mapping]\n'
         'u1 = { variable = "u1", scale = 2.0 }\n'
         'X = { variable = "X", scale = 1e3 }\nY = { variable = "Y", scale = 1e3 }\n')))
-    plain, scaled = true_model(load(system), 1e-3), true_model(load(mapped), 1e-3)
+    plain, scaled = true_model(load_system_file(system), 1e-3), true_model(load_system_file(mapped), 1e-3)
     np.testing.assert_allclose(scaled.A, plain.A, rtol=0, atol=0)
     np.testing.assert_allclose(scaled.B, plain.B * [0.5, 1.0], rtol=1e-12, atol=0)
     np.testing.assert_allclose(scaled.C_pos, 1e3 * plain.C_pos, rtol=1e-12, atol=0)
@@ -130,7 +130,7 @@ def test_without_model_exchange_the_report_says_why(tmp_path):
     from support.vendor_arm import SOURCES, build
     build(tmp_path)
     (tmp_path / "system.toml").write_text((SOURCES / "vendor_identification.toml").read_text())
-    system = load(tmp_path / "system.toml")
+    system = load_system_file(tmp_path / "system.toml")
     check = linearization_check(load_model_at(1e-3), system)
     assert "offers no Model Exchange" in check["linearization_skipped"], check
 
@@ -165,7 +165,7 @@ def test_the_table_itself_is_checked_when_the_file_loads(tmp_path, table, messag
     path = tmp_path / "bad.toml"
     path.write_text(SYSTEM.split("[identification]")[0] + table)
     with pytest.raises(SystemFileError, match=message.replace("(", r"\(").replace(")", r"\)")):
-        load(path)
+        load_system_file(path)
 
 
 def test_a_runnable_file_is_identified_with_its_sources_replaced(tmp_path):
@@ -177,7 +177,7 @@ def test_a_runnable_file_is_identified_with_its_sources_replaced(tmp_path):
     path = tmp_path / "open_loop.toml"
     path.write_text((EXAMPLES / "linkage_open_loop.toml").read_text() + "\n[identification]"
                     + SYSTEM.split("[identification]")[1])
-    record = run_system_excitation(load(path), duration=1.0)
+    record = run_system_excitation(load_system_file(path), duration=1.0)
     assert record.settings["replaced"] == {"plant.u1": "excitation.u1",
                                            "plant.u2": "excitation.u2"}
     np.testing.assert_array_equal(record.u, run_excitation("TwoBarLinkage", 1.0, 0.1, seed=1,

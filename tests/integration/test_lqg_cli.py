@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from controllers import analysis, h2, lqg, robustness_report
-from controllers.controller_file import load
+from controllers.controller_file import load_controller
 from cosim.workflows.linearize import true_model
 from cosim.cli import main
 
@@ -14,7 +14,7 @@ def test_design_then_analyse(tmp_path, capsys):
     out = tmp_path / "controller.json"
     assert main(["design", "TwoMass", "-o", str(out), "--json"]) == 0
     provenance = json.loads(capsys.readouterr().out)
-    controller = load(out)
+    controller = load_controller(out)
     assert controller.inputs == ["y_acc1", "y_acc2", "r1", "r2"]
     assert controller.outputs == ["u1", "u2"] and not np.any(controller.D)
     assert provenance["riccati"]["regulator_residual"] < h2.RESIDUAL_TOL

@@ -40,7 +40,7 @@ H = 1e-4
 
 
 def _export(tmp_path, name, edit=None):
-    system = systems.load(EXAMPLES / name)
+    system = systems.load_system_file(EXAMPLES / name)
     if edit:
         edit(system)
     package = export(system, tmp_path / f"{system.path.stem}.ssp")
@@ -82,7 +82,7 @@ def test_libcosim_runs_the_package_as_our_master_runs_the_system_file_jacobi(lin
 
 def test_our_master_runs_the_package_as_the_system_file(linkage_package):
     system, package = linkage_package
-    loaded = ssp.load(package)
+    loaded = ssp.load_package(package)
     assert loaded.coupling == system.coupling and loaded.step_size == system.step_size
     assert loaded.stop_time == system.stop_time
     stop = 1.0
@@ -159,10 +159,10 @@ def test_a_parameter_binding_changes_libcosim_and_our_master_alike(tmp_path):
     stop = 1.0
     n = int(round(stop / H))
     theirs = run_libcosim_ssp(package, n, TIP)
-    loaded = ssp.load(package)
+    loaded = ssp.load_package(package)
     assert loaded.blocks["plant"]["parameters"] == {"m2": 2.2}
     ours = _ours(loaded, stop, "jacobi")
-    default = _ours(systems.load(EXAMPLES / "linkage_closed_loop.toml"), stop, "jacobi")
+    default = _ours(systems.load_system_file(EXAMPLES / "linkage_closed_loop.toml"), stop, "jacobi")
     for i, port in enumerate(TIP):
         assert np.max(np.abs(theirs[:, i] - ours[port])) <= 1e-9, port
         assert np.max(np.abs(ours[port] - default[port])) > 1e-5, port  # m2 matters
@@ -318,7 +318,7 @@ def test_a_hand_written_package_runs_in_libcosim_and_our_master_alike(tmp_path, 
     (Jacobi, as SSP tools run it) and the step only in the OSP annotation."""
     package = _hand(tmp_path, two_mass)
     xmlschema.XMLSchema(str(SCHEMA)).validate(zipfile.ZipFile(package).read(ssp.SSD_NAME).decode())
-    loaded = ssp.load(package)
+    loaded = ssp.load_package(package)
     assert (loaded.coupling, loaded.step_size, loaded.stop_time) == ("jacobi", 1e-4, 0.5)
     assert loaded.blocks["mass"]["parameters"] == {"m1": 1.5}
     n = 5000
@@ -363,7 +363,7 @@ def test_a_package_with_omsimulator_s_step_alone_reads_it(tmp_path, two_mass):
                          "2e-4")
     package = _package(tmp_path, ssd, [("resources/TwoMass.fmu", two_mass)], ssv=_SSV)
     xmlschema.XMLSchema(str(SCHEMA)).validate(zipfile.ZipFile(package).read(ssp.SSD_NAME).decode())
-    assert ssp.load(package).step_size == 2e-4
+    assert ssp.load_package(package).step_size == 2e-4
 
 
 def test_step_annotations_that_disagree_are_refused(tmp_path, two_mass):
@@ -373,12 +373,12 @@ def test_step_annotations_that_disagree_are_refused(tmp_path, two_mass):
     with pytest.raises(SystemFileError, match=r"its step sizes differ: osp:FixedStepAlgorithm "
                                               r"baseStepSize = 0.0001 s, oms:FixedStepMaster "
                                               r"stepSize = 0.001 s"):
-        ssp.load(package)
+        ssp.load_package(package)
 
 
 def test_export_ssp_of_a_loaded_package_round_trips(tmp_path, two_mass):
-    loaded = ssp.load(_hand(tmp_path, two_mass))
-    again = ssp.load(export(loaded, tmp_path / "again.ssp").path)
+    loaded = ssp.load_package(_hand(tmp_path, two_mass))
+    again = ssp.load_package(export(loaded, tmp_path / "again.ssp").path)
     assert again.blocks["mass"]["parameters"] == loaded.blocks["mass"]["parameters"]
     a = simulate(loaded.build(), 1e-4, 0.2)
     b = simulate(again.build(), 1e-4, 0.2)
@@ -429,7 +429,7 @@ def test_a_bad_package_is_refused_naming_the_element(tmp_path, two_mass, change,
     package = _package(tmp_path, change(textwrap.dedent(ssd)), [("resources/TwoMass.fmu", two_mass)],
                        ssv=_SSV)
     with pytest.raises(SystemFileError, match=message) as e:
-        ssp.load(package)
+        ssp.load_package(package)
     assert str(package) in str(e.value)
     assert list(temp.iterdir()) == []
 
@@ -450,7 +450,7 @@ def test_a_parameter_value_of_the_wrong_type_is_refused(tmp_path, two_mass, valu
     package = _package(tmp_path, _HAND_SSD.format(u1_type="Real", annotations=_OSP_STEP),
                        [("resources/TwoMass.fmu", two_mass)], ssv=_SSV.replace(old, value))
     with pytest.raises(SystemFileError, match=message) as e:
-        ssp.load(package).build()
+        ssp.load_package(package).build()
     assert str(package) in str(e.value)
 
 
@@ -463,7 +463,7 @@ def test_an_ssp_member_with_damaged_bytes_is_refused_by_name(tmp_path, two_mass)
     package.write_bytes(bytes(data))
     with pytest.raises(SystemFileError, match=r"hand.ssp: (member SystemStructure.ssd is "
                                               r"damaged|SystemStructure.ssd is not)"):
-        ssp.load(package)
+        ssp.load_package(package)
 
 
 def _renamed(tmp_path, two_mass, name):
@@ -485,7 +485,7 @@ def test_a_component_name_that_is_no_folder_name_is_refused_before_any_write(
         name = name.format(tmp=tmp_path, n=n)
     package = _renamed(tmp_path, two_mass, name)
     with pytest.raises(SystemFileError, match=r"ssd:Component") as e:
-        ssp.load(package)
+        ssp.load_package(package)
     assert str(package) in str(e.value)
     for where in (Path("/") / f"evil_{n}", tmp_path / f"evil_{n}", Path("/tmp") / f"evil_{n}"):
         assert not where.exists(), where
@@ -501,17 +501,17 @@ def test_archive_members_outside_the_archive_or_too_large_are_refused_by_name(
                                       ("resources/../../up.txt", two_mass)], name="sneaky.ssp")
     with pytest.raises(archive.ArchiveError,
                        match=r"sneaky.ssp: member '[./a-z]*up.txt' is not a path inside"):
-        ssp.load(sneaky)
+        ssp.load_package(sneaky)
     package = _hand(tmp_path, two_mass)
     monkeypatch.setattr(archive, "MEMBER_LIMIT", two_mass.stat().st_size - 1)
     with pytest.raises(archive.ArchiveError, match=r"hand.ssp: member resources/TwoMass.fmu "
                                                    r"declares \d+ bytes, more than"):
-        ssp.load(package)
+        ssp.load_package(package)
     monkeypatch.setattr(archive, "MEMBER_LIMIT", 2**30)
     monkeypatch.setattr(archive, "TEXT_LIMIT", 100)
     with pytest.raises(SystemFileError, match=r"SystemStructure.ssd declares .*; a member read "
                                               r"into memory may have at most"):
-        ssp.load(package)
+        ssp.load_package(package)
 
 
 def test_an_fmu_with_a_member_outside_it_is_refused_before_fmpy_extracts_it(
@@ -530,7 +530,7 @@ def test_a_connector_type_mismatch_between_components_is_refused(tmp_path, two_m
     """A connection from a Real output to a connector declared Integer: the declaration is
     checked against the FMU first, so it is named there."""
     with pytest.raises(SystemFileError, match=r"connector 'u1' is declared ssc:Integer"):
-        ssp.load(_hand(tmp_path, two_mass, u1_type="Integer"))
+        ssp.load_package(_hand(tmp_path, two_mass, u1_type="Integer"))
 
 
 def test_the_command_line_names_a_bad_package_without_a_traceback(tmp_path, two_mass):
@@ -548,17 +548,17 @@ def test_not_a_package_is_refused(tmp_path):
     text = tmp_path / "plain.ssp"
     text.write_text("not a zip")
     with pytest.raises(SystemFileError, match=r"plain.ssp: it is not a zip file"):
-        ssp.load(text)
+        ssp.load_package(text)
     empty = _package(tmp_path, "", name="empty.ssp")
     with zipfile.ZipFile(empty, "w") as z:
         z.writestr("other.txt", "")
     with pytest.raises(SystemFileError, match=r"it has no SystemStructure.ssd at its root; it "
                                               r"holds: other.txt"):
-        ssp.load(empty)
+        ssp.load_package(empty)
 
 
 def test_export_refuses_a_block_type_with_no_fmu_form(tmp_path):
-    system = systems.load(EXAMPLES / "linkage_closed_loop.toml")
+    system = systems.load_system_file(EXAMPLES / "linkage_closed_loop.toml")
     system.blocks["rotation"]["type"] = "custom"
     with pytest.raises(SystemFileError, match=r"blocks.rotation: a 'custom' block has no FMU "
                                               r"form.*blocks that can: fmu, state_space"):
@@ -570,7 +570,7 @@ def test_export_refuses_to_overwrite_its_input(tmp_path, two_mass):
     package = _hand(tmp_path, two_mass)
     before = package.read_bytes()
     with pytest.raises(ValueError, match=r"-o"):
-        export(ssp.load(package), package)
+        export(ssp.load_package(package), package)
     assert package.read_bytes() == before
 
 
@@ -641,7 +641,7 @@ def _sensor_package(tmp_path, angle_unit="deg"):
 
 def test_connectors_of_one_dimension_are_converted_between_their_units(tmp_path):
     package = _sensor_package(tmp_path)
-    loaded = ssp.load(package)
+    loaded = ssp.load_package(package)
     result = simulate(loaded.build(), H, 0.01)
     g, deg = 9.80665, np.pi / 180  # gn from the SSD's ssd:Units, deg read by cosim.fmi.units
     u = np.array([result[f"imu.{p}"] for p in ("an", "at", "q1", "q2")])
@@ -659,7 +659,7 @@ def test_connectors_of_one_dimension_are_converted_between_their_units(tmp_path)
 def test_connectors_of_other_dimensions_are_refused(tmp_path):
     with pytest.raises(SystemFileError, match=r"imu.q1 -> rotation.theta1: the units 'm' and "
                                               r"'rad' are of other dimensions"):
-        ssp.load(_sensor_package(tmp_path, angle_unit="m"))
+        ssp.load_package(_sensor_package(tmp_path, angle_unit="m"))
 
 
 def test_export_keeps_a_system_files_unconverted_copy_and_says_so(tmp_path):
@@ -679,11 +679,11 @@ def test_export_keeps_a_system_files_unconverted_copy_and_says_so(tmp_path):
         q1 = { kind = "sines", amplitudes = [0.5], frequencies = [7.0], unit = "deg" }
         q2 = { kind = "constant", value = 0.2 }
         """))
-    system = systems.load(tmp_path / "labelled.toml")
+    system = systems.load_system_file(tmp_path / "labelled.toml")
     package = export(system, tmp_path / "labelled.ssp")
     said = [w for w in package.warnings if "the units differ" in w]
     assert len(said) == 1 and "imu.q1 [deg] -> rotation.theta1 [rad]" in said[0]
-    a = simulate(ssp.load(package.path).build(), H, system.stop_time)
+    a = simulate(ssp.load_package(package.path).build(), H, system.stop_time)
     b = simulate(system.build(), H, system.stop_time)
     for out in rotation.OUTPUTS:
         assert np.array_equal(a[f"rotation.{out}"], b[f"rotation.{out}"])

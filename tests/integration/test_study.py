@@ -13,7 +13,7 @@ import pytest
 from cosim.files import study as studies
 from cosim.cli import main
 from cosim.workflows.linearize import true_model
-from cosim.files.system import SystemFileError, load as load_system
+from cosim.files.system import SystemFileError, load_system_file
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -93,13 +93,13 @@ def test_a_third_plant_runs_through_cosim_paper_from_files_alone(third):
     assert results["checks"] and all(c["passed"] for c in results["checks"])
     ident = results["third"]["identification"]
     # Validated against the linearization with the file's parameters, not the bundled ones.
-    bundled, rig = true_model("TwoMass", 1e-4), true_model(studies.load(path), 1e-4)
+    bundled, rig = true_model("TwoMass", 1e-4), true_model(studies.load_study(path), 1e-4)
     assert not np.allclose(bundled.A, rig.A)
     assert ident["order_identified"] == ident["order_true"] == 4
     assert ident["inertance"]["hinf_relative"] < 1e-3
     for name in ("lqg", "lqg_delayed"):
         files = results["third"]["designs"][name]["files"]
-        system = load_system(out / files["system"])
+        system = load_system_file(out / files["system"])
         assert system.blocks["rig"]["parameters"] == {"m1": 1.5, "k2": 600.0}
         assert system.blocks["commands"]["r2"]["frequencies"] == [2.5]
         assert (out / files["trace"]).stat().st_size > 0
@@ -109,7 +109,7 @@ def test_a_third_plant_runs_through_cosim_paper_from_files_alone(third):
 
 def test_the_rig_model_carries_the_study_port_names(third):
     _, path, _, _ = third
-    truth = true_model(studies.load(path), 1e-4)
+    truth = true_model(studies.load_study(path), 1e-4)
     assert truth.outputs == ["accel_a", "accel_b"] and truth.positions == ["pos_a", "pos_b"]
 
 
@@ -119,7 +119,7 @@ def test_an_edited_closed_loop_saves_and_loads_as_it_was(tmp_path):
     controller.write_bytes(b"")  # only its path matters here
     edited = studies.closed_loop_system(study, controller, 2.0, "jacobi",
                                         rotation_built_in=True)
-    loaded = load_system(studies.save(edited, tmp_path / "loop.toml", "test"))
+    loaded = load_system_file(studies.save(edited, tmp_path / "loop.toml", "test"))
     assert loaded.connections == edited.connections and "rotation" not in loaded.blocks
     assert ("plant.acc_n", "controller.acc_n") in loaded.connections
     assert loaded.blocks["controller"]["file"] == "c.fmu" and loaded.coupling == "jacobi"
@@ -179,14 +179,14 @@ def test_no_library_code_names_a_bundled_plant():
 def test_bad_study_files_name_the_file_and_the_field(tmp_path, change, message):
     path = write_study(tmp_path, STUDY.replace(*change))
     with pytest.raises(SystemFileError) as e:
-        studies.load(path)
+        studies.load_study(path)
     assert message in str(e.value) and str(tmp_path) in str(e.value)
 
 
 def test_a_closed_loop_without_commands_wired_is_refused(tmp_path):
     path = write_study(tmp_path, closed_loop=CLOSED_LOOP.replace('"commands.r2 -> lqg.r2",', ""))
     with pytest.raises(SystemFileError, match=r"lqg\.r2 must be connected to a signal block's"):
-        studies.load(path)
+        studies.load_study(path)
 
 
 def test_cosim_paper_refuses_an_unknown_design_before_running(tmp_path, capsys):

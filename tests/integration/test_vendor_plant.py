@@ -20,7 +20,7 @@ import pytest
 
 from support import DATA, vendor_arm
 from controllers.analysis import frequency_response
-from controllers.model import load as load_model
+from controllers.model import load_model
 from cosim.master import native
 from traces.reader import read
 
@@ -141,7 +141,7 @@ def test_the_vendor_loop_as_an_ssp_package_runs_in_libcosim_as_in_our_master(cha
     from cosim.files.ssp_export import export
     from support.external_masters import run_libcosim_ssp
     folder, _, _ = chain
-    system = dataclasses.replace(systems.load(folder / "loop_VendorLqg.fmu.toml"),
+    system = dataclasses.replace(systems.load_system_file(folder / "loop_VendorLqg.fmu.toml"),
                                  coupling="jacobi")
     package = export(system, folder / "vendor_loop.ssp").path
     n = 10000
