@@ -10,7 +10,7 @@ import warnings
 
 import numpy as np
 
-from cosim.workflows.identification import identify, validate
+from cosim.workflows.identification import identify, validate_on_plant
 
 RAW_NOISY = dict(duration=10.0, hold=1, horizon=20, noise=0.01, compliance="printed",
                  enforce_stability=False)
@@ -51,7 +51,7 @@ def main():
     for name, plant, settings in CASES:
         start = time.perf_counter()
         model, result = identify(plant, **settings)
-        rep = validate(model, plant)
+        rep = validate_on_plant(model, plant)
         s = result.singular_values / result.singular_values[0]
         at = ", ".join(f"{k} {v:.2e}" for k, v in rep.compliance.at.items())
         print(f"{name}: order {result.order} (suggested {result.suggested_order}), "

@@ -90,7 +90,7 @@ def run(plant, sigmas, folder):
         model, result, record = identify_experiment_of(experiment)
         seconds = time.perf_counter() - started
         frequencies = commands[1]
-        error = ident.validate(model, truth, study.plant, frequencies).compliance
+        error = ident.validation_report(model, truth, study.plant, frequencies).compliance
         crb = uncertainty.cramer_rao(truth, result.best, frequency_ml.Problem.of(result.data),
                                      frequencies)
         controller = design_controller(model, "identified", commands=commands)

@@ -254,7 +254,7 @@ class ResponseErrors:
 
 @dataclass
 class ValidationReport:
-    """``validate``'s report: an identified model against the true model of ``plant``."""
+    """``validation_report``'s result: an identified model against the true model of ``plant``."""
 
     plant: str
     ts_s: float
@@ -326,7 +326,7 @@ def match_modes(identified, true):
             for r, c in pairs]
 
 
-def validate(model, truth, plant, frequencies=()):
+def validation_report(model, truth, plant, frequencies=()):
     """The validation report of ``model`` against ``truth``, the true model of ``plant`` at
     model.ts (``cosim.workflows.linearize.true_model``), with pointwise errors at ``frequencies``
     [Hz] (a study's command frequencies).

@@ -161,7 +161,7 @@ def _identify_plant(args, start):
         say=None if args.json else _say, **_options(args))
     # The truth is linearized with the same FMU parameters as the experiment.
     parameters = {**studies.for_plant(args.plant).plant_parameters(), **start_values}
-    report = identification.validate(model, args.plant, parameters=parameters or None)
+    report = identification.validate_on_plant(model, args.plant, parameters=parameters or None)
     model.provenance["validation"] = report.summary()
     model.save(args.out)
     _plots(args, model, result, report)

@@ -203,11 +203,11 @@ def _simulated(say, ts):
                                             f"{n_steps * ts:.1f} s")
 
 
-def validate(model, plant, parameters=None):
-    """``controllers.identify.validate`` of ``model`` against the true linearization of the
+def validate_on_plant(model, plant, parameters=None):
+    """``controllers.identify.validation_report`` of ``model`` against the true linearization of the
     bundled ``plant`` with FMU ``parameters``, at model.ts, with pointwise errors at its
     study's command frequencies."""
-    return ident.validate(model, true_model(plant, model.ts, parameters), plant,
+    return ident.validation_report(model, true_model(plant, model.ts, parameters), plant,
                           studies.for_plant(plant).commands["frequencies"])
 
 
@@ -222,7 +222,7 @@ def linearization_check(model, system, result=None):
     except NoLinearization as e:
         return {"linearization_skipped": str(e)}
     frequencies = studies.command_frequencies(system)
-    check = {"linearization": ident.validate(model, truth, truth.provenance["source"],
+    check = {"linearization": ident.validation_report(model, truth, truth.provenance["source"],
                                              frequencies).summary()}
     if isinstance(result, identify_periodic.PeriodicResult):
         problem = frequency_ml.Problem.of(result.data)

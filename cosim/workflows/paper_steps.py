@@ -69,7 +69,7 @@ def identification_study(study, preset, seed, out, say):
         study.experiment, trace=out / f"{key}_experiment.mcap", say=say, seed=seed, **length)
     model.save(out / f"{key}_model.json")
     truth = true_model(study, model.ts)
-    report = ident.validate(model, truth, plant, study.commands["frequencies"])
+    report = ident.validation_report(model, truth, plant, study.commands["frequencies"])
     if periodic:
         periodic_plots.plot(result, model, out / f"{key}_estimator.png")
     else:
@@ -248,7 +248,7 @@ def real_sensor_study(study, preset, seed, out, say):
             experiment, seed=seed, periods=preset.identification_periods)
         model.save(out / f"{study.key}_{name}_model.json")
         truth = truth or true_model(study, model.ts)
-        error = ident.validate(model, truth, study.plant, frequencies).compliance
+        error = ident.validation_report(model, truth, study.plant, frequencies).compliance
         crb = uncertainty.cramer_rao(truth, result.best, frequency_ml.Problem.of(result.data),
                                      frequencies) if hasattr(result, "data") else None
         controller = design_controller(model, f"{study.key}_{name}_model.json",

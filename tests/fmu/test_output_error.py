@@ -35,8 +35,8 @@ def test_refinement_brings_the_compliance_closer_and_is_kept_only_if_no_worse(
     start = ident.holdout_fit(model, validation)
     assert not ident.significantly_worse(fit, start)[0]            # never worse
     truth = true_model(plant, TS)
-    before = ident.validate(model, truth, plant, frequencies).compliance
-    after = ident.validate(kept, truth, plant, frequencies).compliance
+    before = ident.validation_report(model, truth, plant, frequencies).compliance
+    after = ident.validation_report(kept, truth, plant, frequencies).compliance
     assert report["kept"] == "output error", report
     assert max(after.at.values()) < 0.5 * max(before.at.values()), (before.at, after.at)
     assert after.pointwise_max < before.pointwise_max

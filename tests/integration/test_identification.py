@@ -20,7 +20,7 @@ from controllers.zoh import c2d
 from cosim.master.blocks import accelerometer_rotation
 from cosim.master.program import BlockSteps
 from cosim.workflows.experiment import run_excitation
-from cosim.workflows.identification import identify, validate
+from cosim.workflows.identification import identify, validate_on_plant
 from cosim.workflows.linearize import true_model
 
 TS = 1e-4
@@ -46,7 +46,7 @@ def linkage_held():
 
 def test_two_mass_raw_noise_free_matches_true_model(two_mass_raw):
     model, result = identify_experiment(two_mass_raw, horizon=10)
-    report = validate(model, "TwoMass")
+    report = validate_on_plant(model, "TwoMass")
     assert result.order == 4, result.order_reason
     assert report.inertance.hinf_relative <= 1e-6
     assert report.D_error <= 1e-8
@@ -57,7 +57,7 @@ def test_two_mass_raw_noise_free_matches_true_model(two_mass_raw):
 def test_two_mass_one_percent_noise_breaks_the_raw_path(two_mass_raw):
     model, result = _quiet(identify_experiment, two_mass_raw, horizon=20, noise=0.01, order=4,
                            compliance="printed", enforce_stability=False)
-    report = validate(model, "TwoMass")
+    report = validate_on_plant(model, "TwoMass")
     # The order-revealing singular values (1e-3 of the first) drown in the noise.
     assert result.singular_values[3] / result.singular_values[4] < 10
     assert report.inertance.hinf_relative > 0.3
@@ -67,7 +67,7 @@ def test_two_mass_one_percent_noise_breaks_the_raw_path(two_mass_raw):
 def test_two_mass_one_percent_noise_held_path_gets_the_compliance():
     model, result = identify("TwoMass", excitation="white", duration=50.0, hold=100, horizon=40,
                              noise=0.01, decimation="sample")
-    report = validate(model, "TwoMass")
+    report = validate_on_plant(model, "TwoMass")
     assert result.order == 4, result.order_reason
     assert report.compliance.hinf_relative <= 0.05
     assert report.compliance.at["1 Hz"] <= 0.02
@@ -76,7 +76,7 @@ def test_two_mass_one_percent_noise_held_path_gets_the_compliance():
 
 def test_linkage_held_path_gets_modes_and_compliance(linkage_held, tmp_path):
     model, result = identify_experiment(linkage_held, horizon=40, decimation="sample")
-    report = validate(model, "TwoBarLinkage")
+    report = validate_on_plant(model, "TwoBarLinkage")
     assert result.order == 6, result.order_reason
     assert len(report.modes) == 6
     assert report.max_mode_error <= 0.01
@@ -93,7 +93,7 @@ def test_linkage_held_path_gets_modes_and_compliance(linkage_held, tmp_path):
 
 def test_linkage_one_percent_noise_needs_the_interval_means(linkage_held):
     averaged, result = identify_experiment(linkage_held, noise=0.01, decimation="average")
-    report = validate(averaged, "TwoBarLinkage")
+    report = validate_on_plant(averaged, "TwoBarLinkage")
     assert result.order == 6, result.order_reason
     assert report.max_mode_error <= 0.01
     assert report.compliance.at["3.18 Hz"] <= 0.01
@@ -101,7 +101,7 @@ def test_linkage_one_percent_noise_needs_the_interval_means(linkage_held):
     sampled, _ = _quiet(identify_experiment, linkage_held, noise=0.01, decimation="sample",
                         order=6)
     # Every hold-th sample alone keeps the full noise: several times the error.
-    assert validate(sampled, "TwoBarLinkage").compliance.at["3.18 Hz"] > 0.01
+    assert validate_on_plant(sampled, "TwoBarLinkage").compliance.at["3.18 Hz"] > 0.01
 
 
 def test_printed_compliance_has_the_half_sample_error_and_exact_has_none():

@@ -85,10 +85,10 @@ def test_the_cli_compares_with_the_linearization_where_the_fmu_offers_it(system,
     report = json.loads(capsys.readouterr().out)
     assert report["linearization"]["plant"] == "linearization of TwoBarLinkage.fmu"
     # the bundled route: the same experiment (test above), its truth from the study file
-    from cosim.workflows.identification import validate
+    from cosim.workflows.identification import validate_on_plant
     reference, _ = identify("TwoBarLinkage", excitation="white", duration=10.0, hold=100,
                             amplitude=0.1, seed=1)
-    bundled = validate(reference, "TwoBarLinkage")
+    bundled = validate_on_plant(reference, "TwoBarLinkage")
     for kind in ("inertance", "compliance"):
         for error in ("hinf_relative", "band_relative"):
             assert report["linearization"][kind][error] == pytest.approx(

@@ -120,7 +120,7 @@ def test_the_stated_compliance_bound_covers_the_true_error():
     """On the two-mass, over 20 experiments (excitation and noise seeds), the compliance's
     stated 95 % bound at each command covers the error against the FMU's linearization in
     at least 18."""
-    from controllers.identify import validate
+    from controllers.identify import validation_report
     from cosim.workflows.identification import identify_experiment_of, plant_system
     from cosim.workflows.linearize import true_model
     truth = true_model("TwoMass", 1e-4)
@@ -129,7 +129,7 @@ def test_the_stated_compliance_bound_covers_the_true_error():
         system = plant_system("TwoMass", parameters={"acc_noise_std": SIGMA,
                                                      "acc_noise_seed": seed})
         model, _, _ = identify_experiment_of(system, seed=seed)
-        error = validate(model, truth, "TwoMass", [1.0, 2.0]).compliance.at
+        error = validation_report(model, truth, "TwoMass", [1.0, 2.0]).compliance.at
         bound = model.provenance["uncertainty"]["at"]
         covered += [error[f] <= bound[f]["q95"] for f in ("1 Hz", "2 Hz")]
     assert np.all(covered >= 18), covered
