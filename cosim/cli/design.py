@@ -30,18 +30,21 @@ from controllers.timing import DEFAULT_TIMING, SAMPLINGS, TIMINGS
 from .arguments import FINITE, NONNEGATIVE, POSITIVE, commands
 from traces.files import check_outputs
 
-from ..workflows.design import design_controller, model_for
+from ..workflows.design import design_controller, model_for, robust_design
 
 
 def cmd_design(args):
     check_outputs({"-o": args.out, "--plot": args.plot}, [args.model])
     model, source = model_for(args.model, args.ts)
     args.mixed = args.mixed or args.mixed_robust
-    controller = design_controller(model, source, timing=args.timing, mixed=args.mixed,
-                                   mixed_robust=args.mixed_robust, R=args.R, D2=args.d2,
-                                   eps=args.eps, wcs_gain=args.wcs_gain, ws_zero=args.ws_zero,
-                                   position_unit=args.position_unit,
-                                   commands=args.commands)
+    options = dict(timing=args.timing, mixed=args.mixed, mixed_robust=args.mixed_robust,
+                   R=args.R, D2=args.d2, eps=args.eps, wcs_gain=args.wcs_gain,
+                   ws_zero=args.ws_zero, position_unit=args.position_unit, commands=args.commands)
+    if args.robust_timing:
+        controller = robust_design(model, source, **options,
+                                   say=lambda text: print(f"cosim: {text}", file=sys.stderr))
+    else:
+        controller = design_controller(model, source, **options)
     controller.save(args.out)
     rep = robustness_report.of(controller)
     _warn_unstable(rep)
@@ -190,6 +193,10 @@ def register(subparsers):
     d.add_argument("--position-unit", choices=list(weights.POSITION_UNITS), default="m",
                    help="unit positions are weighted in (default m)")
     d.add_argument("--R", type=POSITIVE, default=weights.R_GAIN, help="R = this times I")
+    d.add_argument("--robust-timing", action="store_true",
+                   help="hold at every sample age (0, 1, 2 steps: Gauss-Seidel, Jacobi, Jacobi "
+                        "through a rotation block) with -50 %% .. +10 %% gain tolerance: R is "
+                        "raised by sqrt(3) until it does (slower tracking; docs/lqg.md)")
     d.add_argument("--eps", type=POSITIVE, default=weights.EPS, help="noise on the measured reference")
     d.add_argument("--d2", type=POSITIVE, default=None,
                    help="D_2 = this times I, a fictitious sensor noise [m/s^2] (default: the "

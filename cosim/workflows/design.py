@@ -4,10 +4,10 @@ the sensor noise the model measured (``controllers.sensor_noise``)."""
 from pathlib import Path
 
 
-from controllers import lqg, sensor_noise
+from controllers import lqg, robustness_report, sensor_noise
 from controllers import weights
 from controllers.model import load_model
-from controllers.timing import DEFAULT_TIMING
+from controllers.timing import DEFAULT_TIMING, SAMPLINGS
 
 from ..files.study import is_plant_name, plants
 from .linearize import true_model
@@ -71,3 +71,49 @@ def design_controller(model, source, timing=DEFAULT_TIMING, mixed=False, mixed_r
         controller.provenance["sensor_noise"]["effect"] = sensor_noise.report(
             model, controller, model.noise, commands)
     return controller
+
+
+#: What a design robust to the sample's age must hold at each age (0, 1, 2 steps):
+#: stability and at least this accelerometer gain tolerance [low, high].
+ROBUST_GAIN = (-0.5, 0.10)
+#: R is raised by this factor per try, at most ROBUST_TRIES times.
+ROBUST_STEP, ROBUST_TRIES = 3.0 ** 0.5, 8
+
+
+def robust_design(model, source, R=weights.R_GAIN, say=None, **options):
+    """``design_controller`` whose loop holds at every sample age
+    (``controllers.timing.SAMPLINGS``): stable, with the ``ROBUST_GAIN`` tolerance.  Where
+    the design with ``R`` does not, R is raised by ``ROBUST_STEP`` until it does (a slower
+    regulator; docs/lqg.md, "The frontier"), each try said through ``say``.  The
+    provenance's "robust_timing" records the R it took and the tries.
+
+    Raises
+    ------
+    ValueError
+        When ``ROBUST_TRIES`` raises do not reach it, naming the ages that still fail.
+    """
+    tries = []
+    for _ in range(ROBUST_TRIES + 1):
+        controller = design_controller(model, source, R=R, **options)
+        failing = _failing_ages(robustness_report.of(controller))
+        tries.append({"R": R, "failing": failing})
+        if not failing:
+            controller.provenance["robust_timing"] = {
+                "R": R, "tries": tries, "gain_tolerance_required": list(ROBUST_GAIN)}
+            return controller
+        if say:
+            say(f"robust timing: R = {R:.3g} fails at {', '.join(failing)}; raising R")
+        R *= ROBUST_STEP
+    raise ValueError(f"--robust-timing: after {ROBUST_TRIES} raises of R (to {R:.3g}) the loop "
+                     f"still fails at {', '.join(failing)}; the tries: {tries}.")
+
+
+def _failing_ages(report):
+    """The samplings where ``report`` (a RobustnessReport) misses stability or ROBUST_GAIN."""
+    out = []
+    for sampling in SAMPLINGS:
+        loop = report.couplings[sampling]
+        ranges = loop.acc_gain_error_range.strict if loop.stable else None
+        if not loop.stable or ranges[0] > ROBUST_GAIN[0] or ranges[1] < ROBUST_GAIN[1]:
+            out.append(sampling)
+    return out

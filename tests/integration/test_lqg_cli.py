@@ -121,3 +121,26 @@ def test_export_controller_warns_where_other_masters_couple_against_the_design(
         assert (f"warning: {design.name}: its design analysis finds the loop UNSTABLE under "
                 f"jacobi coupling (rho(A_cl) = ") in err
         assert "libcosim, ecos and FMPy couple so; `cosim design --timing delayed`" in err
+
+
+def test_robust_timing_raises_r_until_every_sample_age_holds(tmp_path, capsys):
+    """--d2 0.1 alone holds at age 1 only (docs/lqg.md); --robust-timing raises R until the
+    loop is stable with -50 % .. +10 % gain tolerance at ages 0, 1 and 2, by the design's
+    own analysis and by an eigenvalue check of the three loops here; the default design
+    already holds, so the option leaves it as it is."""
+    out = tmp_path / "robust.json"
+    assert main(["design", "TwoBarLinkage", "-o", str(out), "--d2", "0.1",
+                 "--robust-timing"]) == 0
+    assert "robust timing: R = 1e-06 fails at" in capsys.readouterr().err
+    controller = load_controller(out)
+    chosen = controller.provenance["robust_timing"]["R"]
+    assert chosen > 1e-6
+    plant = true_model("TwoBarLinkage", 1e-4)
+    for coupling in ("gauss-seidel", "jacobi", "jacobi-rotation-block"):
+        for gain in (0.5, 1.0, 1.1):
+            A_cl = analysis.closed_loop(plant, controller, coupling, acc_gain=gain)[0]
+            assert max(abs(np.linalg.eigvals(A_cl))) < 1, (coupling, gain)
+    plain = tmp_path / "plain.json"
+    assert main(["design", "TwoBarLinkage", "-o", str(plain), "--robust-timing"]) == 0
+    assert "robust timing" not in capsys.readouterr().err
+    assert load_controller(plain).provenance["robust_timing"]["R"] == 1e-6
