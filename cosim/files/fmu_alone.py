@@ -48,6 +48,10 @@ def system_of(path, stop_time=None, step_size=None, start_values=None, start_tim
     start = start_time if start_time is not None else _given(experiment, "startTime", 0.0)
     stop = stop_time or _given(experiment, "stopTime", 1.0)
     interface = fmi_type or ("CoSimulation" if md.coSimulation else "ModelExchange")
+    if interface == "CoSimulation" and (solver != "cvode" or rtol is not None):
+        raise SystemFileError(f"{path}: --solver and --relative-tolerance choose how Model "
+                              f"Exchange is integrated, but the FMU runs as Co-Simulation; add "
+                              f"--fmi-type ModelExchange.")
     step = step_size or (_fmpy_step(md, stop - start) if interface == "CoSimulation"
                          else _doubled(10 ** (round(math.log10(stop - start)) - 3), stop - start))
     name = md.modelName if md.modelName.isidentifier() else "fmu"

@@ -167,3 +167,10 @@ def test_a_bad_solver_choice_is_refused_naming_the_key(tmp_path, capsys, keys, w
     assert main(["run", str(system)]) == 2
     err = capsys.readouterr().err
     assert f"{system}: blocks.ball" in err and words in err, err
+
+
+def test_a_solver_for_a_co_simulation_run_is_refused(capsys):
+    assert main(["run", str(FMUS / "fmi2" / "BouncingBall.fmu"), "--solver", "rk4"]) == 2
+    assert ("--solver and --relative-tolerance choose how Model Exchange is integrated, but "
+            "the FMU runs as Co-Simulation; add --fmi-type ModelExchange"
+            in capsys.readouterr().err)
