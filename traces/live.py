@@ -13,8 +13,9 @@ both.
   each frame waits for its wall-clock instant, which paces the run; a frame that comes
   later than one display period is an overrun, counted with the worst lateness.
 - **Clients never hold the run.** The frames are logged on a thread of their own (the
-  C loop runs without the GIL meanwhile), behind a queue of ``QUEUE_CHUNKS`` chunks; an
-  unpaced run that finds it full drops that chunk's frames and counts them.  The SDK
+  C loop runs without the GIL meanwhile), handed over ``BATCH_S`` of simulated time at a
+  time behind a queue of ``QUEUE_BATCHES`` batches; an unpaced run that finds it full
+  drops that batch's frames and counts them.  The SDK
   sends to each client from its own threads through a queue of ``BACKLOG`` messages and
   drops the oldest beyond it, so a slow, late or vanished client costs frames, not time.
   Frames logged while no client is subscribed are counted as unseen.
@@ -32,8 +33,8 @@ from traces.writer import CDR_HEADER, channel_metadata, ros_channels, schema_tex
 #: of four channels.
 BACKLOG = 1024
 DEFAULT_RATE_HZ = 60.0
-#: Chunks of frames (0.1 s of simulated time each) that may wait for the sending thread.
-QUEUE_CHUNKS = 4
+#: [s] simulated time handed to the sending thread at once, and the batches that may wait.
+BATCH_S, QUEUE_BATCHES = 0.5, 4
 
 
 @dataclass
@@ -107,7 +108,7 @@ class LiveStream:
                            FrameTransformsChannel("/tf", context=self._context),
                            SceneUpdateChannel("/scene", context=self._context))
         self._clock = None  # (wall time, run time) of the first frame
-        self._queue, self._error = queue.Queue(QUEUE_CHUNKS), None
+        self._queue, self._error, self._pending = queue.Queue(QUEUE_BATCHES), None, []
         self._thread = threading.Thread(target=self._send, name="live stream", daemon=True)
         self._thread.start()
 
@@ -126,22 +127,34 @@ class LiveStream:
     def write(self, time_s, columns, first_step):
         """Hand the rows of steps first_step, first_step + 1, ... that fall on the display
         grid (k a multiple of ``every``) to the sending thread: ``time_s`` (n,) [s], one
-        (n, fields) array per channel.  The rows are copied before this returns.  Paced,
-        it waits while ``QUEUE_CHUNKS`` chunks wait; unpaced, a chunk that finds the queue
-        full is dropped and counted, so the run never waits for the stream."""
+        (n, fields) array per channel.  The rows are copied before this returns, and handed
+        on ``BATCH_S`` of simulated time at a time (fewer wake-ups of the sending thread,
+        which is most of the stream's cost).  Paced, it waits while ``QUEUE_BATCHES``
+        batches wait; unpaced, a batch that finds the queue full is dropped and counted,
+        so the run never waits for the stream."""
         self._raise_thread_error()
         pick = slice((-first_step) % self.every, None, self.every)
         times = np.array(np.asarray(time_s)[pick])
-        if not times.size:
+        if times.size:
+            self._pending.append((times, [np.array(values[pick], dtype="<f8")
+                                          for values in columns]))
+            if times[-1] - self._pending[0][0][0] >= BATCH_S:
+                self._hand_on()
+
+    def _hand_on(self):
+        """The pending rows to the sending thread, as one batch."""
+        if not self._pending:
             return
-        chunk = (times, [np.array(values[pick], dtype="<f8") for values in columns])
+        batch = (np.concatenate([times for times, _ in self._pending]),
+                 [np.concatenate(parts) for parts in zip(*(c for _, c in self._pending))])
+        self._pending = []
         if self.realtime is not None:
-            self._queue.put(chunk)
+            self._queue.put(batch)
             return
         try:
-            self._queue.put_nowait(chunk)
+            self._queue.put_nowait(batch)
         except queue.Full:
-            self.report.dropped += times.size
+            self.report.dropped += batch[0].size
 
     def _send(self):
         """The sending thread: each chunk's CDR payloads laid out at once, then logged."""
@@ -184,7 +197,8 @@ class LiveStream:
             self.report.worst_late_s = max(self.report.worst_late_s, now - due)
 
     def close(self):
-        """Send what is queued, stop the server; returns the ``LiveReport``."""
+        """Send what is pending and queued, stop the server; returns the ``LiveReport``."""
+        self._hand_on()
         self._queue.put(None)
         self._thread.join()
         for channel in self._channels + list(self._scene[1:] if self._scene else ()):
