@@ -48,14 +48,17 @@ class LiveReport:
     dropped: int = 0
     overruns: int = 0
     worst_late_s: float = 0.0
+    #: why the stream stopped before the run did (the run goes on without it), or None
+    failed: str = None
 
     def text(self):
         pace = (f"; {self.overruns} frames late, the worst by {1e3 * self.worst_late_s:.1f} ms"
                 if self.overruns else "")
         drops = (f", {self.dropped} dropped (the sending thread fell behind the run)"
                  if self.dropped else "")
+        failed = f"; the stream STOPPED early: {self.failed}" if self.failed else ""
         return (f"live: {self.frames} frames on {self.url} (every {self.every_steps} steps), "
-                f"{self.unseen} with no client subscribed{drops}{pace}")
+                f"{self.unseen} with no client subscribed{drops}{pace}{failed}")
 
 
 class LiveStream:
@@ -97,16 +100,20 @@ class LiveStream:
             raise OSError(f"--live: cannot serve on {host}:{port} ({e}); choose another "
                           f"--port.") from None
         self.report = LiveReport(f"ws://{host}:{self._server.port}", self.every)
-        self._channels = [self._channel(foxglove, c, names)
-                          for c, names in zip(channels, ros_channels(channels))]
-        self._scene = None
-        if scene is not None:
-            from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
+        try:  # a refused scene or channel must not leave the port bound
+            self._channels = [self._channel(foxglove, c, names)
+                              for c, names in zip(channels, ros_channels(channels))]
+            self._scene = None
+            if scene is not None:
+                from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
 
-            from traces.scene import Scene
-            self._scene = (Scene(scene, channels, 1.0 / (self.every * h)),
-                           FrameTransformsChannel("/tf", context=self._context),
-                           SceneUpdateChannel("/scene", context=self._context))
+                from traces.scene import Scene
+                self._scene = (Scene(scene, channels, 1.0 / (self.every * h)),
+                               FrameTransformsChannel("/tf", context=self._context),
+                               SceneUpdateChannel("/scene", context=self._context))
+        except BaseException:
+            self._server.stop()
+            raise
         self._clock = None  # (wall time, run time) of the first frame
         self._queue, self._error, self._pending = queue.Queue(QUEUE_BATCHES), None, []
         self._thread = threading.Thread(target=self._send, name="live stream", daemon=True)
@@ -132,7 +139,8 @@ class LiveStream:
         which is most of the stream's cost).  Paced, it waits while ``QUEUE_BATCHES``
         batches wait; unpaced, a batch that finds the queue full is dropped and counted,
         so the run never waits for the stream."""
-        self._raise_thread_error()
+        if self._error is not None:  # the stream stopped: the run goes on without it
+            return
         pick = slice((-first_step) % self.every, None, self.every)
         times = np.array(np.asarray(time_s)[pick])
         if times.size:
@@ -174,14 +182,11 @@ class LiveStream:
                             channel.log(message, log_time=log_time)
                 self.report.frames += times.size
                 self.report.unseen += 0 if seen else times.size
-        except Exception as e:  # noqa: BLE001 - raised again in the stepping thread
+        except Exception as e:  # noqa: BLE001 - reported; the run goes on without the stream
             self._error = e
+            self.report.failed = f"{type(e).__name__}: {e}"
             while self._queue.get() is not None:
                 pass  # let write and close go on
-
-    def _raise_thread_error(self):
-        if self._error is not None:
-            raise RuntimeError(f"live stream {self.report.url}: {self._error}") from self._error
 
     def _pace(self, t):
         if self.realtime is None:
@@ -197,8 +202,10 @@ class LiveStream:
             self.report.worst_late_s = max(self.report.worst_late_s, now - due)
 
     def close(self):
-        """Send what is pending and queued, stop the server; returns the ``LiveReport``."""
-        self._hand_on()
+        """Send what is pending and queued, stop the server; returns the ``LiveReport``
+        (its ``failed`` says why the stream stopped early, if it did)."""
+        if self._error is None:
+            self._hand_on()
         self._queue.put(None)
         self._thread.join()
         for channel in self._channels + list(self._scene[1:] if self._scene else ()):

@@ -29,6 +29,7 @@ from pathlib import Path
 from fmpy.util import auto_interval
 
 from ..fmi.base import read_fmu, variable
+from ..master.simulator import check_times
 from . import input_csv
 from .system import System, SystemFileError
 
@@ -47,6 +48,9 @@ def system_of(path, stop_time=None, step_size=None, start_values=None, start_tim
     experiment = md.defaultExperiment
     start = start_time if start_time is not None else _given(experiment, "startTime", 0.0)
     stop = stop_time or _given(experiment, "stopTime", 1.0)
+    if not stop > start:
+        raise SystemFileError(f"{path}: the start time {start:g} s must be before the stop "
+                              f"time {stop:g} s.")
     interface = fmi_type or ("CoSimulation" if md.coSimulation else "ModelExchange")
     if interface == "CoSimulation" and (solver != "cvode" or rtol is not None):
         raise SystemFileError(f"{path}: --solver and --relative-tolerance choose how Model "
@@ -54,6 +58,13 @@ def system_of(path, stop_time=None, step_size=None, start_values=None, start_tim
                               f"--fmi-type ModelExchange.")
     step = step_size or (_fmpy_step(md, stop - start) if interface == "CoSimulation"
                          else _doubled(10 ** (round(math.log10(stop - start)) - 3), stop - start))
+    if not step_size:
+        try:
+            check_times(start, stop, step)
+        except ValueError as e:
+            raise SystemFileError(f"{path}: the step {step:g} s that fmpy's rule gives does not "
+                                  f"fit the run from {start:g} s to {stop:g} s ({e}); give "
+                                  f"--step-size, or times it divides.") from None
     name = md.modelName if md.modelName.isidentifier() else "fmu"
     table = input_csv.read(input_file) if input_file else None
     parameters = {key: _typed(path, md, key, text) for key, text in (start_values or {}).items()}
@@ -110,15 +121,15 @@ def _string_inputs(table, inputs):
     """String inputs' columns as start values: a column must hold one value throughout."""
     values = {}
     for v in inputs:
-        column = table.columns.get(v.name)
+        column = table.texts.get(v.name)
         if v.type != "String" or column is None:
             continue
-        if len(set(map(str, column))) > 1:
+        if len(set(column)) > 1:
             raise SystemFileError(f"{table.path}: column '{v.name}' changes its text "
-                                  f"({', '.join(dict.fromkeys(map(str, column)))}); a String "
+                                  f"({', '.join(dict.fromkeys(column))}); a String "
                                   f"input is not a port of this master, so it can only hold "
                                   f"one value for the run. Give one value, or drop the column.")
-        values[v.name] = str(column[0])
+        values[v.name] = column[0]
     return values
 
 

@@ -23,11 +23,13 @@ class InputFileError(ValueError):
 @dataclass
 class InputTable:
     """The columns of an input file: ``times`` [s] (non-decreasing) and, per name, its
-    values (a float array, or a list of str for a column of text)."""
+    values (a float array, or a list of str for a column of text) and ``texts`` (each
+    value as written, unquoted: a String input's text, "007" as "007")."""
 
     path: Path
     times: np.ndarray
     columns: dict
+    texts: dict
 
     def signal(self, name, hold):
         """The SignalBlock spec (``"table"`` kind) of column ``name``."""
@@ -44,34 +46,37 @@ def read(path):
     fault)."""
     path = Path(path)
     note_input(path)
-    try:
-        with open(path, newline="", encoding="utf-8") as f:
-            rows = [row for row in csv.reader(f) if row]
+    try:  # utf-8-sig: a spreadsheet's byte order mark is no part of the header
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            lines = [(n, row) for n, row in enumerate(csv.reader(f), start=1) if row]
     except (OSError, UnicodeDecodeError, csv.Error) as e:
         raise InputFileError(f"{path}: not a readable CSV input file ({e}).") from None
-    if len(rows) < 2:
+    if len(lines) < 2:
         raise InputFileError(f"{path}: an input file needs a header (time, then the input "
                              f"names) and at least one row.")
-    header = [name.strip().strip('"') for name in rows[0]]
+    first, header = lines[0][0], [name.strip().strip('"') for name in lines[0][1]]
     if header[0] != "time" or len(set(header)) != len(header):
-        raise InputFileError(f"{path}: line 1: the header must start with 'time' and name "
-                             f"each input once; it is {','.join(header)}.")
-    for line, row in enumerate(rows[1:], start=2):
+        raise InputFileError(f"{path}: line {first}: the header must start with 'time' and "
+                             f"name each input once; it is {','.join(header)}.")
+    for line, row in lines[1:]:
         if len(row) != len(header):
             raise InputFileError(f"{path}: line {line} has {len(row)} values for the "
                                  f"{len(header)} columns of the header.")
-    columns = {name: _column(path, name, [row[i].strip() for row in rows[1:]])
+    texts = {name: [row[i].strip().strip('"') for _, row in lines[1:]]
+             for i, name in enumerate(header)}
+    columns = {name: _column(path, name, [row[i].strip() for _, row in lines[1:]])
                for i, name in enumerate(header)}
     times = columns.pop("time")
+    texts.pop("time")
     if isinstance(times, list) or not np.all(np.isfinite(times)):
         raise InputFileError(f"{path}: column 'time' must hold finite numbers of seconds.")
     back = np.flatnonzero(np.diff(times) < 0)
     if back.size:
         i = int(back[0])
-        raise InputFileError(f"{path}: line {i + 3}: time {float(times[i + 1])!r} s comes "
-                             f"before {float(times[i])!r} s; times must not decrease "
+        raise InputFileError(f"{path}: line {lines[i + 2][0]}: time {float(times[i + 1])!r} s "
+                             f"comes before {float(times[i])!r} s; times must not decrease "
                              f"(a repeated time is an event).")
-    return InputTable(path, times, columns)
+    return InputTable(path, times, columns, texts)
 
 
 def _column(path, name, texts):

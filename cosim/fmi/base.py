@@ -362,7 +362,12 @@ class FmuBlockBase(Block):
     def _write_typed(self, k):
         """The typed inputs through fmpy's setters; the fast ones into their buffer."""
         self._u_buffer[:] = self._u_fmu[self._u_fast]
-        for kind, (indices, vrs) in self.typed_inputs.items():
+        self._write_groups(k, self.typed_inputs)
+
+    def _write_groups(self, k, groups):
+        """The inputs of ``groups`` ({fmpy type: (port indices, value references)}) through
+        fmpy's setters."""
+        for kind, (indices, vrs) in groups.items():
             values = self._u_fmu[indices]
             if kind in _INTEGER_RANGES:
                 self._check_integers(kind, k, indices, values)

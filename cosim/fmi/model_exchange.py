@@ -23,9 +23,10 @@ Solvers (``Solver``):
   ``1e-12`` s: no tolerance-driven choice, so its bits repeat on any machine with the
   same libm.
 
-Inputs are set in Continuous-Time Mode at each communication point; a change of a
-discrete input there is not an event (an FMU that needs one should be run in
-Co-Simulation).
+Continuous inputs are set in Continuous-Time Mode at each communication point.  The
+standard lets discrete inputs (and every Integer, Boolean or Enumeration input) be set in
+Event Mode only: where one of them changes, the block enters Event Mode at that point,
+sets them, iterates the discrete states and restarts the solver, as an input event.
 """
 import ctypes
 import math
@@ -33,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import FmuBlockBase, FmuError, declares_feedthrough, read_fmu
+from .base import FmuBlockBase, FmuError, declares_feedthrough, read_fmu, variable
 from .errors import FmuTerminated, end_message, reached
 
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
@@ -99,6 +100,12 @@ class FmuMeBlock(FmuBlockBase):
         self.feedthrough = declares_feedthrough(md, [self.variable_name(p) for p in self.outputs])
         self.nx, self.nz = md.numberOfContinuousStates, md.numberOfEventIndicators
         self._needs_step_call = md.modelExchange.needsCompletedIntegratorStep or self._fmi3
+        discrete = {i for i, port in enumerate(self.inputs) if _is_discrete(
+            variable(md, self.variable_name(port)))}
+        self._continuous_inputs, self._discrete_inputs = (
+            _only(self.typed_inputs, discrete, keep) for keep in (False, True))
+        self._discrete = np.array(sorted(discrete), dtype=int)
+        self._last_discrete = None
 
     def initialize(self, h, n_steps, start_time=0.0):
         self._h, self._t0 = h, start_time
@@ -115,7 +122,23 @@ class FmuMeBlock(FmuBlockBase):
                        f"kept.\n{self.instance.log.text()}")
 
     def _write_ops(self, program):
-        program.call(self._write_typed)
+        program.call(self._write_inputs)
+
+    def _write_inputs(self, k):
+        """Continuous inputs now; discrete ones, where they changed, in Event Mode."""
+        self._write_groups(k, self._continuous_inputs)
+        values = self._u_fmu[self._discrete]
+        if not self._discrete.size or (self._last_discrete is not None
+                                       and np.array_equal(values, self._last_discrete)):
+            return
+        fmu, t = self.instance.fmu, self._time(k)
+        with self.instance.errors(f"{self.name}: an input event at t = {t:.6g} s"):
+            fmu.enterEventMode()
+            self._write_groups(k, self._discrete_inputs)
+            self._discrete_iteration(t, "an input event")
+            fmu.enterContinuousTimeMode()
+        self._integrator.reset(t)
+        self._last_discrete = values.copy()
 
     def _read_ops(self, program):
         program.call(self._read_typed)
@@ -129,7 +152,10 @@ class FmuMeBlock(FmuBlockBase):
         fmu = self.instance.fmu
         with self.instance.errors(f"{self.name}: integrating from t = {t:.6g} s"):
             while end - t > 1e-12 * max(1.0, abs(end)):
-                target = min(end, self._next_event) if self._next_event is not None else end
+                # a next event time not after t (an FMU that ignores the start time) would
+                # send the integration back in time: it is no time event
+                pending = self._next_event is not None and self._next_event > t
+                target = min(end, self._next_event) if pending else end
                 state_event, t = self._integrator.step(t, target)
                 fmu.setTime(t)
                 step_event = False
@@ -137,7 +163,7 @@ class FmuMeBlock(FmuBlockBase):
                     step_event, terminate = fmu.completedIntegratorStep()
                     if terminate:
                         self._terminated(t, "completedIntegratorStep")
-                time_event = (self._next_event is not None
+                time_event = (pending
                               and abs(t - self._next_event) <= 1e-12 * max(1.0, abs(t)))
                 if state_event or step_event or time_event:
                     fmu.enterEventMode()
@@ -164,6 +190,22 @@ class FmuMeBlock(FmuBlockBase):
     def close(self):
         self._integrator = None  # CVODE's memory before the instance
         super().close()
+
+
+def _is_discrete(v):
+    """Whether the standard lets input ``v`` be set in Event Mode only."""
+    return v.type not in ("Real", "Float32", "Float64") or v.variability in ("discrete",
+                                                                              "tunable")
+
+
+def _only(groups, indices, inside):
+    """``groups`` ({type: (port indices, vrs)}) kept to the ports in (or not in) ``indices``."""
+    out = {}
+    for kind, (ports, vrs) in groups.items():
+        keep = [j for j, i in enumerate(ports) if (int(i) in indices) == inside]
+        if keep:
+            out[kind] = (np.array([ports[j] for j in keep]), [vrs[j] for j in keep])
+    return out
 
 
 class _Callbacks:

@@ -92,8 +92,14 @@ def robust_design(model, source, R=weights.R_GAIN, say=None, **options):
     ValueError
         When ``ROBUST_TRIES`` raises do not reach it, naming the ages that still fail.
     """
+    fixed = [o for o in ("mixed_robust", "mixed") if options.get(o)]
+    if fixed or options.get("timing", DEFAULT_TIMING) != "delayed":
+        raise ValueError("--robust-timing raises the control weight R of a plain LQG design "
+                         "of the delayed timing; it does not apply to "
+                         + (f"--{fixed[0].replace('_', '-')}" if fixed else "--timing paper")
+                         + ", whose R is not the knob (docs/lqg.md).")
     tries = []
-    for _ in range(ROBUST_TRIES + 1):
+    for attempt in range(ROBUST_TRIES + 1):
         controller = design_controller(model, source, R=R, **options)
         failing = _failing_ages(robustness_report.of(controller))
         tries.append({"R": R, "failing": failing})
@@ -101,11 +107,14 @@ def robust_design(model, source, R=weights.R_GAIN, say=None, **options):
             controller.provenance["robust_timing"] = {
                 "R": R, "tries": tries, "gain_tolerance_required": list(ROBUST_GAIN)}
             return controller
+        if attempt == ROBUST_TRIES:
+            break
         if say:
             say(f"robust timing: R = {R:.3g} fails at {', '.join(failing)}; raising R")
         R *= ROBUST_STEP
-    raise ValueError(f"--robust-timing: after {ROBUST_TRIES} raises of R (to {R:.3g}) the loop "
-                     f"still fails at {', '.join(failing)}; the tries: {tries}.")
+    raise ValueError(f"--robust-timing: after {ROBUST_TRIES} raises of R (the last tried "
+                     f"{R:.3g}) the loop still fails at {', '.join(failing)}; the tries: "
+                     f"{tries}.")
 
 
 def _failing_ages(report):

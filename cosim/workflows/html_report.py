@@ -29,7 +29,8 @@ def write_html(markdown_path):
     """Write ``report.html`` beside ``markdown_path``; returns its path."""
     markdown_path = Path(markdown_path)
     text = markdown_path.read_text()
-    title = next((line[2:] for line in text.splitlines() if line.startswith("# ")), "Report")
+    title = next((_plain(line[2:]) for line in _outside_fences(text.splitlines())
+                  if line.startswith("# ")), "Report")
     body = "\n".join(_blocks(text.splitlines(), markdown_path.parent))
     page = (f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>{html.escape(title)}</title><style>{_STYLE}</style></head>\n"
@@ -53,8 +54,9 @@ def _blocks(lines, folder):
             yield "<pre><code>" + html.escape("\n".join(lines[i + 1:end])) + "</code></pre>"
             i = end + 1
         elif line.startswith("#"):
-            level = len(line) - len(line.lstrip("#"))
-            yield f"<h{level}>{_inline(line[level:].strip())}</h{level}>"
+            marks = len(line) - len(line.lstrip("#"))
+            level = min(marks, 6)  # HTML has six heading levels
+            yield f"<h{level}>{_inline(line[marks:].strip())}</h{level}>"
             i += 1
         elif _IMAGE.match(line.strip()):
             yield _figure(_IMAGE.match(line.strip()), folder)
@@ -82,8 +84,37 @@ def _run(lines, start, belongs):
     return end
 
 
+def _outside_fences(lines):
+    """The lines that are not inside a fenced code block."""
+    inside = False
+    for line in lines:
+        if line.startswith("```"):
+            inside = not inside
+        elif not inside:
+            yield line
+
+
+def _plain(text):
+    """Inline Markdown as plain text (a page title)."""
+    return re.sub(r"[`*]", "", text).strip()
+
+
+def _cells(row):
+    """A table row's cells, a | inside `code` no separator."""
+    cells, current, code = [], "", False
+    for char in row.strip().strip("|"):
+        if char == "`":
+            code = not code
+        if char == "|" and not code:
+            cells.append(current.strip())
+            current = ""
+        else:
+            current += char
+    return cells + [current.strip()]
+
+
 def _table(rows):
-    cells = [[c.strip() for c in row.strip().strip("|").split("|")] for row in rows]
+    cells = [_cells(row) for row in rows]
     body = [r for r in cells[1:] if not all(re.fullmatch(r":?-+:?", c) for c in r)]
     head = "".join(f"<th>{_inline(c)}</th>" for c in cells[0])
     rows_html = "".join("<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in r) + "</tr>"

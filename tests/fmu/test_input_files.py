@@ -126,6 +126,8 @@ def test_a_string_column_of_one_value_sets_the_string_input(tmp_path, capsys):
                          "Float64_continuous_input"),
     ("time,Int32_input\n0,one\n", "column(s) Int32_input hold text that is not a number"),
     ("time\n", "needs a header (time, then the input names) and at least one row"),
+    ("time,Int32_input\n\n\n0,1\n1,2\n0.5,3\n", "line 6: time 0.5 s comes before 1.0 s"),
+    ("time,Int32_input\n\n0,1\n\n1\n", "line 5 has 1 values for the 2 columns"),
 ])
 def test_a_bad_input_file_is_refused_naming_the_place(tmp_path, capsys, text, words):
     source = tmp_path / "in.csv"
@@ -161,3 +163,27 @@ def test_a_system_file_s_table_signal_drives_an_fmu_as_the_input_file_does(tmp_p
     for port in ("Float64_continuous_output", "Int32_output"):
         assert np.array_equal(by_table[:, header.index(f"f.{port}")],
                               alone[:, names.index(port)]), port
+
+
+def test_a_spreadsheet_s_byte_order_mark_and_a_numeric_looking_string(tmp_path, capsys):
+    """A CSV saved by a spreadsheet starts with a byte order mark; a String column of
+    "007" is the text 007, not the number 7."""
+    source = tmp_path / "in.csv"
+    source.write_bytes("\ufefftime,Int32_input,String_input\n0,1,007\n1,2,007\n".encode())
+    out = tmp_path / "out.csv"
+    assert main(["run", str(FMUS / "fmi2" / "Feedthrough.fmu"), "--input-file", str(source),
+                 "--output-file", str(out)]) == 0, capsys.readouterr().err
+    from cosim.files.fmu_alone import system_of
+    alone = system_of(FMUS / "fmi2" / "Feedthrough.fmu", input_file=source)
+    assert alone.blocks["Feedthrough"]["parameters"]["String_input"] == "007"
+
+
+@pytest.mark.parametrize("options, words", [
+    (["--start-time", "5", "--fmi-type", "ModelExchange"],
+     "the start time 5 s must be before the stop time 3 s"),
+    (["--start-time", "0.001"], "the step 0.01 s that fmpy's rule gives does not fit the run "
+                                "from 0.001 s to 3 s"),
+])
+def test_times_that_do_not_fit_are_refused_naming_them(capsys, options, words):
+    assert main(["run", str(FMUS / "fmi2" / "BouncingBall.fmu"), *options]) == 2
+    assert words in capsys.readouterr().err

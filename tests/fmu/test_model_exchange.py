@@ -174,3 +174,43 @@ def test_a_solver_for_a_co_simulation_run_is_refused(capsys):
     assert ("--solver and --relative-tolerance choose how Model Exchange is integrated, but "
             "the FMU runs as Co-Simulation; add --fmi-type ModelExchange"
             in capsys.readouterr().err)
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_discrete_inputs_are_set_in_event_mode(tmp_path, capsys, version):
+    """Feedthrough as Model Exchange with the repository's input file: its discrete and
+    integer inputs may be set in Event Mode only (the FMU refuses them otherwise), so a
+    change is an input event; the outputs follow the held inputs as in Co-Simulation."""
+    source = tmp_path / "in.csv"
+    with open(FMUS / "in" / "Feedthrough_tests_in.csv") as f:
+        rows = [row[:4] for row in csv.reader(f)]  # without the String column
+    with open(source, "w", newline="") as f:
+        csv.writer(f).writerows(rows)
+    fmu = FMUS / version / "Feedthrough.fmu"
+    outputs = {}
+    for interface in ("ModelExchange", "CoSimulation"):
+        out = tmp_path / f"{interface}.csv"
+        assert main(["run", str(fmu), "--fmi-type", interface, "--input-file", str(source),
+                     "--stop-time", "4", "--step-size", "0.01", "--output-file", str(out)]) == 0, \
+            capsys.readouterr().err
+        with open(out) as f:
+            table = list(csv.reader(f))
+        outputs[interface] = {name: np.array([float(r[i]) for r in table[1:]])
+                              for i, name in enumerate(table[0])}
+    me, cs = outputs["ModelExchange"], outputs["CoSimulation"]
+    for name in ("Float64_discrete_output", "Int32_output", "Float64_continuous_output"):
+        assert np.array_equal(me[name], cs[name]), name
+    assert np.ptp(me["Int32_output"]) > 0  # the Int32 input changed during the run
+
+
+def test_a_next_event_time_before_the_start_is_no_event(tmp_path, capsys):
+    """Stair reports its first event at t = 1 s whatever the start time; from 2.5 s that
+    would send the integration back in time (setTime 2.5, then 1.0).  It is no time event:
+    the counter keeps its start value instead of jumping."""
+    out = tmp_path / "out.csv"
+    assert main(["run", str(FMUS / "fmi2" / "Stair.fmu"), "--fmi-type", "ModelExchange",
+                 "--start-time", "2.5", "--stop-time", "5", "--output-file", str(out)]) == 0, \
+        capsys.readouterr().err
+    with open(out) as f:
+        counter = [float(row[1]) for row in list(csv.reader(f))[1:]]
+    assert set(counter) == {1.0}

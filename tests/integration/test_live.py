@@ -168,3 +168,22 @@ def test_the_3d_scene_decodes_with_foxglove_s_schemas_and_puts_the_tip_at_x_y(tm
         assert abs(x - X) <= 1e-12 and abs(y - Y) <= 1e-12, (x - X, y - Y)
         checked += 1
     assert checked >= report.frames  # both channels, half the frames or more
+
+
+def test_a_stream_that_fails_stops_alone_and_the_run_goes_on(tmp_path, monkeypatch):
+    """The sending thread fails mid-run: the run completes, its trace has each row once,
+    the report says why the stream stopped, and the port is free again."""
+    import traces.live as live
+    calls = {"n": 0}
+    real = live._cdr_messages
+
+    def failing(rows):
+        calls["n"] += 1
+        if calls["n"] > 8:
+            raise RuntimeError("injected")
+        return real(rows)
+    monkeypatch.setattr(live, "_cdr_messages", failing)
+    trace, report, _ = live_run(tmp_path, 3.0, realtime=None)
+    assert report.failed == "RuntimeError: injected" and "STOPPED early" in report.text()
+    time = read(trace)["/plant/outputs"].time
+    assert len(time) == int(3.0 / H) + 1 and len(np.unique(time)) == len(time)

@@ -144,3 +144,10 @@ def test_robust_timing_raises_r_until_every_sample_age_holds(tmp_path, capsys):
     assert main(["design", "TwoBarLinkage", "-o", str(plain), "--robust-timing"]) == 0
     assert "robust timing" not in capsys.readouterr().err
     assert load_controller(plain).provenance["robust_timing"]["R"] == 1e-6
+
+
+def test_robust_timing_is_refused_where_r_is_not_the_knob(tmp_path, capsys):
+    assert main(["design", "TwoBarLinkage", "-o", str(tmp_path / "c.json"), "--mixed-robust",
+                 "--robust-timing"]) == 2
+    assert "--robust-timing raises the control weight R of a plain LQG design of the " \
+           "delayed timing; it does not apply to --mixed-robust" in capsys.readouterr().err

@@ -29,3 +29,13 @@ def test_a_report_becomes_one_self_contained_page(tmp_path):
 def test_a_missing_figure_is_said_not_dropped(tmp_path):
     (tmp_path / "report.md").write_text("# R\n\n![gone](gone.png)\n")
     assert "gone.png is missing" in write_html(tmp_path / "report.md").read_text()
+
+
+def test_headings_code_in_tables_and_the_title(tmp_path):
+    (tmp_path / "report.md").write_text(
+        "```\n# not the title\n```\n\n# The `real` title\n\n####### deep\n\n"
+        "| a | b |\n|---|---|\n| `x|y` | z |\n")
+    text = write_html(tmp_path / "report.md").read_text()
+    assert "<title>The real title</title>" in text
+    assert "<h6>deep</h6>" in text and "<h7>" not in text
+    assert "<td><code>x|y</code></td><td>z</td>" in text
