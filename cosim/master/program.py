@@ -181,9 +181,14 @@ class PythonSteps:
     def __call__(self, k0, k1):
         for k in range(k0, k1):
             self.k = k
-            for i, run in enumerate(self._all if k < self.n_steps else self._output):
-                self.op = i  # the op in progress: a block that ends the run names it
-                run(k, k0)
+            ops, run = self._all if k < self.n_steps else self._output, None
+            try:
+                for run in ops:
+                    run(k, k0)
+            except BaseException:
+                # the op that raised, which finishes the step of a block that ended the run
+                self.op = ops.index(run) if run in ops else 0
+                raise
         self.k = k1
 
     def finish(self, k, k0, after):
