@@ -8,8 +8,9 @@ and numpy can read it for all messages at once.
 
 ``Layout.of(schema_text, payload)`` walks one payload along its ros2msg schema
 (plain CDR, either byte order, alignment relative to the 4-byte encapsulation
-header): the offset and type of every numeric leaf, named by its path
-(``position[0]``, ``header.stamp.sec``), and the bytes that fix the layout (sequence
+header): the offset and type of every numeric leaf and of every string's text (its
+bytes, of the length this layout fixes), named by its path (``position[0]``,
+``header.stamp.sec``, ``header.frame_id``), and the bytes that fix the layout (sequence
 counts, string lengths).  The reader checks that every payload has those bytes
 while it gathers the leaves' bytes; ``columns`` reads the leaves from them.  The
 caller compares a few messages with the official decoder.
@@ -85,22 +86,33 @@ class Layout:
         reader checks the F bytes in every payload as it gathers (``traces._chunks``)."""
         spans = [(self.leaves[p][0], np.dtype(self.leaves[p][1]).itemsize) for p in paths]
         positions = _spanned(spans)
+        empty = {p for p, (_, kind) in self.leaves.items() if kind == "S0"}
         gaps = np.flatnonzero((np.diff(positions) > 1) & (np.diff(positions) <= fill + 1))
         positions = np.union1d(positions, np.concatenate(
             [np.arange(positions[i] + 1, positions[i + 1]) for i in gaps] or [[]]).astype(int))
         at = {int(p): i for i, p in enumerate(positions)}  # kept in payload order
         fixed = _spanned([(offset, len(expected)) for offset, expected in self.fixed])
-        return positions, fixed, Layout(self.order, {p: (at[self.leaves[p][0]], self.leaves[p][1])
-                                                     for p in paths}, [])
+        return positions, fixed, Layout(self.order, {
+            p: (0 if p in empty else at[self.leaves[p][0]], self.leaves[p][1]) for p in paths}, [])
 
     def columns(self, payloads):
         """{path: values (N,)} of (N, L) uint8 payloads of this layout, whose fixed bytes
         the caller has checked."""
         payloads = np.ascontiguousarray(payloads)
         rows, width = payloads.shape
-        # each leaf is a strided view into the payloads: no copy per field
-        return {path: np.ndarray((rows,), self.order + kind, payloads, offset, (width,))
+        # each numeric leaf is a strided view into the payloads: no copy per field
+        return {path: _text(payloads, offset, kind) if kind.startswith("S") else
+                np.ndarray((rows,), self.order + kind, payloads, offset, (width,))
                 for path, (offset, kind) in self.leaves.items()}
+
+
+def _text(payloads, offset, kind):
+    """A string leaf's column (str, UTF-8 decoded) from its fixed-length bytes."""
+    rows, width = payloads.shape
+    if kind == "S0":
+        return np.full(rows, "", dtype="<U1")
+    return np.char.decode(np.ndarray((rows,), kind, payloads, offset, (width,)), "utf-8",
+                          "replace")
 
 
 def _spanned(spans):
@@ -154,8 +166,11 @@ class _Walker:
                 raise LayoutError("the payload ends inside a field")
             self.layout.leaves[path] = (pos, _PRIMITIVES[kind])
             return pos + size
-        if kind == "string":
+        if kind == "string":  # its length is fixed by the layout, its text is a leaf
             length, pos = self._count(pos)
+            if length < 1 or pos + length > len(self.payload):
+                raise LayoutError("a string without its terminating NUL")
+            self.layout.leaves[path] = (pos, f"S{length - 1}")
             return pos + length
         if kind == "wstring":
             raise LayoutError("wstring fields")

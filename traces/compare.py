@@ -115,7 +115,13 @@ def _first_difference(x, y):
 
 
 def field_difference(name, x, y, rtol, atol):
-    """The FieldDifference of samples ``x`` (reference) and ``y`` of one field."""
+    """The FieldDifference of samples ``x`` (reference) and ``y`` of one field.  Of a text
+    field (a String output), equal or not: rms and relative are the fraction of the
+    samples that differ, max_abs their count."""
+    if x.dtype.kind == "U" or y.dtype.kind == "U":
+        differing = int(np.sum(x.astype(str) != y.astype(str)))
+        share = differing / max(x.size, 1)
+        return FieldDifference(name, x.size, share, float(differing), share, differing == 0)
     d = np.abs(x - y)
     max_abs, scale = float(d.max()), float(np.abs(x).max())
     relative = max_abs / scale if scale > 0 else (0.0 if max_abs == 0 else np.inf)

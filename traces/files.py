@@ -167,14 +167,23 @@ def atomic_output(path, option="the output"):
 
 
 def write_csv(path, header, table):
-    """A CSV of ``header`` (names) and the rows of ``table`` (N, len(header)), 17
-    significant digits (a float64 round-trips), through ``atomic_output``."""
+    """A CSV of ``header`` (names) and the rows of ``table``: (N, len(header)) numbers, or
+    a list of len(header) columns (N,), of which text ones (str) are written as they are,
+    quoted where CSV needs it.  Numbers get 17 significant digits (a float64
+    round-trips).  Written through ``atomic_output``."""
     import csv
 
     import numpy as np
+    columns = [np.asarray(c) for c in table] if isinstance(table, list) else None
     with atomic_output(path) as tmp, open(tmp, "w", newline="") as f:
         csv.writer(f).writerow(header)
-        np.savetxt(f, table, fmt="%.17g", delimiter=",")
+        if columns is None or all(c.dtype.kind != "U" for c in columns):
+            np.savetxt(f, np.column_stack(columns) if columns else table, fmt="%.17g",
+                       delimiter=",")
+            return
+        csv.writer(f).writerows(zip(*(c.tolist() if c.dtype.kind == "U" else
+                                      [format(v, ".17g") for v in c.tolist()]
+                                      for c in columns)))
 
 
 def save_figure(fig, path, dpi=120, svg=False):

@@ -103,8 +103,14 @@ class Trace:
         return channel.time, channel[field_name]
 
     def _locate(self, name):
-        """``(topic, field)`` of a name (``split_field_name``)."""
-        return split_field_name(name)
+        """``(topic, field)`` of a name (``split_field_name``); "block.port" of a String
+        output is on ``/block/strings``."""
+        topic, field_name = split_field_name(name)
+        if ":" not in name and field_name not in getattr(self.channels.get(topic), "fields", {}):
+            texts = f"{topic.rpartition('/')[0]}/strings"
+            if field_name in getattr(self.channels.get(texts), "fields", {}):
+                return texts, field_name
+        return topic, field_name
 
     def field_names(self):
         """Every field, named as ``series`` takes it."""
@@ -126,8 +132,10 @@ def split_field_name(name):
 
 
 def join_field_name(topic, field_name):
+    """The name ``series`` takes: "block.port" on ``/block/outputs`` and ``/block/strings``
+    (a block's String outputs), else "/topic:field"."""
     parts = topic.strip("/").split("/")
-    if len(parts) == 2 and parts[1] == "outputs":
+    if len(parts) == 2 and parts[1] in ("outputs", "strings"):
         return f"{parts[0]}.{field_name}"
     return f"{topic}:{field_name}"
 
@@ -197,11 +205,13 @@ def read(path, channels=None):
     out.update({t: Channel(t, np.asarray(times[t], dtype=np.int64), note=notes[t])
                 for t in notes})
     decoded = [t for t in wanted if names[t] is None and t not in notes]
+    known_topic = {known[t].topic: t for t in decoded}
     got = ({known[t].topic: decoded_columns(path, found, known[t].topic, *messages[t])
             for t in decoded} if walked is not None
            else columns(path, [known[t].topic for t in decoded]) if decoded else {})
     for topic, (time_ns, fields) in got.items():
-        out[topic] = Channel(topic, time_ns, fields)
+        name = known_topic[topic]
+        out[name] = _named(name, known[name].metadata, time_ns, fields)
     return Trace(path, {t: out[t] for t in wanted}, dict(found.metadata), found.attachments)
 
 
@@ -262,10 +272,15 @@ def _flat_fields(schema, encoding):
 
 def _channel(topic, metadata, ros_fields, time_ns, values):
     """A Channel under the original field names and with their units."""
-    original = {f: metadata.get(f"field.{f}", f) for f in ros_fields}
-    units = {original[f]: metadata[f"unit.{f}"] for f in ros_fields if f"unit.{f}" in metadata}
-    return Channel(topic, time_ns, {original[f]: v for f, v in zip(ros_fields, values.T.copy())},
-                   units)
+    return _named(topic, metadata, time_ns, dict(zip(ros_fields, values.T.copy())))
+
+
+def _named(topic, metadata, time_ns, fields):
+    """A Channel of ``fields`` ({ROS 2 name: values}) under their original names (the
+    channel's ``field.`` metadata, ``traces.writer``) and with their units."""
+    original = {f: metadata.get(f"field.{f}", f) for f in fields}
+    units = {original[f]: metadata[f"unit.{f}"] for f in fields if f"unit.{f}" in metadata}
+    return Channel(topic, time_ns, {original[f]: v for f, v in fields.items()}, units)
 
 
 #: CDR encapsulation ids (the payload's first two bytes, big endian) this reader decodes:

@@ -192,7 +192,9 @@ def _layout_columns(layout, payloads, decode):
         decoded = decode(whole)
         for path, values in leaves.items():
             official = FieldPath.parse(f"t:{path}").value(decoded)
-            if official is _MISSING or float(official) != float(values[row]):
+            text = values.dtype.kind == "U"
+            if official is _MISSING or (official != values[row] if text
+                                        else float(official) != float(values[row])):
                 raise LayoutError(f"{path} differs from the official decoder")
     return payloads.time_ns, leaves
 
@@ -234,6 +236,9 @@ def read_fields(path, fields, progress=None):
                                  f"into it, e.g. {p.topic}:{inside[0]}.")
             raise TraceError(f"{path}: field {p.text}: {key} is not in the messages of "
                              f"{p.topic}; their fields: {', '.join(leaves)}.")
+        if leaves[key].dtype.kind == "U":
+            raise TraceError(f"{path}: field {p.text} is text, not a number; give a numeric "
+                             f"field of {p.topic}.")
         out[p.text] = (times[p.topic], np.asarray(leaves[key], float))
     return out
 
@@ -305,7 +310,9 @@ def decoder(path, channel, schema):
 
 
 class _Flattened:
-    """Decoded messages, per topic, as one column per numeric leaf of its first message."""
+    """Decoded messages, per topic, as one column per leaf of its first message: float64
+    for a numeric leaf (NaN where a later message lacks it), str for a text one (a
+    String output, a ``header.frame_id``; '' where missing)."""
 
     def __init__(self, topics):
         self.times, self.rows = {t: [] for t in topics}, {t: [] for t in topics}
@@ -313,32 +320,41 @@ class _Flattened:
 
     def add(self, topic, log_time, decoded):
         if topic not in self.leaves:
-            self.leaves[topic] = [FieldPath(f"{topic}:{p}", topic, steps)
-                                  for p, steps in _leaves(decoded)]
+            self.leaves[topic] = [(FieldPath(f"{topic}:{p}", topic, steps), text)
+                                  for p, steps, text in _leaves(decoded)]
         self.times[topic].append(log_time)
-        self.rows[topic].append([_leaf(field.value(decoded)) for field in self.leaves[topic]])
+        self.rows[topic].append([_leaf(field.value(decoded), text)
+                                 for field, text in self.leaves[topic]])
 
     def columns(self):
-        return {t: (np.asarray(self.times[t], dtype=np.int64),
-                    dict(zip((f.text.partition(":")[2] for f in self.leaves.get(t, [])),
-                             np.asarray(self.rows[t], float).reshape(len(self.rows[t]), -1).T)))
-                for t in self.times}
+        out = {}
+        for t, rows in self.rows.items():
+            leaves = self.leaves.get(t, [])
+            table = list(zip(*rows)) if rows else [() for _ in leaves]
+            out[t] = (np.asarray(self.times[t], dtype=np.int64),
+                      {f.text.partition(":")[2]: np.array(values, dtype=str if text else float)
+                       for (f, text), values in zip(leaves, table)})
+        return out
 
 
 def _leaves(value, prefix="", steps=()):
-    """(path text, steps) of every numeric leaf of a decoded message."""
+    """(path text, steps, is text) of every numeric or text leaf of a decoded message."""
     if isinstance(value, bool) or isinstance(value, (int, float)):
-        yield prefix, steps
+        yield prefix, steps, False
+    elif isinstance(value, str):
+        yield prefix, steps, True
     elif _is_sequence(value):
         for i, item in enumerate(value):
             yield from _leaves(item, f"{prefix}[{i}]", steps + (i,))
-    elif not isinstance(value, (str, bytes)):
+    elif not isinstance(value, bytes):
         for name in _fields(value):
             yield from _leaves(_step(value, name), f"{prefix}.{name}" if prefix else name,
                                steps + (name,))
 
 
-def _leaf(value):
+def _leaf(value, text):
+    if text:
+        return value if isinstance(value, str) else ""
     return float(value) if isinstance(value, (bool, int, float)) else np.nan
 
 

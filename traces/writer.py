@@ -5,6 +5,11 @@ gets one message per step, with log_time = publish_time = t_k in ns and
 sequence = k.  The encoding is CDR with a ``ros2msg`` schema of ``float64``
 fields, which Foxglove plots field by field.
 
+Two more kinds of channel ride along, each ``write`` call's messages in a chunk of their
+own after the rows': string channels (a block's String outputs, ``string`` fields, one
+message per row) and message channels (``MessageChannel``: messages of any size and
+encoding that the caller lays out, e.g. the protobuf 3D scene).
+
 Why not ``mcap.writer.Writer``: it adds messages one by one in Python, about
 3 us each, i.e. 13 us per step for four channels, more than the whole 10 kHz
 step budget.  Here a chunk of steps is laid out at once with numpy record
@@ -51,6 +56,7 @@ import os
 import queue
 import struct
 import threading
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import lz4.frame
@@ -105,9 +111,20 @@ def partial_path(path):
     return path.with_name(path.name + ".partial")
 
 
-def schema_text(fields):
-    """The ros2msg schema of a group of float64 fields."""
-    return "".join(f"float64 {f}\n" for f in fields)
+def schema_text(fields, kind="float64"):
+    """The ros2msg schema of a group of fields of one type (``float64`` or ``string``)."""
+    return "".join(f"{kind} {f}\n" for f in fields)
+
+
+def cdr_strings(texts):
+    """The CDR message of a row of ``string`` fields: each a u32 length (with the
+    terminating NUL) aligned to 4 bytes from the payload's start, then the UTF-8 bytes."""
+    body = bytearray()
+    for text in texts:
+        body += bytes(-len(body) % 4)
+        data = text.encode() + b"\0"
+        body += struct.pack("<I", len(data)) + data
+    return CDR_HEADER + bytes(body)
 
 
 def ros_channels(channels):
@@ -125,6 +142,21 @@ def channel_metadata(channel, ros_fields):
     meta = [("topic", topic)] + [(f"field.{ros_fields[f]}", f) for f in fields]
     meta += [(f"unit.{ros_fields[f]}", str(units[f])) for f in fields if units.get(f)]
     return sorted(meta)
+
+
+@dataclass(frozen=True)
+class MessageChannel:
+    """A channel of messages of any size, laid out by the caller: the 3D scene
+    (protobuf ``foxglove.SceneUpdate``) or a block's String outputs (CDR of ``string``
+    fields).  ``schema_data`` is the schema record's data (e.g. a protobuf
+    FileDescriptorSet); ``metadata`` is the channel's, as ``channel_metadata`` gives it."""
+
+    topic: str
+    schema_name: str
+    schema_encoding: str
+    schema_data: bytes
+    message_encoding: str
+    metadata: dict = field(default_factory=dict)
 
 
 def _message_dtype(n_fields):
@@ -157,6 +189,13 @@ class TraceWriter:
         ``write`` itself (for measuring what the thread saves).
     compression : str
         ``"lz4"`` (default, fast) or ``"zstd"`` (smaller files); see ``COMPRESSORS``.
+    string_channels : list of (str, list of str)
+        ``(topic, field names)`` of channels of ``string`` fields (a block's String
+        outputs), one message per row, named as the float64 ones; ``write`` takes their
+        rows as ``strings``.
+    message_channels : list of MessageChannel
+        Channels of messages of any size, after the float64 and string ones (their ids
+        follow); ``write`` takes their messages beside the rows.
 
     Attributes
     ----------
@@ -164,14 +203,20 @@ class TraceWriter:
         Rows handed to ``write`` so far (on disk once ``close`` returns).
     """
 
-    def __init__(self, path, channels, metadata, background=True, compression="lz4"):
+    def __init__(self, path, channels, metadata, background=True, compression="lz4",
+                 string_channels=(), message_channels=()):
         self.path = Path(path)
         if compression not in COMPRESSORS:
             raise ValueError(f"trace {self.path}: compression {compression!r}; valid: "
                              f"{', '.join(map(repr, COMPRESSORS))}.")
         self.channels = [(c[0], list(c[1]), dict(c[2]) if len(c) > 2 else {}) for c in channels]
-        self._check_unique()
-        self._names = ros_channels(self.channels)
+        strings = [(c[0], list(c[1]), {}) for c in string_channels]
+        self.message_channels = list(message_channels)
+        self._check_unique(self.channels + strings)
+        self._names = ros_channels(self.channels + strings)
+        self._strings = len(strings)
+        self.message_channels[:0] = [self._string_channel(c, names) for c, names in
+                                     zip(strings, self._names[len(self.channels):])]
         # One step's records, a message per channel, packed; its constant fields are set
         # once, in a buffer the writer thread reuses for every chunk.
         self._step = np.dtype([(f"m{i}", _message_dtype(len(f)))
@@ -192,7 +237,8 @@ class TraceWriter:
         self.partial_path = partial_path(self.path)
         self._file = self._open_partial()
         self.compression, self._compressor = compression, COMPRESSORS[compression]()
-        self._chunk_indexes, self._counts = [], np.zeros(len(self.channels), dtype=np.int64)
+        self._chunk_indexes = []
+        self._counts = np.zeros(len(self.channels) + len(self.message_channels), dtype=np.int64)
         self._start_ns = self._end_ns = None
         self.rows_written = 0
         #: log time [s] of the last message flushed to the OS (None before the first chunk):
@@ -201,7 +247,7 @@ class TraceWriter:
         self._data_crc = 0  # of every byte before the DataEnd record, for readers to check
         self._emit(MAGIC)
         self._emit(_record("header", _string(PROFILE) + _string(LIBRARY)))
-        for i in range(len(self.channels)):  # in the data section too, for recovery
+        for i in range(self._channel_count()):  # in the data section too, for recovery
             self._emit(self._schema_record(i) + self._channel_record(i))
         self._metadata = _record("metadata", _string("cosim") +
                                  _map(sorted((k, str(v)) for k, v in metadata.items())))
@@ -232,38 +278,63 @@ class TraceWriter:
             raise
         return file
 
-    def _check_unique(self):
+    @staticmethod
+    def _string_channel(channel, names):
+        ros_topic, name, ros_fields = names
+        return MessageChannel(ros_topic, name, "ros2msg",
+                              schema_text(ros_fields.values(), "string").encode(), "cdr",
+                              dict(channel_metadata(channel, ros_fields)))
+
+    def _check_unique(self, channels):
         """Topics, and fields within a channel, must be distinct to be told apart on reading."""
-        topics = [topic for topic, _, _ in self.channels]
+        topics = ([topic for topic, _, _ in channels] +
+                  [c.topic for c in self.message_channels])
         twice = sorted({t for t in topics if topics.count(t) > 1})
         if twice:
             raise ValueError(f"trace {self.path}: topics {twice} appear more than once; give "
                              f"each channel its own topic.")
-        for topic, fields, _ in self.channels:
+        for topic, fields, _ in channels:
             twice = sorted({f for f in fields if fields.count(f) > 1})
             if twice:
                 raise ValueError(f"trace {self.path}: channel {topic} has the fields {twice} "
                                  f"more than once; field names must be distinct in a channel.")
 
+    def _channel_count(self):
+        return len(self.channels) + len(self.message_channels)
+
     def _schema_record(self, i):
-        _, name, fields = self._names[i]
-        return _record("schema", struct.pack("<H", i + 1) + _string(name) + _string("ros2msg") +
-                       _string(schema_text(fields.values())))
+        """Schema i + 1: channel i's (float64 channels first, then the message channels)."""
+        if i >= len(self.channels):
+            c = self.message_channels[i - len(self.channels)]
+            name, encoding, data = c.schema_name, c.schema_encoding, c.schema_data
+        else:
+            _, name, fields = self._names[i]
+            encoding, data = "ros2msg", schema_text(fields.values()).encode()
+        return _record("schema", struct.pack("<H", i + 1) + _string(name) + _string(encoding) +
+                       struct.pack("<I", len(data)) + data)
 
     def _channel_record(self, i):
-        ros_topic, _, ros_fields = self._names[i]
-        return _record("channel", struct.pack("<HH", i + 1, i + 1) + _string(ros_topic) +
-                       _string("cdr") + _map(channel_metadata(self.channels[i], ros_fields)))
+        if i >= len(self.channels):
+            c = self.message_channels[i - len(self.channels)]
+            topic, encoding, metadata = c.topic, c.message_encoding, sorted(c.metadata.items())
+        else:
+            topic, _, ros_fields = self._names[i]
+            encoding, metadata = "cdr", channel_metadata(self.channels[i], ros_fields)
+        return _record("channel", struct.pack("<HH", i + 1, i + 1) + _string(topic) +
+                       _string(encoding) + _map(metadata))
 
     def chunk_rows(self):
         """Rows per chunk that keep a chunk near ``CHUNK_BYTES`` uncompressed."""
         return max(1, CHUNK_BYTES // self._step_bytes)
 
-    def write(self, time_s, columns):
+    def write(self, time_s, columns, strings=None, messages=None):
         """Append rows: ``time_s`` (n,) [s] and one (n, fields) array per channel.
 
         Large blocks are split into chunks of about ``CHUNK_BYTES``.  The rows are
-        copied before this returns, so the caller may reuse its arrays.
+        copied before this returns, so the caller may reuse its arrays.  ``strings``,
+        one entry per string channel, each n tuples of str (a row's fields), and
+        ``messages``, one entry per message channel, each a list of (log time [ns],
+        payload bytes), go into a chunk of their own after the rows' (one per call).
 
         Raises
         ------
@@ -278,6 +349,29 @@ class TraceWriter:
         for start in range(0, n, step):
             stop = min(n, start + step)
             self._write_chunk(time_s[start:stop], [c[start:stop] for c in columns])
+        messages = (self._string_messages(time_s, strings) +
+                    self._listed(messages, len(self.message_channels) - self._strings,
+                                 "lists of messages", "message"))
+        if any(messages):
+            self._queue_work((self._store_messages, messages))
+
+    def _string_messages(self, time_s, strings):
+        """The string channels' rows as (log time [ns], CDR payload) lists."""
+        t_ns = np.rint(np.asarray(time_s, dtype=np.float64) * 1e9).astype(np.int64).tolist()
+        rows = self._listed(strings, self._strings, "string row lists", "string")
+        if any(len(r) != len(t_ns) for r in rows):
+            raise ValueError(f"trace {self.path}: string rows for {[len(r) for r in rows]} "
+                             f"steps with {len(t_ns)} times; give one tuple per time.")
+        return [[(t, cdr_strings(row)) for t, row in zip(t_ns, channel)] for channel in rows]
+
+    def _listed(self, given, count, what, kind):
+        """One list per channel of a kind (none given: empty ones)."""
+        if given is None:
+            return [[] for _ in range(count)]
+        if len(given) != count:
+            raise ValueError(f"trace {self.path}: {len(given)} {what} for {count} {kind} "
+                             f"channels; give one per channel, in order.")
+        return [list(g) for g in given]
 
     def _write_chunk(self, time_s, columns):
         """Queue a copy of a chunk's rows for the writer thread (or store it here)."""
@@ -286,17 +380,20 @@ class TraceWriter:
             return
         # Copies, so the caller may reuse its arrays; laying out, compressing and writing
         # happen on the writer thread while the stepping thread runs C without the GIL.
-        rows = (np.array(time_s, dtype=np.float64), [np.array(c, dtype=np.float64)
-                                                      for c in columns], self.rows_written)
-        if self._thread is not None:
-            self._queue.put(rows)  # blocks while QUEUE_CHUNKS chunks wait
-        else:
-            try:
-                self._store(*rows)
-            except Exception as e:  # reported like the thread's errors, naming the file
-                self._error = e
-                self._raise_thread_error()
+        self._queue_work((self._store, np.array(time_s, dtype=np.float64),
+                          [np.array(c, dtype=np.float64) for c in columns], self.rows_written))
         self.rows_written += n
+
+    def _queue_work(self, work):
+        """(function, *arguments) for the writer thread, or done here without one."""
+        if self._thread is not None:
+            self._queue.put(work)  # blocks while QUEUE_CHUNKS chunks wait
+            return
+        try:
+            work[0](*work[1:])
+        except Exception as e:  # reported like the thread's errors, naming the file
+            self._error = e
+            self._raise_thread_error()
 
     def _records(self, t_ns, columns, first_sequence):
         """The Message records of a chunk, step-major (time-ordered), as a buffer that
@@ -314,10 +411,10 @@ class TraceWriter:
     def _drain(self):
         """The writer thread: store queued chunks until ``None``; after a failure keep
         taking them (so ``write`` never blocks on a full queue) but store none."""
-        for rows in iter(self._queue.get, None):
+        for work in iter(self._queue.get, None):
             if self._error is None:
                 try:
-                    self._store(*rows)
+                    work[0](*work[1:])
                 except BaseException as e:  # noqa: B036 -- handed to the main thread
                     self._error = e
 
@@ -326,9 +423,36 @@ class TraceWriter:
         the OS."""
         n = len(time_s)
         t_ns = np.rint(time_s * 1e9).astype(np.uint64)
-        records = self._records(t_ns, columns, first_sequence)
+        indexes = self._indexes[:, :n]
+        indexes[:, :, 0] = t_ns
+        self._store_chunk(self._records(t_ns, columns, first_sequence), int(t_ns[0]),
+                          int(t_ns[-1]), {i + 1: pairs for i, pairs in enumerate(indexes)})
+        self._counts[:len(self.channels)] += n
+        self.stored_time_s = int(t_ns[-1]) * 1e-9  # read by the stepping thread: set once
+
+    def _store_messages(self, messages):
+        """A chunk of the message channels' messages, in log-time order (ties in channel
+        order), with a message index per channel."""
+        first = len(self.channels)
+        entries = sorted(((int(t), j, payload) for j, channel in enumerate(messages)
+                          for t, payload in channel), key=lambda e: e[:2])
+        parts, pairs, offset = [], {}, 0
+        for t, j, payload in entries:
+            i = first + j
+            sequence = int(self._counts[i]) & 0xFFFFFFFF
+            self._counts[i] += 1
+            record = _record("message", struct.pack("<HIQQ", i + 1, sequence, t, t) + payload)
+            pairs.setdefault(i + 1, []).append((t, offset))
+            parts.append(record)
+            offset += len(record)
+        self._store_chunk(memoryview(b"".join(parts)), entries[0][0], max(t for t, _, _ in entries),
+                          {c: np.array(p, dtype="<u8") for c, p in pairs.items()})
+
+    def _store_chunk(self, records, start, end, indexes):
+        """Compress ``records`` (Message records, bytes) into a chunk from ``start`` to
+        ``end`` [ns], write it with its message indexes ({channel id: (n, 2) uint64 of
+        (log time, offset)}) and flush it to the OS."""
         compressed = self._compressor.compress(records)
-        start, end = int(t_ns[0]), int(t_ns[-1])
         chunk_offset = self._file.tell()
         chunk = _record("chunk", struct.pack("<QQQI", start, end, len(records),
                                              crc32(records)) +
@@ -336,11 +460,9 @@ class TraceWriter:
                         compressed)
         self._emit(chunk)
         index_offsets, index_start = [], self._file.tell()
-        indexes = self._indexes[:, :n]
-        indexes[:, :, 0] = t_ns
-        for i, pairs in enumerate(indexes):
-            index_offsets.append((i + 1, self._file.tell()))
-            self._emit(_record("message_index", struct.pack("<HI", i + 1, pairs.nbytes) +
+        for channel_id, pairs in indexes.items():
+            index_offsets.append((channel_id, self._file.tell()))
+            self._emit(_record("message_index", struct.pack("<HI", channel_id, pairs.nbytes) +
                                pairs.tobytes()))
         self._chunk_indexes.append(_record(
             "chunk_index", struct.pack("<QQQQ", start, end, chunk_offset, len(chunk)) +
@@ -348,10 +470,8 @@ class TraceWriter:
             struct.pack("<Q", self._file.tell() - index_start) + _string(self.compression) +
             struct.pack("<QQ", len(compressed), len(records))))
         self._file.flush()
-        self._counts += n
-        self._start_ns = start if self._start_ns is None else self._start_ns
-        self._end_ns = end
-        self.stored_time_s = end * 1e-9  # read by the stepping thread: a float, set once
+        self._start_ns = start if self._start_ns is None else min(self._start_ns, start)
+        self._end_ns = end if self._end_ns is None else max(self._end_ns, end)
 
     def _emit(self, data):
         """Write data-section bytes, keeping their CRC."""
@@ -392,8 +512,8 @@ class TraceWriter:
             if records:
                 groups.append((Opcode[op.upper()], f.tell(), len(records)))
                 f.write(records)
-        group("schema", b"".join(self._schema_record(i) for i in range(len(self.channels))))
-        group("channel", b"".join(self._channel_record(i) for i in range(len(self.channels))))
+        group("schema", b"".join(self._schema_record(i) for i in range(self._channel_count())))
+        group("channel", b"".join(self._channel_record(i) for i in range(self._channel_count())))
         group("statistics", self._statistics())
         group("metadata_index", _record("metadata_index", struct.pack(
             "<QQ", self._metadata_offset, len(self._metadata)) + _string("cosim")))
@@ -430,7 +550,7 @@ class TraceWriter:
     def _statistics(self):
         counts = [(i + 1, int(c)) for i, c in enumerate(self._counts)]
         return _record("statistics", struct.pack(
-            "<QHIIII", int(self._counts.sum()), len(self.channels), len(self.channels), 0, 1,
+            "<QHIIII", int(self._counts.sum()), self._channel_count(), self._channel_count(), 0, 1,
             len(self._chunk_indexes)) + struct.pack("<QQ", self._start_ns or 0, self._end_ns or 0) +
             _map(counts, "<H", "<Q"))
 

@@ -12,7 +12,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 
 from .arguments import COUNT, NONNEGATIVE, PORT, POSITIVE
 from traces.files import check_outputs, write_csv
@@ -181,12 +180,13 @@ def _live(args, h, scene):
 
 
 def _write_outputs(csv_path, result, fmu_alone_run):
-    """Time and every column of ``result`` as CSV; an FMU run alone names its outputs as the
-    FMU's variables (``time,h,v``, as fmpy writes them), other runs ``block.port``."""
-    columns = [c for c in result.columns if not c.startswith(f"{fmu_alone.INPUTS}.")]
+    """Time and every column of ``result`` as CSV, String outputs last (as text, which
+    fmpy leaves out); an FMU run alone names its outputs as the FMU's variables
+    (``time,h,v``, as fmpy writes them), other runs ``block.port``."""
+    columns = [c for c in result.columns + list(result.texts)
+               if not c.startswith(f"{fmu_alone.INPUTS}.")]
     header = [c.partition(".")[2] if fmu_alone_run else c for c in columns]
-    table = np.column_stack([result.time] + [result[c] for c in columns])
-    write_csv(csv_path, ["time"] + header, table)
+    write_csv(csv_path, ["time"] + header, [result.time] + [result[c] for c in columns])
 
 
 def cmd_run(args):

@@ -2,7 +2,7 @@
 
     cosim trace info run.mcap                  channels, fields, counts, duration, metadata
     cosim trace plot run.mcap plant.X plant.Y -o run.png
-    cosim trace export run.mcap --csv run.csv  [fields ...]
+    cosim trace export run.mcap [fields ...] --csv run.csv
     cosim trace compare a.mcap b.mcap --tol 1e-9 [-o overlay.png] [--json]
                         [--allow-subset] [--allow-other-system]
     cosim trace recover cut.mcap fixed.mcap
@@ -66,9 +66,10 @@ def cmd_info(args):
         span = f"{t[0]:.6g} .. {t[-1]:.6g} s" if t.size else "empty"
         print(f"  {topic}: {t.size} messages, {span}"
               + (f"; fields not read: {channel.note}" if channel.note else ""))
-        for name in channel.fields:
+        for name, values in channel.fields.items():
             unit = channel.units.get(name, "")
-            print(f"      {name}" + (f" [{unit}]" if unit else ""))
+            print(f"      {name}" + (f" [{unit}]" if unit else "")
+                  + (" (text)" if values.dtype.kind == "U" else ""))
     for a in trace.attachments:
         print(f"  attachment '{a.name}': {a.size} bytes, {a.media_type or 'no media type'}, "
               f"log time {a.log_time_ns / 1e9:.9g} s")
@@ -120,7 +121,7 @@ def cmd_export(args):
         if t.shape != time.shape or not np.array_equal(t, time):
             raise TraceError(f"{name} is sampled at other times than {names[0]}; export fields "
                              f"of one time base at a time.")
-    table = np.column_stack([time] + [v for _, v in series])
+    table = [time] + [v for _, v in series]  # a list of columns: text ones stay text
     write_csv(args.csv, ["time [s]"] + [trace.label(n) for n in names], table)
     print(f"wrote {args.csv}: {time.size} rows, {len(names)} fields")
     return 0

@@ -1,11 +1,12 @@
 """An FMU run alone, as ``fmpy simulate`` runs it: ``cosim run MODEL.fmu``.
 
-The System has one block, the FMU (named after its model), with every output that can
-be a port recorded (not String ones).  Each scalar input (Real, Integer, Boolean, ...)
-is fed by a signal block (``<input>`` of the block ``inputs``): a ``table`` of its column
-of the input file (``cosim.files.input_csv``), else a constant at its start value, as
-fmpy holds an input it is given no signal for.  A String input keeps its start value,
-or the one value its column holds.  The times follow fmpy's defaults:
+The System has one block, the FMU (named after its model), with every scalar output
+recorded (String ones as text, on ``/<model>/strings``; not Binary or Clock ones).  Each
+scalar input (Real, Integer, Boolean, ...) is fed by a signal block (``<input>`` of
+the block ``inputs``): a ``table`` of its column of the input file
+(``cosim.files.input_csv``), else a constant at its start value, as fmpy holds an input
+it is given no signal for.  A String input keeps its start value, or the one value its
+column holds.  The times follow fmpy's defaults:
 
 - ``start_time``: the DefaultExperiment's startTime, else 0 s;
 - ``stop_time``: the DefaultExperiment's stopTime, else 1 s;
@@ -74,7 +75,7 @@ def system_of(path, stop_time=None, step_size=None, start_values=None, start_tim
         _check_columns(table, inputs)
     ports = [v for v in inputs if v.type not in _NOT_PORTS]
     outputs = [v.name for v in md.modelVariables if v.causality == "output"
-               and v.type not in _NOT_PORTS and not v.dimensions]
+               and (v.type not in _NOT_PORTS or v.type == "String") and not v.dimensions]
     blocks = {name: {"type": "fmu", "file": str(path.resolve()), "parameters": parameters,
                      "inputs": [v.name for v in ports], "outputs": outputs,
                      "interface": interface}}

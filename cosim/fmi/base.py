@@ -244,17 +244,26 @@ class FmuBlockBase(Block):
         inputs = inputs if inputs is not None else [
             v.name for v in md.modelVariables if v.causality == "input"]
         outputs = outputs if outputs is not None else [
-            v.name for v in md.modelVariables if v.causality == "output"]
-        super().__init__(name, inputs, outputs)
+            v.name for v in md.modelVariables if v.causality == "output" and not v.dimensions
+            and v.type != "Binary" and v.type != "Clock"]
         try:
-            unknown = sorted(set(self.mapping) - set(self.inputs) - set(self.outputs))
+            texts = [p for p in outputs if self._is_string(md, p, name)]
+        except FmuError:
+            self.instance.close()
+            raise
+        super().__init__(name, inputs, [p for p in outputs if p not in texts])
+        self.string_outputs, self._texts = texts, {}
+        try:
+            ports = self.inputs + self.outputs + self.string_outputs
+            unknown = sorted(set(self.mapping) - set(ports))
             if unknown:
                 raise FmuError(f"{self.name}: the mapping names {', '.join(unknown)}, which are "
-                               f"not ports of this block; ports: "
-                               f"{', '.join(self.inputs + self.outputs)}.")
+                               f"not ports of this block; ports: {', '.join(ports)}.")
             self.start_values = self._checked_start_values(md)
             self._check_causality(md, self.inputs, "input")
             self._check_causality(md, self.outputs, "output")
+            self._check_causality(md, self.string_outputs, "output", port_type=False)
+            self._string_vr = [self.instance.vr(self.variable_name(p)) for p in texts]
             self.units = {p: u for p in self.inputs + self.outputs if (u := self._unit(md, p))}
             # Mapped ports go through a second buffer of FMU values; unmapped blocks
             # pass the port buffers themselves, so the common case costs nothing.
@@ -267,6 +276,29 @@ class FmuBlockBase(Block):
             self.instance.close()  # a refused block leaves no instance or unzipped copy behind
             raise
         self._h, self._t0 = 0.0, 0.0
+
+    def _is_string(self, md, port, block):
+        """Whether ``port`` is a String output (``string_outputs``); a mapping cannot scale it."""
+        var = next((v for v in md.modelVariables if v.name == self.variable_name(port)), None)
+        if var is None or var.type != "String":
+            return False
+        if port in self.mapping and tuple(self.mapping[port][1:3]) not in ((), (1, 0), (1.0, 0.0)):
+            raise FmuError(f"{block}: the mapping scales the String output '{port}'; a "
+                           f"String can only be renamed (scale 1, offset 0).")
+        return True
+
+    def _read_texts(self, k):
+        """Step k's String outputs (fmpy's getString; UTF-8, as FMI says)."""
+        try:
+            values = self.instance.fmu.getString(self._string_vr)
+        except Exception as e:  # fmpy raises FMICallException, carrying the status
+            self._fail(f"{self.FMI_PREFIX}GetString", k, getattr(e, "status", 3))
+        self._texts[k] = tuple(v.decode("utf-8", "replace") if isinstance(v, bytes)
+                               else str(v or "") for v in values)
+
+    def texts(self, k0, k1):
+        blank = ("",) * len(self.string_outputs)  # a step not read (none in a whole run)
+        return [self._texts.pop(k, blank) for k in range(k0, k1)]
 
     def _time(self, k):
         """t_k [s]: the time of step k, start_time + k h, as the FMU is given it."""
@@ -315,7 +347,7 @@ class FmuBlockBase(Block):
         # inputs: variable = (port - offset) / scale; outputs: port = scale * variable + offset
         return (1.0 / scale, -offset / scale) if inverse else (scale, offset)
 
-    def _check_causality(self, md, ports, causality):
+    def _check_causality(self, md, ports, causality, port_type=True):
         for port in ports:
             name = self.variable_name(port)
             var = _variable(md, name, self.name)
@@ -324,7 +356,8 @@ class FmuBlockBase(Block):
                 raise FmuError(f"{self.name}: '{name}' has causality '{var.causality}', so it "
                                f"cannot be an {causality} port. {causality.capitalize()}s of "
                                f"{md.modelName}: {', '.join(valid)}.")
-            self._check_port_type(port, name, var)
+            if port_type:
+                self._check_port_type(port, name, var)
 
     #: The type whose ports go through the fast raw calls ("Real" or "Float64"), and
     #: {FMI type: fmpy getter/setter suffix} of the port types that go through fmpy's calls.
@@ -424,6 +457,8 @@ class FmuBlockBase(Block):
         if self.inputs_early:
             self._input_ops(program)
         self._read_ops(program)
+        if self.string_outputs:
+            program.call(self._read_texts)
         if self._y_conv is not None:  # port = scale * variable + offset
             program.add("AFFINE", len(self.outputs), dst=self.y, src=self._y_fmu,
                         a=self._y_conv[0], b=self._y_conv[1])

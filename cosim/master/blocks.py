@@ -40,6 +40,9 @@ class Block:
 
     #: whether ``output`` reads ``u`` (a direct feedthrough path)
     feedthrough = True
+    #: names of text outputs (an FMU's String outputs): recorded in the trace, one row of
+    #: str per step (``texts``), but not ports, as the port buffers hold float64
+    string_outputs = ()
     #: whether step k's inputs are in ``u`` before its output; set by the Diagram
     inputs_early = True
 
@@ -80,6 +83,11 @@ class Block:
             raise TypeError(f"{self.name}: {type(self).__name__} describes its {work} as ops "
                             f"({work}_ops); step it in a diagram, or on its own with "
                             f"cosim.master.program.BlockSteps(block, h).{work}(k).")
+
+    def texts(self, k0, k1):
+        """The ``string_outputs`` of steps k0 <= k < k1, a tuple of str per step; handed
+        over once (the block keeps no more than the steps not yet taken)."""
+        return [("",) * len(self.string_outputs) for _ in range(k0, k1)]
 
     def initial_ops(self, program):
         """The work that computes ``self.y`` at t = 0 from the inputs in ``self.u``, before

@@ -98,6 +98,10 @@ class Diagram:
                              f"{', '.join(self.blocks)}.")
         block = self.blocks[name]
         ports = getattr(block, kind)
+        if port not in ports and port in block.string_outputs:
+            raise ValueError(f"'{endpoint}' is a String output: it is recorded in the trace "
+                             f"(/{name}/strings), but ports carry float64 values, so it "
+                             f"cannot be connected.")
         if port not in ports:
             raise ValueError(f"Block '{name}' has no {kind[:-1]} port '{port}'. Its {kind}: "
                              f"{', '.join(ports) or 'none'}.")

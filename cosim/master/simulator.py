@@ -38,7 +38,7 @@ class Result:
     ``time`` has shape (N,) [s]; ``values`` has shape (N, total outputs), with
     the columns named ``"block.port"`` in ``columns``.  ``complete`` is False if
     the run stopped early (an FMU error or Ctrl-C); the rows recorded until then
-    are kept.
+    are kept.  ``texts`` holds the String outputs, ``{"block.name": (N,) str}``.
     """
 
     time: np.ndarray
@@ -49,12 +49,16 @@ class Result:
     loop: str = "Python"
     #: what a live stream did (``traces.live.LiveReport``), None without one
     live: object = None
+    texts: dict = None
 
     def __getitem__(self, column):
+        if column in (self.texts or {}):
+            return self.texts[column]
         try:
             return self.values[:, self.columns.index(column)]
         except ValueError:
-            raise KeyError(f"No column '{column}'; columns: {', '.join(self.columns)}.") from None
+            raise KeyError(f"No column '{column}'; columns: "
+                           f"{', '.join(self.columns + list(self.texts or {}))}.") from None
 
 
 class SimulationStopped(RuntimeError):
@@ -119,7 +123,8 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
     stream = None
     try:  # the run owns the blocks: a refused start closes them too
         n_steps = check_times(start_time, stop_time, h)
-        kept = _Kept(keep, n_steps, len(columns), h, start_time)
+        kept = _Kept(keep, n_steps, len(columns), h, start_time,
+                     [f"{b.name}.{p}" for b in blocks for p in b.string_outputs])
         traced = _traced_blocks(blocks, trace_channels, trace_every)
         stream = live(output_channels(traced)) if live else None
         writer = _open_trace(trace, diagram, h, n_steps, traced, trace_every,
@@ -133,17 +138,21 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
     chunk = chunk_rows(h)
     values = np.empty((min(chunk, n_steps + 1), len(columns)))
     traced_columns = [cols for b, cols in column_slices(blocks) if b in traced]
+    texts = [b for b in blocks if b.string_outputs]
     stepper, k, done = None, 0, 0
 
     def hand_on(k0, k1):
         """Steps k0..k1-1, in rows 0.. of values, to the trace and the kept rows."""
         rows, time = values[:k1 - k0], start_time + np.arange(k0, k1) * h
+        strings = {b: b.texts(k0, k1) for b in texts}  # taken every chunk: none pile up
         if writer:
             every = slice((-k0) % trace_every, None, trace_every)
-            writer.write(time[every], [rows[every, cols] for cols in traced_columns])
+            writer.write(time[every], [rows[every, cols] for cols in traced_columns],
+                         strings=[strings[b][every] for b in texts if b in traced])
         if stream:
             stream.write(time, [rows[:, cols] for cols in traced_columns], k0)
-        kept.add(k0, rows)
+        kept.add(k0, rows, [sum((list(strings[b][i]) for b in texts), [])
+                            for i in range(k1 - k0)] if texts else ())
         return k1
     try:
         with sigterm_as_interrupt():
@@ -191,6 +200,11 @@ def output_channels(blocks):
     return [(f"/{b.name}/outputs", b.outputs, b.units) for b in blocks]
 
 
+def string_channels(blocks):
+    """The trace's channels of the String outputs of ``blocks``: [(topic, names)]."""
+    return [(f"/{b.name}/strings", b.string_outputs) for b in blocks if b.string_outputs]
+
+
 def _closed(stream):
     """A live stream closed (once: its report is kept), or None."""
     return stream.close() if stream else None
@@ -233,7 +247,7 @@ def _durable_step(writer, k, h, start_time):
 class _Kept:
     """The rows a run keeps for its Result: all, a ring of the last seconds, or the last."""
 
-    def __init__(self, keep, n_steps, n_columns, h, start_time):
+    def __init__(self, keep, n_steps, n_columns, h, start_time, text_columns=()):
         if keep == "all":
             rows = n_steps + 1
         elif keep is None:
@@ -250,20 +264,27 @@ class _Kept:
                              f"{free / 1e9:.3g} GB of memory available; keep the last seconds "
                              f"(keep = 10.0) or only the last row (keep = None).")
         self.h, self.t0, self.values, self.count = h, start_time, np.empty((rows, n_columns)), 0
+        self.text_columns = list(text_columns)
+        self.texts = np.full((rows, len(self.text_columns)), "", dtype=object)
 
-    def add(self, k0, rows):
-        """Steps k0 .. k0 + len(rows) - 1 (k0 is the next step after the last added)."""
+    def add(self, k0, rows, texts):
+        """Steps k0 .. k0 + len(rows) - 1 (k0 is the next step after the last added), and
+        their String outputs (one list of str per row)."""
         size, end = len(self.values), k0 + len(rows)
         first = max(k0, end - size)  # earlier rows of this chunk would be overwritten anyway
-        self.values[np.arange(first, end) % size] = rows[first - k0:]
+        at = np.arange(first, end) % size
+        self.values[at] = rows[first - k0:]
+        if self.text_columns:
+            self.texts[at] = texts[first - k0:]
         self.count = end
 
     def result(self, columns, complete, loop, live=None):
         size = len(self.values)
         start = max(0, self.count - size)
         order = np.arange(start, self.count) % size
+        texts = {c: self.texts[order, i].astype(str) for i, c in enumerate(self.text_columns)}
         return Result(self.t0 + np.arange(start, self.count) * self.h, self.values[order], columns,
-                      complete=complete, loop=loop, live=live)
+                      complete=complete, loop=loop, live=live, texts=texts)
 
 
 def _available_memory():
@@ -325,9 +346,9 @@ def _traced_blocks(blocks, channels, every):
     """The blocks a trace records, checked: known names, ``every`` a whole number >= 1."""
     if not (isinstance(every, (int, np.integer)) and not isinstance(every, bool) and every >= 1):
         raise ValueError(f"trace every = {every!r}; give a whole number of steps >= 1.")
-    names = [b.name for b in blocks if b.outputs]
+    names = [b.name for b in blocks if b.outputs or b.string_outputs]
     if channels is None:
-        return [b for b in blocks if b.outputs]
+        return [b for b in blocks if b.name in names]
     unknown = [c for c in channels if c not in names]
     if unknown or not channels:
         raise ValueError(f"trace channels {list(channels)!r}: "
@@ -344,7 +365,7 @@ def _open_trace(path, diagram, h, n_steps, traced, every, metadata, compression)
     channels = output_channels(traced)
     options = {"trace_every": str(every), "trace_channels": ", ".join(b.name for b in traced)}
     return TraceWriter(path, channels, {**run_metadata(diagram, h), **options, **(metadata or {})},
-                       compression=compression)
+                       compression=compression, string_channels=string_channels(traced))
 
 
 def run_metadata(diagram, h):

@@ -40,10 +40,19 @@ def test_table_values_follow_fmpy_s_input_rules(hold):
         np.testing.assert_allclose(ours, theirs, rtol=1e-12, atol=1e-12)
 
 
-def _rows(path):
+def _rows(path, text=("String_output",)):
+    """(header, values) of an output CSV without its ``text`` columns (String outputs,
+    which fmpy does not write)."""
     with open(path) as f:
         rows = list(csv.reader(f))
-    return rows[0], np.array(rows[1:], dtype=float)
+    keep = [i for i, name in enumerate(rows[0]) if name not in text]
+    return [rows[0][i] for i in keep], np.array([[r[i] for i in keep] for r in rows[1:]],
+                                                dtype=float)
+
+
+def _texts(path, name):
+    with open(path) as f:
+        return [row[name] for row in csv.DictReader(f)]
 
 
 def _without(source, target, columns=("String_input",)):
@@ -114,8 +123,8 @@ def test_a_string_column_of_one_value_sets_the_string_input(tmp_path, capsys):
     assert main(["run", str(FMUS / "fmi2" / "Feedthrough.fmu"), "--input-file", str(source),
                  "--output-file", str(out)]) == 0, capsys.readouterr().err
     header, ours = _rows(out)
-    assert "String_output" not in header  # a String output is no port of this master
     assert ours[-1, header.index("Int32_output")] == 2
+    assert set(_texts(out, "String_output")) == {"FMI is awesome"}  # the FMU's own echo
 
 
 @pytest.mark.parametrize("text, words", [

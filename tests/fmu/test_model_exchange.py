@@ -195,11 +195,14 @@ def test_discrete_inputs_are_set_in_event_mode(tmp_path, capsys, version):
             capsys.readouterr().err
         with open(out) as f:
             table = list(csv.reader(f))
-        outputs[interface] = {name: np.array([float(r[i]) for r in table[1:]])
+        outputs[interface] = {name: np.array([r[i] if name == "String_output" else float(r[i])
+                                              for r in table[1:]])
                               for i, name in enumerate(table[0])}
     me, cs = outputs["ModelExchange"], outputs["CoSimulation"]
-    for name in ("Float64_discrete_output", "Int32_output", "Float64_continuous_output"):
+    for name in ("Float64_discrete_output", "Int32_output", "Float64_continuous_output",
+                 "String_output"):
         assert np.array_equal(me[name], cs[name]), name
+    assert set(me["String_output"]) == {"Set me!"}  # the String input's start value, echoed
     assert np.ptp(me["Int32_output"]) > 0  # the Int32 input changed during the run
 
 

@@ -190,10 +190,10 @@ from cosim.master.simulator import simulate
 write = traces.writer.TraceWriter.write
 
 
-def dying(writer, time_s, columns):
+def dying(writer, time_s, columns, **messages):
     if len(time_s) and time_s[0] >= 2.0:
         os.kill(os.getpid(), signal.SIGKILL)
-    write(writer, time_s, columns)
+    write(writer, time_s, columns, **messages)
 
 
 traces.writer.TraceWriter.write = dying

@@ -209,8 +209,9 @@ def test_whole_columns_equal_the_official_decoder_message_by_message(short_recor
     for topic in ("/imu", "/joint_states"):
         np.testing.assert_array_equal(fast[topic][0], slow[topic][0])
         assert fast[topic][1].keys() == slow[topic][1].keys()
-        for leaf, values in slow[topic][1].items():
-            np.testing.assert_array_equal(np.asarray(fast[topic][1][leaf], float), values, leaf)
+        for leaf, values in slow[topic][1].items():  # text leaves too (the frame id)
+            np.testing.assert_array_equal(fast[topic][1][leaf].astype(values.dtype), values, leaf)
+    assert slow["/imu"][1]["header.frame_id"].dtype.kind == "U"
 
 
 def test_reading_reports_the_bytes_of_the_file_on_either_path(experiment, tmp_path):

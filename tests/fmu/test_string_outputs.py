@@ -1,0 +1,115 @@
+"""String outputs: recorded in the trace as a ROS 2 ``string`` field (``/<block>/strings``),
+in ``--output-file`` as text, read back by ``traces.read``, never a port.
+
+The truth is the Reference-FMU Feedthrough, which copies its String input to its String
+output, and the official decoders reading the trace message by message."""
+import csv
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from cosim.cli import main
+from cosim.fmi.base import FmuError
+from cosim.fmi.fmi2 import FmuBlock
+from cosim.master.blocks import SignalBlock
+from cosim.master.diagram import Diagram
+from cosim.master.simulator import simulate
+from traces.reader import read
+
+from support import DATA
+
+FMUS = DATA / "reference_fmus"
+
+#: commas, quotes, a newline and letters beyond ASCII: what CSV and CDR must keep
+TEXT = 'Grüße, "FMI"\nzwei Zeilen'
+
+
+def _official(path, topic):
+    """(log times [ns], decoded messages) of ``topic``, by mcap_ros2, message by message."""
+    with open(path, "rb") as f:
+        got = [(m.log_time, d) for _, _, m, d in make_reader(
+            f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=[topic])]
+    return [t for t, _ in got], [d for _, d in got]
+
+
+@pytest.mark.parametrize("version", ["fmi2", "fmi3"])
+def test_a_string_output_is_recorded_as_the_fmu_gives_it(tmp_path, capsys, version):
+    trace, out = tmp_path / "run.mcap", tmp_path / "out.csv"
+    assert main(["run", str(FMUS / version / "Feedthrough.fmu"), "--trace", str(trace),
+                 "--output-file", str(out), "--start-values", "String_input", TEXT]) == 0, \
+        capsys.readouterr().err
+    times, messages = _official(trace, "/Feedthrough/strings")
+    ours = read(trace)
+    numbers = ours["/Feedthrough/outputs"]
+    assert np.array_equal(np.array(times), numbers.time_ns)  # a message per recorded step
+    assert {m.string_output for m in messages} == {TEXT}
+    t, texts = ours.series("Feedthrough.String_output")
+    assert np.array_equal(t, numbers.time) and set(texts) == {TEXT}
+    with open(out, newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == len(times) and {r["String_output"] for r in rows} == {TEXT}
+
+
+def test_text_that_changes_is_recorded_step_by_step(tmp_path):
+    """A String output that changes during the run: each message holds the text of its
+    step, checked against the text the run itself read (``Result.texts``)."""
+    class Counting(FmuBlock):
+        """Sets its String input to the step number before reading its outputs."""
+
+        def _read_texts(self, k):
+            self.instance.fmu.setString([self.instance.vr("String_input")], [f"step {k} é"])
+            super()._read_texts(k)
+
+    block = Counting("ft", FMUS / "fmi2" / "Feedthrough.fmu", inputs=[],
+                     outputs=["Int32_output", "String_output"])
+    trace = tmp_path / "run.mcap"
+    result = simulate(Diagram([block], []), 0.01, 0.5, trace=trace)
+    times, messages = _official(trace, "/ft/strings")
+    assert [m.string_output for m in messages] == list(result["ft.String_output"])
+    assert len(set(result["ft.String_output"])) == len(times) == 51
+
+
+def test_a_string_output_cannot_be_connected(tmp_path):
+    block = FmuBlock("ft", FMUS / "fmi2" / "Feedthrough.fmu", inputs=["Int32_input"],
+                     outputs=["Int32_output", "String_output"])
+    sink = SignalBlock("s", {"x": {"kind": "constant", "value": 0.0}})
+    try:
+        with pytest.raises(ValueError, match="'ft.String_output' is a String output: it is "
+                                             "recorded in the trace"):
+            Diagram([block, sink], [("ft.String_output", "ft.Int32_input")])
+    finally:
+        block.close()
+
+
+def test_a_mapping_may_rename_a_string_but_not_scale_it():
+    renamed = FmuBlock("ft", FMUS / "fmi2" / "Feedthrough.fmu", inputs=[], outputs=["serial"],
+                       mapping={"serial": ("String_output", 1.0, 0.0)})
+    try:
+        assert renamed.string_outputs == ["serial"] and renamed.outputs == []
+    finally:
+        renamed.close()
+    with pytest.raises(FmuError, match="the mapping scales the String output 'serial'"):
+        FmuBlock("ft", FMUS / "fmi2" / "Feedthrough.fmu", inputs=[], outputs=["serial"],
+                 mapping={"serial": ("String_output", 2.0, 0.0)})
+
+
+def test_trace_info_export_and_compare_take_text(tmp_path, capsys):
+    trace = tmp_path / "run.mcap"
+    assert main(["run", str(FMUS / "fmi2" / "Feedthrough.fmu"), "--trace", str(trace),
+                 "--start-values", "String_input", TEXT]) == 0
+    capsys.readouterr()
+    assert main(["trace", "info", str(trace)]) == 0
+    assert "      String_output (text)" in capsys.readouterr().out
+    out = tmp_path / "out.csv"
+    assert main(["trace", "export", str(trace), "Feedthrough.String_output",
+                 "Feedthrough.Int32_output", "--csv", str(out)]) == 0
+    with open(out, newline="") as f:
+        assert {r["Feedthrough.String_output"] for r in csv.DictReader(f)} == {TEXT}
+    other = tmp_path / "other.mcap"
+    assert main(["run", str(FMUS / "fmi2" / "Feedthrough.fmu"), "--trace", str(other),
+                 "--start-values", "String_input", "another"]) == 0
+    capsys.readouterr()
+    assert main(["trace", "compare", str(trace), str(other), "--json"]) == 1
+    assert '"name": "Feedthrough.String_output"' in capsys.readouterr().out
