@@ -1,16 +1,16 @@
 """The cost of streaming a run live: the traced C loop with ``--live`` at 60 Hz against the
 traced C loop without it, in one process, ``--repeat`` interleaved rounds, the best of
-each counting.  No client is connected (the SDK then only counts the frames), and one
-round runs with a client subscribed to every channel that reads all it is sent.
+each counting.  No client is connected (the SDK then only counts the frames), and
+``--repeat`` more rounds run with a client subscribed to every channel that reads all it
+is sent, in a process of its own (as a viewer is).
 Target: at most 1.1x.
 
     python benchmarks/live_cost.py [--duration 20] [--repeat 3]
 """
 import argparse
-import asyncio
-import json
+import subprocess
+import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -26,32 +26,48 @@ def one_run(folder, duration, live, client=False):
     def factory(channels):
         stream = LiveStream(channels, system.step_size, 60.0, port=0)
         if client:
-            started["thread"] = threading.Thread(target=_read, args=(stream.port,), daemon=True)
-            started["thread"].start()
-            time.sleep(0.5)  # subscribed before the run starts
+            started["client"] = _client(stream.port)
+            started["subscribed"] = time.perf_counter()
         return stream
     start = time.perf_counter()
     simulate(system.build(), system.step_size, duration, trace=Path(folder) / "run.mcap",
              keep=None, live=factory if live else None)
-    return time.perf_counter() - start - (0.5 if client else 0.0)
+    end = time.perf_counter()
+    if client:
+        started["client"].wait(30)
+        return end - started["subscribed"]  # from the client's subscription on
+    return end - start
 
 
-def _read(port):
-    import websockets
+#: The client, in a process of its own as Foxglove or Lichtblick is (in this process it
+#: would take the GIL from the run for every frame it parses).
+CLIENT = """
+import asyncio, json, sys
+import websockets
 
-    async def read():
-        async with websockets.connect(f"ws://127.0.0.1:{port}",
-                                      subprotocols=["foxglove.sdk.v1"]) as ws:
-            while True:
-                message = await ws.recv()
-                if isinstance(message, str) and json.loads(message)["op"] == "advertise":
-                    channels = json.loads(message)["channels"]
-                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                        {"id": i, "channelId": c["id"]} for i, c in enumerate(channels)]}))
-    try:
-        asyncio.run(read())
-    except Exception:  # noqa: BLE001 - the server stops at the end of the run
-        pass
+async def read(port):
+    async with websockets.connect(f"ws://127.0.0.1:{port}",
+                                  subprotocols=["foxglove.sdk.v1"]) as ws:
+        while True:
+            message = await ws.recv()
+            if isinstance(message, str) and json.loads(message)["op"] == "advertise":
+                channels = json.loads(message)["channels"]
+                await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                    {"id": i, "channelId": c["id"]} for i, c in enumerate(channels)]}))
+                print("subscribed", flush=True)
+try:
+    asyncio.run(read(int(sys.argv[1])))
+except Exception:  # the server stops at the end of the run
+    pass
+"""
+
+
+def _client(port):
+    """The client process, once it has subscribed to every channel."""
+    process = subprocess.Popen([sys.executable, "-c", CLIENT, str(port)], stdout=subprocess.PIPE,
+                               text=True)
+    assert process.stdout.readline().strip() == "subscribed"
+    return process
 
 
 def main():
@@ -66,12 +82,13 @@ def main():
             best["traced"] = min(best["traced"], one_run(folder, args.duration, False))
             best["traced + live"] = min(best["traced + live"],
                                         one_run(folder, args.duration, True))
-        with_client = one_run(folder, args.duration, True, client=True)
+        with_client = min(one_run(folder, args.duration, True, client=True)
+                          for _ in range(args.repeat))
     steps = args.duration / 1e-4
     for name, seconds in best.items():
         print(f"{name:24s} {seconds:7.3f} s  {1e6 * seconds / steps:6.2f} us/step")
     print(f"{'traced + live + client':24s} {with_client:7.3f} s  "
-          f"{1e6 * with_client / steps:6.2f} us/step (one round)")
+          f"{1e6 * with_client / steps:6.2f} us/step")
     print(f"ratio live / traced: {best['traced + live'] / best['traced']:.3f} (target <= 1.1); "
           f"with a client: {with_client / best['traced']:.3f}")
 

@@ -107,10 +107,10 @@ class LiveStream:
             if scene is not None:
                 from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
 
-                from traces.scene import Scene
+                from traces.scene import TOPICS, Scene
                 self._scene = (Scene(scene, channels, 1.0 / (self.every * h)),
-                               FrameTransformsChannel("/tf", context=self._context),
-                               SceneUpdateChannel("/scene", context=self._context))
+                               FrameTransformsChannel(TOPICS[0][0], context=self._context),
+                               SceneUpdateChannel(TOPICS[1][0], context=self._context))
         except BaseException:
             self._server.stop()
             raise

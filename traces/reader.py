@@ -36,6 +36,14 @@ class Channel:
     units: dict = field(default_factory=dict)
     #: why the messages' fields are not read (an encoding no decoder reads), or None
     note: str = None
+    #: the schema's name, e.g. "cosim_msgs/msg/PlantOutputs", "foxglove.SceneUpdate"
+    schema: str = ""
+
+    @property
+    def drawn(self):
+        """Whether this is a Foxglove message for its panels (the 3D scene, transforms:
+        ``foxglove.*``), drawn there rather than plotted field by field."""
+        return self.schema.startswith("foxglove.")
 
     def __post_init__(self):
         # in log-time order, as the official indexed reader gives them, whatever order
@@ -112,9 +120,11 @@ class Trace:
                 return texts, field_name
         return topic, field_name
 
-    def field_names(self):
-        """Every field, named as ``series`` takes it."""
-        return [join_field_name(t, f) for t, c in self.channels.items() for f in c.fields]
+    def field_names(self, drawn=True):
+        """Every field, named as ``series`` takes it; ``drawn=False`` leaves out those of
+        channels drawn by Foxglove's panels (``Channel.drawn``: the 3D scene)."""
+        return [join_field_name(t, f) for t, c in self.channels.items() if drawn or not c.drawn
+                for f in c.fields]
 
 
 def split_field_name(name):
@@ -204,6 +214,7 @@ def read(path, channels=None):
     out = {t: _channel(t, known[t].metadata, names[t], *arrays[t]) for t in flat}
     out.update({t: Channel(t, np.asarray(times[t], dtype=np.int64), note=notes[t])
                 for t in notes})
+    schemas = {t: getattr(found.schemas.get(known[t].schema_id), "name", "") for t in wanted}
     decoded = [t for t in wanted if names[t] is None and t not in notes]
     known_topic = {known[t].topic: t for t in decoded}
     got = ({known[t].topic: decoded_columns(path, found, known[t].topic, *messages[t])
@@ -212,6 +223,8 @@ def read(path, channels=None):
     for topic, (time_ns, fields) in got.items():
         name = known_topic[topic]
         out[name] = _named(name, known[name].metadata, time_ns, fields)
+    for t in wanted:
+        out[t].schema = schemas[t]
     return Trace(path, {t: out[t] for t in wanted}, dict(found.metadata), found.attachments)
 
 

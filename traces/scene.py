@@ -2,8 +2,10 @@
 the link frames and a ``foxglove.SceneUpdate`` with the links, joints, tip, the tip's
 trail and the commanded path.
 
-The geometry comes from the run's own ports and the plant's parameters, named in the
-system file's ``[scene]`` table (``cosim.files.system``): two joint angles [rad], the
+A trace records it at ``rate_hz`` (``SceneFrames``, channels ``TOPICS`` with the
+Foxglove SDK's protobuf schemas); a live run sends it with every frame
+(``traces.live``).  The geometry comes from the run's own ports and the plant's
+parameters, named in the system file's ``[scene]`` table (``cosim.files.system``): two joint angles [rad], the
 link lengths [m] (the FMU's parameters), optionally the tip's position ports and the
 commands (offsets of the tip from where it started).  The frames are ``world`` (joint
 O1 at the origin, x to the right, y up, as the plant's X and Y), ``link1`` (rotated by
@@ -20,14 +22,78 @@ import numpy as np
 TRAIL_S = 2.0
 
 
+#: [Hz] frames of the scene a trace records, unless the [scene] table says ``rate``
+DEFAULT_RATE_HZ = 60.0
+#: The scene's topics, in a trace and live: (topic, the SDK's message class name)
+TOPICS = (("/tf", "FrameTransforms"), ("/scene", "SceneUpdate"))
+
+
 @dataclass(frozen=True)
 class SceneSpec:
     """Which ports drive the scene: ``angles`` (two "block.port"), ``lengths`` [m] (two
-    numbers), optional ``reference`` (two "block.port": the commanded tip offsets [m])."""
+    numbers), optional ``reference`` (two "block.port": the commanded tip offsets [m]),
+    and ``rate_hz``, the frames a trace records."""
 
     angles: tuple
     lengths: tuple
     reference: tuple = ()
+    rate_hz: float = DEFAULT_RATE_HZ
+
+
+def every_steps(rate_hz, h, multiple=1):
+    """Steps between two frames at ``rate_hz`` for a run at step ``h`` [s]: round(1 /
+    (rate h)), at least 1, rounded to a multiple of ``multiple`` (a trace's ``every``, so
+    each frame falls on a recorded step)."""
+    steps = max(1, int(round(1.0 / (rate_hz * h))))
+    return max(multiple, int(round(steps / multiple)) * multiple)
+
+
+def message_channels():
+    """The trace's ``traces.writer.MessageChannel`` of each of ``TOPICS``: protobuf, with
+    the Foxglove SDK's schemas (FileDescriptorSets), as Foxglove's 3D panel reads them."""
+    from foxglove import messages
+
+    from traces.writer import MessageChannel
+    out = []
+    for topic, name in TOPICS:
+        schema = getattr(messages, name).get_schema()
+        out.append(MessageChannel(topic, schema.name, schema.encoding, bytes(schema.data),
+                                  "protobuf", {"topic": topic}))
+    return out
+
+
+class SceneFrames:
+    """The scene's messages for a trace: a frame at every step k that is a multiple of
+    ``every`` (``every_steps``), from the rows the trace records.
+
+    Parameters
+    ----------
+    spec : SceneSpec
+    channels : list of (topic, fields, units)
+        The trace's float64 channels, whose rows ``messages`` takes.
+    h : float
+        The run's step [s].
+    trace_every : int
+        The trace records every trace_every-th step.
+    """
+
+    def __init__(self, spec, channels, h, trace_every=1):
+        self.every = every_steps(spec.rate_hz, h, trace_every)
+        self._scene = Scene(spec, channels, 1.0 / (self.every * h))
+        self._trace_every = trace_every
+
+    def messages(self, time_s, columns, k0):
+        """[FrameTransforms, SceneUpdate] lists of (log time [ns], protobuf bytes) of the
+        frames among recorded rows ``time_s`` [s] (one array per channel in ``columns``),
+        the first of which is step k0."""
+        out = [[], []]
+        for i in range(len(time_s)):
+            if (k0 + i * self._trace_every) % self.every:
+                continue
+            log_time = int(round(float(time_s[i]) * 1e9))
+            for frames, message in zip(out, self._scene.messages(columns, i, log_time)):
+                frames.append((log_time, message.encode()))
+        return out
 
 
 class Scene:

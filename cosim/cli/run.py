@@ -3,7 +3,7 @@
     cosim examples                                  the bundled system files
     cosim run SYSTEM.toml|SYSTEM.ssp [--stop-time T] [--coupling gauss-seidel|jacobi] [--trace out.mcap]
               [--trace-every N] [--trace-channels a,b]
-              [--trace-compression lz4|zstd] [--json]
+              [--trace-compression lz4|zstd] [--no-trace-scene] [--json]
     cosim replay run.mcap --block controller=controller.json [--tol 1e-9] [--json]
 """
 import dataclasses
@@ -72,6 +72,9 @@ def register(sub):
     p.add_argument("--trace-compression", choices=list(COMPRESSORS), default=None,
                    help="chunk compression: lz4 (fast) or zstd (smaller); default: the file's "
                         "[trace] compression, else lz4")
+    p.add_argument("--no-trace-scene", action="store_true",
+                   help="leave the 3D mechanism of the file's [scene] table out of the trace "
+                        "(as [trace] scene = false)")
     p.add_argument("--live", action="store_true",
                    help="stream the run to Foxglove or Lichtblick (Open connection, "
                         "ws://127.0.0.1:PORT) on the trace's channels")
@@ -201,7 +204,8 @@ def cmd_run(args):
                  "--stop-time" if args.stop_time is not None else "stop_time"))
     trace = args.trace or system.trace.get("path")
     unused = [o for o, v in (("--trace-every", args.trace_every), ("--trace-channels",
-              args.trace_channels), ("--trace-compression", args.trace_compression)) if v]
+              args.trace_channels), ("--trace-compression", args.trace_compression),
+              ("--no-trace-scene", args.no_trace_scene)) if v]
     if unused and not trace:
         raise ValueError(f"{', '.join(unused)}: there is no trace to apply them to; give "
                          f"--trace FILE (or a [trace] path in the system file).")
@@ -228,7 +232,9 @@ def cmd_run(args):
                           trace_compression=args.trace_compression
                           or system.trace.get("compression", "lz4"), start_time=begin,
                           live=_live(args, system.step_size,
-                                     system.scene_spec() if args.live else None))
+                                     system.scene_spec() if args.live else None),
+                          scene=system.trace_scene() if trace and not args.no_trace_scene
+                          else None)
         status = 0
     except SimulationStopped as e:
         progress.finish()

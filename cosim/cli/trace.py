@@ -66,6 +66,10 @@ def cmd_info(args):
         span = f"{t[0]:.6g} .. {t[-1]:.6g} s" if t.size else "empty"
         print(f"  {topic}: {t.size} messages, {span}"
               + (f"; fields not read: {channel.note}" if channel.note else ""))
+        if channel.drawn:  # hundreds of leaves, for Foxglove's panels: listed by number
+            print(f"      {channel.schema}: {len(channel.fields)} fields, for Foxglove's 3D "
+                  f"panel (traces.read gives each)")
+            continue
         for name, values in channel.fields.items():
             unit = channel.units.get(name, "")
             print(f"      {name}" + (f" [{unit}]" if unit else "")
@@ -84,7 +88,9 @@ def cmd_info(args):
 
 
 def _fields(trace, names):
-    names = names or trace.field_names()
+    """The fields named, checked; by default every field but those of drawn channels (the
+    3D scene)."""
+    names = names or trace.field_names(drawn=False)
     for n in names:
         trace.series(n)  # fails early with the valid names
     return names

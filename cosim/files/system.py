@@ -101,7 +101,7 @@ class System:
         blocks' parameters, else their FMUs' start values; None without a table."""
         if not self.scene:
             return None
-        from traces.scene import SceneSpec
+        from traces.scene import DEFAULT_RATE_HZ, SceneSpec
         where = f"{self.path}: [scene]"
         lengths = []
         for entry in self.scene["lengths"]:
@@ -116,7 +116,13 @@ class System:
                                  name).start
             lengths.append(float(value))
         return SceneSpec(tuple(self.scene["angles"]), tuple(lengths),
-                         tuple(self.scene.get("reference", ())))
+                         tuple(self.scene.get("reference", ())),
+                         float(self.scene.get("rate", DEFAULT_RATE_HZ)))
+
+    def trace_scene(self):
+        """The SceneSpec a trace of this system records (None: no [scene] table, or
+        ``[trace] scene = false``)."""
+        return self.scene_spec() if self.trace.get("scene", True) else None
 
     def __post_init__(self):
         try:  # the one check of a run's length, whichever file format gave it
@@ -220,9 +226,10 @@ def load_system_file(path):
     trace = data.get("trace", {})
     if not isinstance(trace, dict):
         raise SystemFileError(f"{path}: trace = {trace!r}; the trace options are a table, "
-                              f"[trace], with path, every, channels, compression.")
+                              f"[trace], with path, every, channels, compression, scene.")
     trace = dict(trace)
-    no_unknown_keys(path, "[trace]", trace, {"path", "every", "channels", "compression"})
+    no_unknown_keys(path, "[trace]", trace, {"path", "every", "channels", "compression",
+                                             "scene"})
     if "path" in trace:  # like every path in the file, relative to its folder
         if not isinstance(trace["path"], str) or not trace["path"]:
             raise SystemFileError(f"{path}: [trace] path = {trace['path']!r}; give a file "
@@ -242,7 +249,11 @@ def _scene_table(path, table):
                               f"lengths and reference.")
     if not table:
         return {}
-    no_unknown_keys(path, "[scene]", table, {"angles", "lengths", "reference"})
+    no_unknown_keys(path, "[scene]", table, {"angles", "lengths", "reference", "rate"})
+    rate = table.get("rate", 1.0)  # checked here; its default is traces.scene's
+    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not 0 < rate < 1e6:
+        raise SystemFileError(f"{path}: [scene] rate = {rate!r}; give the frames a trace "
+                              f"records per second [Hz], e.g. 60.")
     for key in ("angles", "lengths", "reference"):
         value = table.get(key, [] if key == "reference" else None)
         if not (isinstance(value, list) and len(value) in ((0, 2) if key == "reference" else (2,))
@@ -382,6 +393,9 @@ def _check_trace_options(path, trace, blocks):
     if compression not in COMPRESSORS:
         raise SystemFileError(f"{path}: [trace] compression = {compression!r}; valid: "
                               f"{', '.join(map(repr, COMPRESSORS))}.")
+    if not isinstance(trace.get("scene", True), bool):
+        raise SystemFileError(f"{path}: [trace] scene = {trace['scene']!r}; give true (record "
+                              f"the [scene] table's 3D mechanism, the default) or false.")
     channels = trace.get("channels")
     if channels is not None:
         unknown = [c for c in channels if c not in blocks] if isinstance(channels, list) else None

@@ -71,7 +71,7 @@ class SimulationStopped(RuntimeError):
 
 def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
              use_native=True, keep="all", trace_every=1, trace_channels=None,
-             trace_compression="lz4", start_time=0.0, live=None):
+             trace_compression="lz4", start_time=0.0, live=None, scene=None):
     """Run ``diagram`` at step ``h`` [s] from ``start_time`` to ``stop_time`` [s].
 
     Parameters
@@ -106,6 +106,9 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
         The blocks whose outputs the trace records (default all).
     trace_compression : str
         The trace's chunk compression, ``"lz4"`` or ``"zstd"`` (``traces.writer``).
+    scene : traces.scene.SceneSpec, optional
+        With a trace, record the mechanism in 3D on ``/tf`` and ``/scene`` at the spec's
+        ``rate_hz`` (``traces.scene.SceneFrames``), from the recorded ports it names.
 
     Returns
     -------
@@ -127,9 +130,10 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
                      [f"{b.name}.{p}" for b in blocks for p in b.string_outputs])
         traced = _traced_blocks(blocks, trace_channels, trace_every)
         stream = live(output_channels(traced)) if live else None
+        frames = _scene_frames(scene, trace, traced, h, trace_every)
         writer = _open_trace(trace, diagram, h, n_steps, traced, trace_every,
                              {"start_time_s": repr(float(start_time)), **(metadata or {})},
-                             trace_compression)
+                             trace_compression, frames)
     except Exception:
         for b in blocks:
             b.close()
@@ -147,8 +151,11 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
         strings = {b: b.texts(k0, k1) for b in texts}  # taken every chunk: none pile up
         if writer:
             every = slice((-k0) % trace_every, None, trace_every)
-            writer.write(time[every], [rows[every, cols] for cols in traced_columns],
-                         strings=[strings[b][every] for b in texts if b in traced])
+            recorded = [rows[every, cols] for cols in traced_columns]
+            writer.write(time[every], recorded,
+                         strings=[strings[b][every] for b in texts if b in traced],
+                         messages=frames.messages(time[every], recorded,
+                                                  k0 + every.start) if frames else None)
         if stream:
             stream.write(time, [rows[:, cols] for cols in traced_columns], k0)
         kept.add(k0, rows, [sum((list(strings[b][i]) for b in texts), [])
@@ -357,15 +364,27 @@ def _traced_blocks(blocks, channels, every):
     return [b for b in blocks if b.name in channels]
 
 
-def _open_trace(path, diagram, h, n_steps, traced, every, metadata, compression):
+def _scene_frames(scene, trace, traced, h, every):
+    """The trace's ``traces.scene.SceneFrames``, or None without a trace or a scene."""
+    if scene is None or trace is None:
+        return None
+    from traces.scene import SceneFrames
+    return SceneFrames(scene, output_channels(traced), h, every)
+
+
+def _open_trace(path, diagram, h, n_steps, traced, every, metadata, compression, frames):
     if path is None:
         return None
+    from traces.scene import message_channels
     from traces.writer import TraceWriter, step_bytes
     _check_disk(path, n_steps // every + 1, step_bytes([len(b.outputs) for b in traced]))
     channels = output_channels(traced)
     options = {"trace_every": str(every), "trace_channels": ", ".join(b.name for b in traced)}
+    if frames:
+        options["scene_every"] = str(frames.every)
     return TraceWriter(path, channels, {**run_metadata(diagram, h), **options, **(metadata or {})},
-                       compression=compression, string_channels=string_channels(traced))
+                       compression=compression, string_channels=string_channels(traced),
+                       message_channels=message_channels() if frames else ())
 
 
 def run_metadata(diagram, h):

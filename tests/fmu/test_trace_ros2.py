@@ -29,11 +29,14 @@ HOSTILE = ["X", "x", "q[1]", "tipAccel.n", "Y__z_", "_a", "9lives", "ÄÖ"]
 
 def decoded(path):
     """{ROS topic: (schema name, channel metadata, [(log_time, message)])} through
-    mcap_ros2's decoder."""
+    mcap_ros2's decoder, of every ROS 2 channel (the protobuf 3D scene aside: its own test
+    is tests/integration/test_trace_scene.py)."""
     out = {}
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[mcap_ros2_decoder.DecoderFactory()])
-        for schema, channel, message, ros in reader.iter_decoded_messages():
+        ros2 = [c.topic for c in reader.get_summary().channels.values()
+                if c.message_encoding == "cdr"]
+        for schema, channel, message, ros in reader.iter_decoded_messages(topics=ros2):
             out.setdefault(channel.topic, (schema.name, channel.metadata, []))[2].append(
                 (message.log_time, ros))
     return out
@@ -43,7 +46,7 @@ def check_decodes_as_read(path):
     """Every decoded value equals, bit for bit, what ``traces.read`` gives under the
     original names; every name follows the ROS 2 rules."""
     trace, messages = read(path), decoded(path)
-    assert len(messages) == len(trace.channels)
+    assert len(messages) == len([c for c in trace.channels.values() if not c.drawn])
     for ros_topic, (schema, metadata, rows) in messages.items():
         assert MESSAGE_TYPE.match(schema), schema
         assert TOPIC.match(ros_topic), ros_topic

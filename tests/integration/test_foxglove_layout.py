@@ -39,7 +39,8 @@ def test_every_message_path_of_the_layout_is_in_a_trace(tmp_path):
     with open(trace, "rb") as f:
         summary = make_reader(f).get_summary()
     fields = {c.topic: summary.schemas[c.schema_id].data.decode().split()[1::2]
-              for c in summary.channels.values()}
+              for c in summary.channels.values() if c.message_encoding == "cdr"}
+    assert {"/tf", "/scene"} <= {c.topic for c in summary.channels.values()}  # the 3D panel's
     layout = json.loads(SHIPPED.read_text())
     found = paths(layout["content"])
     assert len(found) == 8

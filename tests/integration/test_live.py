@@ -21,6 +21,8 @@ from cosim.master.simulator import simulate
 from traces.live import LiveStream
 from traces.reader import read
 
+from support.scene import tip_of
+
 websockets = pytest.importorskip("websockets")
 H = 1e-4
 MESSAGE_DATA = 0x01  # the server's binary opcode of a message
@@ -129,22 +131,14 @@ def test_cosim_run_live_reports_what_it_streamed(capsys):
     assert sent + (int(dropped[1]) if dropped else 0) == 11  # 0.5 s at 20 Hz, both ends
 
 
-def rotation_z(quaternion):
-    """The angle [rad] of a rotation about z, from its quaternion (x = y = 0)."""
-    assert quaternion.x == 0.0 and quaternion.y == 0.0
-    return 2.0 * np.arctan2(quaternion.z, quaternion.w)
-
-
 def test_the_3d_scene_decodes_with_foxglove_s_schemas_and_puts_the_tip_at_x_y(tmp_path):
     """/tf and /scene of a live run, decoded with the official protobuf schemas
     (foxglove-schemas-protobuf): the link frames' chain (rotation theta1; translation a1,
     rotation theta2; then a2 along link 2) and the tip sphere land on the FMU's own X, Y
     at that instant, to 1e-12 m."""
-    from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
-    from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
     trace, report, got = live_run(tmp_path, 2.0, client=reader, scene=True)
     plant = read(trace)["/plant/outputs"]
-    a1, a2 = 1.0, 0.5  # the bundled linkage's a1, a2
+    a1, a2 = load_system(resolve_system("linkage_closed_loop")).scene_spec().lengths
     checked = 0
     for channel, log_time, payload in got:
         if channel["topic"] not in ("/tf", "/scene"):
@@ -152,19 +146,7 @@ def test_the_3d_scene_decodes_with_foxglove_s_schemas_and_puts_the_tip_at_x_y(tm
         assert channel["encoding"] == "protobuf"
         row = int(np.argmin(np.abs(plant.time - log_time * 1e-9)))
         X, Y = plant["X"][row], plant["Y"][row]
-        if channel["topic"] == "/tf":
-            tf = FrameTransforms.FromString(payload).transforms
-            assert [(t.parent_frame_id, t.child_frame_id) for t in tf] == [
-                ("world", "link1"), ("link1", "link2")]
-            th1, th2 = rotation_z(tf[0].rotation), rotation_z(tf[1].rotation)
-            assert tf[1].translation.x == a1
-            x = tf[1].translation.x * np.cos(th1) + a2 * np.cos(th1 + th2)
-            y = tf[1].translation.x * np.sin(th1) + a2 * np.sin(th1 + th2)
-        else:
-            entities = {e.id: e for e in SceneUpdate.FromString(payload).entities}
-            assert {"link1", "link2", "tip", "trail", "command"} <= set(entities)
-            tip = entities["tip"].spheres[0].pose.position
-            x, y = tip.x, tip.y
+        x, y = tip_of(channel["topic"], payload, a1, a2)
         assert abs(x - X) <= 1e-12 and abs(y - Y) <= 1e-12, (x - X, y - Y)
         checked += 1
     assert checked >= report.frames  # both channels, half the frames or more
