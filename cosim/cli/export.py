@@ -2,6 +2,7 @@
 FMI toolchains.
 
     cosim export-controller controller.json -o LqgController.fmu [--rotation]
+                            [--fmi-version 3 [--clocked]]
     cosim export-ssp SYSTEM.toml|SYSTEM.ssp -o SYSTEM.ssp
 """
 import sys
@@ -20,6 +21,9 @@ def register(subparsers):
     p.add_argument("--fmi-version", type=int, choices=[2, 3], default=2,
                    help="the FMU's FMI version: 2 (default) or 3, Co-Simulation, from the same "
                         "C")
+    p.add_argument("--clocked", action="store_true",
+                   help="FMI 3.0: sample at the ticks of a periodic input clock at the sample "
+                        "time, in Event Mode (needs a master with clocks)")
     p.add_argument("--rotation", action="store_true",
                    help="build the accelerometer rotation (6.14) in: the inputs y_acc1, y_acc2 "
                         "become TwoBarLinkage's acc_n, acc_t, theta1, theta2")
@@ -40,14 +44,15 @@ def run(args):
     start = time.perf_counter()
     try:
         result = export(args.controller, args.output, rotation=args.rotation,
-                        fmi_version=args.fmi_version)
+                        fmi_version=args.fmi_version, clocked=args.clocked)
     except RuntimeError as e:  # the compiler failed, or an unsupported platform
         print(f"cosim export-controller: error: {e}", file=sys.stderr)
         return 2
     for warning in result.warnings:
         print(f"cosim: warning: {warning}", file=sys.stderr)
     print(f"{result.path}: {result.model_identifier}, FMI {args.fmi_version}.0 "
-          f"Co-Simulation, {result.n_states} states, sample time "
+          f"Co-Simulation{' with a sample clock' if args.clocked else ''}, "
+          f"{result.n_states} states, sample time "
           f"{result.ts:g} s, built in {time.perf_counter() - start:.2f} s\n"
           f"  inputs:  {', '.join(result.inputs)}\n  outputs: {', '.join(result.outputs)}")
     return 0

@@ -241,11 +241,14 @@ class FmuBlockBase(Block):
         self.mapping = {port: tuple(m) for port, m in (mapping or {}).items()}
         self.instance = self._open(path, name)
         md = self.instance.md
+        # by default every scalar that can be a port (a String output is recorded as text);
+        # a clock is the master's to tick, not a signal
         inputs = inputs if inputs is not None else [
-            v.name for v in md.modelVariables if v.causality == "input"]
+            v.name for v in md.modelVariables if v.causality == "input" and not v.dimensions
+            and v.type not in ("Binary", "Clock", "String")]
         outputs = outputs if outputs is not None else [
             v.name for v in md.modelVariables if v.causality == "output" and not v.dimensions
-            and v.type != "Binary" and v.type != "Clock"]
+            and v.type not in ("Binary", "Clock")]
         try:
             texts = [p for p in outputs if self._is_string(md, p, name)]
         except FmuError:

@@ -202,12 +202,14 @@ def controller_header(controller, rotation, description):
     return text
 
 
-def _config_header(sources, identifier, guid, sample_time, feedthrough):
+def _config_header(sources, identifier, guid, sample_time, feedthrough, clocked=False):
     text = (sources / "config.h.in").read_text()
     text = text.replace("@MODEL@", identifier).replace("@MODEL_GUID@", guid)
     text += f"#define SAMPLE_TIME {float(sample_time)!r} /* s */\n"
     if not feedthrough:
         text += "#define NO_DIRECT_FEEDTHROUGH /* the outputs depend on the states only */\n"
+    if clocked:
+        text += "#define SAMPLE_CLOCK /* sampled at the ticks of an input clock (model.h) */\n"
     return text
 
 
@@ -278,7 +280,8 @@ def _check_output(output):
     return output
 
 
-def build_sampled_fmu(model_files, output, sample_time, feedthrough, fmi_version=2):
+def build_sampled_fmu(model_files, output, sample_time, feedthrough, fmi_version=2,
+                      clocked=False):
     """Compile a sampled-data model on the shared glue into the FMU ``output``.
 
     Parameters
@@ -293,6 +296,9 @@ def build_sampled_fmu(model_files, output, sample_time, feedthrough, fmi_version
         Whether the outputs depend directly on the inputs.
     fmi_version : int
         2 (FMI 2.0) or 3 (FMI 3.0), Co-Simulation either way.
+    clocked : bool
+        FMI 3.0 only: sample at the ticks of a periodic input clock at ``sample_time``,
+        in Event Mode (SAMPLE_CLOCK, fmu/glue/model.h).
 
     Returns
     -------
@@ -302,6 +308,8 @@ def build_sampled_fmu(model_files, output, sample_time, feedthrough, fmi_version
     output = _check_output(output)
     if fmi_version not in FMI_VERSIONS:
         raise ValueError(f"fmi_version = {fmi_version!r}; valid: 2, 3.")
+    if clocked and fmi_version != 3:
+        raise ValueError("--clocked needs --fmi-version 3: FMI 2.0 has no clocks.")
     identifier = output.stem
     sources, headers, cc = source_folder(), fmi_headers(), compiler()
     folder, suffix = _platform(fmi_version)
@@ -316,7 +324,7 @@ def build_sampled_fmu(model_files, output, sample_time, feedthrough, fmi_version
         for name, text in model_files.items():
             (src / name).write_text(text)
         (src / "config.h").write_text(
-            _config_header(sources, identifier, guid, sample_time, feedthrough))
+            _config_header(sources, identifier, guid, sample_time, feedthrough, clocked))
         key = _digest(src, cc, fmi_version)
         if key not in _BUILT:
             _compile_stage(stage, cc, headers, Path(tmp), folder, identifier + suffix,
@@ -328,7 +336,7 @@ def build_sampled_fmu(model_files, output, sample_time, feedthrough, fmi_version
     return guid
 
 
-def export(controller, output, rotation=False, fmi_version=2):
+def export(controller, output, rotation=False, fmi_version=2, clocked=False):
     """Compile ``controller`` into the FMU file ``output``.
 
     Parameters
@@ -341,6 +349,11 @@ def export(controller, output, rotation=False, fmi_version=2):
         Build (6.14) in: the inputs y_acc1, y_acc2 become acc_n, acc_t, theta1, theta2.
     fmi_version : int
         2 (FMI 2.0, default) or 3 (FMI 3.0): the same C, the same bits.
+    clocked : bool
+        FMI 3.0: sample at the ticks of a periodic input clock at the sample time, in
+        Event Mode, so the sample is taken as the master ticks the clock (after the
+        plant's output at t_k, before the tick's torque acts: the 'jacobi' sampling, in
+        any master with clocks) rather than as its coupling sets inputs.
 
     Returns
     -------
@@ -357,7 +370,8 @@ def export(controller, output, rotation=False, fmi_version=2):
     description = (
         f"Discrete controller from {source_name}: {controller.n_states} states, sample time "
         f"{controller.ts:g} s, '{controller.timing}' timing"
-        + (" (for Jacobi masters)" if controller.timing == "delayed" else
+        + (", sampled at the ticks of its input clock" if clocked else
+           " (for Jacobi masters)" if controller.timing == "delayed" else
            " (for Gauss-Seidel masters only)")
         + (", input offset " + ", ".join(f"{x:.6g}" for x in controller.input_offset)
            if np.any(controller.input_offset) else "")
@@ -366,11 +380,11 @@ def export(controller, output, rotation=False, fmi_version=2):
     header = controller_header(controller, rotation, description)
     guid = build_sampled_fmu({"model.c": model_c, "controller.h": header}, output,
                              controller.ts, feedthrough=bool(np.any(controller.D)),
-                             fmi_version=fmi_version)
+                             fmi_version=fmi_version, clocked=clocked)
     inputs, _ = fmu_ports(controller, rotation)
     return Exported(output, output.stem, guid, [n for n, _, _ in inputs],
                     list(controller.outputs), controller.n_states, controller.ts,
-                    master_warnings(controller, source_name))
+                    master_warnings(controller, source_name, clocked))
 
 
 #: Which masters couple so, and the design timing that fits them.
@@ -383,14 +397,24 @@ _COUPLING_HINTS = {"jacobi": "libcosim, ecos and FMPy couple so; `cosim design -
                                             "--rotation to keep it 1 step old."}
 
 
-def master_warnings(controller, source_name):
+def master_warnings(controller, source_name, clocked=False):
     """Where the FMU's design timing does not fit a master's coupling, with the numbers of
     the design's own analysis (its robustness report) where the file holds one.
 
     A 'paper' design samples y(k) after the plant's step, as Gauss-Seidel masters (ours,
-    OMSimulator) couple; libcosim, ecos and FMPy couple Jacobi-style, a sample older."""
+    OMSimulator) couple; libcosim, ecos and FMPy couple Jacobi-style, a sample older.
+    A clocked FMU samples as Jacobi coupling does in every master, so only that
+    sampling counts."""
     report = robustness_report.of(controller, source_name)
-    unstable = {c: v for c, v in (report.couplings.items() if report else ()) if not v.stable}
+    unstable = {c: v for c, v in (report.couplings.items() if report else ()) if not v.stable
+                and (not clocked or c == "jacobi")}
+    if clocked and (unstable or controller.timing == "paper"):
+        return [f"{source_name}: the clock samples y(k) before the tick's torque acts (the "
+                f"'jacobi' sampling), which its '{controller.timing}' design "
+                + ("finds UNSTABLE" if unstable else "does not assume")
+                + "; `cosim design --timing delayed` fits it."]
+    if clocked:
+        return []
     out = [f"{source_name}: its design analysis finds the loop UNSTABLE under {coupling} "
            f"coupling (rho(A_cl) = {verdict.closed_loop_spectral_radius:.4g}); "
            + _COUPLING_HINTS[coupling] for coupling, verdict in unstable.items()]

@@ -12,16 +12,28 @@ offset``), units and error messages.  The differences are FMI's own:
   (``terminateSimulation``, a clean end of the run) or report a step cut short
   (``earlyReturn``, an error: the master needs every full step).
 
-The instance is created without Event Mode and without early return, so an
-FMU handles its events inside ``fmi3DoStep``; ``eventHandlingNeeded`` is then
-only information and is not acted upon.  Clocks, intermediate update, array
-ports and Model Exchange / Scheduled Execution are not supported.
+The instance is created without early return, and without Event Mode unless the FMU
+has input clocks, so an FMU handles its events inside ``fmi3DoStep``;
+``eventHandlingNeeded`` is then only information and is not acted upon.
+
+**Clocks.** An FMU with periodic input clocks (``intervalVariability`` constant or
+fixed, e.g. ``cosim export-controller --fmi-version 3 --clocked``) is instantiated with
+Event Mode.  At each tick, t_0 + n T with T a whole number of master steps, its output
+op enters Event Mode (after initialization it is there already), activates the ticking
+clocks (``fmi3SetClock``), calls ``fmi3UpdateDiscreteStates`` until the FMU needs no
+more, enters Step Mode, then reads the outputs; an event the FMU asked for in its last
+step (``eventHandlingNeeded``) is handled the same way.  Its inputs are copied before
+that under either coupling (``samples_at_output``).  Output clocks, clocks with
+changing or countdown intervals, clocked variables as ports, intermediate update,
+array ports and Model Exchange / Scheduled Execution are not supported.
 
 ``cosim.master.native`` does not know this block, so a diagram with one runs in the
 Python loop.
 """
 import ctypes
 import shutil
+import zipfile
+from xml.etree import ElementTree
 
 import fmpy
 from fmpy.fmi3 import FMU3Model, FMU3Slave
@@ -31,6 +43,8 @@ from .base import FmuError, FmuLog, InstanceBase, load_binary, read_fmu, start_v
 from .errors import FmuTerminated, end_message, reached
 
 _STATUS = ["fmi3OK", "fmi3Warning", "fmi3Discard", "fmi3Error", "fmi3Fatal"]
+#: passes of fmi3UpdateDiscreteStates one event may take before the run stops
+_MAX_EVENT_ITERATIONS = 100
 
 #: FMI 3.0 types a start value can be given for, and fmpy's setter for each
 _SETTERS = {t: f"set{t}" for t in ("Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16",
@@ -42,6 +56,22 @@ _TYPED_PORTS = {t: t for t in ("Float32", "Int8", "UInt8", "Int16", "UInt16", "I
 _TYPED_PORTS["Enumeration"] = "Int64"
 #: every FMI 3.0 port type through fmpy's calls (a Model Exchange block's ports)
 _FLOAT64_AND_TYPED = {"Float64": "Float64", **_TYPED_PORTS}
+
+
+def input_clocks(path, md):
+    """[{"name", "valueReference", "intervalVariability", "intervalDecimal",
+    "shiftDecimal"}] of the FMU's input clocks, from its model description (fmpy does not
+    keep the interval)."""
+    names = {v.name for v in md.modelVariables if v.type == "Clock" and v.causality == "input"}
+    if not names:
+        return []
+    with zipfile.ZipFile(path) as z:
+        root = ElementTree.fromstring(z.read("modelDescription.xml"))
+    return [{"name": c.get("name"), "valueReference": int(c.get("valueReference")),
+             "intervalVariability": c.get("intervalVariability"),
+             "intervalDecimal": float(c.get("intervalDecimal", "nan")),
+             "shiftDecimal": float(c.get("shiftDecimal", "0"))}
+            for c in root.iter("Clock") if c.get("name") in names]
 
 
 class Fmu3Log(FmuLog):
@@ -73,6 +103,9 @@ class Instance3(InstanceBase):
 
     def __init__(self, path, instance_name=None, interface="CoSimulation"):
         self.md = read_fmu(path, versions=("3.0",))
+        #: the input clocks' attributes (``input_clocks``); with any, a Co-Simulation
+        #: instance uses Event Mode
+        self.input_clocks = input_clocks(path, self.md)
         offered = {"CoSimulation": self.md.coSimulation,
                    "ModelExchange": self.md.modelExchange}[interface]
         if offered is None:
@@ -85,9 +118,10 @@ class Instance3(InstanceBase):
             if interface == "ModelExchange":
                 self.fmu.instantiate(loggingOn=False, logMessage=self.log.message)
             else:
-                # No Event Mode and no early return: the FMU steps on its own between
-                # communication points, which is what a fixed-step master needs.
-                self.fmu.instantiate(loggingOn=False, eventModeUsed=False,
+                # No early return, and no Event Mode but for the ticks of input clocks: the
+                # FMU steps on its own between communication points, which is what a
+                # fixed-step master needs.
+                self.fmu.instantiate(loggingOn=False, eventModeUsed=bool(self.input_clocks),
                                      earlyReturnAllowed=False, logMessage=self.log.message)
         except Exception:
             self.fmu.freeLibrary()
@@ -114,7 +148,8 @@ class Instance3(InstanceBase):
                 getattr(self.fmu, _SETTERS[v.type])([v.valueReference], [value])
 
     def initialize(self, values=None, start_time=0.0):
-        """Set start values, then enter and exit Initialization Mode (into Step Mode)."""
+        """Set start values, then enter and exit Initialization Mode (into Step Mode, or,
+        with input clocks, into Event Mode)."""
         self.set(values or {})
         with self.errors("initialization (check the parameters named in the log)"):
             self.fmu.enterInitializationMode(startTime=start_time)
@@ -196,10 +231,37 @@ class Fmu3Block(FmuBlockBase):
     def initialize(self, h, n_steps, start_time=0.0):
         self._h, self._t0 = h, start_time
         self._step_size.value = h
+        self._ticks = self._tick_steps(h)
         try:
             self.instance.initialize(self.start_values, start_time=start_time)
         except FmuError as e:
             raise FmuError(f"{self.name}: {e}") from None
+        self._in_event_mode, self._ticked = bool(self._ticks), None
+
+    @property
+    def samples_at_output(self):
+        """A clocked FMU samples its inputs at its tick, in its output op."""
+        return bool(self.instance.input_clocks)
+
+    def _tick_steps(self, h):
+        """{clock value reference: master steps between its ticks}, each a whole number."""
+        steps = {}
+        for clock in self.instance.input_clocks:
+            name, interval = clock["name"], clock["intervalDecimal"]
+            if (clock["intervalVariability"] not in ("constant", "fixed")
+                    or not interval > 0 or clock["shiftDecimal"] != 0):
+                raise FmuError(f"{self.name}: input clock '{name}' has intervalVariability "
+                               f"= {clock['intervalVariability']!r}, intervalDecimal = "
+                               f"{interval!r} s, shiftDecimal = {clock['shiftDecimal']!r} s; "
+                               f"only periodic input clocks (constant or fixed, an "
+                               f"intervalDecimal > 0, no shift) are supported.")
+            n = round(interval / h)
+            if n < 1 or abs(n * h - interval) > 1e-9 * interval:
+                raise FmuError(f"{self.name}: input clock '{name}' ticks every {interval:.17g} "
+                               f"s, which is not a whole number of master steps of {h:.17g} "
+                               f"s; give a step that divides it.")
+            steps[clock["valueReference"]] = n
+        return steps
 
     def _fail(self, what, k, status):
         name = _STATUS[status] if 0 <= status < len(_STATUS) else f"status {status}"
@@ -214,7 +276,43 @@ class Fmu3Block(FmuBlockBase):
         program.call(self._write_inputs)
 
     def _read_ops(self, program):
+        if self.instance.input_clocks:
+            program.call(self._tick)
         program.call(self._read_outputs)
+
+    def _tick(self, k):
+        """At step k: the Event Mode of the clocks ticking at t_k (module docstring), or of
+        an event the last step asked for; once per step, as the initial program reads the
+        outputs of step 0 too."""
+        ticking = [vr for vr, n in self._ticks.items() if k % n == 0]
+        if self._ticked == k or not (ticking or self._event.value):
+            return
+        self._ticked, self._event.value = k, False
+        fmu = self.instance.fmu
+        try:
+            if not self._in_event_mode:
+                fmu.enterEventMode()
+            if ticking:
+                fmu.setClock(ticking, [True] * len(ticking))
+            for _ in range(_MAX_EVENT_ITERATIONS):
+                more, terminate, *_ = fmu.updateDiscreteStates()
+                if terminate:
+                    raise FmuTerminated(end_message(
+                        self.name, "fmi3UpdateDiscreteStates' terminateSimulation",
+                        self._time(k), self._time(k), True), reached_end=False)
+                if not more:
+                    break
+            else:
+                self._stop(f"fmi3UpdateDiscreteStates at t = {self._time(k):.6g} s still "
+                           f"needed updates after {_MAX_EVENT_ITERATIONS} passes")
+            fmu.enterStepMode()
+        except FmuTerminated:
+            raise
+        except FmuError:
+            raise
+        except Exception as e:  # fmpy raises FMICallException, carrying the status
+            self._fail("the Event Mode of a clock tick", k, getattr(e, "status", 3))
+        self._in_event_mode = False
 
     def _step_ops(self, program):
         program.call(self._step_fmu)

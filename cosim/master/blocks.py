@@ -40,6 +40,9 @@ class Block:
 
     #: whether ``output`` reads ``u`` (a direct feedthrough path)
     feedthrough = True
+    #: whether the output samples the step's inputs under either coupling (a clocked
+    #: FMU's tick): its inputs are copied just before its output, under Jacobi too
+    samples_at_output = False
     #: names of text outputs (an FMU's String outputs): recorded in the trace, one row of
     #: str per step (``texts``), but not ports, as the port buffers hold float64
     string_outputs = ()

@@ -13,6 +13,11 @@ sees the outputs of the blocks feeding it:
   the inputs of step k copied, so an FMU's output at t_k still carries the
   previous input through its feedthrough.  There are no algebraic loops.
 
+A block that samples at its output (``samples_at_output``: a clocked FMI 3.0 FMU, whose
+tick takes the inputs of t_k) gets its inputs just before its output under either
+coupling; under Jacobi it then samples its feeders' outputs at t_k before its own output
+acts on them, as a master with clocks does at a tick.
+
 ``schedule`` is the one definition of a step; ``cosim.master.program`` lays it out as
 ops, which both executors (Python and ``cosim.master.native``) run.  Before step 0,
 under Jacobi coupling, ``cosim.master.program.initial_program`` sets the inputs of
@@ -80,7 +85,7 @@ class Diagram:
             raise ValueError(f"Unconnected inputs: {', '.join(missing)}. Connect each to an "
                              "output, e.g. a SignalBlock with a 'constant' signal.")
         for b in blocks:
-            b.inputs_early = b.feedthrough and coupling == "gauss-seidel"
+            b.inputs_early = (b.feedthrough and coupling == "gauss-seidel") or b.samples_at_output
         self.order = self._evaluation_order()
         self.schedule = self._schedule()
 
@@ -122,9 +127,14 @@ class Diagram:
                 return
             if block in visiting:
                 cycle = visiting[visiting.index(block):] + [block]
+                clocked = [b.name for b in cycle if b.samples_at_output]
                 raise ValueError("Algebraic loop (a cycle of direct-feedthrough ports): "
                                  + " -> ".join(b.name for b in cycle)
-                                 + ". Make one block in it strictly proper (D = 0).")
+                                 + ". Make one block in it strictly proper (D = 0)."
+                                 + (f" {clocked[0]} samples its inputs at its clock's tick, "
+                                    f"before its output acts, so its feeders' outputs must not "
+                                    f"wait for it: use coupling = \"jacobi\"." if clocked
+                                    else ""))
             visiting.append(block)
             for src in self.feeders(block):
                 visit(src)

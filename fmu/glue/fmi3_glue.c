@@ -3,8 +3,10 @@
  * FMU (fmi2_glue.c) and its FMI 3.0 FMU.
  *
  * Supported: Float64, Int32 and Boolean scalars, FMU state get/set, and
- * fmi3DoStep without Event Mode, early return or intermediate updates (the
- * model has no events, so a step always reaches its end).  Model Exchange and
+ * fmi3DoStep without early return or intermediate updates (a step always reaches
+ * its end).  Event Mode only for a model with a sample clock (SAMPLE_CLOCK, model.h):
+ * fmi3EnterEventMode, fmi3SetClock on its clock, fmi3UpdateDiscreteStates (the
+ * tick's sample), fmi3EnterStepMode and fmi3GetIntervalDecimal.  Model Exchange and
  * Scheduled Execution are not offered.  Every other function exists, since
  * importers such as fmpy bind them all, and logs and returns fmi3Error.
  */
@@ -17,12 +19,19 @@ const char *const STATE_NAMES[7] = {"Instantiated", "InitializationMode", "Event
 /* ----------------------------------------- the states each function is allowed in */
 
 #define ANY_STATE (ANY_STATE_BUT_ERROR | STATE_ERROR)
-#define SETTABLE (STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEP_COMPLETE)
+#ifdef SAMPLE_CLOCK
+/* the value reference of the sample clock, after the variables and 'time' */
+#define VR_CLOCK (MODEL_N_VARS + 1)
+#define STEP_OR_EVENT (STATE_STEP_COMPLETE | STATE_EVENT)
+#else
+#define STEP_OR_EVENT STATE_STEP_COMPLETE /* no Event Mode */
+#endif
+#define SETTABLE (STATE_INSTANTIATED | STATE_INITIALIZATION | STEP_OR_EVENT)
 
 #define MASK_fmi3SetDebugLogging ANY_STATE_BUT_ERROR
 #define MASK_fmi3EnterInitializationMode STATE_INSTANTIATED
 #define MASK_fmi3ExitInitializationMode STATE_INITIALIZATION
-#define MASK_fmi3Terminate (STATE_STEP_COMPLETE | STATE_ERROR) /* Error: see terminate() */
+#define MASK_fmi3Terminate (STEP_OR_EVENT | STATE_ERROR) /* Error: see terminate() */
 #define MASK_fmi3Reset ANY_STATE
 #define MASK_fmi3GetFloat64 ANY_STATE_BUT_ERROR
 #define MASK_fmi3GetInt32 ANY_STATE_BUT_ERROR
@@ -34,6 +43,11 @@ const char *const STATE_NAMES[7] = {"Instantiated", "InitializationMode", "Event
 #define MASK_fmi3SetFMUState ANY_STATE_BUT_ERROR
 #define MASK_fmi3FreeFMUState ANY_STATE
 #define MASK_fmi3DoStep STATE_STEP_COMPLETE /* every instance is Co-Simulation */
+#define MASK_fmi3EnterEventMode STATE_STEP_COMPLETE
+#define MASK_fmi3SetClock STATE_EVENT
+#define MASK_fmi3UpdateDiscreteStates STATE_EVENT
+#define MASK_fmi3EnterStepMode STATE_EVENT
+#define MASK_fmi3GetIntervalDecimal (STATE_INITIALIZATION | STEP_OR_EVENT)
 /* the types the model has no variables of: an empty access succeeds where any would */
 #define MASK_NO_VARIABLES ANY_STATE_BUT_ERROR
 
@@ -62,6 +76,16 @@ fmi3Instance fmi3InstantiateCoSimulation(
     (void)resourcePath, (void)visible, (void)earlyReturnAllowed;
     (void)requiredIntermediateVariables, (void)nRequiredIntermediateVariables;
     (void)intermediateUpdate; /* a step never stops inside, so there is nothing to update */
+#ifdef SAMPLE_CLOCK
+    if (!eventModeUsed) {
+        if (logMessage)
+            logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                       "fmi3InstantiateCoSimulation: " MODEL_IDENTIFIER " samples at the "
+                       "ticks of its clock, in Event Mode; instantiate with eventModeUsed = "
+                       "true (for a master without clocks, export it without --clocked).");
+        return NULL;
+    }
+#else
     if (eventModeUsed) {
         if (logMessage)
             logMessage(instanceEnvironment, fmi3Error, "logStatusError",
@@ -69,6 +93,7 @@ fmi3Instance fmi3InstantiateCoSimulation(
                        "(hasEventMode=\"false\"); instantiate with eventModeUsed = false.");
         return NULL;
     }
+#endif
     return instance_new("fmi3InstantiateCoSimulation", instanceName, instantiationToken,
                         CO_SIMULATION, loggingOn, log_message, (void (*)(void))logMessage,
                         instanceEnvironment);
@@ -129,7 +154,11 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     BEGIN(fmi3ExitInitializationMode);
-    return (fmi3Status)exit_initialization(comp, "fmi3ExitInitializationMode");
+    const Status status = exit_initialization(comp, "fmi3ExitInitializationMode");
+#ifdef SAMPLE_CLOCK /* with eventModeUsed, Co-Simulation starts in Event Mode (FMI 3.0, 4.3) */
+    if (status <= STATUS_WARNING) comp->state = STATE_EVENT;
+#endif
+    return (fmi3Status)status;
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance) {
@@ -235,6 +264,79 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     return (fmi3Status)status;
 }
 
+#ifdef SAMPLE_CLOCK
+/* ----------------------------------------------------- Event Mode, the clock */
+
+fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
+    BEGIN(fmi3EnterEventMode);
+    comp->state = STATE_EVENT;
+    return fmi3OK;
+}
+
+/* The model's one clock is its sample clock: any other value reference is refused. */
+static int not_the_clock(ModelInstance *comp, const char *function, fmi3ValueReference vr) {
+    if (vr == (fmi3ValueReference)VR_CLOCK) return 0;
+    log_error(comp, "%s: value reference %u is not a clock; the sample clock of "
+              MODEL_IDENTIFIER " is %d.", function, vr, VR_CLOCK);
+    return 1;
+}
+
+/* The clock alone is settable, active (a tick) or not. */
+fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                        const fmi3Clock values[]) {
+    BEGIN(fmi3SetClock);
+    for (size_t i = 0; i < nvr; i++) {
+        if (not_the_clock(comp, "fmi3SetClock", vr[i])) return fmi3Error;
+        comp->clock_active = values[i];
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
+                                    fmi3Boolean *terminateSimulation,
+                                    fmi3Boolean *nominalsOfContinuousStatesChanged,
+                                    fmi3Boolean *valuesOfContinuousStatesChanged,
+                                    fmi3Boolean *nextEventTimeDefined, fmi3Float64 *nextEventTime) {
+    BEGIN(fmi3UpdateDiscreteStates);
+    Status status = STATUS_OK;
+    if (comp->clock_active) status = sample_tick(comp, "fmi3UpdateDiscreteStates");
+    comp->clock_active = 0; /* a tick samples once */
+    /* one pass settles it; the input clock's ticks are the master's to schedule */
+    if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = fmi3False;
+    if (terminateSimulation) *terminateSimulation = fmi3False;
+    if (nominalsOfContinuousStatesChanged) *nominalsOfContinuousStatesChanged = fmi3False;
+    if (valuesOfContinuousStatesChanged) *valuesOfContinuousStatesChanged = fmi3False;
+    if (nextEventTimeDefined) *nextEventTimeDefined = fmi3False;
+    if (nextEventTime) *nextEventTime = 0.0;
+    return (fmi3Status)status;
+}
+
+fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
+    BEGIN(fmi3EnterStepMode);
+    if (comp->clock_active) {
+        log_error(comp, "fmi3EnterStepMode at t = %.17g s: the sample clock is active but "
+                  "fmi3UpdateDiscreteStates was not called, so the tick was not sampled.",
+                  comp->time);
+        return (fmi3Status)fail(comp);
+    }
+    comp->state = STATE_STEP_COMPLETE;
+    return fmi3OK;
+}
+
+/* The clock's interval is constant, SAMPLE_TIME, as the model description says. */
+fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
+                                  size_t nvr, fmi3Float64 intervals[],
+                                  fmi3IntervalQualifier qualifiers[]) {
+    BEGIN(fmi3GetIntervalDecimal);
+    for (size_t i = 0; i < nvr; i++) {
+        if (not_the_clock(comp, "fmi3GetIntervalDecimal", vr[i])) return fmi3Error;
+        intervals[i] = SAMPLE_TIME;
+        qualifiers[i] = fmi3IntervalUnchanged;
+    }
+    return fmi3OK;
+}
+#endif
+
 /* ------------------------------------------------------------ not offered */
 
 static fmi3Status unsupported(fmi3Instance instance, const char *function) {
@@ -257,8 +359,12 @@ UNSUPPORTED(fmi3GetBinary, const fmi3ValueReference vr[], size_t nvr, size_t siz
 UNSUPPORTED(fmi3SetBinary, const fmi3ValueReference vr[], size_t nvr, const size_t sizes[],
             const fmi3Binary values[], size_t nValues)
 UNSUPPORTED(fmi3GetClock, const fmi3ValueReference vr[], size_t nvr, fmi3Clock values[])
+#ifndef SAMPLE_CLOCK
 UNSUPPORTED(fmi3SetClock, const fmi3ValueReference vr[], size_t nvr, const fmi3Clock values[])
+#endif
+#ifndef SAMPLE_CLOCK
 UNSUPPORTED_NO_ARGUMENTS(fmi3EnterEventMode)
+#endif
 UNSUPPORTED(fmi3GetNumberOfVariableDependencies, fmi3ValueReference vr, size_t *n)
 UNSUPPORTED(fmi3GetVariableDependencies, fmi3ValueReference dependent,
             size_t elementIndicesOfDependent[], fmi3ValueReference independents[],
@@ -278,8 +384,10 @@ UNSUPPORTED(fmi3GetAdjointDerivative, const fmi3ValueReference unknowns[], size_
             size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity)
 UNSUPPORTED_NO_ARGUMENTS(fmi3EnterConfigurationMode)
 UNSUPPORTED_NO_ARGUMENTS(fmi3ExitConfigurationMode)
+#ifndef SAMPLE_CLOCK
 UNSUPPORTED(fmi3GetIntervalDecimal, const fmi3ValueReference vr[], size_t nvr,
             fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[])
+#endif
 UNSUPPORTED(fmi3GetIntervalFraction, const fmi3ValueReference vr[], size_t nvr,
             fmi3UInt64 counters[], fmi3UInt64 resolutions[],
             fmi3IntervalQualifier qualifiers[])
@@ -296,10 +404,12 @@ UNSUPPORTED(fmi3SetShiftDecimal, const fmi3ValueReference vr[], size_t nvr,
 UNSUPPORTED(fmi3SetShiftFraction, const fmi3ValueReference vr[], size_t nvr,
             const fmi3UInt64 counters[], const fmi3UInt64 resolutions[])
 UNSUPPORTED_NO_ARGUMENTS(fmi3EvaluateDiscreteStates)
+#ifndef SAMPLE_CLOCK
 UNSUPPORTED(fmi3UpdateDiscreteStates, fmi3Boolean *discreteStatesNeedUpdate,
             fmi3Boolean *terminateSimulation, fmi3Boolean *nominalsOfContinuousStatesChanged,
             fmi3Boolean *valuesOfContinuousStatesChanged, fmi3Boolean *nextEventTimeDefined,
             fmi3Float64 *nextEventTime)
+#endif
 UNSUPPORTED_NO_ARGUMENTS(fmi3EnterContinuousTimeMode)
 UNSUPPORTED(fmi3CompletedIntegratorStep, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
             fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation)
@@ -315,7 +425,9 @@ UNSUPPORTED(fmi3GetNominalsOfContinuousStates, fmi3Float64 nominals[],
             size_t nContinuousStates)
 UNSUPPORTED(fmi3GetNumberOfEventIndicators, size_t *nEventIndicators)
 UNSUPPORTED(fmi3GetNumberOfContinuousStates, size_t *nContinuousStates)
+#ifndef SAMPLE_CLOCK
 UNSUPPORTED_NO_ARGUMENTS(fmi3EnterStepMode)
+#endif
 UNSUPPORTED(fmi3GetOutputDerivatives, const fmi3ValueReference vr[], size_t nvr,
             const fmi3Int32 orders[], fmi3Float64 values[], size_t nValues)
 UNSUPPORTED(fmi3ActivateModelPartition, fmi3ValueReference clockReference,

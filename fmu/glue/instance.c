@@ -132,6 +132,15 @@ static int bad_value(ModelInstance *comp, const char *function, int vr, double v
     return 1;
 }
 
+/* Mark the outputs for recomputing before the next read; a clocked model's outputs,
+ * once initialized, change only at its clock's ticks (sample_tick) and hold between. */
+static void outputs_may_change(ModelInstance *comp) {
+#ifdef SAMPLE_CLOCK
+    if (!(comp->state & (STATE_INSTANTIATED | STATE_INITIALIZATION))) return;
+#endif
+    comp->outputs_stale = 1;
+}
+
 /* Check the parameters and compute the initial state, once per change. */
 static Status ensure_started(ModelInstance *comp, const char *function) {
     if (!comp->start_pending) return STATUS_OK;
@@ -318,7 +327,7 @@ Status set_values(ModelInstance *comp, const char *function, const unsigned int 
         comp->v[vr[i]] = value;
         if (MODEL_VARS[vr[i]].causality == CAUSALITY_PARAMETER) comp->start_pending = 1;
     }
-    comp->outputs_stale = 1;
+    outputs_may_change(comp);
     return STATUS_OK;
 }
 
@@ -371,7 +380,7 @@ Status set_fmu_state(ModelInstance *comp, const char *function, const void *stat
     comp->state = s->state;
     comp->rng = s->rng;
     comp->start_pending = s->start_pending;
-    comp->outputs_stale = 1;
+    outputs_may_change(comp);
     return STATUS_OK;
 }
 
@@ -385,7 +394,7 @@ void free_fmu_state(void **state) {
 /* ----------------------------------------------------------- Co-Simulation */
 
 #ifdef SAMPLE_TIME
-/* How far, in sample times, a step's end may lie from a sample instant.  A master
+/* How far, in sample times, a step's end (or a clock's tick) may lie from a sample instant.  A master
  * that keeps time as a running float sum (t += h, as OMSimulator does) ends its
  * steps off the grid by 8.7e-6 samples after a minute at 10 kHz (7.2e-5 with steps
  * of h (1 +- 1e-7)), and may cut its last step to reach the stop time; a master
@@ -402,6 +411,28 @@ static double sample_index(const ModelInstance *comp, double t) {
     return (t - comp->start_time) / SAMPLE_TIME;
 }
 
+#ifdef SAMPLE_CLOCK
+/* A clocked model samples at its clock's ticks in Event Mode (sample_tick), so a step
+ * only moves time on, its outputs held, whatever its length. */
+static Status advance(ModelInstance *comp, const char *function, double t, double h) {
+    (void)comp, (void)function, (void)t, (void)h;
+    return STATUS_OK;
+}
+
+Status sample_tick(ModelInstance *comp, const char *function) {
+    const double k = sample_index(comp, comp->time);
+    if (fabs(k - floor(k + 0.5)) > SAMPLE_PHASE_TOLERANCE) {
+        log_error(comp, "%s at t = %.17g s: the sample clock ticked %.3g sample times from "
+                  "the nearest sample instant (start time + k * %.17g s; at most %g allowed); "
+                  "its ticks are periodic at the sample time.", function, comp->time,
+                  fabs(k - floor(k + 0.5)), SAMPLE_TIME, SAMPLE_PHASE_TOLERANCE);
+        return fail(comp);
+    }
+    model_outputs(comp); /* u(k) from x(k) and the inputs at the tick, held until the next */
+    comp->outputs_stale = 0;
+    return model_update(comp) == STATUS_OK ? STATUS_OK : fail(comp);
+}
+#else
 static Status advance(ModelInstance *comp, const char *function, double t, double h) {
     const double end = sample_index(comp, t + h);
     const double n = floor(end + 0.5) - floor(sample_index(comp, t) + 0.5);
@@ -419,6 +450,7 @@ static Status advance(ModelInstance *comp, const char *function, double t, doubl
     }
     return STATUS_OK;
 }
+#endif
 #else
 /* The most RK4 steps one communication step may take: beyond it a tiny rk4_max_step
  * would stall the master for hours (or overflow the step count) instead of failing. */

@@ -65,6 +65,13 @@ void free_fmu_state(void **state);
  * sampled-data model; then the sample at the new communication point. */
 Status do_step(ModelInstance *comp, const char *function, double t, double h);
 
+#ifdef SAMPLE_CLOCK
+/* One tick of a clocked model's sample clock, in Event Mode: the outputs u(k) from the
+ * state and the inputs set for the tick (held until the next tick), then the state to
+ * k + 1 (model_update).  A tick off the sample instants is refused. */
+Status sample_tick(ModelInstance *comp, const char *function);
+#endif
+
 Status not_supported(ModelInstance *comp, const char *function);
 
 #endif

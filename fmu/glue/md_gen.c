@@ -36,6 +36,12 @@ static const char *TYPE[] = {FMI_VERSION == 3 ? "Float64" : "Real",
 #else
 #define NO_FEEDTHROUGH 0
 #endif
+/* A sample clock (FMI 3.0): Event Mode, and the clock after 'time'. */
+#ifdef SAMPLE_CLOCK
+#define CLOCKED 1
+#else
+#define CLOCKED 0
+#endif
 
 static int index_of_state(int vr) {
     for (int i = 0; i < MODEL_N_STATES; i++)
@@ -174,8 +180,8 @@ static void write_header(FILE *f, int argc, char **argv) {
             "variableNamingConvention=\"flat\">\n", MODEL_IDENTIFIER, MODEL_GUID,
             MODEL_DESCRIPTION);
     fprintf(f, "  <CoSimulation modelIdentifier=\"%s\" canGetAndSetFMUState=\"true\" "
-            "canHandleVariableCommunicationStepSize=\"true\" hasEventMode=\"false\"/>\n",
-            MODEL_IDENTIFIER);
+            "canHandleVariableCommunicationStepSize=\"true\" hasEventMode=\"%s\"/>\n",
+            MODEL_IDENTIFIER, CLOCKED ? "true" : "false");
 }
 
 static void write_variable(FILE *f, int vr) {
@@ -189,6 +195,13 @@ static void write_variable(FILE *f, int vr) {
         fprintf(f, "    <Float64 name=\"time\" valueReference=\"%d\" causality=\"independent\" "
                 "variability=\"continuous\" description=\"Simulation time [s]\"/>\n",
                 MODEL_N_VARS);
+#ifdef SAMPLE_CLOCK
+    if (vr == MODEL_N_VARS - 1) /* its value reference: VR_CLOCK of fmi3_glue.c */
+        fprintf(f, "    <Clock name=\"sample_clock\" valueReference=\"%d\" causality=\"input\" "
+                "intervalVariability=\"constant\" intervalDecimal=\"%.17g\" "
+                "description=\"Ticks at each sample: the outputs are computed from the inputs "
+                "of the tick and held until the next\"/>\n", MODEL_N_VARS + 1, SAMPLE_TIME);
+#endif
 }
 
 static void write_structure(FILE *f) { /* FMI 3.0 names a variable by its value reference */

@@ -21,6 +21,13 @@
  * 'rk4_max_step' parameter.  If config.h also defines NO_DIRECT_FEEDTHROUGH, the
  * outputs depend on the discrete states only, and md_gen declares so, which lets
  * a master close a loop through a plant whose outputs depend on its inputs.
+ *
+ * If config.h also defines SAMPLE_CLOCK (FMI 3.0 only), the model samples at the
+ * ticks of a periodic input clock at SAMPLE_TIME instead: in Event Mode, the master
+ * activates the clock and calls fmi3UpdateDiscreteStates, which computes the outputs
+ * from the inputs of the tick and updates the states; steps only move time on, the
+ * outputs held.  The sample is then taken where the master ticks the clock, not where
+ * its coupling happens to set the inputs.
  */
 #ifndef LINKAGE_COSIM_MODEL_H
 #define LINKAGE_COSIM_MODEL_H
@@ -95,6 +102,7 @@ struct ModelInstance {
     int outputs_stale;       /* outputs must be recomputed before a read */
     int start_pending;       /* initial state must be recomputed from parameters */
     int logging_on;
+    int clock_active;        /* SAMPLE_CLOCK: the sample clock ticks at this event */
     uint64_t rng;            /* state of the noise generator (xorshift64*) */
     char *instance_name;
     LogMessage log_message;  /* set by the glue */

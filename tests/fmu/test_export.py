@@ -31,6 +31,8 @@ from controllers.controller_file import Controller
 from cosim.fmi.export import export
 from cosim.workflows.linearize import true_model
 
+from support.recursions import plain_order_run
+
 H = 1e-4
 RAW = ["acc_n", "acc_t", "theta1", "theta2"]
 REFERENCE = {"r1": {"kind": "sines", "amplitudes": [0.05], "frequencies": [1.0]},
@@ -128,24 +130,6 @@ def fmu_run(path, inputs, names):
             with inst.errors(f"step {k}"):
                 inst.fmu.doStep(k * H, H)
     return out
-
-
-def plain_order_run(c, v):
-    """The recursion in Python floats, summing A x + B v and C x term by term from
-    the left: the FMU's documented order, so its results must be the same bits."""
-    A, B, C = c.A.tolist(), c.B.tolist(), c.C.tolist()
-    x, u = [0.0] * c.n_states, []
-    for vk in v.tolist():
-        u.append([sum_in_order(row, x) for row in C])
-        x = [sum_in_order(a + b, x + vk) for a, b in zip(A, B)]
-    return np.array(u)
-
-
-def sum_in_order(coefficients, values):
-    total = 0.0
-    for a, b in zip(coefficients, values):
-        total += a * b
-    return total
 
 
 def test_fmu_is_the_numpy_recursion(exported, controller):

@@ -140,3 +140,20 @@ def test_the_fmi3_controller_fmu_closes_the_loop_with_the_fmi2_fmu_s_bits(fmu_se
                  "--fmi-version", "3"]) == 0
     rows = ours({**fmu_set, "controller3": three}, "gauss-seidel", "controller3")
     assert np.array_equal(rows, gauss_seidel)
+
+
+def test_the_clocked_controller_fmu_tracks_as_the_json_design(fmu_set, tmp_path, jacobi,
+                                                             gauss_seidel):
+    """`--fmi-version 3 --clocked`: the tick samples the plant before its torque acts, as
+    Jacobi coupling does, so in our master (Jacobi: Gauss-Seidel would have to sample after
+    the torque) the 5 s linkage loop is the unclocked FMU's Jacobi loop, bit for bit, and
+    tracks within 0.5 points of the design under Gauss-Seidel."""
+    clocked = tmp_path / "LqgClocked.fmu"
+    design = tmp_path / "delayed.json"
+    assert main(["design", "TwoBarLinkage", "-o", str(design)]) == 0
+    assert main(["export-controller", str(design), "-o", str(clocked), "--rotation",
+                 "--fmi-version", "3", "--clocked"]) == 0
+    rows = ours({**fmu_set, "clocked": clocked}, "jacobi", "clocked")
+    assert np.array_equal(rows, jacobi)
+    assert np.all(tracking(rows) < 0.10)
+    assert np.all(np.abs(tracking(rows) - tracking(gauss_seidel)) <= 0.005)
