@@ -18,7 +18,11 @@ both.
   drops that batch's frames and counts them.  The SDK
   sends to each client from its own threads through a queue of ``BACKLOG`` messages and
   drops the oldest beyond it, so a slow, late or vanished client costs frames, not time.
-  Frames logged while no client is subscribed are counted as unseen.
+  Frames logged while no client is subscribed (to any channel, the 3D scene's
+  included) are counted as unseen.
+- **Simulated time.** The server offers the protocol's Time capability and sends each
+  frame's time after it, so a viewer's clock and plots run on the run's time, not on
+  when the messages arrive.
 """
 import queue
 import threading
@@ -93,8 +97,11 @@ class LiveStream:
         self.realtime, self._h = realtime, h
         self._context = foxglove.Context()
         try:
+            # the Time capability: a viewer's clock is the run's simulated time (else
+            # Lichtblick stamps each message with its arrival and the plots stall with it)
             self._server = foxglove.start_server(name="linkage-cosim", host=host, port=port,
                                                  context=self._context,
+                                                 capabilities=[foxglove.Capability.Time],
                                                  message_backlog_size=BACKLOG)
         except Exception as e:  # the SDK raises its own error for a port in use
             raise OSError(f"--live: cannot serve on {host}:{port} ({e}); choose another "
@@ -170,16 +177,17 @@ class LiveStream:
             while (chunk := self._queue.get()) is not None:
                 times, columns = chunk
                 payloads = [_cdr_messages(values) for values in columns]
-                seen = any(channel.has_sinks() for channel in self._channels)
+                scene = self._scene[1:] if self._scene else ()
+                seen = any(channel.has_sinks() for channel in [*self._channels, *scene])
                 for i, log_time in enumerate(np.round(times * 1e9).astype(np.int64).tolist()):
                     self._pace(times[i])
                     for channel, messages in zip(self._channels, payloads):
                         channel.log(messages[i], log_time=log_time)
                     if self._scene:
-                        scene, tf, update = self._scene
-                        for channel, message in zip((tf, update),
-                                                    scene.messages(columns, i, log_time)):
+                        for channel, message in zip(scene, self._scene[0].messages(
+                                columns, i, log_time)):
                             channel.log(message, log_time=log_time)
+                    self._server.broadcast_time(log_time)
                 self.report.frames += times.size
                 self.report.unseen += 0 if seen else times.size
         except Exception as e:  # noqa: BLE001 - reported; the run goes on without the stream

@@ -82,6 +82,38 @@ def reader(port, run):
     return read_all(port, run)
 
 
+TIME = 0x02  # the server's binary opcode of its clock (the Time capability)
+
+
+def clock_reader(port, run):
+    """A client that reads the server's capabilities and every time it sends."""
+    async def read_times(_, __):
+        async with websockets.connect(f"ws://127.0.0.1:{port}",
+                                      subprotocols=["foxglove.sdk.v1"]) as ws:
+            info = json.loads(await asyncio.wait_for(ws.recv(), 10))
+            times = []
+            while run.is_alive():
+                try:
+                    message = await asyncio.wait_for(ws.recv(), 1.0)
+                except (asyncio.TimeoutError, websockets.ConnectionClosed):
+                    continue
+                if isinstance(message, bytes) and message[0] == TIME:
+                    times.append(struct.unpack_from("<Q", message, 1)[0])
+            return info, times
+    return read_times(port, run)
+
+
+def test_a_viewer_s_clock_is_the_run_s_simulated_time(tmp_path):
+    """The Time capability: a viewer (Lichtblick) otherwise stamps messages with their
+    arrival, and its plots stall whenever it does."""
+    _, report, (info, times) = live_run(tmp_path, 2.0, client=clock_reader)
+    assert info["op"] == "serverInfo" and "time" in info["capabilities"]
+    steps = np.array(times) / (H * 1e9)
+    assert len(times) >= report.frames // 2 and np.all(np.diff(times) > 0)
+    assert np.all(np.abs(steps - np.round(steps)) < 1e-6)
+    assert np.all(np.round(steps) % report.every_steps == 0)  # a frame's time, after it
+
+
 def test_a_live_client_sees_the_trace_s_values_at_the_display_instants(tmp_path):
     trace, report, got = live_run(tmp_path, 3.0, client=reader)
     recorded = read(trace)
