@@ -11,7 +11,7 @@ thread pool), and decoding is the rest (the columns through each channel's CDR
 layout, checked against the official decoder).  The floor of reading is printed too:
 the chunks' decompression and CRC alone, on the same threads.  For comparison: the
 official decoder message by message (``iter_decoded_messages``) on a tenth of the
-messages.  The N4SID is ``identify_experiment`` on the aligned record, with the
+messages.  The N4SID is ``estimate_n4sid`` on the aligned record, with the
 command's defaults.  The parts are timed in ``--repeat`` rounds, interleaved, each
 after the same short rest (``SETTLE``), and the best of each counts (every round is
 printed); the first round also pays the imports.  Target: reading and decoding together
@@ -65,7 +65,7 @@ def main():
             times["floor"].append(_decompressing(path))
             experiment = _timed(times["aligning"], [], experiment_from_samples,
                                 *({f: series[f] for f in g} for g in groups))
-            _timed(times["n4sid"], cpu["n4sid"], ident.identify_experiment, experiment)
+            _timed(times["n4sid"], cpu["n4sid"], ident.estimate_n4sid, experiment)
         start = time.perf_counter()
         with open(path, "rb") as f:
             for i, _ in enumerate(make_reader(f, decoder_factories=[DecoderFactory()])

@@ -2,7 +2,7 @@
 
 - ``cosim identify linkage_identification`` against what it cannot avoid: ``cosim run``
   of the same system over the experiment's and the hold-out's lengths, plus the
-  estimator alone (``cosim.workflows.identification.estimate`` on the recorded
+  estimator alone (``controllers.estimator.estimate`` on the recorded
   experiment, in this process).  Target: ratio at most 2.
 - ``cosim design`` on the model file the identification wrote (it carries the measured
   noise, so the design takes the noise-aware path), against ``python -c "import
@@ -23,10 +23,11 @@ import tempfile
 import time
 from pathlib import Path
 
+from controllers.estimator import estimate
 from cosim.files.examples import resolve
 from cosim.files.system import load_system_file
 from cosim.workflows.experiment import run_system_excitation
-from cosim.workflows.identification import estimate, estimator_options
+from cosim.workflows.identification import estimator_options
 
 SYSTEM = "linkage_identification"
 

@@ -50,7 +50,7 @@ def main():
     warnings.simplefilter("ignore")
     for name, plant, settings in CASES:
         start = time.perf_counter()
-        model, result = identify(plant, **settings)
+        model, result, _, _ = identify(plant, **settings)
         rep = validate_on_plant(model, plant)
         s = result.singular_values / result.singular_values[0]
         at = ", ".join(f"{k} {v:.2e}" for k, v in rep.compliance.at.items())

@@ -33,7 +33,7 @@ from controllers import frequency_ml, identify as ident, uncertainty
 from cosim.fmi.export import export
 from cosim.files import study as studies
 from cosim.workflows.design import design_controller
-from cosim.workflows.identification import identify_experiment_of
+from cosim.workflows.identification import run_and_estimate
 from cosim.workflows.linearize import true_model
 from cosim.master.simulator import SimulationStopped, simulate
 from cosim.files.system import load_system_file
@@ -87,7 +87,7 @@ def run(plant, sigmas, folder):
         started = time.perf_counter()
         experiment = studies.with_plant_parameters(study, study.experiment,
                                                    {**sensor(study, sigma), "acc_noise_seed": 1})
-        model, result, record = identify_experiment_of(experiment)
+        model, result, record = run_and_estimate(experiment)
         seconds = time.perf_counter() - started
         frequencies = commands[1]
         error = ident.validation_report(model, truth, study.plant, frequencies).compliance

@@ -2,6 +2,7 @@
 
 - ``zoh``: exact ZOH c2d / d2c
 - ``model``, ``controller_file``, ``matrix_file``: the model and controller files (JSON)
+- ``estimator``: the one estimator of an experiment's record, whichever its excitation
 - ``n4sid``, ``experiment``, ``identify``, ``output_error``: our N4SID, an experiment's
   record and its preprocessing, the compliance, the validation report, and the
   output-error refinement of a white-noise experiment's model

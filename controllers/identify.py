@@ -149,10 +149,11 @@ def output_map_from_average(A, B, C_avg, D_avg, hold):
     return C, D_avg - C @ P
 
 
-def identify_experiment(record, noise=0.0, order=None, horizon=40, weighting="N4SID",
+def estimate_n4sid(record, noise=0.0, order=None, horizon=40, weighting="N4SID",
                         compliance="exact", enforce_stability=True, decimation="average",
                         say=None, ts=None):
-    """Identify the inertance and compliance from a white-noise experiment's record by N4SID.
+    """The inertance and compliance of a white-noise experiment's record, by N4SID (the
+    estimator ``controllers.estimator.estimate`` calls for such a record).
 
     Parameters
     ----------

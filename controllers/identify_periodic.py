@@ -63,7 +63,7 @@ class PeriodicResult:
     choice: str
     reason: str
     integral: bool
-    #: the periodic data the fits were weighted by (``identify_data``, ``identify_record``)
+    #: the periodic data the fits were weighted by (``fit_without_transients``)
     data: object = None
 
     @property
@@ -169,8 +169,8 @@ def label(structure):
     return f"{structure.n}" + (" + pickup" if structure.pickup else "")
 
 
-def identify(problem, band_hz, integral=False, pickup="auto", orders=None, extra_starts=None,
-             say=None):
+def fit_candidates(problem, band_hz, integral=False, pickup="auto", orders=None,
+                   extra_starts=None, say=None):
     """Fit the candidate structures (``candidates``) in turn and choose one (module docstring).
 
     Candidates are fitted until one passes the chi-square test, and then one more, whose
@@ -227,9 +227,9 @@ def identify(problem, band_hz, integral=False, pickup="auto", orders=None, extra
     return PeriodicResult(fits, choice, reason, integral)
 
 
-def identify_data(data, band_hz, integral=False, pickup=False, orders=None, extra_starts=None,
-                  say=None):
-    """``identify`` on periodic data, after the spread between periods is cleared of each
+def fit_without_transients(data, band_hz, integral=False, pickup=False, orders=None,
+                           extra_starts=None, say=None):
+    """``fit_candidates`` on periodic data, after the spread between periods is cleared of each
     period's own transient (``periodic.remove_transients``) with the poles of a first fit
     of the lowest order, weighted white (``periodic.PeriodicData.white_covariance``): a
     slow mode that has not died out in the settling periods makes the periods differ by
@@ -249,7 +249,8 @@ def identify_data(data, band_hz, integral=False, pickup=False, orders=None, extr
     if first is not None:
         A, B, C_pos, F = first.structure.matrices(first.model_theta)
         data = periodic.remove_transients(data, A, fml.accelerations(A, B, C_pos, F)[0])
-    result = identify(fml.Problem.of(data), band_hz, integral, pickup, orders, extra_starts, say)
+    result = fit_candidates(fml.Problem.of(data), band_hz, integral, pickup, orders,
+                            extra_starts, say)
     return result, data
 
 
@@ -276,7 +277,7 @@ def choose(fits, problem):
 
 
 def time_domain_starts(u, y, ts, band_hz, horizon=N4SID_HORIZON):
-    """``extra_starts`` for ``identify``: N4SID (``controllers.n4sid``) on block means of
+    """``extra_starts`` for ``fit_candidates``: N4SID (``controllers.n4sid``) on block means of
     the time series u (N, m), y (N, p) at ts [s], decimated to about DECIMATION_RATE
     times the band's top; A mapped to continuous time through the matrix logarithm.  The
     block mean of an input that is not held is no exact ZOH sample, so this is a start,
@@ -319,9 +320,11 @@ def residual_series(fit, data):
 PICKUPS = (False, True, "auto")
 
 
-def identify_record(record, integral=False, pickup="auto", order=None, frequencies=(),
-                    ts=None, say=None):
-    """Identify the inertance and compliance from a periodic experiment's record.
+def estimate_periodic(record, integral=False, pickup="auto", order=None, frequencies=(),
+                      ts=None, say=None):
+    """The inertance and compliance of a periodic experiment's record, by the structured
+    frequency-domain ML (the estimator ``controllers.estimator.estimate`` calls for such a
+    record).
 
     Parameters
     ----------
@@ -343,7 +346,8 @@ def identify_record(record, integral=False, pickup="auto", order=None, frequenci
 
     Returns
     -------
-    (controllers.model.Model, PeriodicResult, controllers.periodic.PeriodicData)
+    (controllers.model.Model, PeriodicResult)
+        The result holds the periodic data it was weighted by (``data``).
     """
     from controllers import experiment as exp
     from controllers import residuals, uncertainty
@@ -363,7 +367,7 @@ def identify_record(record, integral=False, pickup="auto", order=None, frequenci
     orders = None if order is None else [order]
     extra = time_domain_starts(u[spec["settle"] * steps:], y[spec["settle"] * steps:],
                                record.ts, band)
-    result, data = identify_data(data, band, integral, pickup, orders, extra, say)
+    result, data = fit_without_transients(data, band, integral, pickup, orders, extra, say)
     result.data = data
     fit = result.best
     model_ts = ts or record.ts
@@ -397,7 +401,7 @@ def identify_record(record, integral=False, pickup="auto", order=None, frequenci
                   acc_offset=exp.rest_reading(record).tolist(), noise=noise.tolist(),
                   provenance=provenance)
     say(f"  order {result.choice} ({result.reason}); in {time.perf_counter() - start:.1f} s")
-    return model, result, data
+    return model, result
 
 
 def _band(spec, steps, ts):

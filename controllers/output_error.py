@@ -25,7 +25,7 @@ least 2 p, + m with integral action) up, and keeps the lowest whose next order d
 lower the cost significantly (a likelihood ratio at LEVEL, the noise
 scaled by the residual's own variance, so that an error in the rest segment's noise
 estimate does not decide it).  It returns the refined model; the caller compares it with
-the N4SID model on held-out data and keeps the better (``cosim.workflows.identification``).
+the N4SID model on held-out data and keeps the better (``controllers.estimator.refined``).
 """
 import numpy as np
 from scipy.optimize import least_squares

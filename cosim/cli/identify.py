@@ -126,7 +126,7 @@ def cmd_identify(args):
                    "--bode": args.bode}, [args.plant])
     start = time.perf_counter()
     if studies.is_plant_name(args.plant):
-        return _identify_plant(args, start)
+        return _plant(args, start)
     try:
         path = resolve_system(args.plant)
     except systems.SystemFileError as e:
@@ -134,11 +134,11 @@ def cmd_identify(args):
                          f"{', '.join(studies.plants())}; or a system file. ({e})") from None
     system = systems.load_system_file(path)
     if system.identification:
-        return _identify_system(args, system, start)
+        return _system(args, system, start)
     args.plant, parameters, step = plant_from_system_file(path)
     args.set = [f"{k}={v}" for k, v in parameters.items()] + list(args.set)
     args.ts = step if args.ts is None else args.ts
-    return _identify_plant(args, start)
+    return _plant(args, start)
 
 
 #: The options of both routes, by name; None (not given) leaves the table's settings.
@@ -153,20 +153,15 @@ def _options(args):
     return {**given, **({"enforce_stability": False} if args.no_stability else {})}
 
 
-def _identify_plant(args, start):
+def _plant(args, start):
     """A bundled plant: its study's experiment with --set and --ts, against its linearization."""
-    start_values = dict(_assignment(s) for s in args.set)
-    model, result = identification.identify(
-        args.plant, ts=args.ts, start_values=start_values, trace=args.trace,
-        say=None if args.json else _say, **_options(args))
-    # The truth is linearized with the same FMU parameters as the experiment.
-    parameters = {**studies.for_plant(args.plant).plant_parameters(), **start_values}
-    report = identification.validate_on_plant(model, args.plant, parameters=parameters or None)
-    model.provenance["validation"] = report.summary()
+    model, result, _, report = identification.identify(
+        args.plant, ts=args.ts, start_values=dict(_assignment(s) for s in args.set),
+        trace=args.trace, say=None if args.json else _say, **_options(args))
     model.save(args.out)
     _plots(args, model, result, report)
     wall = time.perf_counter() - start
-    summary = {"model": str(args.out), "wall_s": wall, **report.summary(),
+    summary = {"model": str(args.out), "wall_s": wall, **model.provenance["validation"],
                **_estimator_summary(model, result)}
     if args.json:
         print(json.dumps(summary, indent=1, default=plain))
@@ -174,23 +169,23 @@ def _identify_plant(args, start):
     print(f"{args.plant}: order {model.n_states} model at ts = {model.ts:g} s -> {args.out}  "
           f"({wall:.1f} s)")
     _print_estimator(model, result)
-    _print_errors(report.summary())
+    _print_errors(model.provenance["validation"])
     _print_plots(args)
     return 0
 
 
-def _identify_system(args, system, start):
+def _system(args, system, start):
     """The [identification] route: the file's experiment, validated on a held-back one."""
     if args.set or args.ts is not None:
         raise ValueError(f"identify: {system.path} has an [identification] table; set the "
                          f"parameters in its blocks and the step in step_size, not with "
                          f"--set or --ts.")
-    model, result, fit = identification.identify_system(
+    model, result, fit, report = identification.identify(
         system, trace=args.trace, say=None if args.json else _say, **_options(args))
     model.save(args.out)
     validation = model.provenance["validation"]
-    _plots(args, model, result, _report_of(validation))
-    if args.bode and "linearization" not in validation:
+    _plots(args, model, result, report)
+    if args.bode and report is None:
         raise ValueError(f"identify --bode: {validation['linearization_skipped']} (the model is "
                          f"saved in {args.out}).")
     wall = time.perf_counter() - start
@@ -220,11 +215,6 @@ def _identify_system(args, system, start):
         print(f"  not compared with a linearization: {summary['linearization_skipped']}")
     _print_plots(args)
     return 0
-
-
-def _report_of(validation):
-    """The ValidationReport to draw a Bode plot from, or None."""
-    return validation.get("_report")
 
 
 def _estimator_summary(model, result):

@@ -16,11 +16,10 @@ import json
 import time
 
 from controllers import identify as ident
+from controllers.estimator import refined
 from controllers.progress import quarters
 from controllers.recording import RecordingError, experiment_from_samples
 from traces.recording import read_fields
-
-from ..workflows.identification import refined
 
 #: The share of the excitation held back for validation.
 HOLDOUT_FRACTION = 0.2
@@ -56,7 +55,7 @@ def run(args, say, plot):
     options = {k: getattr(args, k) for k in ("noise", "order", "horizon", "weighting",
                                               "compliance", "decimation")
                if getattr(args, k) is not None}
-    model, result = ident.identify_experiment(identified, say=None if args.json else say,
+    model, result = ident.estimate_n4sid(identified, say=None if args.json else say,
                                               ts=args.ts, **options)
     scored_from = (len(identified.time) - record.rest_steps) // record.hold
     scored = lambda m: ident.holdout_fit(_at_rate(m, record), record, scored_from=scored_from)

@@ -66,7 +66,7 @@ _TOP_KEYS = {"step_size", "start_time", "stop_time", "scene", "coupling", "conne
              "identification"}
 #: The [identification] table: the ports the experiment drives and measures (lists of
 #: "block.port"), the excitation (cosim.files.excitations), the experiment's and the
-#: estimators' settings (cosim.workflows.identification), and the frequencies [Hz] the compliance
+#: estimators' settings (controllers.estimator), and the frequencies [Hz] the compliance
 #: is reported at.
 IDENTIFICATION_KEYS = {"excite", "accelerations", "positions", "excitation", "amplitude", "hold",
                        "duration", "rest", "seed", "noise", "order", "horizon", "weighting",

@@ -1,21 +1,29 @@
-"""Acceleration-based identification end to end (Sec. IV): the excitation experiment an
-[identification] table describes, run through the master (``cosim.workflows.experiment``), the
-estimator it calls for on its record (``controllers.identify.identify``: frequency-domain
-ML for a periodic excitation, N4SID for white noise), a validation experiment with
-another seed, and the comparison with the plant FMU's own linearization
-(``cosim.workflows.linearize.true_model``), with the Cramer-Rao bound of the experiment where that
-linearization exists.
+"""Acceleration-based identification end to end (Sec. IV): ``identify``, the one entry.
 
 A bundled plant (``cosim identify TwoBarLinkage``) is identified through its study's
-experiment system file, with the parameters and step asked for.
+experiment system file, with the FMU parameters and the step asked for; a system file
+with an [identification] table (``cosim identify linkage_identification``) through that
+table.  Either way, in this order:
+
+1. the excitation experiment the table describes, run through the master
+   (``cosim.workflows.experiment``);
+2. the estimator its record calls for (``controllers.estimator``: frequency-domain ML
+   for a periodic excitation, N4SID for white noise);
+3. a validation experiment held back (the same excitation with the next seed), the
+   model's fit on it (for white noise, the output-error refinement is kept where this
+   fit does not say it is worse), and the model's comparison with the plant FMU's own
+   linearization (``cosim.workflows.linearize.true_model``), with the Cramer-Rao bound
+   of the experiment where that linearization exists.
+
+``run_and_estimate`` is the experiment and the estimator alone: ``cosim paper``
+compares its model with the linearization itself.
 """
 import copy
 import time
 
-import numpy as np
-
+from controllers import estimator
 from controllers import identify as ident
-from controllers import identify_periodic, output_error, uncertainty
+from controllers import identify_periodic, uncertainty
 from controllers import frequency_ml
 from controllers.progress import quarters
 
@@ -24,54 +32,19 @@ from ..files.excitations import EXCITATIONS, PERIODIC
 from .experiment import run_system_excitation
 from .linearize import NoLinearization, true_model
 
-#: The N4SID path's options and their defaults, and the periodic path's (a periodic
-#: experiment refuses the N4SID's options, and the other way round).
-N4SID_OPTIONS = {"noise": 0.0, "horizon": 40, "weighting": "N4SID", "compliance": "exact",
-                 "enforce_stability": True, "decimation": "average"}
-PERIODIC_OPTIONS = {"integral": False, "pickup": "auto", "frequencies": ()}
-
-
-def estimate(record, order=None, ts=None, say=None, **options):
-    """The inertance and compliance of an experiment's record, by the estimator its
-    excitation calls for: frequency-domain ML on a periodic one
-    (``controllers.identify_periodic.identify_record``), N4SID on white noise
-    (``controllers.identify.identify_experiment``).  ``options`` are that estimator's
-    (``PERIODIC_OPTIONS``, ``N4SID_OPTIONS``); the other's are refused by name.
-
-    Returns
-    -------
-    (Model, result)
-        The model, and the estimator's result (``identify_periodic.PeriodicResult`` or
-        ``controllers.n4sid.N4sidResult``).
-    """
-    periodic = "period_steps" in record.settings
-    valid = PERIODIC_OPTIONS if periodic else N4SID_OPTIONS
-    wrong = sorted(k for k, v in options.items() if k not in valid and v is not None)
-    if wrong:
-        kind = record.settings.get("excitation", {}).get("kind", "white")
-        raise ValueError(f"identify: {', '.join(wrong)} do(es) not apply to a {kind} "
-                         f"experiment; its estimator takes {', '.join(['order', *valid])}.")
-    given = {k: v for k, v in options.items() if v is not None and k in valid}
-    if periodic:
-        model, result, _ = identify_periodic.identify_record(record, order=order, ts=ts,
-                                                             say=say, **given)
-        return model, result
-    return ident.identify_experiment(record, order=order, ts=ts, say=say, **given)
-
-
-#: The experiment's settings a caller may override (``cosim.workflows.experiment.run_system_excitation``),
-#: and the estimator's, which an [identification] table may also give.
+#: The experiment's settings a caller may override (``cosim.workflows.experiment.run_system_excitation``);
+#: the estimator's (``controllers.estimator.OPTIONS``) an [identification] table may also give.
 EXPERIMENT_OPTIONS = ("excitation", "amplitude", "hold", "duration", "periods", "seed", "rest")
-ESTIMATOR_OPTIONS = ("order", *N4SID_OPTIONS, *PERIODIC_OPTIONS)
 #: The validation experiment: a fraction of a white-noise identification's length; one
 #: period of a periodic one (its transient fitted, so none to settle).
 HOLDOUT_FRACTION = 0.2
 
 
 def plant_system(plant, ts=None, parameters=None):
-    """The experiment system of bundled ``plant``'s study, with the plant block's
-    ``parameters`` merged in and the step ``ts`` [s] (default the file's)."""
-    study = studies.for_plant(plant)
+    """The experiment system of a bundled plant's study (``plant``: its name or its
+    ``cosim.files.study.Study``), with the plant block's ``parameters`` merged in and the
+    step ``ts`` [s] (default the file's)."""
+    study = studies.for_plant(plant) if isinstance(plant, str) else plant
     system = copy.deepcopy(study.experiment)
     block = system.blocks[study.plant_block]
     block["parameters"] = {**block.get("parameters", {}), **(parameters or {})}
@@ -84,59 +57,53 @@ def estimator_options(system, options):
     """The estimator's options for ``system``'s experiment: ``options`` over its
     [identification] table's, the frequencies of its commands where neither gives them."""
     table = system.identification or {}
-    estimator = {k: options.get(k, table.get(k)) for k in ESTIMATOR_OPTIONS}
-    if not estimator.get("frequencies"):
-        estimator["frequencies"] = studies.command_frequencies(system)
-    return estimator
+    chosen = {k: options.get(k, table.get(k)) for k in estimator.OPTIONS}
+    if not chosen.get("frequencies"):
+        chosen["frequencies"] = studies.command_frequencies(system)
+    return chosen
 
 
-def identify_experiment_of(system, trace=None, say=None, **options):
-    """The experiment a system file's [identification] table describes, and the estimator
-    on its record.
+def identify(target, ts=None, start_values=None, trace=None, say=None, **options):
+    """Identify a bundled plant or what a system file's [identification] table describes,
+    and validate the model (module docstring).
 
-    ``options`` override the table's settings: the experiment's (``EXPERIMENT_OPTIONS``;
-    ``excitation`` is the kind) and the estimator's (``ESTIMATOR_OPTIONS``).  ``say``
-    (callable(str), optional) receives a line per stage.
-
-    Returns
-    -------
-    (Model, result, controllers.experiment.Experiment)
-        ``result``: an ``identify_periodic.PeriodicResult`` or an ``n4sid.N4sidResult``.
-    """
-    say = say or (lambda text: None)
-    unknown = sorted(set(options) - set(EXPERIMENT_OPTIONS) - set(ESTIMATOR_OPTIONS))
-    if unknown:
-        raise TypeError(f"identify: unknown option(s) {', '.join(unknown)}.")
-    experiment = {("kind" if k == "excitation" else k): options.get(k)
-                  for k in EXPERIMENT_OPTIONS}
-    estimator = estimator_options(system, options)
-    start = time.perf_counter()
-    say(f"simulating the experiment of {system.path.name} ...")
-    record = run_system_excitation(system, trace=trace, progress=_simulated(say, system.step_size),
-                                   **experiment)
-    elapsed = time.perf_counter() - start
-    kind = record.settings["excitation"]["kind"]
-    say(f"  done in {elapsed:.1f} s; the {kind} excitation's estimator ...")
-    if kind not in PERIODIC:  # the periodic estimator's options mean nothing here
-        estimator = {k: v for k, v in estimator.items() if k not in PERIODIC_OPTIONS}
-    model, result = estimate(record, say=say, **estimator)
-    model.provenance["runtime_s"]["simulation"] = elapsed
-    return model, result, record
-
-
-def identify_system(system, trace=None, say=None, **options):
-    """Identify what a system file's [identification] table describes, and validate it on
-    a held-back experiment with another seed (no Model Exchange needed), and against the
-    plant's linearization where its FMU has one.
-
-    ``options`` as ``identify_experiment_of``.
+    Parameters
+    ----------
+    target : str, cosim.files.study.Study or cosim.files.system.System
+        A bundled plant, by its name or its study: its study's experiment
+        (``plant_system``) with the FMU ``start_values`` and the step ``ts`` [s], the model
+        compared with the FMU's linearization with those parameters
+        (``validate_on_plant``).  Or a system file with an [identification] table, which
+        gives its parameters and step itself: the model compared with its plant's
+        linearization where the FMU offers Model Exchange (``linearization_check``).
+    trace : str or Path, optional
+        MCAP file the experiment (not the validation experiment) is recorded to.
+    say : callable(str), optional
+        Receives a line per stage.
+    **options
+        Override the table's settings: the experiment's (``EXPERIMENT_OPTIONS``;
+        ``excitation`` is the kind) and the estimator's (``controllers.estimator.OPTIONS``).
 
     Returns
     -------
-    (Model, result, controllers.identify.HoldoutFit)
+    (Model, result, controllers.identify.HoldoutFit, ValidationReport or None)
+        ``result``: an ``identify_periodic.PeriodicResult`` or an ``n4sid.N4sidResult``;
+        the report of the comparison with the linearization, None where there is none.
+        The model's provenance has the "validation": for a bundled plant the report's
+        summary, for a system file the hold-out fit's and the comparison's.
     """
     say = say or (lambda text: None)
-    model, result, record = identify_experiment_of(system, trace, say, **options)
+    study = studies.for_plant(target) if isinstance(target, str) else target
+    if isinstance(study, studies.Study):
+        system = plant_system(study, ts, start_values)
+    elif ts is not None or start_values:
+        raise TypeError(f"identify: {target.path} gives its parameters in its blocks and its "
+                        f"step in step_size; ts and start_values are a bundled plant's.")
+    else:
+        system, study = target, None
+    experiment, chosen = _split(system, options)
+    record, elapsed = _experiment(system, trace, say, experiment)
+    model, result = _estimate(record, chosen, elapsed, say)
     holdout = _holdout_settings(record)
     say(f"validation experiment (seed {holdout['seed']}, {_length(record, holdout):g} s) ...")
     validation = run_system_excitation(system, **holdout)
@@ -145,54 +112,66 @@ def identify_system(system, trace=None, say=None, **options):
     else:
         integral = options.get("integral")
         integral = (system.identification or {}).get("integral") if integral is None else integral
-        model, fit = refined(model, record, lambda m: ident.holdout_fit(m, validation),
-                             bool(integral), say)
-    model.provenance["validation"] = {"holdout": fit.summary(),
-                                      **linearization_check(model, system, result)}
-    return model, result, fit
+        model, fit = estimator.refined(model, record, lambda m: ident.holdout_fit(m, validation),
+                                       bool(integral), say)
+    if study is None:
+        report, check = _compared(model, system, result)
+        model.provenance["validation"] = {"holdout": fit.summary(), **check}
+    else:
+        model.provenance["experiment"]["start_values"] = dict(start_values or {})
+        report = validate_on_plant(model, study, start_values or None)
+        model.provenance["validation"] = report.summary()
+    return model, result, fit, report
 
 
-def refined(model, record, holdout, integral=False, say=None):
-    """(model, hold-out fit): the output-error refinement of an N4SID ``model`` on its white-
-    noise ``record`` (``controllers.output_error.refine``), kept unless its fit on held-out
-    data, ``holdout(model)`` (a ``controllers.identify.HoldoutFit``), is worse than the
-    N4SID model's by more than the noise explains (``identify.significantly_worse``); the
-    provenance's "refinement" says which was kept and why."""
-    say = say or (lambda text: None)
-    start = holdout(model)
-    say("output-error refinement of the N4SID model ...")
-    try:
-        candidate, report = output_error.refine(model, record, integral)
-    except (ValueError, np.linalg.LinAlgError) as e:
-        model.provenance["refinement"] = {"kept": "N4SID", "why": f"the refinement failed: {e}"}
-        return model, start
-    better = holdout(candidate)
-    worse, z = ident.significantly_worse(better, start)
-    report.update(holdout_n4sid=start.fit_percent, holdout_refined=better.fit_percent,
-                  holdout_z=z, kept="N4SID" if worse else "output error",
-                  why=(f"its hold-out residual is larger than N4SID's beyond the noise (z = "
-                       f"{z:.2f}); the N4SID model stays" if worse else
-                       f"its hold-out residual is no larger than N4SID's beyond the noise "
-                       f"(z = {z:.2f})"))
-    kept, fit = (model, start) if worse else (candidate, better)
-    kept.provenance = {**model.provenance, "refinement": report}
-    say(f"  order {report['order']}: hold-out fit " + ", ".join(
-        f"{a:.1f} -> {b:.1f} %" for a, b in zip(start.fit_percent, better.fit_percent))
-        + f"; kept the {report['kept']} model")
-    return kept, fit
+def run_and_estimate(system, trace=None, say=None, **options):
+    """The experiment a system file's [identification] table describes, and the estimator
+    on its record, without a validation experiment.
 
-
-def identify(plant, ts=None, start_values=None, trace=None, say=None, **options):
-    """``identify_system`` of a bundled ``plant``'s study experiment (``plant_system``) with
-    FMU ``start_values`` and step ``ts`` [s].
+    ``trace``, ``say`` and ``options`` as ``identify``'s.
 
     Returns
     -------
-    (Model, result)
+    (Model, result, controllers.experiment.Experiment)
+        ``result``: an ``identify_periodic.PeriodicResult`` or an ``n4sid.N4sidResult``.
     """
-    model, result, _ = identify_system(plant_system(plant, ts, start_values), trace, say,
-                                       **options)
-    model.provenance["experiment"]["start_values"] = dict(start_values or {})
+    say = say or (lambda text: None)
+    experiment, chosen = _split(system, options)
+    record, elapsed = _experiment(system, trace, say, experiment)
+    model, result = _estimate(record, chosen, elapsed, say)
+    return model, result, record
+
+
+def _split(system, options):
+    """(the experiment's overrides, the estimator's options) of ``options``."""
+    unknown = sorted(set(options) - set(EXPERIMENT_OPTIONS) - set(estimator.OPTIONS))
+    if unknown:
+        raise TypeError(f"identify: unknown option(s) {', '.join(unknown)}.")
+    experiment = {("kind" if k == "excitation" else k): options.get(k)
+                  for k in EXPERIMENT_OPTIONS}
+    return experiment, estimator_options(system, options)
+
+
+def _experiment(system, trace, say, overrides):
+    """(record, seconds it took) of the system's experiment."""
+    start = time.perf_counter()
+    say(f"simulating the experiment of {system.path.name} ...")
+    record = run_system_excitation(system, trace=trace, progress=_simulated(say, system.step_size),
+                                   **overrides)
+    elapsed = time.perf_counter() - start
+    say(f"  done in {elapsed:.1f} s; the {record.settings['excitation']['kind']} excitation's "
+        f"estimator ...")
+    return record, elapsed
+
+
+def _estimate(record, options, elapsed, say):
+    """(model, result) of ``controllers.estimator.estimate`` on ``record``, the
+    experiment's ``elapsed`` [s] in the provenance."""
+    kind = record.settings["excitation"]["kind"]
+    if kind not in PERIODIC:  # the periodic estimator's options mean nothing here
+        options = {k: v for k, v in options.items() if k not in estimator.PERIODIC_OPTIONS}
+    model, result = estimator.estimate(record, say=say, **options)
+    model.provenance["runtime_s"]["simulation"] = elapsed
     return model, result
 
 
@@ -204,11 +183,12 @@ def _simulated(say, ts):
 
 
 def validate_on_plant(model, plant, parameters=None):
-    """``controllers.identify.validation_report`` of ``model`` against the true linearization of the
-    bundled ``plant`` with FMU ``parameters``, at model.ts, with pointwise errors at its
-    study's command frequencies."""
-    return ident.validation_report(model, true_model(plant, model.ts, parameters), plant,
-                          studies.for_plant(plant).commands["frequencies"])
+    """``controllers.identify.validation_report`` of ``model`` against the true linearization
+    of a bundled plant (``plant``: its name or its study) with FMU ``parameters``, at
+    model.ts, with pointwise errors at its study's command frequencies."""
+    study = studies.for_plant(plant) if isinstance(plant, str) else plant
+    return ident.validation_report(model, true_model(study, model.ts, parameters), study.plant,
+                                   study.commands["frequencies"])
 
 
 def linearization_check(model, system, result=None):
@@ -217,17 +197,22 @@ def linearization_check(model, system, result=None):
     experiment's ``result``, "cramer_rao": the bound of that experiment at the exact
     model (``controllers.uncertainty.cramer_rao``)} when the plant FMU offers Model
     Exchange, else {"linearization_skipped": why not}."""
+    return _compared(model, system, result)[1]
+
+
+def _compared(model, system, result):
+    """(the ValidationReport or None, ``linearization_check``'s dict)."""
     try:
         truth = true_model(system, model.ts)
     except NoLinearization as e:
-        return {"linearization_skipped": str(e)}
+        return None, {"linearization_skipped": str(e)}
     frequencies = studies.command_frequencies(system)
-    check = {"linearization": ident.validation_report(model, truth, truth.provenance["source"],
-                                             frequencies).summary()}
+    report = ident.validation_report(model, truth, truth.provenance["source"], frequencies)
+    check = {"linearization": report.summary()}
     if isinstance(result, identify_periodic.PeriodicResult):
         problem = frequency_ml.Problem.of(result.data)
         check["cramer_rao"] = uncertainty.cramer_rao(truth, result.best, problem, frequencies)
-    return check
+    return report, check
 
 
 def _holdout_settings(record):

@@ -58,14 +58,14 @@ def identification_study(study, preset, seed, out, say):
     from controllers import identify as ident
     from controllers import periodic_plots
     from ..files.excitations import PERIODIC, excitation_of
-    from .identification import identify_experiment_of
+    from .identification import run_and_estimate
     from .linearize import true_model
     started = time.perf_counter()
     plant, key = study.plant, study.key
     periodic = excitation_of(study.experiment.identification, study.path)["kind"] in PERIODIC
     length = ({"periods": preset.identification_periods} if periodic
               else {"duration": preset.identification_s})
-    model, result, _ = identify_experiment_of(
+    model, result, _ = run_and_estimate(
         study.experiment, trace=out / f"{key}_experiment.mcap", say=say, seed=seed, **length)
     model.save(out / f"{key}_model.json")
     truth = true_model(study, model.ts)
@@ -230,7 +230,7 @@ def real_sensor_study(study, preset, seed, out, say):
     from controllers import identify as ident
     from controllers import frequency_ml, uncertainty
     from .design import design_controller
-    from .identification import identify_experiment_of
+    from .identification import run_and_estimate
     from .linearize import true_model
     table = study.real_sensor
     sigmas = (sorted({0.0, table["sensor"]}) if preset.identification_periods
@@ -244,7 +244,7 @@ def real_sensor_study(study, preset, seed, out, say):
         say(f"{study.plant} real sensor, sigma = {sigma:g} m/s^2: identification ...")
         experiment = studies.with_plant_parameters(study, study.experiment,
                                                    {**sensor, "acc_noise_seed": seed})
-        model, result, _ = identify_experiment_of(
+        model, result, _ = run_and_estimate(
             experiment, seed=seed, periods=preset.identification_periods)
         model.save(out / f"{study.key}_{name}_model.json")
         truth = truth or true_model(study, model.ts)

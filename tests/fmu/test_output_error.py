@@ -1,5 +1,5 @@
 """The output-error refinement of N4SID models from white-noise experiments
-(controllers.output_error, cosim.workflows.identification.refined): it brings the compliance closer
+(controllers.output_error, controllers.estimator.refined): it brings the compliance closer
 to the FMU's linearization, and the model kept is never worse than N4SID's on held-out
 data."""
 import numpy as np
@@ -7,8 +7,9 @@ import pytest
 
 from controllers import identify as ident
 from controllers import output_error
+from controllers.estimator import refined
 from cosim.workflows.experiment import run_system_excitation
-from cosim.workflows.identification import plant_system, refined
+from cosim.workflows.identification import plant_system
 from cosim.workflows.linearize import true_model
 
 TS = 1e-4
@@ -28,7 +29,7 @@ def experiment(plant, sigma, seconds, seed, amplitude):
 def test_refinement_brings_the_compliance_closer_and_is_kept_only_if_no_worse(
         plant, sigma, seconds, amplitude, frequencies, integral):
     record = experiment(plant, sigma, seconds, 1, amplitude)
-    model, _ = ident.identify_experiment(record)
+    model, _ = ident.estimate_n4sid(record)
     validation = experiment(plant, sigma, 10.0, 2, amplitude)
     kept, fit = refined(model, record, lambda m: ident.holdout_fit(m, validation), integral)
     report = kept.provenance["refinement"]
@@ -46,7 +47,7 @@ def test_a_worse_refinement_is_not_kept():
     """A hold-out judge whose data the start fits exactly: the N4SID model stays, and says
     why; and a difference within the noise is no evidence either way."""
     record = experiment("TwoMass", 0.03, 10.0, 1, 1.0)
-    model, _ = ident.identify_experiment(record)
+    model, _ = ident.estimate_n4sid(record)
     rng = np.random.default_rng(0)
     y_start = rng.standard_normal((500, 2))
     y_other = y_start + 0.1 * rng.standard_normal((500, 2))
@@ -63,7 +64,7 @@ def test_a_worse_refinement_is_not_kept():
 
 def test_refinement_needs_a_held_excitation():
     record = experiment("TwoMass", 0.0, 10.0, 1, 1.0)
-    model, _ = ident.identify_experiment(record)
+    model, _ = ident.estimate_n4sid(record)
     record.hold = 1
     with pytest.raises(ValueError, match="not held"):
         output_error.refine(model, record)

@@ -12,7 +12,7 @@ import scipy.signal
 
 from controllers import experiment as exp
 from controllers.analysis import frequency_response
-from controllers.identify import (compliance_exact, compliance_printed, identify_experiment,
+from controllers.identify import (compliance_exact, compliance_printed, estimate_n4sid,
                                   interval_average, output_map_from_average, to_fast_rate,
                                   zero_dc_inertance)
 from controllers.model import load_model
@@ -45,7 +45,7 @@ def linkage_held():
 
 
 def test_two_mass_raw_noise_free_matches_true_model(two_mass_raw):
-    model, result = identify_experiment(two_mass_raw, horizon=10)
+    model, result = estimate_n4sid(two_mass_raw, horizon=10)
     report = validate_on_plant(model, "TwoMass")
     assert result.order == 4, result.order_reason
     assert report.inertance.hinf_relative <= 1e-6
@@ -55,7 +55,7 @@ def test_two_mass_raw_noise_free_matches_true_model(two_mass_raw):
 
 
 def test_two_mass_one_percent_noise_breaks_the_raw_path(two_mass_raw):
-    model, result = _quiet(identify_experiment, two_mass_raw, horizon=20, noise=0.01, order=4,
+    model, result = _quiet(estimate_n4sid, two_mass_raw, horizon=20, noise=0.01, order=4,
                            compliance="printed", enforce_stability=False)
     report = validate_on_plant(model, "TwoMass")
     # The order-revealing singular values (1e-3 of the first) drown in the noise.
@@ -65,7 +65,7 @@ def test_two_mass_one_percent_noise_breaks_the_raw_path(two_mass_raw):
 
 
 def test_two_mass_one_percent_noise_held_path_gets_the_compliance():
-    model, result = identify("TwoMass", excitation="white", duration=50.0, hold=100, horizon=40,
+    model, result, *_ = identify("TwoMass", excitation="white", duration=50.0, hold=100, horizon=40,
                              noise=0.01, decimation="sample")
     report = validate_on_plant(model, "TwoMass")
     assert result.order == 4, result.order_reason
@@ -75,7 +75,7 @@ def test_two_mass_one_percent_noise_held_path_gets_the_compliance():
 
 
 def test_linkage_held_path_gets_modes_and_compliance(linkage_held, tmp_path):
-    model, result = identify_experiment(linkage_held, horizon=40, decimation="sample")
+    model, result = estimate_n4sid(linkage_held, horizon=40, decimation="sample")
     report = validate_on_plant(model, "TwoBarLinkage")
     assert result.order == 6, result.order_reason
     assert len(report.modes) == 6
@@ -92,13 +92,13 @@ def test_linkage_held_path_gets_modes_and_compliance(linkage_held, tmp_path):
 
 
 def test_linkage_one_percent_noise_needs_the_interval_means(linkage_held):
-    averaged, result = identify_experiment(linkage_held, noise=0.01, decimation="average")
+    averaged, result = estimate_n4sid(linkage_held, noise=0.01, decimation="average")
     report = validate_on_plant(averaged, "TwoBarLinkage")
     assert result.order == 6, result.order_reason
     assert report.max_mode_error <= 0.01
     assert report.compliance.at["3.18 Hz"] <= 0.01
     assert report.compliance.at["6.36 Hz"] <= 0.01
-    sampled, _ = _quiet(identify_experiment, linkage_held, noise=0.01, decimation="sample",
+    sampled, _ = _quiet(estimate_n4sid, linkage_held, noise=0.01, decimation="sample",
                         order=6)
     # Every hold-th sample alone keeps the full noise: several times the error.
     assert validate_on_plant(sampled, "TwoBarLinkage").compliance.at["3.18 Hz"] > 0.01

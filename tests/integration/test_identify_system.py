@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
-from cosim.workflows.identification import identify, identify_system
+from cosim.workflows.identification import identify
 from cosim.files.system import SystemFileError, load_system_file
 
 SYSTEM = """
@@ -54,8 +54,8 @@ def test_the_system_route_equals_the_bundled_route(system):
     np.testing.assert_array_equal(ours.u, theirs.u)
     np.testing.assert_allclose(cartesian_accelerations(ours), cartesian_accelerations(theirs),
                                rtol=0, atol=4 * np.finfo(float).eps * 10.0)  # |y_acc| < 10
-    model, _, fit = identify_system(load_system_file(system))
-    reference, _ = identify("TwoBarLinkage", excitation="white", duration=10.0, hold=100,
+    model, _, fit, _ = identify(load_system_file(system))
+    reference, *_ = identify("TwoBarLinkage", excitation="white", duration=10.0, hold=100,
                             amplitude=0.1, seed=1)
     for key in ("A", "B", "C_acc", "D_acc", "C_pos"):
         np.testing.assert_allclose(getattr(model, key), getattr(reference, key), rtol=1e-9,
@@ -75,6 +75,16 @@ def test_the_cli_reports_the_holdout_fit(system, tmp_path, capsys):
     assert saved["provenance"]["experiment"]["duration"] == 5.0
 
 
+def test_the_cli_draws_the_bode_plot_against_the_linearization(system, tmp_path, capsys):
+    """--bode on a system file whose FMU offers Model Exchange draws the model against
+    that linearization (it used to print the plot's name and write nothing)."""
+    bode = tmp_path / "bode.png"
+    assert main(["identify", str(system), "-o", str(tmp_path / "model.json"), "--duration", "5",
+                 "--bode", str(bode)]) == 0
+    assert f"plot: {bode}" in capsys.readouterr().out
+    assert bode.stat().st_size > 1000
+
+
 @pytest.mark.slow  # two whole identifications (~20 s)
 def test_the_cli_compares_with_the_linearization_where_the_fmu_offers_it(system, tmp_path,
                                                                           capsys):
@@ -86,7 +96,7 @@ def test_the_cli_compares_with_the_linearization_where_the_fmu_offers_it(system,
     assert report["linearization"]["plant"] == "linearization of TwoBarLinkage.fmu"
     # the bundled route: the same experiment (test above), its truth from the study file
     from cosim.workflows.identification import validate_on_plant
-    reference, _ = identify("TwoBarLinkage", excitation="white", duration=10.0, hold=100,
+    reference, *_ = identify("TwoBarLinkage", excitation="white", duration=10.0, hold=100,
                             amplitude=0.1, seed=1)
     bundled = validate_on_plant(reference, "TwoBarLinkage")
     for kind in ("inertance", "compliance"):

@@ -121,14 +121,14 @@ def test_the_stated_compliance_bound_covers_the_true_error():
     stated 95 % bound at each command covers the error against the FMU's linearization in
     at least 18."""
     from controllers.identify import validation_report
-    from cosim.workflows.identification import identify_experiment_of, plant_system
+    from cosim.workflows.identification import plant_system, run_and_estimate
     from cosim.workflows.linearize import true_model
     truth = true_model("TwoMass", 1e-4)
     covered = np.zeros(2, int)
     for seed in range(20):
         system = plant_system("TwoMass", parameters={"acc_noise_std": SIGMA,
                                                      "acc_noise_seed": seed})
-        model, _, _ = identify_experiment_of(system, seed=seed)
+        model, _, _ = run_and_estimate(system, seed=seed)
         error = validation_report(model, truth, "TwoMass", [1.0, 2.0]).compliance.at
         bound = model.provenance["uncertainty"]["at"]
         covered += [error[f] <= bound[f]["q95"] for f in ("1 Hz", "2 Hz")]

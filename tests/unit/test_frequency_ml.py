@@ -146,7 +146,7 @@ def test_noise_free_data_are_fitted_exactly_in_the_structure():
     A, B, C_pos = two_mass()
     truth = model_of(A, B, C_pos)
     data = synthetic(truth, 1e-9)
-    result = ip.identify(fml.Problem.of(data), (0.1, 15.0), orders=[4], pickup=False)
+    result = ip.fit_candidates(fml.Problem.of(data), (0.1, 15.0), orders=[4], pickup=False)
     assert result.order == 4
     assert compliance_error(result.best, truth, [0.5, 1.0, 2.0, 10.0]).max() < 1e-7
     A_c, B_c, C, F = result.best.structure.matrices(result.best.model_theta)
@@ -201,7 +201,7 @@ def test_the_estimates_scatter_as_the_cramer_rao_bound_says(sigma, seeds, rtol):
     errors, stated = [], []
     for seed in range(seeds):
         data = synthetic(truth, sigma, seed=seed)
-        result = ip.identify(fml.Problem.of(data), (0.1, 15.0), orders=[4], pickup=False)
+        result = ip.fit_candidates(fml.Problem.of(data), (0.1, 15.0), orders=[4], pickup=False)
         errors.append(compliance_error(result.best, truth, [1.0, 2.0]))
         stated.append(fml.relative_error_quantiles(result.best, [1.0, 2.0], TS)["rms"])
     problem = fml.Problem.of(synthetic(truth, sigma, seed=99))
@@ -217,7 +217,7 @@ def test_the_chi_square_test_finds_the_order():
     order 5); fixed at a lower structure the cost would fail."""
     A, B, C_pos = two_mass()
     data = synthetic(model_of(A, B, C_pos), 0.03, seed=4)
-    result = ip.identify(fml.Problem.of(data), (0.1, 15.0), pickup=False)
+    result = ip.fit_candidates(fml.Problem.of(data), (0.1, 15.0), pickup=False)
     assert result.order == 4 and result.passed, result.reason
     assert list(result.fits)[:2] == ["4", "5"]
 
