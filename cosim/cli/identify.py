@@ -58,13 +58,14 @@ def _say(text):
     print(text, file=sys.stderr, flush=True)
 
 
-def plant_from_system_file(path):
-    """(plant, parameters, step_size [s]) of the one bundled plant FMU block in a system file.
+def plant_from_system_file(system):
+    """(plant, parameters, step_size [s]) of the one bundled plant FMU block in a loaded
+    system file.
 
     Identification drives the plant with its own experiment, so only the
     plant, its parameters and the step are taken from the file.
     """
-    system = systems.load_system_file(path)
+    path = system.path
     known = studies.plants()
     plants = [(name, spec) for name, spec in system.blocks.items()
               if spec["type"] == "fmu" and Path(spec["file"]).stem in known
@@ -135,7 +136,7 @@ def cmd_identify(args):
     system = systems.load_system_file(path)
     if system.identification:
         return _system(args, system, start)
-    args.plant, parameters, step = plant_from_system_file(path)
+    args.plant, parameters, step = plant_from_system_file(system)
     args.set = [f"{k}={v}" for k, v in parameters.items()] + list(args.set)
     args.ts = step if args.ts is None else args.ts
     return _plant(args, start)

@@ -41,6 +41,7 @@ error names the file, the field and what is valid.
 """
 import copy
 import dataclasses
+import functools
 import json
 import os
 import re
@@ -162,9 +163,17 @@ def bundled():
     return sorted((load_study(p) for p in STUDIES.glob("*.toml")), key=lambda s: s.order)
 
 
+@functools.cache
+def _bundled_plants():
+    """{plant name: its study file}, in the studies' ``order``.  Parsed once: a command
+    asks for the names for its help text, to tell a plant from a file and to find the
+    plant's study, and the bundled files do not change while it runs."""
+    return {s.plant: s.path for s in bundled()}
+
+
 def plants():
     """The names of the bundled plants, one per bundled study."""
-    return [s.plant for s in bundled()]
+    return list(_bundled_plants())
 
 
 def is_plant_name(text, folder="."):
@@ -184,20 +193,13 @@ def is_plant_name(text, folder="."):
 
 
 def for_plant(name):
-    """The bundled study of the plant ``name`` (its FMU's name without .fmu)."""
-    studies = bundled()
-    for study in studies:
-        if study.plant == name:
-            return study
-    raise ValueError(f"unknown plant {name!r}; known plants: "
-                     f"{', '.join(s.plant for s in studies)} ({STUDIES}).")
-
-
-def command_frequencies(system):
-    """[Hz] where the compliance of ``system``'s identification is reported: its
-    [identification] table's ``frequencies`` (a study's experiment inherits its commands'),
-    or none."""
-    return list((system.identification or {}).get("frequencies", []))
+    """The bundled study of the plant ``name`` (its FMU's name without .fmu), parsed
+    afresh: the caller may edit it."""
+    path = _bundled_plants().get(name)
+    if path is None:
+        raise ValueError(f"unknown plant {name!r}; known plants: {', '.join(plants())} "
+                         f"({STUDIES}).")
+    return load_study(path)
 
 
 def port_names(names):

@@ -6,14 +6,19 @@ with an [identification] table (``cosim identify linkage_identification``) throu
 table.  Either way, in this order:
 
 1. the excitation experiment the table describes, run through the master
-   (``cosim.workflows.experiment``);
-2. the estimator its record calls for (``controllers.estimator``: frequency-domain ML
+   (``cosim.workflows.experiment``), and a validation experiment held back: the same
+   excitation with the next seed;
+2. the estimator the record calls for (``controllers.estimator``: frequency-domain ML
    for a periodic excitation, N4SID for white noise);
-3. a validation experiment held back (the same excitation with the next seed), the
-   model's fit on it (for white noise, the output-error refinement is kept where this
-   fit does not say it is worse), and the model's comparison with the plant FMU's own
-   linearization (``cosim.workflows.linearize.true_model``), with the Cramer-Rao bound
-   of the experiment where that linearization exists.
+3. the model's fit on the held-back record (for white noise, the output-error
+   refinement is kept where this fit does not say it is worse), and the model's
+   comparison with the plant FMU's own linearization
+   (``cosim.workflows.linearize.true_model``), with the Cramer-Rao bound of the
+   experiment where that linearization exists.
+
+Each stage is done once and hands on what it made, so the data go one way: the system
+file into the experiments, the records into the estimator, the model into the checks
+(``benchmarks/data_flow.py`` follows them).
 
 ``run_and_estimate`` is the experiment and the estimator alone: ``cosim paper``
 compares its model with the linearization itself.
@@ -59,7 +64,7 @@ def estimator_options(system, options):
     table = system.identification or {}
     chosen = {k: options.get(k, table.get(k)) for k in estimator.OPTIONS}
     if not chosen.get("frequencies"):
-        chosen["frequencies"] = studies.command_frequencies(system)
+        chosen["frequencies"] = _command_frequencies(system)
     return chosen
 
 
@@ -103,10 +108,14 @@ def identify(target, ts=None, start_values=None, trace=None, say=None, **options
         system, study = target, None
     experiment, chosen = _split(system, options)
     record, elapsed = _experiment(system, trace, say, experiment)
-    model, result = _estimate(record, chosen, elapsed, say)
+    # the validation experiment's settings follow from the record alone, so both run
+    # before the estimator: the records go on together, not back to the master later
     holdout = _holdout_settings(record)
-    say(f"validation experiment (seed {holdout['seed']}, {_length(record, holdout):g} s) ...")
+    say(f"  done in {elapsed:.1f} s; validation experiment (seed {holdout['seed']}, "
+        f"{_length(record, holdout):g} s) ...")
     validation = run_system_excitation(system, **holdout)
+    say(f"the {_kind(record)} excitation's estimator ...")
+    model, result = _estimate(record, chosen, elapsed, say)
     if "period_steps" in record.settings:
         fit = identify_periodic.holdout(model, validation)
     else:
@@ -138,6 +147,7 @@ def run_and_estimate(system, trace=None, say=None, **options):
     say = say or (lambda text: None)
     experiment, chosen = _split(system, options)
     record, elapsed = _experiment(system, trace, say, experiment)
+    say(f"  done in {elapsed:.1f} s; the {_kind(record)} excitation's estimator ...")
     model, result = _estimate(record, chosen, elapsed, say)
     return model, result, record
 
@@ -158,17 +168,18 @@ def _experiment(system, trace, say, overrides):
     say(f"simulating the experiment of {system.path.name} ...")
     record = run_system_excitation(system, trace=trace, progress=_simulated(say, system.step_size),
                                    **overrides)
-    elapsed = time.perf_counter() - start
-    say(f"  done in {elapsed:.1f} s; the {record.settings['excitation']['kind']} excitation's "
-        f"estimator ...")
-    return record, elapsed
+    return record, time.perf_counter() - start
+
+
+def _kind(record):
+    """The excitation's kind ("white", "multisine", "prbs") of an experiment's record."""
+    return record.settings["excitation"]["kind"]
 
 
 def _estimate(record, options, elapsed, say):
     """(model, result) of ``controllers.estimator.estimate`` on ``record``, the
     experiment's ``elapsed`` [s] in the provenance."""
-    kind = record.settings["excitation"]["kind"]
-    if kind not in PERIODIC:  # the periodic estimator's options mean nothing here
+    if _kind(record) not in PERIODIC:  # the periodic estimator's options mean nothing here
         options = {k: v for k, v in options.items() if k not in estimator.PERIODIC_OPTIONS}
     model, result = estimator.estimate(record, say=say, **options)
     model.provenance["runtime_s"]["simulation"] = elapsed
@@ -206,13 +217,20 @@ def _compared(model, system, result):
         truth = true_model(system, model.ts)
     except NoLinearization as e:
         return None, {"linearization_skipped": str(e)}
-    frequencies = studies.command_frequencies(system)
+    frequencies = _command_frequencies(system)
     report = ident.validation_report(model, truth, truth.provenance["source"], frequencies)
     check = {"linearization": report.summary()}
     if isinstance(result, identify_periodic.PeriodicResult):
         problem = frequency_ml.Problem.of(result.data)
         check["cramer_rao"] = uncertainty.cramer_rao(truth, result.best, problem, frequencies)
     return report, check
+
+
+def _command_frequencies(system):
+    """[Hz] where the compliance of ``system``'s identification is reported: its
+    [identification] table's ``frequencies`` (a study's experiment inherits its commands'),
+    or none."""
+    return list((system.identification or {}).get("frequencies", []))
 
 
 def _holdout_settings(record):
