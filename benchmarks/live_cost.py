@@ -2,12 +2,14 @@
 traced C loop without it, in one process, ``--repeat`` interleaved rounds, the best of
 each counting.  No client is connected (the SDK then only counts the frames), and
 ``--repeat`` more rounds run with a client subscribed to every channel that reads all it
-is sent, in a process of its own (as a viewer is).
+is sent, in a process of its own (as a viewer is), at normal priority and niced (what
+serving it costs the run, without the client's own CPU on a 2-core machine).
 Target: at most 1.1x.
 
     python benchmarks/live_cost.py [--duration 20] [--repeat 3]
 """
 import argparse
+import os
 import subprocess
 import sys
 import tempfile
@@ -19,14 +21,16 @@ from cosim.master.simulator import simulate
 from traces.live import LiveStream
 
 
-def one_run(folder, duration, live, client=False):
+def one_run(folder, duration, live, client=None):
+    """Wall time [s] of a traced run of ``duration`` simulated seconds; ``client``: None,
+    "plain" or "nice" (``_client``)."""
     system = load_system(resolve_system("linkage_closed_loop"))
     started = {}
 
     def factory(channels):
         stream = LiveStream(channels, system.step_size, 60.0, port=0)
         if client:
-            started["client"] = _client(stream.port)
+            started["client"] = _client(stream.port, client == "nice")
             started["subscribed"] = time.perf_counter()
         return stream
     start = time.perf_counter()
@@ -62,10 +66,12 @@ except Exception:  # the server stops at the end of the run
 """
 
 
-def _client(port):
-    """The client process, once it has subscribed to every channel."""
+def _client(port, nice):
+    """The client process, once it has subscribed to every channel; ``nice``: at the lowest
+    CPU priority, so on a machine with fewer free cores than busy threads the round
+    measures what serving a client costs the run, not the client's own parsing."""
     process = subprocess.Popen([sys.executable, "-c", CLIENT, str(port)], stdout=subprocess.PIPE,
-                               text=True)
+                               text=True, preexec_fn=(lambda: os.nice(19)) if nice else None)
     assert process.stdout.readline().strip() == "subscribed"
     return process
 
@@ -74,23 +80,29 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=20.0, help="simulated s per run")
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--folder", default="/dev/shm" if os.path.isdir("/dev/shm") else None,
+                        help="where the traces are written (default /dev/shm, in memory)")
     args = parser.parse_args()
     best = {"traced": float("inf"), "traced + live": float("inf")}
-    with tempfile.TemporaryDirectory() as folder:
+    # the traces go to memory where it can: a disk's flush times vary by more than the
+    # stream costs (100 s of trace is 190 MB)
+    with tempfile.TemporaryDirectory(dir=args.folder) as folder:
         one_run(folder, 0.5, True)  # load the FMUs and the SDK once
         for _ in range(args.repeat):
             best["traced"] = min(best["traced"], one_run(folder, args.duration, False))
             best["traced + live"] = min(best["traced + live"],
                                         one_run(folder, args.duration, True))
-        with_client = min(one_run(folder, args.duration, True, client=True)
-                          for _ in range(args.repeat))
+        with_client = {kind: min(one_run(folder, args.duration, True, client=kind)
+                                 for _ in range(args.repeat)) for kind in ("plain", "nice")}
     steps = args.duration / 1e-4
     for name, seconds in best.items():
         print(f"{name:24s} {seconds:7.3f} s  {1e6 * seconds / steps:6.2f} us/step")
-    print(f"{'traced + live + client':24s} {with_client:7.3f} s  "
-          f"{1e6 * with_client / steps:6.2f} us/step")
+    for kind, seconds in with_client.items():
+        print(f"{'traced + live + ' + kind + ' client':30s} {seconds:7.3f} s  "
+              f"{1e6 * seconds / steps:6.2f} us/step")
     print(f"ratio live / traced: {best['traced + live'] / best['traced']:.3f} (target <= 1.1); "
-          f"with a client: {with_client / best['traced']:.3f}")
+          f"with a client: {with_client['plain'] / best['traced']:.3f}, with a niced client: "
+          f"{with_client['nice'] / best['traced']:.3f}")
 
 
 if __name__ == "__main__":
