@@ -271,8 +271,10 @@ def save(system, path, comment):
     """
     path = Path(path)
     lines = [f"# {comment}", f"step_size = {_value(system.step_size)}",
-             f"stop_time = {_value(system.stop_time)}", f"coupling = {_value(system.coupling)}",
-             "connections = ["]
+             f"stop_time = {_value(system.stop_time)}", f"coupling = {_value(system.coupling)}"]
+    if system.start_time:
+        lines.append(f"start_time = {_value(system.start_time)}")
+    lines.append("connections = [")
     lines += [f"    {_value(f'{src} -> {dst}')}," for src, dst in system.connections] + ["]"]
     for name, spec in system.blocks.items():
         spec = dict(spec)
@@ -280,7 +282,7 @@ def save(system, path, comment):
             spec["file"] = _relative_file(system, name, path.parent)
         lines += ["", f"[blocks.{_key(name)}]"] + [f"{_key(k)} = {_value(v)}"
                                                    for k, v in spec.items()]
-    for table in ("trace", "identification"):
+    for table in ("trace", "scene", "identification"):
         content = getattr(system, table) or {}
         if content:
             lines += ["", f"[{table}]"] + [f"{_key(k)} = {_value(v)}" for k, v in content.items()]

@@ -562,7 +562,8 @@ def _run(campaign, system, controller, diagram, trace):
     try:
         result = simulate(diagram, system.step_size, campaign.stop_time, keep="all", trace=trace,
                           metadata={"campaign_file": campaign.text,
-                                    "campaign_path": str(campaign.path)})
+                                    "campaign_path": str(campaign.path)},
+                          scene=system.trace_scene() if trace else None)
         out.update(finished=True)
     except SimulationStopped as e:
         if isinstance(e.__cause__, KeyboardInterrupt):  # Ctrl-C or SIGTERM: not a result

@@ -144,7 +144,8 @@ def _co_simulate(study, name, truth, controller, coupling, preset, out, say,
             f"{', controller FMU with (6.14) built in' if built_in else ''} -> {trace.name}")
         sim = load_system_file(system)
         simulate(sim.build(), sim.step_size, preset.tracking_s, trace=trace, keep=None,
-                 metadata={"system_file": sim.text, "system_path": str(system)})
+                 metadata={"system_file": sim.text, "system_path": str(system)},
+                 scene=sim.trace_scene())
         return (*_tracking(study, truth, controller, trace, run_commands, coupling), system,
                 trace)
     tracking, trace_run, system, trace = run(f"{key}_{name}", commands)

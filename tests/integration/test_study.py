@@ -4,6 +4,7 @@ A third plant, defined only by files written here (the TwoMass FMU with other ma
 and springs, its ports renamed, its blocks named otherwise), runs through `cosim paper`
 end to end: identification, designs, analysis, co-simulation, checks and report."""
 import ast
+import dataclasses
 import json
 from pathlib import Path
 
@@ -126,6 +127,10 @@ def test_an_edited_closed_loop_saves_and_loads_as_it_was(tmp_path):
     assert loaded.blocks["reference"]["r2"] == {"kind": "sines", "amplitudes": [2e-3],
                                                 "frequencies": [3.18], "unit": "m"}
     assert study.closed_loop.blocks["controller"]["file"] == "linkage_controller.json"
+    # the 3D mechanism and the start time go with it (the paper's traces draw the scene)
+    assert loaded.scene == study.closed_loop.scene and loaded.scene["angles"]
+    later = studies.save(dataclasses.replace(edited, start_time=0.25), tmp_path / "l.toml", "t")
+    assert load_system_file(later).start_time == 0.25
 
 
 def test_the_bundled_plants_resolve_through_their_study_files():
