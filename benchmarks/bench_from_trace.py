@@ -33,7 +33,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from support import rig  # noqa: E402
-from controllers import identify as ident
+from controllers.identify import estimate_n4sid
 from controllers.recording import experiment_from_samples
 from cosim.workflows.experiment import run_excitation
 from traces import _scan as scan
@@ -65,7 +65,7 @@ def main():
             times["floor"].append(_decompressing(path))
             experiment = _timed(times["aligning"], [], experiment_from_samples,
                                 *({f: series[f] for f in g} for g in groups))
-            _timed(times["n4sid"], cpu["n4sid"], ident.estimate_n4sid, experiment)
+            _timed(times["n4sid"], cpu["n4sid"], estimate_n4sid, experiment)
         start = time.perf_counter()
         with open(path, "rb") as f:
             for i, _ in enumerate(make_reader(f, decoder_factories=[DecoderFactory()])

@@ -29,7 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers import frequency_ml, identify as ident, uncertainty
+from controllers import frequency_ml, uncertainty
+from controllers.validation import validation_report
 from cosim.fmi.export import export
 from cosim.files import study as studies
 from cosim.workflows.design import design_controller
@@ -90,7 +91,7 @@ def run(plant, sigmas, folder):
         model, result, record = run_and_estimate(experiment)
         seconds = time.perf_counter() - started
         frequencies = commands[1]
-        error = ident.validation_report(model, truth, study.plant, frequencies).compliance
+        error = validation_report(model, truth, study.plant, frequencies).compliance
         crb = uncertainty.cramer_rao(truth, result.best, frequency_ml.Problem.of(result.data),
                                      frequencies)
         controller = design_controller(model, "identified", commands=commands)

@@ -11,8 +11,9 @@ What runs the experiments and compares the model with the FMU's linearization is
 """
 import numpy as np
 
-from controllers import identify as ident
 from controllers import identify_periodic, output_error
+from controllers.holdout import significantly_worse
+from controllers.identify import estimate_n4sid
 
 #: The N4SID path's options and their defaults, and the periodic path's (a periodic
 #: record refuses the N4SID's options, and the other way round).
@@ -59,14 +60,14 @@ def estimate(record, order=None, ts=None, say=None, **options):
     given = {k: v for k, v in options.items() if v is not None and k in valid}
     if periodic:
         return identify_periodic.estimate_periodic(record, order=order, ts=ts, say=say, **given)
-    return ident.estimate_n4sid(record, order=order, ts=ts, say=say, **given)
+    return estimate_n4sid(record, order=order, ts=ts, say=say, **given)
 
 
 def refined(model, record, holdout, integral=False, say=None):
     """(model, hold-out fit): the output-error refinement of an N4SID ``model`` on its white-
     noise ``record`` (``controllers.output_error.refine``), kept unless its fit on held-out
-    data, ``holdout(model)`` (a ``controllers.identify.HoldoutFit``), is worse than the
-    N4SID model's by more than the noise explains (``identify.significantly_worse``); the
+    data, ``holdout(model)`` (a ``controllers.holdout.HoldoutFit``), is worse than the
+    N4SID model's by more than the noise explains (``holdout.significantly_worse``); the
     provenance's "refinement" says which was kept and why."""
     say = say or (lambda text: None)
     start = holdout(model)
@@ -77,7 +78,7 @@ def refined(model, record, holdout, integral=False, say=None):
         model.provenance["refinement"] = {"kept": "N4SID", "why": f"the refinement failed: {e}"}
         return model, start
     better = holdout(candidate)
-    worse, z = ident.significantly_worse(better, start)
+    worse, z = significantly_worse(better, start)
     report.update(holdout_n4sid=start.fit_percent, holdout_refined=better.fit_percent,
                   holdout_z=z, kept="N4SID" if worse else "output error",
                   why=(f"its hold-out residual is larger than N4SID's beyond the noise (z = "

@@ -133,7 +133,7 @@ def preprocess(experiment, noise=0.0, noise_seed=None, decimation="sample"):
         hold, ...), which obeys the ZOH model (A_h, B_h, C, D) at ts * hold;
         ``"average"`` keeps u at those samples and the mean of y_acc over each
         hold interval, which obeys (A_h, B_h, C M, D + C P) exactly (see
-        ``controllers.identify.interval_average``) and has sqrt(hold) times less
+        ``controllers.rates.interval_average``) and has sqrt(hold) times less
         white noise; ``"none"`` keeps every sample at ts.  Incomplete last
         intervals are dropped.  The sample time returned is ts * hold unless
         ``"none"``.

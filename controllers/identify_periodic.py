@@ -448,10 +448,10 @@ def holdout(model, record):
 
     Returns
     -------
-    controllers.identify.HoldoutFit
+    controllers.holdout.HoldoutFit
     """
     from controllers import experiment as exp
-    from controllers.identify import HoldoutFit
+    from controllers.holdout import HoldoutFit
     if not np.isclose(model.ts, record.ts, rtol=1e-12, atol=0):
         raise ValueError(f"holdout: the model's ts {model.ts:g} s is not the record's "
                          f"{record.ts:g} s.")

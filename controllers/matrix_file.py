@@ -127,7 +127,7 @@ def write(path, entries):
 
 def plain(value):
     """A JSON-ready version of a numpy array or scalar, a complex number ([re, im]), a
-    path, or a report with a ``summary()`` (``identify.ValidationReport``,
+    path, or a report with a ``summary()`` (``validation.ValidationReport``,
     ``robustness_report.RobustnessReport``, ...), for ``json.dumps(default=)``."""
     if callable(getattr(value, "summary", None)):
         return value.summary()

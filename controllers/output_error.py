@@ -3,7 +3,7 @@
 The record's inputs are held over ``hold`` steps, and the outputs averaged over each
 hold interval (``controllers.experiment.preprocess``, decimation "average"): the data
 obey the exact ZOH model at ts_h = hold ts with the averaged output map
-(``controllers.identify.interval_average``).  The model is the structured one of
+(``controllers.rates.interval_average``).  The model is the structured one of
 ``controllers.frequency_ml`` (positions the double integral of the accelerations,
 optionally a zero DC compliance), continuous-time, mapped exactly to the fast rate ts
 and from it to the held, averaged samples.  From rest (the record starts with a lead-in
@@ -32,7 +32,7 @@ from scipy.optimize import least_squares
 
 from controllers import experiment as exp
 from controllers import frequency_ml as fml
-from controllers.identify import interval_average
+from controllers.rates import interval_average
 from controllers.identify_periodic import identifiable, structured_start
 from controllers.zoh import c2d, d2c
 from controllers._distributions import chi2_sf

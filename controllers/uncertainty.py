@@ -11,7 +11,7 @@ Both come from the same Fisher information of the frequency-domain likelihood
   does better (``cramer_rao``).
 
 The figure reported at a frequency f is the relative error of the compliance matrix,
-sigma_max(dG(f)) / sigma_max(G(f)) (the figure ``controllers.identify.response_errors``
+sigma_max(dG(f)) / sigma_max(G(f)) (the figure ``controllers.validation.response_errors``
 gives against a truth): its RMS and its 95 % quantile under the Gaussian parameter
 distribution, by Monte Carlo (``frequency_ml.relative_error_quantiles``).  Over a
 band, the largest RMS on ``BAND_POINTS`` log-spaced frequencies.

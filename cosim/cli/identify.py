@@ -26,10 +26,12 @@ import sys
 import time
 from pathlib import Path
 
-from controllers import identify as ident
-from controllers import periodic_plots, uncertainty
+from controllers import uncertainty
+from controllers.compliance import COMPLIANCE_METHODS
+from controllers.identification_plots import plot_bode, plot_periodic, plot_singular_values
 from controllers.matrix_file import plain
 from controllers.n4sid import WEIGHTINGS
+from controllers.validation import BAND
 from .arguments import COUNT, NONNEGATIVE, NONNEGATIVE_WHOLE, POSITIVE
 from traces.files import check_outputs
 
@@ -279,11 +281,11 @@ def _print_bound(bound, what, quantile=False):
 def _plots(args, model, result, report):
     if args.plot:
         if "estimator" in model.provenance:
-            periodic_plots.plot(result, model, args.plot)
+            plot_periodic(result, model, args.plot)
         else:
-            ident.plot_singular_values(result, args.plot)
+            plot_singular_values(result, args.plot)
     if args.bode and report is not None:
-        ident.plot_bode(report, args.bode)
+        plot_bode(report, args.bode)
 
 
 def _print_plots(args):
@@ -298,8 +300,8 @@ def _print_errors(report):
         e = report[kind]
         at = "".join(f"; at {f} {v:.2e}" if i == 0 else f", {f} {v:.2e}"
                      for i, (f, v) in enumerate(e["at"].items()))
-        print(f"  {kind:10s}: H-inf relative {e['hinf_relative']:.2e}, in {ident.BAND[0]:g}-"
-              f"{ident.BAND[1]:g} Hz {e['band_relative']:.2e}{at}; pointwise at most "
+        print(f"  {kind:10s}: H-inf relative {e['hinf_relative']:.2e}, in {BAND[0]:g}-"
+              f"{BAND[1]:g} Hz {e['band_relative']:.2e}{at}; pointwise at most "
               f"{e['pointwise_max']:.2e} over {uncertainty.BAND[0]:g}-{uncertainty.BAND[1]:g} Hz")
     print(f"  D error {report['D_error']:.2e}; max mode error {report['max_mode_error']:.2e}")
     for m in report["modes"]:
@@ -340,7 +342,7 @@ def register(subparsers):
                         "for it (default)")
     p.add_argument("--horizon", type=COUNT, default=None, help="N4SID block rows (default 40)")
     p.add_argument("--weighting", choices=WEIGHTINGS, default=None, help="(default N4SID)")
-    p.add_argument("--compliance", choices=ident.COMPLIANCE_METHODS, default=None,
+    p.add_argument("--compliance", choices=COMPLIANCE_METHODS, default=None,
                    help="C_pos: exact C_acc A_c^-2, or the paper's Markov least squares (4.11)")
     p.add_argument("--decimation", choices=("average", "sample"), default=None,
                    help="with --hold > 1: mean of y_acc over each hold interval (default), or "

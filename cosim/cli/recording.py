@@ -15,9 +15,11 @@ import dataclasses
 import json
 import time
 
-from controllers import identify as ident
 from controllers.estimator import refined
+from controllers.holdout import holdout_fit
+from controllers.identify import estimate_n4sid
 from controllers.progress import quarters
+from controllers.rates import to_fast_rate
 from controllers.recording import RecordingError, experiment_from_samples
 from traces.recording import read_fields
 
@@ -55,10 +57,10 @@ def run(args, say, plot):
     options = {k: getattr(args, k) for k in ("noise", "order", "horizon", "weighting",
                                               "compliance", "decimation")
                if getattr(args, k) is not None}
-    model, result = ident.estimate_n4sid(identified, say=None if args.json else say,
+    model, result = estimate_n4sid(identified, say=None if args.json else say,
                                               ts=args.ts, **options)
     scored_from = (len(identified.time) - record.rest_steps) // record.hold
-    scored = lambda m: ident.holdout_fit(_at_rate(m, record), record, scored_from=scored_from)
+    scored = lambda m: holdout_fit(_at_rate(m, record), record, scored_from=scored_from)
     model, fit = refined(model, identified, scored, bool(args.integral), say)
     model.provenance["validation"] = {"holdout": fit.summary()}
     model.provenance["runtime_s"]["reading"] = read_s
@@ -109,5 +111,5 @@ def _at_rate(model, record):
     """The model at the recording's rate, where the hold-out fit runs it."""
     if abs(model.ts - record.ts) <= 1e-12 * record.ts:
         return model
-    A, B = ident.to_fast_rate(model.A, model.B, model.ts, record.ts)
+    A, B = to_fast_rate(model.A, model.B, model.ts, record.ts)
     return dataclasses.replace(model, ts=record.ts, A=A, B=B)

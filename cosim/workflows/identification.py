@@ -27,10 +27,11 @@ import copy
 import time
 
 from controllers import estimator
-from controllers import identify as ident
 from controllers import identify_periodic, uncertainty
 from controllers import frequency_ml
+from controllers.holdout import holdout_fit
 from controllers.progress import quarters
+from controllers.validation import validation_report
 
 from ..files import study as studies
 from ..files.excitations import EXCITATIONS, PERIODIC
@@ -91,7 +92,7 @@ def identify(target, ts=None, start_values=None, trace=None, say=None, **options
 
     Returns
     -------
-    (Model, result, controllers.identify.HoldoutFit, ValidationReport or None)
+    (Model, result, controllers.holdout.HoldoutFit, ValidationReport or None)
         ``result``: an ``identify_periodic.PeriodicResult`` or an ``n4sid.N4sidResult``;
         the report of the comparison with the linearization, None where there is none.
         The model's provenance has the "validation": for a bundled plant the report's
@@ -121,7 +122,7 @@ def identify(target, ts=None, start_values=None, trace=None, say=None, **options
     else:
         integral = options.get("integral")
         integral = (system.identification or {}).get("integral") if integral is None else integral
-        model, fit = estimator.refined(model, record, lambda m: ident.holdout_fit(m, validation),
+        model, fit = estimator.refined(model, record, lambda m: holdout_fit(m, validation),
                                        bool(integral), say)
     if study is None:
         report, check = _compared(model, system, result)
@@ -194,11 +195,11 @@ def _simulated(say, ts):
 
 
 def validate_on_plant(model, plant, parameters=None):
-    """``controllers.identify.validation_report`` of ``model`` against the true linearization
+    """``controllers.validation.validation_report`` of ``model`` against the true linearization
     of a bundled plant (``plant``: its name or its study) with FMU ``parameters``, at
     model.ts, with pointwise errors at its study's command frequencies."""
     study = studies.for_plant(plant) if isinstance(plant, str) else plant
-    return ident.validation_report(model, true_model(study, model.ts, parameters), study.plant,
+    return validation_report(model, true_model(study, model.ts, parameters), study.plant,
                                    study.commands["frequencies"])
 
 
@@ -218,7 +219,7 @@ def _compared(model, system, result):
     except NoLinearization as e:
         return None, {"linearization_skipped": str(e)}
     frequencies = _command_frequencies(system)
-    report = ident.validation_report(model, truth, truth.provenance["source"], frequencies)
+    report = validation_report(model, truth, truth.provenance["source"], frequencies)
     check = {"linearization": report.summary()}
     if isinstance(result, identify_periodic.PeriodicResult):
         problem = frequency_ml.Problem.of(result.data)

@@ -55,8 +55,8 @@ def check(study):
 def identification_study(study, preset, seed, out, say):
     """The study's experiment, its estimator, and the validation against the FMU's
     linearization; the model file and figures go to ``out``."""
-    from controllers import identify as ident
-    from controllers import periodic_plots
+    from controllers.identification_plots import plot_bode, plot_periodic, plot_singular_values
+    from controllers.validation import validation_report
     from ..files.excitations import PERIODIC, excitation_of
     from .identification import run_and_estimate
     from .linearize import true_model
@@ -69,12 +69,12 @@ def identification_study(study, preset, seed, out, say):
         study.experiment, trace=out / f"{key}_experiment.mcap", say=say, seed=seed, **length)
     model.save(out / f"{key}_model.json")
     truth = true_model(study, model.ts)
-    report = ident.validation_report(model, truth, plant, study.commands["frequencies"])
+    report = validation_report(model, truth, plant, study.commands["frequencies"])
     if periodic:
-        periodic_plots.plot(result, model, out / f"{key}_estimator.png")
+        plot_periodic(result, model, out / f"{key}_estimator.png")
     else:
-        ident.plot_singular_values(result, out / f"{key}_singular_values.png")
-    ident.plot_bode(report, out / f"{key}_identification.png")
+        plot_singular_values(result, out / f"{key}_singular_values.png")
+    plot_bode(report, out / f"{key}_identification.png")
     say(f"{plant}: identified order {model.n_states} (true {report.order_true}), inertance "
         f"error {report.inertance.hinf_relative:.2e}, compliance error "
         f"{report.compliance.hinf_relative:.2e} in band")
@@ -228,7 +228,7 @@ def real_sensor_study(study, preset, seed, out, say):
         {"sensor": sigma, "rows": [{"sigma", "order", "error_at", "crb_at", "stated_q95_at",
         "tracking", "jitter_m", ...}]}, JSON-ready.
     """
-    from controllers import identify as ident
+    from controllers.validation import validation_report
     from controllers import frequency_ml, uncertainty
     from .design import design_controller
     from .identification import run_and_estimate
@@ -249,7 +249,7 @@ def real_sensor_study(study, preset, seed, out, say):
             experiment, seed=seed, periods=preset.identification_periods)
         model.save(out / f"{study.key}_{name}_model.json")
         truth = truth or true_model(study, model.ts)
-        error = ident.validation_report(model, truth, study.plant, frequencies).compliance
+        error = validation_report(model, truth, study.plant, frequencies).compliance
         crb = uncertainty.cramer_rao(truth, result.best, frequency_ml.Problem.of(result.data),
                                      frequencies) if hasattr(result, "data") else None
         controller = design_controller(model, f"{study.key}_{name}_model.json",

@@ -5,9 +5,11 @@ data."""
 import numpy as np
 import pytest
 
-from controllers import identify as ident
 from controllers import output_error
 from controllers.estimator import refined
+from controllers.holdout import HoldoutFit, holdout_fit, significantly_worse
+from controllers.identify import estimate_n4sid
+from controllers.validation import validation_report
 from cosim.workflows.experiment import run_system_excitation
 from cosim.workflows.identification import plant_system
 from cosim.workflows.linearize import true_model
@@ -29,15 +31,15 @@ def experiment(plant, sigma, seconds, seed, amplitude):
 def test_refinement_brings_the_compliance_closer_and_is_kept_only_if_no_worse(
         plant, sigma, seconds, amplitude, frequencies, integral):
     record = experiment(plant, sigma, seconds, 1, amplitude)
-    model, _ = ident.estimate_n4sid(record)
+    model, _ = estimate_n4sid(record)
     validation = experiment(plant, sigma, 10.0, 2, amplitude)
-    kept, fit = refined(model, record, lambda m: ident.holdout_fit(m, validation), integral)
+    kept, fit = refined(model, record, lambda m: holdout_fit(m, validation), integral)
     report = kept.provenance["refinement"]
-    start = ident.holdout_fit(model, validation)
-    assert not ident.significantly_worse(fit, start)[0]            # never worse
+    start = holdout_fit(model, validation)
+    assert not significantly_worse(fit, start)[0]            # never worse
     truth = true_model(plant, TS)
-    before = ident.validation_report(model, truth, plant, frequencies).compliance
-    after = ident.validation_report(kept, truth, plant, frequencies).compliance
+    before = validation_report(model, truth, plant, frequencies).compliance
+    after = validation_report(kept, truth, plant, frequencies).compliance
     assert report["kept"] == "output error", report
     assert max(after.at.values()) < 0.5 * max(before.at.values()), (before.at, after.at)
     assert after.pointwise_max < before.pointwise_max
@@ -47,24 +49,24 @@ def test_a_worse_refinement_is_not_kept():
     """A hold-out judge whose data the start fits exactly: the N4SID model stays, and says
     why; and a difference within the noise is no evidence either way."""
     record = experiment("TwoMass", 0.03, 10.0, 1, 1.0)
-    model, _ = ident.estimate_n4sid(record)
+    model, _ = estimate_n4sid(record)
     rng = np.random.default_rng(0)
     y_start = rng.standard_normal((500, 2))
     y_other = y_start + 0.1 * rng.standard_normal((500, 2))
-    judge = lambda m: ident.HoldoutFit([99.0] * 2, 500, ["a", "b"], 1, series=(
+    judge = lambda m: HoldoutFit([99.0] * 2, 500, ["a", "b"], 1, series=(
         y_start + 0.01 * rng.standard_normal((500, 2)), y_start if m is model else y_other))
     kept, fit = refined(model, record, judge)
     assert kept is model and kept.provenance["refinement"]["kept"] == "N4SID"
     noise = 0.5 * rng.standard_normal((500, 2))
-    a = ident.HoldoutFit([0.0] * 2, 500, ["a", "b"], 1, series=(y_start + noise, y_start))
-    b = ident.HoldoutFit([0.0] * 2, 500, ["a", "b"], 1, series=(y_start + noise,
+    a = HoldoutFit([0.0] * 2, 500, ["a", "b"], 1, series=(y_start + noise, y_start))
+    b = HoldoutFit([0.0] * 2, 500, ["a", "b"], 1, series=(y_start + noise,
                                                                 y_start + 1e-3))
-    assert not ident.significantly_worse(b, a)[0]
+    assert not significantly_worse(b, a)[0]
 
 
 def test_refinement_needs_a_held_excitation():
     record = experiment("TwoMass", 0.0, 10.0, 1, 1.0)
-    model, _ = ident.estimate_n4sid(record)
+    model, _ = estimate_n4sid(record)
     record.hold = 1
     with pytest.raises(ValueError, match="not held"):
         output_error.refine(model, record)

@@ -12,10 +12,10 @@ import scipy.signal
 
 from controllers import experiment as exp
 from controllers.analysis import frequency_response
-from controllers.identify import (compliance_exact, compliance_printed, estimate_n4sid,
-                                  interval_average, output_map_from_average, to_fast_rate,
-                                  zero_dc_inertance)
+from controllers.compliance import compliance_exact, compliance_printed, zero_dc_inertance
+from controllers.identify import estimate_n4sid
 from controllers.model import load_model
+from controllers.rates import interval_average, output_map_from_average, to_fast_rate
 from controllers.zoh import c2d
 from cosim.master.blocks import accelerometer_rotation
 from cosim.master.program import BlockSteps

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from mcap_ros2.writer import Writer
 
-from controllers import identify as ident
+from controllers.identify import estimate_n4sid
 from controllers.analysis import frequency_response
 from controllers.model import load_model
 from cosim.workflows.experiment import run_excitation
@@ -62,7 +62,7 @@ def test_the_model_from_a_ros2_recording_is_the_model_from_the_run(experiment, r
     assert summary["rest_samples"] == experiment.rest_steps // IMU_EVERY
     assert min(summary["holdout"]["fit_percent"]) > 99.0
     ours = load_model(tmp_path / "rig_model.json")
-    truth, _ = ident.estimate_n4sid(_head(experiment, 1 - HOLDOUT_FRACTION),
+    truth, _ = estimate_n4sid(_head(experiment, 1 - HOLDOUT_FRACTION),
                                          decimation="sample")
     assert ours.ts == truth.ts == 1e-4
     np.testing.assert_allclose(ours.acc_offset, truth.acc_offset, rtol=1e-12, atol=1e-12)

@@ -198,7 +198,7 @@ def test_the_empirical_transfer_function_error_tells_a_right_model_from_a_wrong_
     """etf_error against the data of a known system: one with a 20 % larger gain scores
     about 0.2, and the system's own model scores only the ETF's estimation error (Welch
     leakage of its slow mode, 0.024 measured), a small fraction of that."""
-    from controllers.identify import etf_error
+    from controllers.holdout import etf_error
     rng = np.random.default_rng(3)
     Q = np.linalg.qr(rng.standard_normal((3, 3)))[0]
     A = Q @ np.diag([0.9, 0.5, -0.3]) @ Q.T  # stable, with a slow mode

@@ -120,7 +120,7 @@ def test_the_stated_compliance_bound_covers_the_true_error():
     """On the two-mass, over 20 experiments (excitation and noise seeds), the compliance's
     stated 95 % bound at each command covers the error against the FMU's linearization in
     at least 18."""
-    from controllers.identify import validation_report
+    from controllers.validation import validation_report
     from cosim.workflows.identification import plant_system, run_and_estimate
     from cosim.workflows.linearize import true_model
     truth = true_model("TwoMass", 1e-4)

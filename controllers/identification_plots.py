@@ -1,13 +1,18 @@
-"""The picture of a periodic identification: the measured frequency response with its 95 %
-band, the fitted inertance and compliance with theirs, and the residual tests.
+"""The figures of an identification, written to PNG files.
 
-- inertance y_i / u_j: at input j's lines (each line excites one input), the measured
-  Y_i / U_j with +-1.96 sigma from the lines' noise (``PeriodicData.line_covariance``),
-  and the model on a fine grid;
-- compliance y_pos,i / u_j: the model with the 2.5 % and 97.5 % quantiles of |G_ij| under
-  its covariance (Monte Carlo, ``frequency_ml.response_covariance``), and a truth if given;
-- the residual of the period mean: its autocorrelations and cross-correlations with the
-  inputs against the 99 % band (``controllers.residuals``).
+- ``plot_singular_values``: N4SID's singular values with the chosen and suggested orders;
+- ``plot_bode``: the inertance and compliance identified against the true ones
+  (a ``controllers.validation.ValidationReport``'s curves);
+- ``plot_periodic``: a periodic identification (``controllers.identify_periodic``):
+
+  - inertance y_i / u_j: at input j's lines (each line excites one input), the measured
+    Y_i / U_j with +-1.96 sigma from the lines' noise (``PeriodicData.line_covariance``),
+    and the model on a fine grid;
+  - compliance y_pos,i / u_j: the model with the 2.5 % and 97.5 % quantiles of |G_ij|
+    under its covariance (Monte Carlo, ``frequency_ml.response_covariance``), and a
+    truth if given;
+  - the residual of the period mean: its autocorrelations and cross-correlations with
+    the inputs against the 99 % band (``controllers.residuals``).
 """
 import numpy as np
 
@@ -19,7 +24,57 @@ GRID_POINTS = 300
 DRAWS = 2000
 
 
-def plot(result, model, path, truth=None):
+def plot_singular_values(result, path):
+    """Semilog plot of the N4SID singular values with the chosen and suggested orders, to ``path``."""
+    from matplotlib.figure import Figure
+    s = result.singular_values
+    fig = Figure(figsize=(6, 4))
+    ax = fig.subplots()
+    k = np.arange(1, s.size + 1)
+    ax.semilogy(k, np.maximum(s, s[0] * 1e-17), "o-", ms=4)
+    ax.axvline(result.order + 0.5, color="C1", ls="--", label=f"order {result.order}")
+    if result.suggested_order != result.order:
+        ax.axvline(result.suggested_order + 0.5, color="C2", ls=":",
+                   label=f"suggested {result.suggested_order}")
+    ax.set_xlabel("index")
+    ax.set_ylabel("singular value (scaled data)")
+    ax.set_title(f"N4SID ({result.weighting}), horizon {result.horizon}, {result.n_samples} samples",
+                 fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    save_figure(fig, path, dpi=120)
+
+
+def plot_bode(report, path):
+    """Bode magnitude of every inertance and compliance channel, identified against true, to ``path``."""
+    from matplotlib.figure import Figure
+    c = report.curves
+    f = c["freqs"]
+    p, m = c["inertance_true"].shape[1:]
+    fig = Figure(figsize=(4 * m, 2.6 * 2 * p))
+    axes = fig.subplots(2 * p, m, sharex=True, squeeze=False)
+    for row, kind in enumerate(("inertance", "compliance")):
+        for i in range(p):
+            for j in range(m):
+                ax = axes[row * p + i, j]
+                ax.loglog(f, np.abs(c[f"{kind}_true"][:, i, j]), "k-", lw=1.2, label="true")
+                ax.loglog(f, np.abs(c[f"{kind}_id"][:, i, j]), "C1--", lw=1.0, label="identified")
+                ax.set_title(f"{kind} y{i + 1}/u{j + 1}", fontsize=9)
+                if j == 0:
+                    unit = "(m/s²)" if kind == "inertance" else "m"
+                    ax.set_ylabel(f"|{kind}| [{unit}/{report.input_units[j]}]", fontsize=8)
+                ax.grid(True, which="both", alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("frequency [Hz]")
+    fig.suptitle(f"{report.plant}: identified vs true linearization (ts = {report.ts_s:g} s)",
+                 fontsize=10)
+    fig.tight_layout()
+    save_figure(fig, path, dpi=110)
+
+
+def plot_periodic(result, model, path, truth=None):
     """Write the figure of ``result`` (``identify_periodic.PeriodicResult``, with its data)
     and ``model`` (its provenance holds the residual tests) to ``path`` (PNG)."""
     from matplotlib.figure import Figure
