@@ -68,16 +68,19 @@ def refined(model, record, holdout, integral=False, say=None):
     noise ``record`` (``controllers.output_error.refine``), kept unless its fit on held-out
     data, ``holdout(model)`` (a ``controllers.holdout.HoldoutFit``), is worse than the
     N4SID model's by more than the noise explains (``holdout.significantly_worse``); the
-    provenance's "refinement" says which was kept and why."""
+    provenance's "refinement" says which was kept and why.
+
+    Both hold-out fits are computed together, after the refinement (which does not
+    change ``model``), so the held-out record is read in one place rather than before
+    and after ``controllers.output_error``."""
     say = say or (lambda text: None)
-    start = holdout(model)
     say("output-error refinement of the N4SID model ...")
     try:
         candidate, report = output_error.refine(model, record, integral)
     except (ValueError, np.linalg.LinAlgError) as e:
         model.provenance["refinement"] = {"kept": "N4SID", "why": f"the refinement failed: {e}"}
-        return model, start
-    better = holdout(candidate)
+        return model, holdout(model)
+    start, better = holdout(model), holdout(candidate)
     worse, z = significantly_worse(better, start)
     report.update(holdout_n4sid=start.fit_percent, holdout_refined=better.fit_percent,
                   holdout_z=z, kept="N4SID" if worse else "output error",
