@@ -58,13 +58,13 @@ def estimate_n4sid(record, noise=0.0, order=None, horizon=40, weighting="N4SID",
     decimation : {"average", "sample"}
         With hold > 1: identify on the means of y_acc over the hold intervals
         (sqrt(hold) times less white noise; C and D are then mapped back
-        exactly by ``output_map_from_average``), or on every hold-th sample.
+        exactly by ``rates.output_map_from_average``), or on every hold-th sample.
     say : callable(str), optional
         Receives a line at each quarter of the QR and one with N4SID's result.
     ts : float, optional
         The model's sample time [s]; default the record's.  Another one (a recording
         at 1 kHz, a controller at 10 kHz) maps (A, B) exactly through the ZOH
-        inverse (``to_fast_rate``).
+        inverse (``rates.to_fast_rate``).
 
     Returns
     -------
@@ -112,7 +112,7 @@ def estimate_n4sid(record, noise=0.0, order=None, horizon=40, weighting="N4SID",
         "order": result.order, "suggested_order": result.suggested_order,
         "order_reason": result.order_reason,
         "stability_enforced": result.stability_enforced,
-        "zero_dc_inertance": {"D_acc": "-C_acc (I - A)^-1 B (identify.zero_dc_inertance)",
+        "zero_dc_inertance": {"D_acc": "-C_acc (I - A)^-1 B (compliance.zero_dc_inertance)",
                               "relative_change_of_fitted_D_acc": float(
                                   np.linalg.norm(D_acc - D_acc_fit) / np.linalg.norm(D_acc_fit))},
         "fit": {"relative_residual": result.relative_residual,
