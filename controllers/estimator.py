@@ -12,7 +12,7 @@ What runs the experiments and compares the model with the FMU's linearization is
 import numpy as np
 
 from controllers import identify_periodic, output_error
-from controllers.holdout import significantly_worse
+from controllers.holdout import holdout_fit, significantly_worse
 from controllers.identify import estimate_n4sid
 
 #: The N4SID path's options and their defaults, and the periodic path's (a periodic
@@ -61,6 +61,28 @@ def estimate(record, order=None, ts=None, say=None, **options):
     if periodic:
         return identify_periodic.estimate_periodic(record, order=order, ts=ts, say=say, **given)
     return estimate_n4sid(record, order=order, ts=ts, say=say, **given)
+
+
+def options_for(record, options):
+    """``options`` (any of ``OPTIONS``, e.g. a command's and its system file's) without the
+    periodic estimator's where ``record`` is not periodic: they mean nothing there."""
+    if "period_steps" in record.settings:
+        return dict(options)
+    return {k: v for k, v in options.items() if k not in PERIODIC_OPTIONS}
+
+
+def estimate_held_out(record, validation, say=None, **options):
+    """``estimate`` of ``record`` with ``options_for`` it, then its fit on the
+    ``validation`` record it was not identified from: (model, result, hold-out fit).  A
+    periodic model's fit is ``identify_periodic.holdout``; an N4SID model is first refined
+    (``refined``, with ``options``' ``integral``), judged by ``holdout.holdout_fit`` on
+    ``validation``.  One call, so the records go through the estimator once."""
+    model, result = estimate(record, say=say, **options_for(record, options))
+    if "period_steps" in record.settings:
+        return model, result, identify_periodic.holdout(model, validation)
+    model, fit = refined(model, record, lambda m: holdout_fit(m, validation),
+                         bool(options.get("integral")), say)
+    return model, result, fit
 
 
 def refined(model, record, holdout, integral=False, say=None):

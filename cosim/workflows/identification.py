@@ -29,12 +29,11 @@ import time
 from controllers import estimator
 from controllers import identify_periodic, uncertainty
 from controllers import frequency_ml
-from controllers.holdout import holdout_fit
 from controllers.progress import quarters
 from controllers.validation import validation_report
 
 from ..files import study as studies
-from ..files.excitations import EXCITATIONS, PERIODIC
+from ..files.excitations import EXCITATIONS
 from .experiment import run_system_excitation
 from .linearize import NoLinearization, true_model
 
@@ -63,7 +62,9 @@ def estimator_options(system, options):
     """The estimator's options for ``system``'s experiment: ``options`` over its
     [identification] table's, the frequencies of its commands where neither gives them."""
     table = system.identification or {}
-    chosen = {k: options.get(k, table.get(k)) for k in estimator.OPTIONS}
+    # an option given as None (not on the command line) leaves the table's value
+    chosen = {k: options[k] if options.get(k) is not None else table.get(k)
+              for k in estimator.OPTIONS}
     if not chosen.get("frequencies"):
         chosen["frequencies"] = _command_frequencies(system)
     return chosen
@@ -116,14 +117,8 @@ def identify(target, ts=None, start_values=None, trace=None, say=None, **options
         f"{_length(record, holdout):g} s) ...")
     validation = run_system_excitation(system, **holdout)
     say(f"the {_kind(record)} excitation's estimator ...")
-    model, result = _estimate(record, chosen, elapsed, say)
-    if "period_steps" in record.settings:
-        fit = identify_periodic.holdout(model, validation)
-    else:
-        integral = options.get("integral")
-        integral = (system.identification or {}).get("integral") if integral is None else integral
-        model, fit = estimator.refined(model, record, lambda m: holdout_fit(m, validation),
-                                       bool(integral), say)
+    model, result, fit = estimator.estimate_held_out(record, validation, say, **chosen)
+    model.provenance["runtime_s"]["simulation"] = elapsed
     if study is None:
         report, check = _compared(model, system, result)
         model.provenance["validation"] = {"holdout": fit.summary(), **check}
@@ -180,9 +175,7 @@ def _kind(record):
 def _estimate(record, options, elapsed, say):
     """(model, result) of ``controllers.estimator.estimate`` on ``record``, the
     experiment's ``elapsed`` [s] in the provenance."""
-    if _kind(record) not in PERIODIC:  # the periodic estimator's options mean nothing here
-        options = {k: v for k, v in options.items() if k not in estimator.PERIODIC_OPTIONS}
-    model, result = estimator.estimate(record, say=say, **options)
+    model, result = estimator.estimate(record, say=say, **estimator.options_for(record, options))
     model.provenance["runtime_s"]["simulation"] = elapsed
     return model, result
 
