@@ -189,7 +189,10 @@ def _layout_columns(layout, payloads, decode):
     against the official decoder."""
     leaves = layout.columns(payloads.rows)
     for row, whole in ((0, payloads.first), (-1, payloads.last)):
-        decoded = decode(whole)
+        try:
+            decoded = decode(whole)
+        except UnicodeDecodeError as e:  # text that is not UTF-8: the slow path names it
+            raise LayoutError(str(e)) from None
         for path, values in leaves.items():
             official = FieldPath.parse(f"t:{path}").value(decoded)
             text = values.dtype.kind == "U"
@@ -269,12 +272,16 @@ def decoded_channels(path, topics, progress=None):
     with open(path, "rb") as f:
         size = os.fstat(f.fileno()).st_size
         reader = make_reader(f, decoder_factories=_decoders())
+        messages = reader.iter_decoded_messages(topics=list(topics))
         try:
-            for _, channel, message, decoded in reader.iter_decoded_messages(topics=list(topics)):
+            for _, channel, message, decoded in messages:
                 progress(min(f.tell(), size), size)
                 flat.add(channel.topic, message.log_time, decoded)
         except McapError as e:
             raise TraceError(f"{path}: {e}") from None
+        except UnicodeDecodeError as e:  # the decoder's, on a string that is not UTF-8
+            raise TraceError(f"{path}: a message of {', '.join(topics)} does not decode: a "
+                             f"string field is not UTF-8 ({e}).") from None
     progress(size, size)
     return flat.columns()
 

@@ -92,7 +92,8 @@ class _Rebuild:
         elif isinstance(record, Message) and record.channel_id in self.channels:
             self.writer.add_message(self.channels[record.channel_id], record.log_time,
                                     record.data, record.publish_time, record.sequence)
-            self.count, self.end = self.count + 1, record.log_time
+            # max: the string and scene chunks follow the rows' with earlier times
+            self.count, self.end = self.count + 1, max(self.end, record.log_time)
 
 
 def _walk(f, size, rebuild):

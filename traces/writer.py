@@ -325,7 +325,7 @@ class TraceWriter:
 
     def chunk_rows(self):
         """Rows per chunk that keep a chunk near ``CHUNK_BYTES`` uncompressed."""
-        return max(1, CHUNK_BYTES // self._step_bytes)
+        return max(1, CHUNK_BYTES // max(1, self._step_bytes))
 
     def write(self, time_s, columns, strings=None, messages=None):
         """Append rows: ``time_s`` (n,) [s] and one (n, fields) array per channel.
@@ -344,14 +344,18 @@ class TraceWriter:
         self._raise_thread_error()
         if self._file.closed:
             raise ValueError(f"trace {self.path} is closed; write before close().")
+        if strings is None and self._strings:
+            raise ValueError(f"trace {self.path}: no strings for the {self._strings} string "
+                             f"channels; give one list of rows per string channel.")
+        # laid out (and checked) before any row is queued, so a wrong call writes nothing
+        messages = (self._string_messages(time_s, strings) +
+                    self._listed(messages, len(self.message_channels) - self._strings,
+                                 "lists of messages", "message"))
         n = len(time_s)
         step = self.chunk_rows()
         for start in range(0, n, step):
             stop = min(n, start + step)
             self._write_chunk(time_s[start:stop], [c[start:stop] for c in columns])
-        messages = (self._string_messages(time_s, strings) +
-                    self._listed(messages, len(self.message_channels) - self._strings,
-                                 "lists of messages", "message"))
         if any(messages):
             self._queue_work((self._store_messages, messages))
 
@@ -376,7 +380,8 @@ class TraceWriter:
     def _write_chunk(self, time_s, columns):
         """Queue a copy of a chunk's rows for the writer thread (or store it here)."""
         n = len(time_s)
-        if n == 0:
+        if n == 0 or not self.channels:  # no float64 channel: the rows hold nothing to write
+            self.rows_written += n
             return
         # Copies, so the caller may reuse its arrays; laying out, compressing and writing
         # happen on the writer thread while the stepping thread runs C without the GIL.
@@ -445,8 +450,11 @@ class TraceWriter:
             pairs.setdefault(i + 1, []).append((t, offset))
             parts.append(record)
             offset += len(record)
-        self._store_chunk(memoryview(b"".join(parts)), entries[0][0], max(t for t, _, _ in entries),
+        end = max(t for t, _, _ in entries)
+        self._store_chunk(memoryview(b"".join(parts)), entries[0][0], end,
                           {c: np.array(p, dtype="<u8") for c, p in pairs.items()})
+        if not self.channels:  # what a killed run keeps, where no rows are written
+            self.stored_time_s = end * 1e-9
 
     def _store_chunk(self, records, start, end, indexes):
         """Compress ``records`` (Message records, bytes) into a chunk from ``start`` to

@@ -291,13 +291,18 @@ class FmuBlockBase(Block):
         return True
 
     def _read_texts(self, k):
-        """Step k's String outputs (fmpy's getString; UTF-8, as FMI says)."""
+        """Step k's String outputs, UTF-8 as FMI says; bytes that are not UTF-8 are
+        replaced (U+FFFD), and a NULL string is empty.  Through the FMI call itself: fmpy's
+        FMI 3.0 getString would raise on such bytes."""
+        fmu, n = self.instance.fmu, len(self._string_vr)
+        values = (ctypes.c_char_p * n)()
+        vrs = (ctypes.c_uint * n)(*self._string_vr)
+        call = getattr(fmu, f"{self.FMI_PREFIX}GetString")
         try:
-            values = self.instance.fmu.getString(self._string_vr)
+            call(fmu.component, vrs, n, values, *((n,) if self.FMI_PREFIX == "fmi3" else ()))
         except Exception as e:  # fmpy raises FMICallException, carrying the status
             self._fail(f"{self.FMI_PREFIX}GetString", k, getattr(e, "status", 3))
-        self._texts[k] = tuple(v.decode("utf-8", "replace") if isinstance(v, bytes)
-                               else str(v or "") for v in values)
+        self._texts[k] = tuple((v or b"").decode("utf-8", "replace") for v in values)
 
     def texts(self, k0, k1):
         blank = ("",) * len(self.string_outputs)  # a step not read (none in a whole run)

@@ -127,14 +127,7 @@ class Diagram:
                 return
             if block in visiting:
                 cycle = visiting[visiting.index(block):] + [block]
-                clocked = [b.name for b in cycle if b.samples_at_output]
-                raise ValueError("Algebraic loop (a cycle of direct-feedthrough ports): "
-                                 + " -> ".join(b.name for b in cycle)
-                                 + ". Make one block in it strictly proper (D = 0)."
-                                 + (f" {clocked[0]} samples its inputs at its clock's tick, "
-                                    f"before its output acts, so its feeders' outputs must not "
-                                    f"wait for it: use coupling = \"jacobi\"." if clocked
-                                    else ""))
+                raise ValueError(self._loop_message(cycle))
             visiting.append(block)
             for src in self.feeders(block):
                 visit(src)
@@ -145,3 +138,19 @@ class Diagram:
         for b in self.blocks.values():
             visit(b)
         return order
+
+    def _loop_message(self, cycle):
+        """Why ``cycle`` (blocks, the first repeated last) cannot be ordered, and what to do."""
+        names = " -> ".join(b.name for b in cycle)
+        clocked = [b.name for b in cycle if b.samples_at_output]
+        if not clocked:
+            return (f"Algebraic loop (a cycle of direct-feedthrough ports): {names}. Make one "
+                    f"block in it strictly proper (D = 0).")
+        if self.coupling == "gauss-seidel":
+            return (f"Algebraic loop: {names}. {clocked[0]} samples its inputs at its clock's "
+                    f"tick, before its output acts, so its feeders' outputs must not wait for "
+                    f"it: use coupling = \"jacobi\".")
+        return (f"Algebraic loop: {names}. {', '.join(clocked)} sample(s) their inputs at "
+                f"their clock's tick, each after the outputs it reads, so clocked blocks "
+                f"cannot sample each other in a cycle; put a block without feedthrough that "
+                f"is not clocked between them.")

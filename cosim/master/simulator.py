@@ -141,7 +141,7 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
         raise
     chunk = chunk_rows(h)
     values = np.empty((min(chunk, n_steps + 1), len(columns)))
-    traced_columns = [cols for b, cols in column_slices(blocks) if b in traced]
+    traced_columns = [cols for b, cols in column_slices(blocks) if b in traced and b.outputs]
     texts = [b for b in blocks if b.string_outputs]
     stepper, k, done = None, 0, 0
 
@@ -203,8 +203,9 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
 
 
 def output_channels(blocks):
-    """The trace's and the live stream's channels of ``blocks``: [(topic, ports, units)]."""
-    return [(f"/{b.name}/outputs", b.outputs, b.units) for b in blocks]
+    """The trace's and the live stream's channels of ``blocks``: [(topic, ports, units)]; a
+    block with String outputs only has none (an empty ROS 2 message no decoder reads)."""
+    return [(f"/{b.name}/outputs", b.outputs, b.units) for b in blocks if b.outputs]
 
 
 def string_channels(blocks):
@@ -264,7 +265,8 @@ class _Kept:
         else:
             raise ValueError(f"keep = {keep!r}; give \"all\", a positive number of seconds "
                              f"(the last ones) or None (the last row only).")
-        need, free = 8 * rows * (n_columns + 1), _available_memory()  # values + the time
+        # values, the time, and a pointer per String output (the texts themselves aside)
+        need, free = 8 * rows * (n_columns + 1 + len(text_columns)), _available_memory()
         if free is not None and need > free:
             raise ValueError(f"keep = {keep!r}: the result would hold {rows} rows x "
                              f"{n_columns} columns = {need / 1e9:.3g} GB, more than the "
@@ -377,7 +379,8 @@ def _open_trace(path, diagram, h, n_steps, traced, every, metadata, compression,
         return None
     from traces.scene import message_channels
     from traces.writer import TraceWriter, step_bytes
-    _check_disk(path, n_steps // every + 1, step_bytes([len(b.outputs) for b in traced]))
+    _check_disk(path, n_steps // every + 1, step_bytes([len(b.outputs) for b in traced
+                                                        if b.outputs]))
     channels = output_channels(traced)
     options = {"trace_every": str(every), "trace_channels": ", ".join(b.name for b in traced)}
     if frames:

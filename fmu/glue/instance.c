@@ -240,6 +240,7 @@ void terminate(ModelInstance *comp) {
 void instance_reset(ModelInstance *comp) {
     comp->time = comp->start_time = 0.0;
     comp->state = STATE_INSTANTIATED;
+    comp->clock_active = 0, comp->ticks = 0;
     load_start_values(comp);
 }
 
@@ -344,7 +345,8 @@ typedef struct {
     double time;
     MachineState state;
     uint64_t rng;
-    int start_pending;
+    int start_pending, outputs_stale, clock_active;
+    long ticks;
 } SavedState;
 
 Status get_fmu_state(ModelInstance *comp, const char *function, void **state) {
@@ -365,6 +367,9 @@ Status get_fmu_state(ModelInstance *comp, const char *function, void **state) {
     s->state = comp->state;
     s->rng = comp->rng;
     s->start_pending = comp->start_pending;
+    s->outputs_stale = comp->outputs_stale; /* a clocked model's outputs are held ones */
+    s->clock_active = comp->clock_active;
+    s->ticks = comp->ticks;
     *state = s;
     return STATUS_OK;
 }
@@ -380,7 +385,9 @@ Status set_fmu_state(ModelInstance *comp, const char *function, const void *stat
     comp->state = s->state;
     comp->rng = s->rng;
     comp->start_pending = s->start_pending;
-    outputs_may_change(comp);
+    comp->outputs_stale = s->outputs_stale;
+    comp->clock_active = s->clock_active;
+    comp->ticks = s->ticks;
     return STATUS_OK;
 }
 
@@ -415,7 +422,14 @@ static double sample_index(const ModelInstance *comp, double t) {
 /* A clocked model samples at its clock's ticks in Event Mode (sample_tick), so a step
  * only moves time on, its outputs held, whatever its length. */
 static Status advance(ModelInstance *comp, const char *function, double t, double h) {
-    (void)comp, (void)function, (void)t, (void)h;
+    /* a step past a sample instant not ticked would skip a sample: the wrong controller */
+    if (sample_index(comp, t + h) > (double)comp->ticks + SAMPLE_PHASE_TOLERANCE) {
+        log_error(comp, "%s at t = %.17g s: the step of %.17g s passes the sample instant "
+                  "%.17g s, where the sample clock did not tick (tick it at start time + k * "
+                  "%.17g s, each in Event Mode, before stepping past it).", function, t, h,
+                  comp->start_time + (double)comp->ticks * SAMPLE_TIME, SAMPLE_TIME);
+        return STATUS_ERROR;
+    }
     return STATUS_OK;
 }
 
@@ -428,8 +442,15 @@ Status sample_tick(ModelInstance *comp, const char *function) {
                   fabs(k - floor(k + 0.5)), SAMPLE_TIME, SAMPLE_PHASE_TOLERANCE);
         return fail(comp);
     }
+    if ((long)floor(k + 0.5) != comp->ticks) { /* each instant once, none skipped */
+        log_error(comp, "%s at t = %.17g s: the sample clock ticked at sample %ld, but the "
+                  "next sample is %ld; it ticks once at each sample instant.", function,
+                  comp->time, (long)floor(k + 0.5), comp->ticks);
+        return fail(comp);
+    }
     model_outputs(comp); /* u(k) from x(k) and the inputs at the tick, held until the next */
     comp->outputs_stale = 0;
+    comp->ticks++;
     return model_update(comp) == STATUS_OK ? STATUS_OK : fail(comp);
 }
 #else

@@ -103,6 +103,7 @@ struct ModelInstance {
     int start_pending;       /* initial state must be recomputed from parameters */
     int logging_on;
     int clock_active;        /* SAMPLE_CLOCK: the sample clock ticks at this event */
+    long ticks;              /* SAMPLE_CLOCK: ticks sampled, the index of the next one */
     uint64_t rng;            /* state of the noise generator (xorshift64*) */
     char *instance_name;
     LogMessage log_message;  /* set by the glue */

@@ -97,6 +97,8 @@ def test_a_tick_off_the_sample_instants_is_refused(fmus_of, design):
     with Instance3(fmus_of["clocked"].path) as inst:
         fmu, clock = inst.fmu, inst.input_clocks[0]["valueReference"]
         inst.initialize()
+        fmu.setClock([clock], [True])
+        fmu.updateDiscreteStates()
         fmu.enterStepMode()
         fmu.doStep(0.0, H / 2)
         fmu.enterEventMode()
@@ -105,6 +107,66 @@ def test_a_tick_off_the_sample_instants_is_refused(fmus_of, design):
                                            "the nearest sample instant"):
             with inst.errors("the tick"):
                 fmu.updateDiscreteStates()
+
+
+@pytest.mark.parametrize("misuse, words", [
+    ("twice", "the sample clock ticked at sample 0, but the next sample is 1"),
+    ("skipped", "passes the sample instant 0.0001"),
+])
+def test_each_sample_instant_ticks_once(fmus_of, misuse, words):
+    """A second tick at one instant would sample twice; a step past an instant that did
+    not tick would skip a sample: both are refused, not run as another controller."""
+    with Instance3(fmus_of["clocked"].path) as inst:
+        fmu, clock = inst.fmu, inst.input_clocks[0]["valueReference"]
+        inst.initialize()
+        fmu.setClock([clock], [True])
+        fmu.updateDiscreteStates()
+        with pytest.raises(FmuError, match=words):
+            with inst.errors(misuse):
+                if misuse == "twice":
+                    fmu.setClock([clock], [True])
+                    fmu.updateDiscreteStates()
+                else:
+                    fmu.enterStepMode()
+                    fmu.doStep(0.0, 3 * H)
+
+
+def test_a_saved_state_keeps_the_held_outputs_and_the_tick(fmus_of, design):
+    """fmi3GetFMUState after four ticks, then a reset and fmi3SetFMUState: the outputs
+    held at the save, and the run from there, are those of the run that went on."""
+    v = np.random.default_rng(5).standard_normal((8, 4)) * [1.0, 1.0, 0.01, 0.01]
+    expected = plain_order_run(design, v)
+    with Instance3(fmus_of["clocked"].path) as inst:
+        fmu, clock = inst.fmu, inst.input_clocks[0]["valueReference"]
+        vr_in, vr_out = [inst.vr(n) for n in design.inputs], [inst.vr("u1"), inst.vr("u2")]
+        inst.initialize()
+
+        def tick(k, enter=True):
+            if enter:
+                fmu.enterEventMode()
+            fmu.setFloat64(vr_in, list(v[k]))
+            fmu.setClock([clock], [True])
+            fmu.updateDiscreteStates()
+            fmu.enterStepMode()
+            return fmu.getFloat64(vr_out)
+        for k in range(4):
+            tick(k, enter=k > 0)
+            fmu.doStep(k * H, H)
+        saved = fmu.getFMUState()
+        fmu.reset()
+        inst.initialize()
+        fmu.setClock([clock], [True])  # a tick pending at the reset is no tick after it
+        fmu.reset()
+        inst.initialize()
+        fmu.enterStepMode()
+        fmu.setFMUState(saved)
+        np.testing.assert_array_equal(fmu.getFloat64(vr_out), expected[3])
+        got = []
+        for k in range(4, 8):
+            got.append(tick(k))
+            fmu.doStep(k * H, H)
+        fmu.freeFMUState(saved)
+    np.testing.assert_array_equal(np.array(got), expected[4:])
 
 
 def test_a_master_without_event_mode_is_told_why(fmus_of):

@@ -113,3 +113,67 @@ def test_trace_info_export_and_compare_take_text(tmp_path, capsys):
     capsys.readouterr()
     assert main(["trace", "compare", str(trace), str(other), "--json"]) == 1
     assert '"name": "Feedthrough.String_output"' in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("version", ["fmi2", "fmi3"])
+def test_text_that_is_not_utf8_is_replaced_not_an_fmu_error(tmp_path, version):
+    """An FMU's bytes that are not UTF-8 (FMI says UTF-8) are recorded with U+FFFD where
+    they fail, and the run goes on: the FMU itself returned OK."""
+    import ctypes
+
+    from cosim.fmi.fmi3 import Fmu3Block
+    base = FmuBlock if version == "fmi2" else Fmu3Block
+
+    class Latin1(base):
+        """Sets its String input to Latin-1 bytes, through the FMI call, before reading."""
+
+        def _read_texts(self, k):
+            fmu = self.instance.fmu
+            vr = (ctypes.c_uint * 1)(self.instance.vr("String_input"))
+            text = (ctypes.c_char_p * 1)(b"caf\xe9")
+            getattr(fmu, f"{self.FMI_PREFIX}SetString")(
+                fmu.component, vr, 1, text, *((1,) if version == "fmi3" else ()))
+            super()._read_texts(k)
+
+    block = Latin1("ft", FMUS / version / "Feedthrough.fmu", inputs=[],
+                   outputs=["Int32_output", "String_output"])
+    result = simulate(Diagram([block], []), 0.01, 0.05, trace=tmp_path / "run.mcap")
+    assert set(result["ft.String_output"]) == {"caf\ufffd"}
+    _, messages = _official(tmp_path / "run.mcap", "/ft/strings")
+    assert {m.string_output for m in messages} == {"caf\ufffd"}
+
+
+def test_a_block_with_string_outputs_only_has_no_empty_channel(tmp_path):
+    """Its trace holds /ft/strings and no /ft/outputs (an empty ROS 2 message, which the
+    official decoder cannot read); every channel decodes."""
+    block = FmuBlock("ft", FMUS / "fmi2" / "Feedthrough.fmu", inputs=[],
+                     outputs=["String_output"])
+    trace = tmp_path / "run.mcap"
+    simulate(Diagram([block], []), 0.01, 0.05, trace=trace)
+    with open(trace, "rb") as f:
+        topics = {t for t, _ in ((c.topic, d) for _, c, _, d in make_reader(
+            f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())}
+    assert topics == {"/ft/strings"}
+
+
+def test_text_that_is_not_utf8_in_another_tool_s_file_is_named(tmp_path):
+    """A recording whose string field holds bytes that are not UTF-8: one error naming the
+    file and the topic, not the decoder's bare one."""
+    import struct
+
+    from mcap.writer import Writer
+
+    from traces.reader import TraceError
+    path = tmp_path / "other.mcap"
+    with open(path, "wb") as f:
+        writer = Writer(f)
+        writer.start("ros2", "test")
+        schema = writer.register_schema("pkg/msg/Text", "ros2msg", b"string s\nfloat64 x\n")
+        channel = writer.register_channel("/text", "cdr", schema)
+        payload = b"\x00\x01\x00\x00" + struct.pack("<I", 4) + b"ab\xff\x00" + struct.pack("<d", 1.0)
+        for k in range(3):
+            writer.add_message(channel, log_time=k, data=payload, publish_time=k)
+        writer.finish()
+    with pytest.raises(TraceError, match=f"{path}: a message of /text does not decode: a "
+                                         f"string field is not UTF-8"):
+        read(path)

@@ -112,6 +112,8 @@ def test_recovery_keeps_the_scene(traced, tmp_path):
     cut = tmp_path / "cut.mcap"
     data = traced.read_bytes()
     cut.write_bytes(data[:len(data) // 2])
-    recover(cut, tmp_path / "back.mcap")
+    report = recover(cut, tmp_path / "back.mcap")
     back = _decoded(tmp_path / "back.mcap")
     assert len(back["/scene"]) > 10 and len(back["/tf"]) == len(back["/scene"])
+    # the last message is a row's: the scene's chunks follow the rows' with earlier times
+    assert report["end_time_s"] == max(t for m in back.values() for t, _ in m) * 1e-9
