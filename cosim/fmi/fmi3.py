@@ -27,8 +27,8 @@ that under either coupling (``samples_at_output``).  Output clocks, clocks with
 changing or countdown intervals, clocked variables as ports, intermediate update,
 array ports and Model Exchange / Scheduled Execution are not supported.
 
-``cosim.master.native`` does not know this block, so a diagram with one runs in the
-Python loop.
+``cosim.master.native`` has no ops of its own for FMI 3.0: the block's calls are CALL
+ops, which the C loop calls back in Python (the results are the Python loop's).
 """
 import ctypes
 import shutil
