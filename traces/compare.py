@@ -55,7 +55,8 @@ def compare(a, b, rtol=1e-9, atol=0.0):
     for topic in sorted(set(a.channels) | set(b.channels)):
         if topic not in a.channels or topic not in b.channels:
             side = a if topic in a.channels else b
-            structural["subset"].append(f"channel {topic} is only in {side.path}")
+            if not side.channels[topic].drawn:  # a 3D scene is drawn from ports compared here
+                structural["subset"].append(f"channel {topic} is only in {side.path}")
             continue
         ca, cb = a.channels[topic], b.channels[topic]
         structural["subset"] += _sampling_differences(topic, a.path, ca, b.path, cb)

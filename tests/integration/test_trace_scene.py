@@ -82,9 +82,14 @@ def test_frames_fall_on_recorded_steps_when_the_trace_is_decimated(tmp_path):
     assert read(trace).metadata["cosim"]["scene_every"] == str(every)
 
 
-def test_the_scene_can_be_left_out(tmp_path):
-    trace = _run(tmp_path, "--no-trace-scene")
+def test_the_scene_can_be_left_out(tmp_path, traced, capsys):
+    trace = _run(tmp_path, "--no-trace-scene", stop="2")
     assert "/scene" not in read(trace).channels
+    # the same run with and without its scene: the ports agree, and the scene, drawn
+    # from them, is no difference of its own
+    capsys.readouterr()
+    assert main(["trace", "compare", str(traced), str(trace), "--tol", "0"]) == 0
+    assert "only in" not in capsys.readouterr().out
     source = load_system_file(resolve_system("linkage_closed_loop")).text
     off = tmp_path / "off.toml"
     off.write_text(source.replace("[scene]", "[trace]\nscene = false\n\n[scene]")
