@@ -241,8 +241,9 @@ class TraceWriter:
         self._counts = np.zeros(len(self.channels) + len(self.message_channels), dtype=np.int64)
         self._start_ns = self._end_ns = None
         self.rows_written = 0
-        #: log time [s] of the last message flushed to the OS (None before the first chunk):
-        #: what a killed run keeps, for progress reports that promise no more than that
+        #: log time [s] of the last row flushed to the OS with the strings and messages of
+        #: its write (None before the first chunk): what a killed run keeps, for progress
+        #: reports that promise no more than that
         self.stored_time_s = None
         self._data_crc = 0  # of every byte before the DataEnd record, for readers to check
         self._emit(MAGIC)
@@ -358,6 +359,8 @@ class TraceWriter:
             self._write_chunk(time_s[start:stop], [c[start:stop] for c in columns])
         if any(messages):
             self._queue_work((self._store_messages, messages))
+        if self.message_channels and n:
+            self._queue_work((self._stored, float(time_s[-1])))
 
     def _string_messages(self, time_s, strings):
         """The string channels' rows as (log time [ns], CDR payload) lists."""
@@ -433,7 +436,8 @@ class TraceWriter:
         self._store_chunk(self._records(t_ns, columns, first_sequence), int(t_ns[0]),
                           int(t_ns[-1]), {i + 1: pairs for i, pairs in enumerate(indexes)})
         self._counts[:len(self.channels)] += n
-        self.stored_time_s = int(t_ns[-1]) * 1e-9  # read by the stepping thread: set once
+        if not self.message_channels:  # else once the write's messages follow (_stored)
+            self.stored_time_s = int(t_ns[-1]) * 1e-9  # read by the stepping thread: set once
 
     def _store_messages(self, messages):
         """A chunk of the message channels' messages, in log-time order (ties in channel
@@ -450,11 +454,14 @@ class TraceWriter:
             pairs.setdefault(i + 1, []).append((t, offset))
             parts.append(record)
             offset += len(record)
-        end = max(t for t, _, _ in entries)
-        self._store_chunk(memoryview(b"".join(parts)), entries[0][0], end,
+        self._store_chunk(memoryview(b"".join(parts)), entries[0][0],
+                          max(t for t, _, _ in entries),
                           {c: np.array(p, dtype="<u8") for c, p in pairs.items()})
-        if not self.channels:  # what a killed run keeps, where no rows are written
-            self.stored_time_s = end * 1e-9
+
+    def _stored(self, end_s):
+        """A write's rows and messages are on disk up to ``end_s`` [s]: what a killed run
+        keeps of every channel, for progress reports that promise no more than that."""
+        self.stored_time_s = end_s
 
     def _store_chunk(self, records, start, end, indexes):
         """Compress ``records`` (Message records, bytes) into a chunk from ``start`` to

@@ -177,3 +177,23 @@ def test_text_that_is_not_utf8_in_another_tool_s_file_is_named(tmp_path):
     with pytest.raises(TraceError, match=f"{path}: a message of /text does not decode: a "
                                          f"string field is not UTF-8"):
         read(path)
+
+
+def test_what_a_killed_run_keeps_includes_the_strings_of_its_rows(tmp_path):
+    """stored_time_s (the progress a run reports as durable) moves on only once a write's
+    strings are on disk too, not with its rows alone."""
+    from traces.writer import TraceWriter
+    writer = TraceWriter(tmp_path / "t.mcap", [("/b/outputs", ["x"])], {}, background=False,
+                         string_channels=[("/b/strings", ["s"])])
+    stored = []
+    store_messages = writer._store_messages
+
+    def watched(messages):  # the rows' chunk is stored, the strings' not yet
+        stored.append(writer.stored_time_s)
+        store_messages(messages)
+    writer._store_messages = watched
+    t = np.arange(10) * 0.1
+    writer.write(t, [t[:, None]], strings=[[("a",)] * 10])
+    writer.write(t + 1.0, [t[:, None]], strings=[[("b",)] * 10])
+    writer.close()
+    assert stored == [None, 0.9] and writer.stored_time_s == 1.9
