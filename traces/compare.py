@@ -22,6 +22,9 @@ class FieldDifference:
     max_abs: float
     relative: float      # max_abs / max|a|; inf if a is zero and b is not
     passed: bool
+    #: a text field (a String output): rms and relative are the share of the samples that
+    #: differ, max_abs their count
+    text: bool = False
 
 
 #: Metadata that says which system made a trace and how it was wired
@@ -122,7 +125,8 @@ def field_difference(name, x, y, rtol, atol):
     if x.dtype.kind == "U" or y.dtype.kind == "U":
         differing = int(np.sum(x.astype(str) != y.astype(str)))
         share = differing / max(x.size, 1)
-        return FieldDifference(name, x.size, share, float(differing), share, differing == 0)
+        return FieldDifference(name, x.size, share, float(differing), share, differing == 0,
+                               text=True)
     d = np.abs(x - y)
     max_abs, scale = float(d.max()), float(np.abs(x).max())
     relative = max_abs / scale if scale > 0 else (0.0 if max_abs == 0 else np.inf)

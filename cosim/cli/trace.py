@@ -149,8 +149,9 @@ def cmd_compare(args):
     else:
         print(f"{'field':28s} {'samples':>8s} {'rms':>11s} {'max abs':>11s} {'relative':>10s}")
         for r in rows:
-            print(f"{r.name:28s} {r.samples:8d} {r.rms:11.3e} {r.max_abs:11.3e} "
-                  f"{r.relative:10.2e}  {'ok' if r.passed else 'DIFFERS'}")
+            numbers = (f"{'text:':>11s} {int(r.max_abs):>11d} {'differ':>10s}" if r.text else
+                       f"{r.rms:11.3e} {r.max_abs:11.3e} {r.relative:10.2e}")
+            print(f"{r.name:28s} {r.samples:8d} {numbers}  {'ok' if r.passed else 'DIFFERS'}")
         for kind, lines in structural.items():
             for line in lines:
                 print(f"{'allowed' if allowed[kind] else 'STRUCTURE'}: {line}")
@@ -162,7 +163,7 @@ def cmd_compare(args):
             print(f"the traces differ in structure ({len(blocking)} line(s) above); {flags} "
                   f"compares what they share")
     if args.output:
-        worst = sorted(rows, key=lambda r: -r.relative)[:4]
+        worst = sorted((r for r in rows if not r.text), key=lambda r: -r.relative)[:4]
         overlay_plot(a, b, [r.name for r in worst], args.output)
         print(f"wrote {args.output}", file=sys.stderr if args.json else sys.stdout)
     return 1 if failed or blocking else 0

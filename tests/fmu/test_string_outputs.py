@@ -4,6 +4,7 @@ in ``--output-file`` as text, read back by ``traces.read``, never a port.
 The truth is the Reference-FMU Feedthrough, which copies its String input to its String
 output, and the official decoders reading the trace message by message."""
 import csv
+import json
 
 import numpy as np
 import pytest
@@ -112,7 +113,12 @@ def test_trace_info_export_and_compare_take_text(tmp_path, capsys):
                  "--start-values", "String_input", "another"]) == 0
     capsys.readouterr()
     assert main(["trace", "compare", str(trace), str(other), "--json"]) == 1
-    assert '"name": "Feedthrough.String_output"' in capsys.readouterr().out
+    fields = {f["name"]: f for f in json.loads(capsys.readouterr().out)["fields"]}
+    text = fields["Feedthrough.String_output"]
+    assert text["text"] and not text["passed"] and text["max_abs"] == text["samples"]
+    assert main(["trace", "compare", str(trace), str(other)]) == 1
+    line = next(x for x in capsys.readouterr().out.splitlines() if "String_output" in x)
+    assert f"text: {text['samples']:>11d}     differ  DIFFERS" in line
 
 
 @pytest.mark.parametrize("version", ["fmi2", "fmi3"])
