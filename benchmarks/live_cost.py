@@ -1,9 +1,12 @@
 """The cost of streaming a run live: the traced C loop with ``--live`` at 60 Hz against the
 traced C loop without it, in one process, ``--repeat`` interleaved rounds, the best of
-each counting.  No client is connected (the SDK then only counts the frames), and
-``--repeat`` more rounds run with a client subscribed to every channel that reads all it
-is sent, in a process of its own (as a viewer is), at normal priority and niced (what
-serving it costs the run, without the client's own CPU on a 2-core machine).
+each counting.  Both as ``cosim run linkage_closed_loop --trace`` runs them: the 3D scene
+in the trace, and in the stream with it.  No client is connected (the SDK then only
+counts the frames), and ``--repeat`` more rounds run with a client subscribed to every
+channel that reads all it is sent, in a process of its own (as a viewer is), at normal
+priority and niced (what serving it costs the run, without the client's own CPU on a
+2-core machine).  The frames sent and left out are printed: the stream sends at most 60
+per second of wall-clock time, so an unpaced run sends far fewer than its grid holds.
 Target: at most 1.1x.
 
     python benchmarks/live_cost.py [--duration 20] [--repeat 3]
@@ -21,22 +24,27 @@ from cosim.master.simulator import simulate
 from traces.live import LiveStream
 
 
-def one_run(folder, duration, live, client=None):
+def one_run(folder, duration, live, client=None, reports=None):
     """Wall time [s] of a traced run of ``duration`` simulated seconds; ``client``: None,
-    "plain" or "nice" (``_client``)."""
+    "plain" or "nice" (``_client``); the stream's report is appended to ``reports``."""
     system = load_system(resolve_system("linkage_closed_loop"))
     started = {}
 
-    def factory(channels):
-        stream = LiveStream(channels, system.step_size, 60.0, port=0)
+    def factory(channels, strings=(), trace_every=1):
+        stream = LiveStream(channels, system.step_size, 60.0, port=0,
+                            scene=system.scene_spec(), strings=strings,
+                            trace_every=trace_every)
         if client:
             started["client"] = _client(stream.port, client == "nice")
             started["subscribed"] = time.perf_counter()
         return stream
     start = time.perf_counter()
-    simulate(system.build(), system.step_size, duration, trace=Path(folder) / "run.mcap",
-             keep=None, live=factory if live else None)
+    result = simulate(system.build(), system.step_size, duration,
+                      trace=Path(folder) / "run.mcap", keep=None, scene=system.trace_scene(),
+                      live=factory if live else None)
     end = time.perf_counter()
+    if reports is not None and result.live:
+        reports.append(result.live)
     if client:
         started["client"].wait(30)
         return end - started["subscribed"]  # from the client's subscription on
@@ -84,6 +92,7 @@ def main():
                         help="where the traces are written (default /dev/shm, in memory)")
     args = parser.parse_args()
     best = {"traced": float("inf"), "traced + live": float("inf")}
+    reports = {"no": [], "plain": [], "nice": []}
     # the traces go to memory where it can: a disk's flush times vary by more than the
     # stream costs (100 s of trace is 190 MB)
     with tempfile.TemporaryDirectory(dir=args.folder) as folder:
@@ -91,8 +100,10 @@ def main():
         for _ in range(args.repeat):
             best["traced"] = min(best["traced"], one_run(folder, args.duration, False))
             best["traced + live"] = min(best["traced + live"],
-                                        one_run(folder, args.duration, True))
-        with_client = {kind: min(one_run(folder, args.duration, True, client=kind)
+                                        one_run(folder, args.duration, True,
+                                                reports=reports["no"]))
+        with_client = {kind: min(one_run(folder, args.duration, True, client=kind,
+                                         reports=reports[kind])
                                  for _ in range(args.repeat)) for kind in ("plain", "nice")}
     steps = args.duration / 1e-4
     for name, seconds in best.items():
@@ -100,6 +111,10 @@ def main():
     for kind, seconds in with_client.items():
         print(f"{'traced + live + ' + kind + ' client':30s} {seconds:7.3f} s  "
               f"{1e6 * seconds / steps:6.2f} us/step")
+    for kind, done in reports.items():
+        print(f"{kind} client: frames sent {[r.frames for r in done]}, unseen "
+              f"{[r.unseen for r in done]}, left out {[r.thinned for r in done]}, dropped "
+              f"{[r.dropped for r in done]}")
     print(f"ratio live / traced: {best['traced + live'] / best['traced']:.3f} (target <= 1.1); "
           f"with a client: {with_client['plain'] / best['traced']:.3f}, with a niced client: "
           f"{with_client['nice'] / best['traced']:.3f}")

@@ -1,28 +1,36 @@
 """A run streamed live to Foxglove (or Lichtblick) over the Foxglove SDK's WebSocket server.
 
 ``LiveStream`` takes the rows ``traces.writer.TraceWriter`` takes (``write(time_s,
-columns)``), on the same channels: one per block, its ROS 2 topic, ``ros2msg`` schema of
-float64 fields and CDR messages, and the metadata that keeps the original names and
-units.  So a layout made for a trace works on a live run, and the official decoders read
-both.
+columns, first_step, strings)``), on the same channels: one per block, its ROS 2 topic,
+``ros2msg`` schema of float64 (or ``string``) fields and CDR messages, and the metadata
+that keeps the original names and units.  So a layout made for a trace works on a live
+run, and the official decoders read both.
 
-- **Display rate.** Rows are decimated to ``rate_hz`` (every N-th step, N =
-  round(1 / (rate_hz h)), at least 1), on the run's step grid, so the instants are the
-  trace's.
+- **Display rate.** At most ``rate_hz`` frames per second of wall-clock time, which is
+  what a screen shows and what Lichtblick calls its limit for a topic.  The frames are
+  rows of the run's step grid, every N-th step: N = round(1 / (rate_hz h)) (at least
+  1), or round(F / (rate_hz h)) for a run paced F > 1 times faster than real time,
+  rounded to a multiple of the trace's ``every``, so the instants are the trace's.
+- **Unpaced runs** go faster than any screen: a frame is taken when the wall clock has
+  passed the next display instant, spread over the grid rows of the chunk that crossed
+  it (``_FrameClock``).  The other grid rows are left out, counted as ``thinned``; they
+  still extend the 3D scene's trail, which always spans its last 2 s of simulated time.
+  The run's last row is sent as the last frame.
 - **Real time.** With ``realtime`` (a factor: 1 is wall-clock speed, 2 twice as fast)
   each frame waits for its wall-clock instant, which paces the run; a frame that comes
   later than one display period is an overrun, counted with the worst lateness.
 - **Clients never hold the run.** The frames are logged on a thread of their own (the
-  C loop runs without the GIL meanwhile), handed over ``BATCH_S`` of simulated time at a
-  time behind a queue of ``QUEUE_BATCHES`` batches; an unpaced run that finds it full
-  drops that batch's frames and counts them.  The SDK
+  C loop runs without the GIL meanwhile), behind a queue of ``QUEUE_BATCHES`` hand-overs
+  (paced: ``BATCH_S`` of simulated time each; unpaced: each chunk that holds a frame); an
+  unpaced run that finds it full drops that hand-over's frames and counts them.  The SDK
   sends to each client from its own threads through a queue of ``BACKLOG`` messages and
   drops the oldest beyond it, so a slow, late or vanished client costs frames, not time.
-  Frames logged while no client is subscribed (to any channel, the 3D scene's
-  included) are counted as unseen.
+  Frames no client is subscribed to (on any channel, the 3D scene's included) are
+  counted as unseen and not laid out.
 - **Simulated time.** The server offers the protocol's Time capability and sends each
-  frame's time after it, so a viewer's clock and plots run on the run's time, not on
-  when the messages arrive.
+  frame's time before its messages: a viewer stamps a message with the last time it was
+  sent (Lichtblick's ``receiveTime``), so its clock and plots run on the run's time, not
+  on when the messages arrive.
 """
 import queue
 import threading
@@ -31,24 +39,30 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from traces.writer import CDR_HEADER, channel_metadata, ros_channels, schema_text
+from traces.scene import every_steps
+from traces.writer import CDR_HEADER, cdr_strings, channel_metadata, ros_channels, schema_text
 
 #: Messages the SDK queues per client before it drops the oldest: 4 s of a 60 Hz stream
 #: of four channels.
 BACKLOG = 1024
 DEFAULT_RATE_HZ = 60.0
-#: [s] simulated time handed to the sending thread at once, and the batches that may wait.
+#: [s] simulated time a paced run hands to the sending thread at once, and the hand-overs
+#: that may wait.
 BATCH_S, QUEUE_BATCHES = 0.5, 4
 
 
 @dataclass
 class LiveReport:
-    """What a live stream did: frames sent and unseen, the decimation, the overruns."""
+    """What a live stream did: the frames sent, unseen, thinned and dropped, the grid
+    and display rate, the overruns."""
 
     url: str
     every_steps: int
+    rate_hz: float = DEFAULT_RATE_HZ
     frames: int = 0
     unseen: int = 0
+    #: grid rows left out to stay within ``rate_hz`` frames per wall-clock second
+    thinned: int = 0
     dropped: int = 0
     overruns: int = 0
     worst_late_s: float = 0.0
@@ -58,11 +72,36 @@ class LiveReport:
     def text(self):
         pace = (f"; {self.overruns} frames late, the worst by {1e3 * self.worst_late_s:.1f} ms"
                 if self.overruns else "")
+        thinned = (f", {self.thinned} more grid steps left out to stay within "
+                   f"{self.rate_hz:g} frames per wall-clock second" if self.thinned else "")
         drops = (f", {self.dropped} dropped (the sending thread fell behind the run)"
                  if self.dropped else "")
         failed = f"; the stream STOPPED early: {self.failed}" if self.failed else ""
-        return (f"live: {self.frames} frames on {self.url} (every {self.every_steps} steps), "
-                f"{self.unseen} with no client subscribed{drops}{pace}{failed}")
+        return (f"live: {self.frames} frames on {self.url} (grid: every {self.every_steps} "
+                f"steps), {self.unseen} with no client subscribed{thinned}{drops}{pace}{failed}")
+
+
+class _FrameClock:
+    """Which grid rows of an unpaced run become frames: at most ``rate_hz`` per
+    wall-clock second from the clock's start (the stream's opening), the run's first row
+    among them.  When a chunk's rows arrive after the next display instant, the display
+    instants passed since are spread evenly over them, ending at the newest row."""
+
+    def __init__(self, rate_hz, clock=time.monotonic):
+        self._period_s, self._clock = 1.0 / rate_hz, clock
+        self._next, self._first = clock(), True
+
+    def frames(self, n):
+        """The frames among a chunk's n grid rows, as a bool mask."""
+        mask, now = np.zeros(n, dtype=bool), self._clock()
+        mask[0], self._first = self._first, False
+        if now < self._next:
+            return mask
+        count = min(n, 1 + int((now - self._next) / self._period_s))
+        mask[n - 1 - (np.arange(count) * n) // count] = True
+        # a run slower than the display sends every row and owes no frames later
+        self._next = max(self._next + count * self._period_s, now)
+        return mask
 
 
 class LiveStream:
@@ -75,7 +114,7 @@ class LiveStream:
     h : float
         The run's step [s].
     rate_hz : float
-        Display rate [Hz].
+        Display rate: frames per second of wall-clock time, at most [Hz].
     port : int
         The WebSocket server's port (0: a free one, see ``url``); host 127.0.0.1.
     realtime : float or None
@@ -83,22 +122,27 @@ class LiveStream:
     scene : traces.scene.SceneSpec, optional
         Add the mechanism in 3D: ``/tf`` (foxglove.FrameTransforms) and ``/scene``
         (foxglove.SceneUpdate), one message each per frame.
+    strings : list of (topic, names)
+        The String outputs' channels, as ``TraceWriter``'s ``string_channels``.
+    trace_every : int
+        The trace records every trace_every-th step: the grid is a multiple of it, so
+        every frame is a recorded row.
     """
 
     def __init__(self, channels, h, rate_hz=DEFAULT_RATE_HZ, port=8765, realtime=None,
-                 host="127.0.0.1", scene=None):
+                 host="127.0.0.1", scene=None, strings=(), trace_every=1):
         import foxglove  # only a live run needs the SDK
         if not (rate_hz > 0 and np.isfinite(rate_hz)):
             raise ValueError(f"--live-rate = {rate_hz!r} Hz; give a positive rate.")
         if realtime is not None and not (realtime > 0 and np.isfinite(realtime)):
             raise ValueError(f"--realtime = {realtime!r}; give a positive factor (1: wall-clock "
                              f"speed).")
-        self.every = max(1, int(round(1.0 / (rate_hz * h))))
+        # paced faster than real time, a coarser grid keeps the frames at the display rate
+        self.every = every_steps(rate_hz / max(1.0, realtime or 1.0), h, trace_every)
         self.realtime, self._h = realtime, h
+        self._frame_clock = None if realtime else _FrameClock(rate_hz)
         self._context = foxglove.Context()
         try:
-            # the Time capability: a viewer's clock is the run's simulated time (else
-            # Lichtblick stamps each message with its arrival and the plots stall with it)
             self._server = foxglove.start_server(name="linkage-cosim", host=host, port=port,
                                                  context=self._context,
                                                  capabilities=[foxglove.Capability.Time],
@@ -106,30 +150,38 @@ class LiveStream:
         except Exception as e:  # the SDK raises its own error for a port in use
             raise OSError(f"--live: cannot serve on {host}:{port} ({e}); choose another "
                           f"--port.") from None
-        self.report = LiveReport(f"ws://{host}:{self._server.port}", self.every)
+        self.report = LiveReport(f"ws://{host}:{self._server.port}", self.every, rate_hz)
         try:  # a refused scene or channel must not leave the port bound
-            self._channels = [self._channel(foxglove, c, names)
-                              for c, names in zip(channels, ros_channels(channels))]
-            self._scene = None
-            if scene is not None:
-                from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
-
-                from traces.scene import TOPICS, Scene
-                self._scene = (Scene(scene, channels, 1.0 / (self.every * h)),
-                               FrameTransformsChannel(TOPICS[0][0], context=self._context),
-                               SceneUpdateChannel(TOPICS[1][0], context=self._context))
+            self._open_channels(foxglove, channels, strings, scene)
         except BaseException:
             self._server.stop()
             raise
-        self._clock = None  # (wall time, run time) of the first frame
+        self._clock = None  # (wall time, run time) of the first paced frame
         self._queue, self._error, self._pending = queue.Queue(QUEUE_BATCHES), None, []
         self._thread = threading.Thread(target=self._send, name="live stream", daemon=True)
         self._thread.start()
 
-    def _channel(self, foxglove, channel, names):
+    def _open_channels(self, foxglove, channels, strings, scene):
+        """The float64 and string channels (named as a trace's), and the 3D scene's."""
+        texts = [(topic, list(names), {}) for topic, names in strings]
+        names = ros_channels(list(channels) + texts)
+        self._channels = [self._channel(foxglove, c, n, "float64")
+                          for c, n in zip(channels, names)]
+        self._texts = [self._channel(foxglove, c, n, "string")
+                       for c, n in zip(texts, names[len(channels):])]
+        self._scene = None
+        if scene is not None:
+            from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
+
+            from traces.scene import TOPICS, Scene
+            self._scene = (Scene(scene, channels, 1.0 / (self.every * self._h)),
+                           FrameTransformsChannel(TOPICS[0][0], context=self._context),
+                           SceneUpdateChannel(TOPICS[1][0], context=self._context))
+
+    def _channel(self, foxglove, channel, names, kind):
         ros_topic, name, ros_fields = names
         schema = foxglove.Schema(name=name, encoding="ros2msg",
-                                 data=schema_text(ros_fields.values()).encode())
+                                 data=schema_text(ros_fields.values(), kind).encode())
         return foxglove.Channel(ros_topic, schema=schema, message_encoding="cdr",
                                 metadata=dict(channel_metadata(channel, ros_fields)),
                                 context=self._context)
@@ -138,30 +190,39 @@ class LiveStream:
     def port(self):
         return self._server.port
 
-    def write(self, time_s, columns, first_step):
-        """Hand the rows of steps first_step, first_step + 1, ... that fall on the display
-        grid (k a multiple of ``every``) to the sending thread: ``time_s`` (n,) [s], one
-        (n, fields) array per channel.  The rows are copied before this returns, and handed
-        on ``BATCH_S`` of simulated time at a time (fewer wake-ups of the sending thread,
-        which is most of the stream's cost).  Paced, it waits while ``QUEUE_BATCHES``
-        batches wait; unpaced, a batch that finds the queue full is dropped and counted,
-        so the run never waits for the stream."""
+    def _all_channels(self):
+        return self._channels + self._texts + list(self._scene[1:] if self._scene else ())
+
+    def write(self, time_s, columns, first_step, strings=()):
+        """Hand the rows of steps first_step, first_step + 1, ... that fall on the grid (k a
+        multiple of ``every``) to the sending thread: ``time_s`` (n,) [s], one (n, fields)
+        array per channel, and one list of n tuples of str per string channel.  The rows
+        are copied before this returns.  Paced, they are handed on ``BATCH_S`` of simulated
+        time at a time (fewer wake-ups of the sending thread), and this waits while
+        ``QUEUE_BATCHES`` batches wait; unpaced, each chunk that holds a frame is handed
+        on at once, and dropped and counted if it finds the queue full, so the run never
+        waits for the stream."""
         if self._error is not None:  # the stream stopped: the run goes on without it
             return
         pick = slice((-first_step) % self.every, None, self.every)
         times = np.array(np.asarray(time_s)[pick])
-        if times.size:
-            self._pending.append((times, [np.array(values[pick], dtype="<f8")
-                                          for values in columns]))
-            if times[-1] - self._pending[0][0][0] >= BATCH_S:
-                self._hand_on()
+        if not times.size:
+            return
+        frames = (self._frame_clock.frames(times.size) if self._frame_clock
+                  else np.ones(times.size, dtype=bool))
+        self._pending.append((times, [np.array(values[pick], dtype="<f8") for values in columns],
+                              [list(rows)[pick] for rows in strings], frames))
+        if (frames.any() if self._frame_clock
+                else times[-1] - self._pending[0][0][0] >= BATCH_S):
+            self._hand_on()
 
     def _hand_on(self):
-        """The pending rows to the sending thread, as one batch."""
+        """The pending rows to the sending thread, as one hand-over."""
         if not self._pending:
             return
-        batch = (np.concatenate([times for times, _ in self._pending]),
-                 [np.concatenate(parts) for parts in zip(*(c for _, c in self._pending))])
+        times, *parts, frames = zip(*self._pending)
+        batch = (np.concatenate(times), [np.concatenate(c) for c in zip(*parts[0])],
+                 [sum(rows, []) for rows in zip(*parts[1])], np.concatenate(frames))
         self._pending = []
         if self.realtime is not None:
             self._queue.put(batch)
@@ -169,32 +230,47 @@ class LiveStream:
         try:
             self._queue.put_nowait(batch)
         except queue.Full:
-            self.report.dropped += batch[0].size
+            self.report.dropped += int(batch[3].sum())
+            self.report.thinned += int((~batch[3]).sum())
 
     def _send(self):
-        """The sending thread: each chunk's CDR payloads laid out at once, then logged."""
+        """The sending thread: each frame of a hand-over paced and logged; every grid row
+        extends the scene's trail."""
         try:
-            while (chunk := self._queue.get()) is not None:
-                times, columns = chunk
-                payloads = [_cdr_messages(values) for values in columns]
-                scene = self._scene[1:] if self._scene else ()
-                seen = any(channel.has_sinks() for channel in [*self._channels, *scene])
-                for i, log_time in enumerate(np.round(times * 1e9).astype(np.int64).tolist()):
+            while (batch := self._queue.get()) is not None:
+                times, columns, strings, frames = batch
+                log_times = np.round(times * 1e9).astype(np.int64).tolist()
+                followed = 0
+                for i in np.flatnonzero(frames).tolist():
                     self._pace(times[i])
-                    for channel, messages in zip(self._channels, payloads):
-                        channel.log(messages[i], log_time=log_time)
                     if self._scene:
-                        for channel, message in zip(scene, self._scene[0].messages(
-                                columns, i, log_time)):
-                            channel.log(message, log_time=log_time)
-                    self._server.broadcast_time(log_time)
-                self.report.frames += times.size
-                self.report.unseen += 0 if seen else times.size
+                        self._scene[0].follow(columns, followed, i + 1)
+                    followed = i + 1
+                    self._log_frame(columns, strings, i, log_times[i])
+                if self._scene:
+                    self._scene[0].follow(columns, followed, times.size)
+                self.report.frames += int(frames.sum())
+                self.report.thinned += int((~frames).sum())
         except Exception as e:  # noqa: BLE001 - reported; the run goes on without the stream
             self._error = e
             self.report.failed = f"{type(e).__name__}: {e}"
             while self._queue.get() is not None:
                 pass  # let write and close go on
+
+    def _log_frame(self, columns, strings, i, log_time):
+        """Row i of a hand-over, on every channel, after its time."""
+        if not any(channel.has_sinks() for channel in self._all_channels()):
+            self.report.unseen += 1
+            return
+        self._server.broadcast_time(log_time)
+        for channel, values in zip(self._channels, columns):
+            channel.log(_cdr_message(values[i]), log_time=log_time)
+        for channel, rows in zip(self._texts, strings):
+            channel.log(cdr_strings(rows[i]), log_time=log_time)
+        if self._scene:
+            for channel, message in zip(self._scene[1:], self._scene[0].messages(
+                    columns, i, log_time)):
+                channel.log(message, log_time=log_time)
 
     def _pace(self, t):
         if self.realtime is None:
@@ -210,22 +286,21 @@ class LiveStream:
             self.report.worst_late_s = max(self.report.worst_late_s, now - due)
 
     def close(self):
-        """Send what is pending and queued, stop the server; returns the ``LiveReport``
-        (its ``failed`` says why the stream stopped early, if it did)."""
+        """Send what is pending and queued (unpaced, the last row as a frame), stop the
+        server; returns the ``LiveReport`` (its ``failed`` says why the stream stopped
+        early, if it did)."""
         if self._error is None:
+            if self._pending:
+                self._pending[-1][3][-1] = True
             self._hand_on()
         self._queue.put(None)
         self._thread.join()
-        for channel in self._channels + list(self._scene[1:] if self._scene else ()):
+        for channel in self._all_channels():
             channel.close()
         self._server.stop()
         return self.report
 
 
-def _cdr_messages(rows):
-    """One CDR message (header and float64 fields) per row of ``rows`` (n, fields)."""
-    rows = np.asarray(rows, dtype="<f8")
-    layout = np.empty(len(rows), dtype=[("header", "V4"), ("values", "<f8", (rows.shape[1],))])
-    layout["header"], layout["values"] = np.void(CDR_HEADER), rows
-    data, size = layout.tobytes(), layout.dtype.itemsize
-    return [data[i * size:(i + 1) * size] for i in range(len(rows))]
+def _cdr_message(row):
+    """The CDR message (header and float64 fields) of one row of float64 values."""
+    return CDR_HEADER + np.ascontiguousarray(row, dtype="<f8").tobytes()

@@ -77,6 +77,9 @@ class Trace:
     #: times, size), in file order; ``attachment_data`` reads one's bytes
     attachments: list = field(default_factory=list)
 
+    def __contains__(self, topic):
+        return topic in self.channels
+
     def __getitem__(self, topic):
         try:
             return self.channels[topic]

@@ -91,6 +91,7 @@ class SceneFrames:
             if (k0 + i * self._trace_every) % self.every:
                 continue
             log_time = int(round(float(time_s[i]) * 1e9))
+            self._scene.follow(columns, i, i + 1)
             for frames, message in zip(out, self._scene.messages(columns, i, log_time)):
                 frames.append((log_time, message.encode()))
         return out
@@ -114,17 +115,28 @@ class Scene:
         return (self.a1 * np.cos(theta1) + self.a2 * np.cos(theta1 + theta2),
                 self.a1 * np.sin(theta1) + self.a2 * np.sin(theta1 + theta2))
 
+    def follow(self, rows, start, stop):
+        """Extend the trail (and the commanded path) with the tip of rows start .. stop - 1
+        of the chunk ``rows`` (one array per channel): every frame's row, and a live
+        run's grid rows between its frames, so the trail spans its ``TRAIL_S`` whatever the
+        frames.  In one numpy pass: the sending thread holds the GIL for no longer."""
+        if stop <= start:
+            return
+        (c1, f1), (c2, f2) = self._angles
+        x, y = self.tip(rows[c1][start:stop, f1], rows[c2][start:stop, f2])
+        self._start = self._start or (float(x[0]), float(y[0]))
+        self._trail.extend(zip(x.tolist(), y.tolist()))
+        if self._reference:
+            (c1, f1), (c2, f2) = self._reference
+            self._command.extend(zip((self._start[0] + rows[c1][start:stop, f1]).tolist(),
+                                     (self._start[1] + rows[c2][start:stop, f2]).tolist()))
+
     def messages(self, rows, i, log_time):
         """(FrameTransforms, SceneUpdate) of frame i of the chunk ``rows`` (one array per
-        channel) at ``log_time`` [ns]."""
+        channel) at ``log_time`` [ns]; ``follow`` has taken the rows up to i."""
         m = self._m
         th1, th2 = (float(rows[c][i, f]) for c, f in self._angles)
-        x, y = self.tip(th1, th2)
-        self._start = self._start or (x, y)
-        self._trail.append(m.Point3(x=x, y=y, z=0.0))
-        if self._reference:
-            r1, r2 = (float(rows[c][i, f]) for c, f in self._reference)
-            self._command.append(m.Point3(x=self._start[0] + r1, y=self._start[1] + r2, z=0.0))
+        x, y = self._trail[-1]
         stamp = m.Timestamp(log_time // 10**9, log_time % 10**9)
         transforms = m.FrameTransforms(transforms=[
             self._transform(stamp, "world", "link1", 0.0, th1),
@@ -162,7 +174,8 @@ class Scene:
     def _path(self, stamp, name, points, rgb):
         m = self._m
         line = m.LinePrimitive(type=m.LinePrimitiveLineType.LineStrip, thickness=0.01,
-                               scale_invariant=False, points=list(points), color=_color(m, rgb))
+                               scale_invariant=False, color=_color(m, rgb),
+                               points=[m.Point3(x=x, y=y, z=0.0) for x, y in points])
         return m.SceneEntity(timestamp=stamp, frame_id="world", id=name, lines=[line])
 
 

@@ -81,7 +81,8 @@ def register(sub):
     p.add_argument("--port", type=PORT, default=8765,
                    help="--live: the WebSocket server's port (default 8765; 0: a free one)")
     p.add_argument("--live-rate", type=POSITIVE, default=60.0, metavar="HZ",
-                   help="--live: frames per second of simulated time (default 60)")
+                   help="--live: at most HZ frames per second of wall-clock time (default "
+                        "60), on every round(max(1, FACTOR) / (HZ h))-th step")
     p.add_argument("--realtime", type=POSITIVE, nargs="?", const=1.0, default=None,
                    metavar="FACTOR",
                    help="--live: pace the run at FACTOR times wall-clock speed (default 1)")
@@ -168,13 +169,14 @@ def _live(args, h, scene):
     if not args.live:
         return None
 
-    def open_stream(channels):
+    def open_stream(channels, strings=(), trace_every=1):
         from traces.live import LiveStream
         stream = LiveStream(channels, h, args.live_rate, args.port, args.realtime,
-                            scene=scene)
+                            scene=scene, strings=strings, trace_every=trace_every)
         print(f"live: {stream.report.url}: open it in Foxglove or Lichtblick (Open "
-              f"connection, Foxglove WebSocket), {len(channels)} channels at "
-              f"{1 / (stream.every * h):g} Hz"
+              f"connection, Foxglove WebSocket), {len(channels) + len(strings)} channels, "
+              f"at most {args.live_rate:g} frames per wall-clock second (grid: every "
+              f"{stream.every} steps)"
               + (f", paced at {args.realtime:g}x real time" if args.realtime else "")
               + (", the mechanism in 3D on /tf and /scene" if scene else ""),
               file=sys.stderr)

@@ -79,10 +79,11 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
     start_time : float
         t_0 [s], >= 0 (a trace's timestamps are unsigned); the FMUs are given
         t_k = start_time + k h, the master's own blocks count k from 0.
-    live : callable(channels) -> traces.live.LiveStream, optional
+    live : callable(channels, strings=..., trace_every=...) -> traces.live.LiveStream, optional
         Opens a live stream on the trace's channels (``trace_channels``, [(topic, fields,
-        units)]); the run sends it every chunk's rows and closes it at its end, and
-        ``Result.live`` holds its report.
+        units)]) and its String outputs' (``strings``, [(topic, names)]), whose frames fall
+        on recorded steps (``trace_every``); the run sends it every chunk's rows and closes
+        it at its end, and ``Result.live`` holds its report.
     trace : str or Path, optional
         Write an MCAP trace there: one channel ``/<block>/outputs`` per block,
         one message per recorded step.
@@ -129,7 +130,8 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
         kept = _Kept(keep, n_steps, len(columns), h, start_time,
                      [f"{b.name}.{p}" for b in blocks for p in b.string_outputs])
         traced = _traced_blocks(blocks, trace_channels, trace_every)
-        stream = live(output_channels(traced)) if live else None
+        stream = (live(output_channels(traced), strings=string_channels(traced),
+                       trace_every=trace_every) if live else None)
         frames = _scene_frames(scene, trace, traced, h, trace_every)
         writer = _open_trace(trace, diagram, h, n_steps, traced, trace_every,
                              {"start_time_s": repr(float(start_time)), **(metadata or {})},
@@ -157,7 +159,8 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
                          messages=frames.messages(time[every], recorded,
                                                   k0 + every.start) if frames else None)
         if stream:
-            stream.write(time, [rows[:, cols] for cols in traced_columns], k0)
+            stream.write(time, [rows[:, cols] for cols in traced_columns], k0,
+                         [strings[b] for b in texts if b in traced])
         kept.add(k0, rows, [sum((list(strings[b][i]) for b in texts), [])
                             for i in range(k1 - k0)] if texts else ())
         return k1

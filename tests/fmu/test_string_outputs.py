@@ -20,6 +20,7 @@ from cosim.master.simulator import simulate
 from traces.reader import read
 
 from support import DATA
+from support.texts import CountingText
 
 FMUS = DATA / "reference_fmus"
 
@@ -56,15 +57,7 @@ def test_a_string_output_is_recorded_as_the_fmu_gives_it(tmp_path, capsys, versi
 def test_text_that_changes_is_recorded_step_by_step(tmp_path):
     """A String output that changes during the run: each message holds the text of its
     step, checked against the text the run itself read (``Result.texts``)."""
-    class Counting(FmuBlock):
-        """Sets its String input to the step number before reading its outputs."""
-
-        def _read_texts(self, k):
-            self.instance.fmu.setString([self.instance.vr("String_input")], [f"step {k} é"])
-            super()._read_texts(k)
-
-    block = Counting("ft", FMUS / "fmi2" / "Feedthrough.fmu", inputs=[],
-                     outputs=["Int32_output", "String_output"])
+    block = CountingText("ft")
     trace = tmp_path / "run.mcap"
     result = simulate(Diagram([block], []), 0.01, 0.5, trace=trace)
     times, messages = _official(trace, "/ft/strings")
