@@ -171,12 +171,13 @@ class LiveStream:
                        for c, n in zip(texts, names[len(channels):])]
         self._scene = None
         if scene is not None:
-            from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
-
-            from traces.scene import TOPICS, Scene
+            from traces.scene import Scene, message_channels
             self._scene = (Scene(scene, channels, 1.0 / (self.every * self._h)),
-                           FrameTransformsChannel(TOPICS[0][0], context=self._context),
-                           SceneUpdateChannel(TOPICS[1][0], context=self._context))
+                           *(foxglove.Channel(c.topic, schema=foxglove.Schema(
+                               name=c.schema_name, encoding=c.schema_encoding,
+                               data=c.schema_data), message_encoding=c.message_encoding,
+                               metadata=c.metadata, context=self._context)
+                             for c in message_channels()))
 
     def _channel(self, foxglove, channel, names, kind):
         ros_topic, name, ros_fields = names
@@ -240,15 +241,15 @@ class LiveStream:
             while (batch := self._queue.get()) is not None:
                 times, columns, strings, frames = batch
                 log_times = np.round(times * 1e9).astype(np.int64).tolist()
-                followed = 0
-                for i in np.flatnonzero(frames).tolist():
+                picked = np.flatnonzero(frames).tolist()
+                scene = (self._scene[0].frames(columns, picked, [log_times[i] for i in picked])
+                         if self._scene else None)
+                for i in picked:
                     self._pace(times[i])
-                    if self._scene:
-                        self._scene[0].follow(columns, followed, i + 1)
-                    followed = i + 1
-                    self._log_frame(columns, strings, i, log_times[i])
-                if self._scene:
-                    self._scene[0].follow(columns, followed, times.size)
+                    self._log_frame(columns, strings, i, log_times[i],
+                                    next(scene) if scene else ())
+                for _ in scene or ():
+                    pass  # the trail takes the rows after the last frame
                 self.report.frames += int(frames.sum())
                 self.report.thinned += int((~frames).sum())
         except Exception as e:  # noqa: BLE001 - reported; the run goes on without the stream
@@ -257,8 +258,9 @@ class LiveStream:
             while self._queue.get() is not None:
                 pass  # let write and close go on
 
-    def _log_frame(self, columns, strings, i, log_time):
-        """Row i of a hand-over, on every channel, after its time."""
+    def _log_frame(self, columns, strings, i, log_time, scene):
+        """Row i of a hand-over, on every channel, after its time; ``scene``: its
+        (FrameTransforms, SceneUpdate), or () without a scene."""
         if not any(channel.has_sinks() for channel in self._all_channels()):
             self.report.unseen += 1
             return
@@ -267,10 +269,8 @@ class LiveStream:
             channel.log(_cdr_message(values[i]), log_time=log_time)
         for channel, rows in zip(self._texts, strings):
             channel.log(cdr_strings(rows[i]), log_time=log_time)
-        if self._scene:
-            for channel, message in zip(self._scene[1:], self._scene[0].messages(
-                    columns, i, log_time)):
-                channel.log(message, log_time=log_time)
+        for channel, message in zip(self._scene[1:] if self._scene else (), scene):
+            channel.log(message, log_time=log_time)
 
     def _pace(self, t):
         if self.realtime is None:

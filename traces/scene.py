@@ -13,14 +13,20 @@ theta1 about z) and ``link2`` (at the end of link 1, rotated by theta2).  The ti
 placed in ``world`` from the angles and lengths, a1 (cos th1, sin th1) + a2 (cos th12,
 sin th12), so the 3D panel shows what the angles say, checkable against the plant's X, Y.
 """
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
+from traces._protobuf import (WIRE_FIXED64, WIRE_LENGTH, WIRE_VARINT, FieldNumbers,
+                              PointRecords, double, integer, submessage)
+
 #: [s] how much of the tip's past the trail and the commanded path show
 TRAIL_S = 2.0
 
+
+#: The colours (r, g, b) of the links, their joints, the tip and its trail, the commands
+LINK1_RGB, LINK2_RGB, JOINT_RGB = (0.2, 0.5, 0.9), (0.9, 0.5, 0.2), (0.2, 0.2, 0.2)
+TIP_RGB, COMMAND_RGB = (0.9, 0.1, 0.1), (0.1, 0.7, 0.1)
 
 #: [Hz] frames of the scene a trace records, unless the [scene] table says ``rate``
 DEFAULT_RATE_HZ = 60.0
@@ -86,97 +92,137 @@ class SceneFrames:
         """[FrameTransforms, SceneUpdate] lists of (log time [ns], protobuf bytes) of the
         frames among recorded rows ``time_s`` [s] (one array per channel in ``columns``),
         the first of which is step k0."""
+        # rows i are steps k0 + i trace_every, and every is a multiple of trace_every
+        pick = slice(((-k0) % self.every) // self._trace_every, None,
+                     self.every // self._trace_every)
+        log_times = np.round(np.asarray(time_s[pick]) * 1e9).astype(np.int64).tolist()
+        rows = [values[pick] for values in columns]
         out = [[], []]
-        for i in range(len(time_s)):
-            if (k0 + i * self._trace_every) % self.every:
-                continue
-            log_time = int(round(float(time_s[i]) * 1e9))
-            self._scene.follow(columns, i, i + 1)
-            for frames, message in zip(out, self._scene.messages(columns, i, log_time)):
-                frames.append((log_time, message.encode()))
+        for log_time, frame in zip(log_times, self._scene.frames(rows, range(len(log_times)),
+                                                                 log_times)):
+            for messages, message in zip(out, frame):
+                messages.append((log_time, message))
         return out
 
 
 class Scene:
-    """Makes each frame's messages from the rows of the live stream's channels."""
+    """Makes each frame's messages, as protobuf bytes, from the rows of the run's channels.
+
+    What every frame draws the same (the links and their joints, the tip's sphere, the
+    paths' style, the link frames' names and offsets) is encoded once by the Foxglove
+    SDK; a frame adds its time, joint rotations, the tip's position and the paths, laid
+    out in protobuf's wire format (``traces._protobuf``) with the field numbers of the
+    SDK's own schemas.  The paths are slices of a buffer of fixed-size point records, so
+    a frame costs a few microseconds, not the 20 us of building it from SDK objects."""
 
     def __init__(self, spec, channels, rate_hz):
         from foxglove import messages  # the SDK's message classes, with their schemas
-        self._m = messages
+
         self._angles = [_locate(channels, p) for p in spec.angles]
         self._reference = [_locate(channels, p) for p in spec.reference]
         self.a1, self.a2 = (float(v) for v in spec.lengths)
-        self._trail, self._command = (deque(maxlen=max(2, int(TRAIL_S * rate_hz)))
+        n = FieldNumbers(messages.SceneUpdate.get_schema().data)
+        tf = FieldNumbers(messages.FrameTransforms.get_schema().data)
+        # the keys a frame writes, made once (the two schemas share Timestamp, Quaternion)
+        self._keys = {**n.keys(WIRE_LENGTH, "SceneUpdate.entities", "SceneEntity.timestamp",
+                               "SceneEntity.spheres", "SceneEntity.lines",
+                               "SpherePrimitive.pose", "Pose.position", "Pose.orientation"),
+                      **tf.keys(WIRE_LENGTH, "FrameTransforms.transforms",
+                                "FrameTransform.timestamp", "FrameTransform.rotation"),
+                      **n.keys(WIRE_VARINT, "Timestamp.seconds", "Timestamp.nanos"),
+                      **n.keys(WIRE_FIXED64, "Vector3.x", "Vector3.y"),
+                      **tf.keys(WIRE_FIXED64, "Quaternion.z", "Quaternion.w")}
+        size = max(2, int(TRAIL_S * rate_hz))
+        self._trail, self._command = (PointRecords(size, n["LinePrimitive", "points"],
+                                                   n["Point3", "x"], n["Point3", "y"])
                                       for _ in range(2))
         self._start = None
+        self._parts = self._constant_parts(messages)
+
+    def _constant_parts(self, m):
+        """The SDK's encoding of what every frame draws the same."""
+        def line(thickness, rgb, points=()):
+            return m.LinePrimitive(type=m.LinePrimitiveLineType.LineStrip, thickness=thickness,
+                                   scale_invariant=False, points=list(points),
+                                   color=_color(m, rgb))
+
+        def sphere(size, rgb, **pose):
+            return m.SpherePrimitive(size=m.Vector3(x=size, y=size, z=size),
+                                     color=_color(m, rgb), **pose)
+        links = [m.SceneEntity(frame_id=frame, id=frame, frame_locked=True,
+                               lines=[line(0.04, rgb, [m.Point3(), m.Point3(x=length)])],
+                               spheres=[sphere(0.08, JOINT_RGB, pose=m.Pose(
+                                   position=m.Vector3(), orientation=m.Quaternion(w=1.0)))])
+                 for frame, length, rgb in (("link1", self.a1, LINK1_RGB),
+                                            ("link2", self.a2, LINK2_RGB))]
+        return {
+            "links": [link.encode() for link in links],
+            "tip": m.SceneEntity(frame_id="world", id="tip").encode(),
+            "tip sphere": sphere(0.06, TIP_RGB).encode(),
+            "orientation": m.Quaternion(w=1.0).encode(),
+            "paths": {name: (m.SceneEntity(frame_id="world", id=name).encode(),
+                             line(0.01, rgb).encode())
+                      for name, rgb in (("trail", TIP_RGB), ("command", COMMAND_RGB))},
+            "frames": [m.FrameTransform(parent_frame_id=parent, child_frame_id=child,
+                                        translation=m.Vector3(x=x, y=0.0, z=0.0)).encode()
+                       for parent, child, x in (("world", "link1", 0.0),
+                                                ("link1", "link2", self.a1))],
+        }
 
     def tip(self, theta1, theta2):
         """The tip [m] in ``world`` from the joint angles [rad]."""
         return (self.a1 * np.cos(theta1) + self.a2 * np.cos(theta1 + theta2),
                 self.a1 * np.sin(theta1) + self.a2 * np.sin(theta1 + theta2))
 
-    def follow(self, rows, start, stop):
-        """Extend the trail (and the commanded path) with the tip of rows start .. stop - 1
-        of the chunk ``rows`` (one array per channel): every frame's row, and a live
-        run's grid rows between its frames, so the trail spans its ``TRAIL_S`` whatever the
-        frames.  In one numpy pass: the sending thread holds the GIL for no longer."""
-        if stop <= start:
-            return
-        (c1, f1), (c2, f2) = self._angles
-        x, y = self.tip(rows[c1][start:stop, f1], rows[c2][start:stop, f2])
-        self._start = self._start or (float(x[0]), float(y[0]))
-        self._trail.extend(zip(x.tolist(), y.tolist()))
+    def frames(self, rows, frames, log_times):
+        """(FrameTransforms, SceneUpdate) protobuf bytes of each frame, lazily: rows
+        ``frames`` (ascending) of the chunk ``rows`` (one array per channel), at
+        ``log_times`` [ns].  Every row of the chunk extends the trail (and the commanded
+        path), each up to the frame that shows it: a trace's frame rows, a live run's grid
+        rows between its frames too, so the trail spans its ``TRAIL_S`` whatever the
+        frames.  The tips are computed in one numpy pass over the chunk."""
+        th1, th2 = (rows[c][:, f] for c, f in self._angles)
+        x, y = self.tip(th1, th2)
+        if self._start is None and len(x):
+            self._start = (float(x[0]), float(y[0]))
+        paths = [(self._trail, self._trail.add(x, y))]
         if self._reference:
-            (c1, f1), (c2, f2) = self._reference
-            self._command.extend(zip((self._start[0] + rows[c1][start:stop, f1]).tolist(),
-                                     (self._start[1] + rows[c2][start:stop, f2]).tolist()))
+            r1, r2 = (rows[c][:, f] for c, f in self._reference)
+            paths.append((self._command, self._command.add(self._start[0] + r1,
+                                                           self._start[1] + r2)))
+        for i, log_time in zip(frames, log_times):
+            seconds, nanos = divmod(log_time, 10**9)
+            stamp = (integer(self._keys["Timestamp.seconds"], seconds) +
+                     integer(self._keys["Timestamp.nanos"], nanos))
+            yield (self._transforms(float(th1[i]), float(th2[i]), stamp),
+                   self._update(float(x[i]), float(y[i]),
+                                [path.before(first + i + 1) for path, first in paths], stamp))
 
-    def messages(self, rows, i, log_time):
-        """(FrameTransforms, SceneUpdate) of frame i of the chunk ``rows`` (one array per
-        channel) at ``log_time`` [ns]; ``follow`` has taken the rows up to i."""
-        m = self._m
-        th1, th2 = (float(rows[c][i, f]) for c, f in self._angles)
-        x, y = self._trail[-1]
-        stamp = m.Timestamp(log_time // 10**9, log_time % 10**9)
-        transforms = m.FrameTransforms(transforms=[
-            self._transform(stamp, "world", "link1", 0.0, th1),
-            self._transform(stamp, "link1", "link2", self.a1, th2)])
-        entities = [self._link(stamp, "link1", self.a1, (0.2, 0.5, 0.9)),
-                    self._link(stamp, "link2", self.a2, (0.9, 0.5, 0.2)),
-                    m.SceneEntity(timestamp=stamp, frame_id="world", id="tip",
-                                  spheres=[self._sphere(x, y, 0.06, (0.9, 0.1, 0.1))]),
-                    self._path(stamp, "trail", self._trail, (0.9, 0.1, 0.1))]
-        if self._reference:
-            entities.append(self._path(stamp, "command", self._command, (0.1, 0.7, 0.1)))
-        return transforms, m.SceneUpdate(entities=entities)
+    def _transforms(self, th1, th2, stamp):
+        """FrameTransforms: world -> link1 rotated by th1, link1 -> link2 by th2 [rad], at
+        ``stamp`` (a Timestamp's bytes)."""
+        k = self._keys
+        stamp = submessage(k["FrameTransform.timestamp"], stamp)
+        return b"".join(submessage(k["FrameTransforms.transforms"], constant + stamp + submessage(
+            k["FrameTransform.rotation"], double(k["Quaternion.z"], float(np.sin(angle / 2))) +
+            double(k["Quaternion.w"], float(np.cos(angle / 2)))))
+            for angle, constant in zip((th1, th2), self._parts["frames"]))
 
-    def _transform(self, stamp, parent, child, x, angle):
-        m = self._m
-        return m.FrameTransform(timestamp=stamp, parent_frame_id=parent, child_frame_id=child,
-                                translation=m.Vector3(x=x, y=0.0, z=0.0),
-                                rotation=m.Quaternion(x=0.0, y=0.0, z=float(np.sin(angle / 2)),
-                                                      w=float(np.cos(angle / 2))))
-
-    def _link(self, stamp, frame, length, rgb):
-        """A link along its frame's x axis, with its joint at the frame's origin."""
-        m = self._m
-        line = m.LinePrimitive(type=m.LinePrimitiveLineType.LineStrip, thickness=0.04,
-                               points=[m.Point3(), m.Point3(x=length)], color=_color(m, rgb))
-        return m.SceneEntity(timestamp=stamp, frame_id=frame, id=frame, frame_locked=True,
-                             lines=[line], spheres=[self._sphere(0.0, 0.0, 0.08, (0.2, 0.2, 0.2))])
-
-    def _sphere(self, x, y, size, rgb):
-        m = self._m
-        return m.SpherePrimitive(pose=m.Pose(position=m.Vector3(x=x, y=y, z=0.0),
-                                             orientation=m.Quaternion(w=1.0)),
-                                 size=m.Vector3(x=size, y=size, z=size), color=_color(m, rgb))
-
-    def _path(self, stamp, name, points, rgb):
-        m = self._m
-        line = m.LinePrimitive(type=m.LinePrimitiveLineType.LineStrip, thickness=0.01,
-                               scale_invariant=False, color=_color(m, rgb),
-                               points=[m.Point3(x=x, y=y, z=0.0) for x, y in points])
-        return m.SceneEntity(timestamp=stamp, frame_id="world", id=name, lines=[line])
+    def _update(self, x, y, paths, stamp):
+        """SceneUpdate: the links, the tip at x, y [m], and the paths' point fields
+        (the trail's, and the commanded path's if there is one), at ``stamp``."""
+        k, parts = self._keys, self._parts
+        stamp = submessage(k["SceneEntity.timestamp"], stamp)
+        position = double(k["Vector3.x"], x) + double(k["Vector3.y"], y)
+        pose = (submessage(k["Pose.position"], position) +
+                submessage(k["Pose.orientation"], parts["orientation"]))
+        tip = stamp + parts["tip"] + submessage(k["SceneEntity.spheres"], submessage(
+            k["SpherePrimitive.pose"], pose) + parts["tip sphere"])
+        entities = [stamp + link for link in parts["links"]] + [tip]
+        for name, points in zip(("trail", "command"), paths):
+            entity, line = parts["paths"][name]
+            entities.append(stamp + entity + submessage(k["SceneEntity.lines"], line + points))
+        return b"".join(submessage(k["SceneUpdate.entities"], e) for e in entities)
 
 
 def _color(m, rgb):

@@ -95,6 +95,11 @@ def _map(pairs, key_fmt=None, value_fmt=None):
     return struct.pack("<I", len(body)) + body
 
 
+#: A Message record's opcode, length, and its fields before the data: channel id,
+#: sequence, log time and publish time [ns] (22 bytes)
+_MESSAGE_HEADER = struct.Struct("<BQHIQQ")
+
+
 def _record(op, body):
     """An MCAP record: ``op`` names its opcode (``mcap.opcode.Opcode``), e.g. "chunk"."""
     return struct.pack("<BQ", Opcode[op.upper()], len(body)) + body
@@ -443,17 +448,18 @@ class TraceWriter:
         """A chunk of the message channels' messages, in log-time order (ties in channel
         order), with a message index per channel."""
         first = len(self.channels)
-        entries = sorted(((int(t), j, payload) for j, channel in enumerate(messages)
-                          for t, payload in channel), key=lambda e: e[:2])
+        entries = sorted((int(t), j, payload) for j, channel in enumerate(messages)
+                         for t, payload in channel)  # (time, channel): no payload compares
         parts, pairs, offset = [], {}, 0
         for t, j, payload in entries:
             i = first + j
             sequence = int(self._counts[i]) & 0xFFFFFFFF
             self._counts[i] += 1
-            record = _record("message", struct.pack("<HIQQ", i + 1, sequence, t, t) + payload)
+            parts.append(_MESSAGE_HEADER.pack(Opcode.MESSAGE, len(payload) + 22, i + 1, sequence,
+                                              t, t))
+            parts.append(payload)
             pairs.setdefault(i + 1, []).append((t, offset))
-            parts.append(record)
-            offset += len(record)
+            offset += _MESSAGE_HEADER.size + len(payload)
         self._store_chunk(memoryview(b"".join(parts)), entries[0][0],
                           max(t for t, _, _ in entries),
                           {c: np.array(p, dtype="<u8") for c, p in pairs.items()})

@@ -35,3 +35,47 @@ def tip_of(topic, payload, a1, a2):
     trail = entities["trail"].lines[0].points[-1]
     assert (trail.x, trail.y) == (tip.x, tip.y)  # the trail ends at the tip
     return tip.x, tip.y
+
+
+def sdk_frame(lengths, angles, tip, trail, command, log_time):
+    """A frame's (FrameTransforms, SceneUpdate) bytes built the plain way, from the
+    Foxglove SDK's message objects, encoded by the SDK: the second implementation that
+    ``traces.scene.Scene``'s wire-format layout is checked against.  ``lengths`` a1,
+    a2 [m]; ``angles`` theta1, theta2 [rad]; ``tip`` x, y [m]; ``trail`` and
+    ``command``: lists of (x, y) [m] (``command`` empty: none drawn)."""
+    from foxglove import messages as m
+
+    from traces.scene import COMMAND_RGB, JOINT_RGB, LINK1_RGB, LINK2_RGB, TIP_RGB
+
+    def color(rgb):
+        return m.Color(r=rgb[0], g=rgb[1], b=rgb[2], a=1.0)
+
+    def sphere(x, y, size, rgb):
+        return m.SpherePrimitive(pose=m.Pose(position=m.Vector3(x=x, y=y, z=0.0),
+                                             orientation=m.Quaternion(w=1.0)),
+                                 size=m.Vector3(x=size, y=size, z=size), color=color(rgb))
+
+    def line(thickness, points, rgb):
+        return m.LinePrimitive(type=m.LinePrimitiveLineType.LineStrip, thickness=thickness,
+                               scale_invariant=False, color=color(rgb),
+                               points=[m.Point3(x=x, y=y, z=0.0) for x, y in points])
+    stamp = m.Timestamp(log_time // 10**9, log_time % 10**9)
+    a1, a2 = lengths
+    transforms = m.FrameTransforms(transforms=[
+        m.FrameTransform(timestamp=stamp, parent_frame_id=parent, child_frame_id=child,
+                         translation=m.Vector3(x=x, y=0.0, z=0.0),
+                         rotation=m.Quaternion(x=0.0, y=0.0, z=float(np.sin(angle / 2)),
+                                               w=float(np.cos(angle / 2))))
+        for parent, child, x, angle in (("world", "link1", 0.0, angles[0]),
+                                        ("link1", "link2", a1, angles[1]))])
+    entities = [m.SceneEntity(timestamp=stamp, frame_id=frame, id=frame, frame_locked=True,
+                              lines=[line(0.04, [(0.0, 0.0), (length, 0.0)], rgb)],
+                              spheres=[sphere(0.0, 0.0, 0.08, JOINT_RGB)])
+                for frame, length, rgb in (("link1", a1, LINK1_RGB), ("link2", a2, LINK2_RGB))]
+    entities.append(m.SceneEntity(timestamp=stamp, frame_id="world", id="tip",
+                                  spheres=[sphere(*tip, 0.06, TIP_RGB)]))
+    for name, points, rgb in (("trail", trail, TIP_RGB), ("command", command, COMMAND_RGB)):
+        if points:
+            entities.append(m.SceneEntity(timestamp=stamp, frame_id="world", id=name,
+                                          lines=[line(0.01, points, rgb)]))
+    return transforms.encode(), m.SceneUpdate(entities=entities).encode()
