@@ -25,30 +25,31 @@ from traces.live import LiveStream
 
 
 def one_run(folder, duration, live, client=None, reports=None):
-    """Wall time [s] of a traced run of ``duration`` simulated seconds; ``client``: None,
-    "plain" or "nice" (``_client``); the stream's report is appended to ``reports``."""
+    """Wall time [s] of a traced run of ``duration`` simulated seconds, the blocks built
+    before it starts and, with a ``client`` ("plain" or "nice", ``_client``), the wait
+    for its subscription left out; the stream's report is appended to ``reports``."""
     system = load_system(resolve_system("linkage_closed_loop"))
-    started = {}
+    waited = {"s": 0.0}
 
     def factory(channels, strings=(), trace_every=1):
         stream = LiveStream(channels, system.step_size, 60.0, port=0,
                             scene=system.scene_spec(), strings=strings,
                             trace_every=trace_every)
         if client:
-            started["client"] = _client(stream.port, client == "nice")
-            started["subscribed"] = time.perf_counter()
+            entered = time.perf_counter()
+            waited["client"] = _client(stream.port, client == "nice")
+            waited["s"] = time.perf_counter() - entered
         return stream
+    diagram = system.build()
     start = time.perf_counter()
-    result = simulate(system.build(), system.step_size, duration,
-                      trace=Path(folder) / "run.mcap", keep=None, scene=system.trace_scene(),
-                      live=factory if live else None)
-    end = time.perf_counter()
+    result = simulate(diagram, system.step_size, duration, trace=Path(folder) / "run.mcap",
+                      keep=None, scene=system.trace_scene(), live=factory if live else None)
+    elapsed = time.perf_counter() - start - waited["s"]
     if reports is not None and result.live:
         reports.append(result.live)
     if client:
-        started["client"].wait(30)
-        return end - started["subscribed"]  # from the client's subscription on
-    return end - start
+        waited["client"].wait(30)
+    return elapsed
 
 
 #: The client, in a process of its own as Foxglove or Lichtblick is (in this process it

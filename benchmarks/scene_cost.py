@@ -17,10 +17,12 @@ from cosim.master.simulator import simulate
 
 
 def one_run(folder, duration, scene):
-    """Wall time [s] of a traced run of ``duration`` simulated seconds."""
+    """Wall time [s] of a traced run of ``duration`` simulated seconds, the blocks built
+    before it starts."""
     system = load_system(resolve_system("linkage_closed_loop"))
+    diagram = system.build()
     start = time.perf_counter()
-    simulate(system.build(), system.step_size, duration, trace=Path(folder) / "run.mcap",
+    simulate(diagram, system.step_size, duration, trace=Path(folder) / "run.mcap",
              keep=None, scene=system.trace_scene() if scene else None)
     return time.perf_counter() - start
 

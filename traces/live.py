@@ -42,8 +42,8 @@ import numpy as np
 from traces.scene import every_steps
 from traces.writer import CDR_HEADER, cdr_strings, channel_metadata, ros_channels, schema_text
 
-#: Messages the SDK queues per client before it drops the oldest: 4 s of a 60 Hz stream
-#: of four channels.
+#: Messages the SDK queues per client before it drops the oldest: about 3 s of the
+#: linkage's stream (60 frames a second, each on four channels and the scene's two).
 BACKLOG = 1024
 DEFAULT_RATE_HZ = 60.0
 #: [s] simulated time a paced run hands to the sending thread at once, and the hand-overs
