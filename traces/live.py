@@ -77,8 +77,13 @@ class LiveReport:
         drops = (f", {self.dropped} dropped (the sending thread fell behind the run)"
                  if self.dropped else "")
         failed = f"; the stream STOPPED early: {self.failed}" if self.failed else ""
-        return (f"live: {self.frames} frames on {self.url} (grid: every {self.every_steps} "
-                f"steps), {self.unseen} with no client subscribed{thinned}{drops}{pace}{failed}")
+        return (f"live: {self.frames} frames on {self.url} ({self.grid()}), {self.unseen} "
+                f"with no client subscribed{thinned}{drops}{pace}{failed}")
+
+    def grid(self):
+        """Which steps may be frames, in words."""
+        return ("grid: every step" if self.every_steps == 1
+                else f"grid: every {self.every_steps} steps")
 
 
 class _FrameClock:

@@ -174,14 +174,18 @@ def _live(args, h, scene):
         stream = LiveStream(channels, h, args.live_rate, args.port, args.realtime,
                             scene=scene, strings=strings, trace_every=trace_every)
         print(f"live: {stream.report.url}: open it in Foxglove or Lichtblick (Open "
-              f"connection, Foxglove WebSocket), {len(channels) + len(strings)} channels, "
-              f"at most {args.live_rate:g} frames per wall-clock second (grid: every "
-              f"{stream.every} steps)"
+              f"connection, Foxglove WebSocket), {_count(len(channels) + len(strings), 'channel')}, "
+              f"at most {args.live_rate:g} frames per wall-clock second "
+              f"({stream.report.grid()})"
               + (f", paced at {args.realtime:g}x real time" if args.realtime else "")
               + (", the mechanism in 3D on /tf and /scene" if scene else ""),
               file=sys.stderr)
         return stream
     return open_stream
+
+
+def _count(n, noun):
+    return f"{n} {noun}{'' if n == 1 else 's'}"
 
 
 def _write_outputs(csv_path, result, fmu_alone_run):
