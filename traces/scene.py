@@ -12,6 +12,9 @@ O1 at the origin, x to the right, y up, as the plant's X and Y), ``link1`` (rota
 theta1 about z) and ``link2`` (at the end of link 1, rotated by theta2).  The tip is
 placed in ``world`` from the angles and lengths, a1 (cos th1, sin th1) + a2 (cos th12,
 sin th12), so the 3D panel shows what the angles say, checkable against the plant's X, Y.
+What ends at the tip is drawn in pixels or small (the sizes below), and a ring around
+link 2's end marks the tip at a distance, so a view close to the tip shows its
+millimetre paths without magnifying anything.
 """
 from dataclasses import dataclass
 
@@ -27,6 +30,24 @@ TRAIL_S = 2.0
 #: The colours (r, g, b) of the links, their joints, the tip and its trail, the commands
 LINK1_RGB, LINK2_RGB, JOINT_RGB = (0.2, 0.5, 0.9), (0.9, 0.5, 0.2), (0.2, 0.2, 0.2)
 TIP_RGB, COMMAND_RGB = (0.9, 0.1, 0.1), (0.1, 0.7, 0.1)
+
+#: The sizes of what is drawn: the commands move the tip by millimetres (the paper's by
+#: +-1 and +-2 mm), so whatever ends at or near the tip is drawn small beside them, or
+#: in pixels, and a view close to the tip (``traces.foxglove_layout``) shows its paths.
+#: [m] the diameters of the joints' spheres and of the tip's: 0.3 mm, small beside the
+#: commanded path's 2 by 4 mm, about twice the tracking error on the paper's loop (up
+#: to 0.09 mm in X, 0.15 mm in Y).
+JOINT_DIAMETER_M, TIP_DIAMETER_M = 0.08, 0.0003
+#: [pixels] the thickness of the links, the tip's trail and the commanded path, drawn
+#: scale-invariant: the same on the screen at any distance, so a link does not cover
+#: the close view of the tip (4 cm wide in metres, it did), and a path is seen at
+#: every zoom (1 cm wide in metres, the paths lay under the tip's 6 cm sphere).
+LINK_PX, TRAIL_PX, COMMAND_PX = 8.0, 3.0, 2.0
+#: The ring that marks the tip in a view of the whole mechanism, where 0.3 mm is less
+#: than a pixel: [m] its radius, around link 2's end in link 2's frame (where the
+#: transforms put the tip), too large to show in a view of the tip's millimetres;
+#: [pixels] its thickness; the points of its polygon.
+TIP_RING_RADIUS_M, TIP_RING_PX, TIP_RING_POINTS = 0.03, 2.0, 32
 
 #: [Hz] frames of the scene a trace records, unless the [scene] table says ``rate``
 DEFAULT_RATE_HZ = 60.0
@@ -141,28 +162,30 @@ class Scene:
 
     def _constant_parts(self, m):
         """The SDK's encoding of what every frame draws the same."""
-        def line(thickness, rgb, points=()):
-            return m.LinePrimitive(type=m.LinePrimitiveLineType.LineStrip, thickness=thickness,
-                                   scale_invariant=False, points=list(points),
+        def line(pixels, rgb, points=(), kind=m.LinePrimitiveLineType.LineStrip):
+            return m.LinePrimitive(type=kind, thickness=pixels, scale_invariant=True,
+                                   points=[m.Point3(x=x, y=y) for x, y in points],
                                    color=_color(m, rgb))
 
         def sphere(size, rgb, **pose):
             return m.SpherePrimitive(size=m.Vector3(x=size, y=size, z=size),
                                      color=_color(m, rgb), **pose)
+        ring = line(TIP_RING_PX, TIP_RGB, tip_ring(self.a2), m.LinePrimitiveLineType.LineLoop)
         links = [m.SceneEntity(frame_id=frame, id=frame, frame_locked=True,
-                               lines=[line(0.04, rgb, [m.Point3(), m.Point3(x=length)])],
-                               spheres=[sphere(0.08, JOINT_RGB, pose=m.Pose(
+                               lines=[line(LINK_PX, rgb, [(0.0, 0.0), (length, 0.0)])] + rings,
+                               spheres=[sphere(JOINT_DIAMETER_M, JOINT_RGB, pose=m.Pose(
                                    position=m.Vector3(), orientation=m.Quaternion(w=1.0)))])
-                 for frame, length, rgb in (("link1", self.a1, LINK1_RGB),
-                                            ("link2", self.a2, LINK2_RGB))]
+                 for frame, length, rgb, rings in (("link1", self.a1, LINK1_RGB, []),
+                                                   ("link2", self.a2, LINK2_RGB, [ring]))]
         return {
             "links": [link.encode() for link in links],
             "tip": m.SceneEntity(frame_id="world", id="tip").encode(),
-            "tip sphere": sphere(0.06, TIP_RGB).encode(),
+            "tip sphere": sphere(TIP_DIAMETER_M, TIP_RGB).encode(),
             "orientation": m.Quaternion(w=1.0).encode(),
             "paths": {name: (m.SceneEntity(frame_id="world", id=name).encode(),
-                             line(0.01, rgb).encode())
-                      for name, rgb in (("trail", TIP_RGB), ("command", COMMAND_RGB))},
+                             line(pixels, rgb).encode())
+                      for name, pixels, rgb in (("trail", TRAIL_PX, TIP_RGB),
+                                                ("command", COMMAND_PX, COMMAND_RGB))},
             "frames": [m.FrameTransform(parent_frame_id=parent, child_frame_id=child,
                                         translation=m.Vector3(x=x, y=0.0, z=0.0)).encode()
                        for parent, child, x in (("world", "link1", 0.0),
@@ -223,6 +246,15 @@ class Scene:
             entity, line = parts["paths"][name]
             entities.append(stamp + entity + submessage(k["SceneEntity.lines"], line + points))
         return b"".join(submessage(k["SceneUpdate.entities"], e) for e in entities)
+
+
+def tip_ring(a2):
+    """The points (x, y) [m] of the ring around the tip in link 2's frame: a polygon of
+    ``TIP_RING_POINTS`` corners, radius ``TIP_RING_RADIUS_M``, centred on link 2's end
+    (a2, 0)."""
+    angles = 2 * np.pi * np.arange(TIP_RING_POINTS) / TIP_RING_POINTS
+    return [(float(a2 + TIP_RING_RADIUS_M * np.cos(a)), float(TIP_RING_RADIUS_M * np.sin(a)))
+            for a in angles]
 
 
 def _color(m, rgb):

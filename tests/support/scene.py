@@ -45,7 +45,9 @@ def sdk_frame(lengths, angles, tip, trail, command, log_time):
     ``command``: lists of (x, y) [m] (``command`` empty: none drawn)."""
     from foxglove import messages as m
 
-    from traces.scene import COMMAND_RGB, JOINT_RGB, LINK1_RGB, LINK2_RGB, TIP_RGB
+    from traces.scene import (COMMAND_PX, COMMAND_RGB, JOINT_DIAMETER_M, JOINT_RGB, LINK1_RGB,
+                              LINK2_RGB, LINK_PX, TIP_DIAMETER_M, TIP_RGB, TIP_RING_POINTS,
+                              TIP_RING_PX, TIP_RING_RADIUS_M, TRAIL_PX)
 
     def color(rgb):
         return m.Color(r=rgb[0], g=rgb[1], b=rgb[2], a=1.0)
@@ -55,9 +57,9 @@ def sdk_frame(lengths, angles, tip, trail, command, log_time):
                                              orientation=m.Quaternion(w=1.0)),
                                  size=m.Vector3(x=size, y=size, z=size), color=color(rgb))
 
-    def line(thickness, points, rgb):
-        return m.LinePrimitive(type=m.LinePrimitiveLineType.LineStrip, thickness=thickness,
-                               scale_invariant=False, color=color(rgb),
+    def line(pixels, points, rgb, kind=m.LinePrimitiveLineType.LineStrip):
+        return m.LinePrimitive(type=kind, thickness=pixels, scale_invariant=True,
+                               color=color(rgb),
                                points=[m.Point3(x=x, y=y, z=0.0) for x, y in points])
     stamp = m.Timestamp(log_time // 10**9, log_time % 10**9)
     a1, a2 = lengths
@@ -68,14 +70,21 @@ def sdk_frame(lengths, angles, tip, trail, command, log_time):
                                                w=float(np.cos(angle / 2))))
         for parent, child, x, angle in (("world", "link1", 0.0, angles[0]),
                                         ("link1", "link2", a1, angles[1]))])
+    # the ring that marks the tip: a closed polygon around link 2's end, in link 2's frame
+    ring = [(a2 + TIP_RING_RADIUS_M * np.cos(2 * np.pi * k / TIP_RING_POINTS),
+             TIP_RING_RADIUS_M * np.sin(2 * np.pi * k / TIP_RING_POINTS))
+            for k in range(TIP_RING_POINTS)]
+    rings = {"link1": [], "link2": [line(TIP_RING_PX, ring, TIP_RGB,
+                                         m.LinePrimitiveLineType.LineLoop)]}
     entities = [m.SceneEntity(timestamp=stamp, frame_id=frame, id=frame, frame_locked=True,
-                              lines=[line(0.04, [(0.0, 0.0), (length, 0.0)], rgb)],
-                              spheres=[sphere(0.0, 0.0, 0.08, JOINT_RGB)])
+                              lines=[line(LINK_PX, [(0.0, 0.0), (length, 0.0)], rgb)] + rings[frame],
+                              spheres=[sphere(0.0, 0.0, JOINT_DIAMETER_M, JOINT_RGB)])
                 for frame, length, rgb in (("link1", a1, LINK1_RGB), ("link2", a2, LINK2_RGB))]
     entities.append(m.SceneEntity(timestamp=stamp, frame_id="world", id="tip",
-                                  spheres=[sphere(*tip, 0.06, TIP_RGB)]))
-    for name, points, rgb in (("trail", trail, TIP_RGB), ("command", command, COMMAND_RGB)):
+                                  spheres=[sphere(*tip, TIP_DIAMETER_M, TIP_RGB)]))
+    for name, points, pixels, rgb in (("trail", trail, TRAIL_PX, TIP_RGB),
+                                      ("command", command, COMMAND_PX, COMMAND_RGB)):
         if points:
             entities.append(m.SceneEntity(timestamp=stamp, frame_id="world", id=name,
-                                          lines=[line(0.01, points, rgb)]))
+                                          lines=[line(pixels, points, rgb)]))
     return transforms.encode(), m.SceneUpdate(entities=entities).encode()
