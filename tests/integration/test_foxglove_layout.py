@@ -13,7 +13,7 @@ from mcap.reader import make_reader
 from cosim.cli import main
 from cosim.files.examples import load_system, resolve_system
 from cosim.master.simulator import output_channels
-from traces.foxglove_layout import (LINKAGE, LINKAGE_CAMERA, layout_json,
+from traces.foxglove_layout import (LINKAGE, LINKAGE_VIEWS, layout_json,
                                     lichtblick_layout_json)
 
 FOLDER = Path(__file__).resolve().parents[2] / "docs" / "foxglove"
@@ -37,7 +37,7 @@ def test_the_shipped_layout_is_the_one_the_loop_s_channels_make(name):
     finally:
         for b in diagram.order:
             b.close()
-    made = MAKERS[name](channels, LINKAGE, LINKAGE_CAMERA)
+    made = MAKERS[name](channels, LINKAGE, LINKAGE_VIEWS)
     assert json.loads((FOLDER / name).read_text()) == json.loads(made)
 
 
@@ -69,3 +69,17 @@ def test_every_message_path_of_the_layout_is_in_a_trace(tmp_path, name):
     for path in found:
         topic, _, field = path.rpartition(".")
         assert field in fields[topic], path
+
+
+def test_the_close_view_of_the_tip_is_centred_on_where_it_starts(tmp_path):
+    """LINKAGE_TIP_START, the target of the 3D panel close to the tip, is the tip's
+    position at t = 0 in a trace (the plant's X, Y), to 1e-12 m."""
+    import traces
+    from traces.foxglove_layout import LINKAGE_TIP_CAMERA, LINKAGE_TIP_START
+    trace = tmp_path / "run.mcap"
+    assert main(["run", "linkage_closed_loop", "--stop-time", "0.01", "--trace",
+                 str(trace)]) == 0
+    plant = traces.read(trace)["/plant/outputs"]
+    assert abs(plant["X"][0] - LINKAGE_TIP_START[0]) < 1e-12
+    assert abs(plant["Y"][0] - LINKAGE_TIP_START[1]) < 1e-12
+    assert LINKAGE_TIP_CAMERA["target_offset"][:2] == list(LINKAGE_TIP_START)
