@@ -180,6 +180,10 @@ def _live(args, h, scene):
               + (f", paced at {args.realtime:g}x real time" if args.realtime else "")
               + (", the mechanism in 3D on /tf and /scene" if scene else ""),
               file=sys.stderr)
+        if not args.realtime:
+            print("live: unpaced, the run goes as fast as it can and the stream samples it "
+                  "at the display rate; add --realtime to watch the loop at its own pace.",
+                  file=sys.stderr)
         return stream
     return open_stream
 

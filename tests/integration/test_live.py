@@ -242,6 +242,7 @@ def test_cosim_run_live_reports_what_it_streamed(capsys):
                  "0.5", "--live-rate", "20"]) == 0
     err = capsys.readouterr().err
     assert "open it in Foxglove or Lichtblick" in err and "(grid: every 500 steps)" in err
+    assert "unpaced" in err and "add --realtime to watch the loop" in err
     sent = int(re.search(r"live: (\d+) frames on ws://127\.0\.0\.1:", err)[1])
     left = [re.search(pattern, err) for pattern in (
         r"(\d+) dropped \(the sending thread fell behind",
