@@ -300,9 +300,11 @@ class LiveStream:
             self._hand_on()
         self._queue.put(None)
         self._thread.join()
+        # the server first: closing a channel unadvertises it, which may overtake the
+        # channel's last messages (Lichtblick then reports them on an unknown subscription)
+        self._server.stop()
         for channel in self._all_channels():
             channel.close()
-        self._server.stop()
         return self.report
 
 

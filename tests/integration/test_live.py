@@ -71,11 +71,12 @@ async def subscribe_all(ws):
 
 def reader(port, run):
     """A client that reads every message until the server closes the connection at the
-    run's end: [(channel, log_time, bytes)]."""
+    run's end: [(channel, log_time, bytes)].  A message on a channel the server has
+    unadvertised fails it (Lichtblick reports one as "on unknown subscription")."""
     async def read_all(_, __):
         async with websockets.connect(f"ws://127.0.0.1:{port}",
                                       subprotocols=["foxglove.sdk.v1"]) as ws:
-            channels, got = await subscribe_all(ws), []
+            channels, got, gone = await subscribe_all(ws), [], set()
             while True:  # to the server's close: the messages sent before it are read
                 try:
                     message = await asyncio.wait_for(ws.recv(), 1.0)
@@ -85,8 +86,11 @@ def reader(port, run):
                     if not run.is_alive():
                         break
                     continue
-                if isinstance(message, bytes) and message[0] == MESSAGE_DATA:
+                if isinstance(message, str) and json.loads(message)["op"] == "unadvertise":
+                    gone |= set(json.loads(message)["channelIds"])
+                elif isinstance(message, bytes) and message[0] == MESSAGE_DATA:
                     subscription, log_time = struct.unpack_from("<IQ", message, 1)
+                    assert channels[subscription]["id"] not in gone, "after its unadvertise"
                     got.append((channels[subscription], log_time, message[13:]))
             return got
     return read_all(port, run)
