@@ -12,9 +12,10 @@ Both hold one Plot panel per entry of ``plots``, (title, ["block.port", ...]), i
 and beside it a column of 3D panels following ``world`` with ``/scene``, one per entry of
 ``views``, (title, camera): for the linkage, one on the whole mechanism and one close to
 where the tip starts, whose millimetre paths (the commands move the tip by +-1 and +-2
-mm) a view of the mechanism shows less than a pixel wide.  Lichtblick's plots have no
-right-hand axis, so no panel puts a millimetre command beside a metre position.  A test
-regenerates both from a trace's channels.
+mm) a view of the mechanism shows less than a pixel wide.  Their frames' labels ("world",
+"link2") are ``FRAME_LABEL_M`` high.  Lichtblick's plots have no right-hand axis, so no
+panel puts a millimetre command beside a metre position.  A test regenerates both from a
+trace's channels.
 """
 import json
 import math
@@ -51,6 +52,12 @@ TIP_TITLE = (f"The tip, {1e3 * TIP_VIEW_M:g} mm high: its trail (red, the last 2
              f"the commanded path (green)")
 #: The bundled linkage loop's 3D panels, (title, camera), in a column
 LINKAGE_VIEWS = [(SCENE_TITLE, LINKAGE_CAMERA), (TIP_TITLE, LINKAGE_TIP_CAMERA)]
+#: [m] the height of the 3D panels' transform frame labels (the scene's
+#: ``transforms.labelSize``, in the scene's units): at the viewers' default, 0.2 m,
+#: "world" and "link2" are each drawn wider than half of link 1 in the view of the
+#: mechanism and cover it; at 0.08 m their letters are about a panel title's height, just
+#: above their joints' axes.  (The view of the tip, 0.5 m from joint O2, shows no frame.)
+FRAME_LABEL_M = 0.08
 #: Lichtblick's camera settings where a view leaves them out
 _LICHTBLICK_CAMERA = {"fovy": 45.0, "near": 0.01, "far": 5000.0}
 
@@ -68,6 +75,8 @@ def layout_json(channels, plots, views=()):
         direction="column", items=[lay.SplitItem(content=p) for p in panels]))]
     scenes = [lay.SplitItem(content=lay.ThreeDeePanel(title=title, config=lay.ThreeDeeConfig(
         follow_tf="world", camera_state=lay.ThreeDeeCameraState(**camera),
+        scene=lay.BaseRendererSceneSettings(
+            transforms=lay.BaseRendererTransforms(label_size=FRAME_LABEL_M)),
         topics={"/scene": lay.BaseRendererSceneUpdateTopicSettings(visible=True)})))
         for title, camera in views]
     if scenes:
@@ -88,6 +97,7 @@ def lichtblick_layout_json(channels, plots, views=()):
     tree = _column(list(config))
     scenes = {f"3D!{i + 1}": {
         "topics": {"/scene": {"visible": True}}, "followTf": "world",
+        "scene": {"transforms": {"labelSize": FRAME_LABEL_M}},
         "lichtblickPanelTitle": title, "foxglovePanelTitle": title,
         "cameraState": {"distance": camera["distance"], "perspective": camera["perspective"],
                         "phi": camera["phi"], "thetaOffset": camera["theta_offset"],
