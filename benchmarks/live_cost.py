@@ -5,7 +5,8 @@ in the trace, and in the stream with it.  No client is connected (the SDK then o
 counts the frames), and ``--repeat`` more rounds run with a client subscribed to every
 channel that reads all it is sent, in a process of its own (as a viewer is), at normal
 priority and niced (what serving it costs the run, without the client's own CPU on a
-2-core machine).  The frames sent and left out are printed: the stream sends at most 60
+2-core machine).  And an idle round: the server there, handed nothing.  The frames
+sent and left out are printed: the stream sends at most 60
 per second of wall-clock time, so an unpaced run sends far fewer than its grid holds.
 Target: at most 1.1x.
 
@@ -18,6 +19,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 from cosim.files.examples import load_system, resolve_system
 from cosim.master.simulator import simulate
@@ -32,9 +35,9 @@ def one_run(folder, duration, live, client=None, reports=None):
     waited = {"s": 0.0}
 
     def factory(channels, strings=(), trace_every=1):
-        stream = LiveStream(channels, system.step_size, 60.0, port=0,
-                            scene=system.scene_spec(), strings=strings,
-                            trace_every=trace_every)
+        stream = (IdleStream if live == "idle" else LiveStream)(
+            channels, system.step_size, 60.0, port=0, scene=system.scene_spec(),
+            strings=strings, trace_every=trace_every)
         if client:
             entered = time.perf_counter()
             waited["client"] = _client(stream.port, client == "nice")
@@ -85,6 +88,21 @@ def _client(port, nice):
     return process
 
 
+class IdleStream(LiveStream):
+    """A live stream that is handed nothing: what the SDK's server costs by being there."""
+
+    def write(self, *rows, **strings):
+        pass
+
+
+#: The rounds, in the order each repeat runs them: (name, live, client); live "idle": an
+#: ``IdleStream``
+VARIANTS = (("traced", False, None), ("traced + idle server", "idle", None),
+            ("traced + live", True, None),
+            ("traced + live + plain client", True, "plain"),
+            ("traced + live + nice client", True, "nice"))
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=20.0, help="simulated s per run")
@@ -92,33 +110,28 @@ def main():
     parser.add_argument("--folder", default="/dev/shm" if os.path.isdir("/dev/shm") else None,
                         help="where the traces are written (default /dev/shm, in memory)")
     args = parser.parse_args()
-    best = {"traced": float("inf"), "traced + live": float("inf")}
-    reports = {"no": [], "plain": [], "nice": []}
+    times = {name: [] for name, _, _ in VARIANTS}
+    reports = {name: [] for name, _, _ in VARIANTS}
     # the traces go to memory where it can: a disk's flush times vary by more than the
     # stream costs (100 s of trace is 190 MB)
     with tempfile.TemporaryDirectory(dir=args.folder) as folder:
         one_run(folder, 0.5, True)  # load the FMUs and the SDK once
-        for _ in range(args.repeat):
-            best["traced"] = min(best["traced"], one_run(folder, args.duration, False))
-            best["traced + live"] = min(best["traced + live"],
-                                        one_run(folder, args.duration, True,
-                                                reports=reports["no"]))
-        with_client = {kind: min(one_run(folder, args.duration, True, client=kind,
-                                         reports=reports[kind])
-                                 for _ in range(args.repeat)) for kind in ("plain", "nice")}
+        for _ in range(args.repeat):  # every variant in every repeat: drifts hit all alike
+            for name, live, client in VARIANTS:
+                times[name].append(one_run(folder, args.duration, live, client=client,
+                                           reports=reports[name]))
     steps = args.duration / 1e-4
-    for name, seconds in best.items():
-        print(f"{name:24s} {seconds:7.3f} s  {1e6 * seconds / steps:6.2f} us/step")
-    for kind, seconds in with_client.items():
-        print(f"{'traced + live + ' + kind + ' client':30s} {seconds:7.3f} s  "
-              f"{1e6 * seconds / steps:6.2f} us/step")
-    for kind, done in reports.items():
-        print(f"{kind} client: frames sent {[r.frames for r in done]}, unseen "
-              f"{[r.unseen for r in done]}, left out {[r.thinned for r in done]}, dropped "
-              f"{[r.dropped for r in done]}")
-    print(f"ratio live / traced: {best['traced + live'] / best['traced']:.3f} (target <= 1.1); "
-          f"with a client: {with_client['plain'] / best['traced']:.3f}, with a niced client: "
-          f"{with_client['nice'] / best['traced']:.3f}")
+    best, median = min(times["traced"]), np.median(times["traced"])
+    for name, seconds in times.items():
+        print(f"{name:30s} best {min(seconds):7.3f} s  {1e6 * min(seconds) / steps:6.2f} "
+              f"us/step  ratio {min(seconds) / best:.3f}  (medians: "
+              f"{np.median(seconds) / median:.3f})")
+    for name, done in reports.items():
+        if done:
+            print(f"{name}: frames sent {[r.frames for r in done]}, unseen "
+                  f"{[r.unseen for r in done]}, left out {[r.thinned for r in done]}, dropped "
+                  f"{[r.dropped for r in done]}")
+    print("target: ratio <= 1.1 (of the best of each)")
 
 
 if __name__ == "__main__":
