@@ -78,10 +78,12 @@ class FieldNumbers:
 class PointRecords:
     """The last ``size`` points of a path as the bytes of a repeated ``Point3`` field,
     each a fixed 20-byte record (its key, length 18, then x and y as doubles), in one
-    numpy buffer: a frame's path is a slice of it.
+    numpy buffer whose keys are set once: a frame's path is a slice of it, and adding a
+    point writes its x and y.
 
     ``add`` appends a chunk's points and returns where they start; ``before(end)`` is
-    the path a frame shows, the last ``size`` points before buffer position ``end``."""
+    the path a frame shows, the last ``size`` points before buffer position ``end``
+    (positions hold until the next ``add``)."""
 
     DTYPE = np.dtype([("key", "u1"), ("length", "u1"), ("x_key", "u1"), ("x", "<f8"),
                       ("y_key", "u1"), ("y", "<f8")])
@@ -93,17 +95,25 @@ class PointRecords:
         self.size = size
         self._keys = (field << 3 | WIRE_LENGTH, self.DTYPE.itemsize - 2,
                       x_field << 3 | WIRE_FIXED64, y_field << 3 | WIRE_FIXED64)
-        self._buffer = np.zeros(0, dtype=self.DTYPE)
+        self._buffer, self._end = self._blank(4 * size), 0
+
+    def _blank(self, n):
+        records = np.zeros(n, dtype=self.DTYPE)
+        records["key"], records["length"], records["x_key"], records["y_key"] = self._keys
+        return records
 
     def add(self, x, y):
         """Points x, y [m] (arrays of one length) after the last; returns the buffer
         position of the first of them."""
-        new = np.empty(len(x), dtype=self.DTYPE)
-        new["key"], new["length"], new["x_key"], new["y_key"] = self._keys
-        new["x"], new["y"] = x, y
-        kept = self._buffer[max(0, len(self._buffer) - self.size):]
-        self._buffer = np.concatenate([kept, new])
-        return len(kept)
+        n, kept = len(x), min(self._end, self.size)
+        if self._end + n > len(self._buffer):  # the last size points to the front first
+            if kept + n > len(self._buffer):
+                self._buffer = np.concatenate([self._buffer, self._blank(kept + n)])
+            self._buffer[:kept] = self._buffer[self._end - kept:self._end]
+            self._end = kept
+        first, self._end = self._end, self._end + n
+        self._buffer["x"][first:self._end], self._buffer["y"][first:self._end] = x, y
+        return first
 
     def before(self, end):
         """The field bytes of the last ``size`` points before buffer position ``end``."""

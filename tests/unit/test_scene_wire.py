@@ -76,3 +76,18 @@ def test_point_records_keep_the_last_size_points():
     assert [p.x for p in points] == [2.0, 3.0, 4.0]
     with pytest.raises(ValueError, match="up to 15"):
         PointRecords(3, 16, 1, 2)
+
+
+def test_point_records_move_and_grow_and_keep_the_same_points():
+    """Chunks of every length, longer than the buffer too: each frame's slice holds the
+    last points added, as a plain list of them says."""
+    from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive
+    rng = np.random.default_rng(3)
+    records, added = PointRecords(5, 5, 1, 2), []
+    for n in [1, 3, 7, 2, 19, 4, 55, 1, 1, 6]:
+        x, y = rng.normal(size=n), rng.normal(size=n)
+        first = records.add(x, y)
+        for i in range(n):
+            added.append((x[i], y[i]))
+            points = LinePrimitive.FromString(records.before(first + i + 1)).points
+            assert [(p.x, p.y) for p in points] == added[-5:]
