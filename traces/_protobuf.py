@@ -1,6 +1,7 @@
 """Protobuf's wire format, for messages laid out from parts: the 3D scene's
 (``traces.scene``), whose trail and commanded path change by a point per frame and
-would cost the SDK's constructors 19 us per frame to rebuild.
+would cost the SDK's constructors about 20 us per frame to rebuild (19 us of them for
+the paths' 240 Point3).
 
 Field numbers come from the schema's own FileDescriptorSet (``FieldNumbers``), never
 from a table here; constant parts are encoded once by the Foxglove SDK.  Scalars are

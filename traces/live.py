@@ -8,14 +8,16 @@ run, and the official decoders read both.
 
 - **Display rate.** At most ``rate_hz`` frames per second of wall-clock time, which is
   what a screen shows and what Lichtblick calls its limit for a topic.  The frames are
-  rows of the run's step grid, every N-th step: N = round(1 / (rate_hz h)) (at least
-  1), or round(F / (rate_hz h)) for a run paced F > 1 times faster than real time,
-  rounded to a multiple of the trace's ``every``, so the instants are the trace's.
+  rows of the run's step grid, every N-th step: N = 1 / (rate_hz h), or F / (rate_hz h)
+  for a run paced at F times real time (finer in slow motion), rounded up (so never
+  more often than the rate) to a multiple of the trace's ``every``, so the instants
+  are the trace's.
 - **Unpaced runs** go faster than any screen: a frame is taken when the wall clock has
   passed the next display instant, spread over the grid rows of the chunk that crossed
   it (``_FrameClock``).  The other grid rows are left out, counted as ``thinned``; they
-  still extend the 3D scene's trail, which always spans its last 2 s of simulated time.
-  The run's last row is sent as the last frame.
+  still extend the 3D scene's trail, which spans its last 2 s of simulated time (but
+  for the rows of a hand-over dropped, below).  The last grid row is sent as the last
+  frame, whatever the queue holds.
 - **Real time.** With ``realtime`` (a factor: 1 is wall-clock speed, 2 twice as fast)
   each frame waits for its wall-clock instant, which paces the run; a frame that comes
   later than one display period is an overrun, counted with the worst lateness.
@@ -26,7 +28,9 @@ run, and the official decoders read both.
   sends to each client from its own threads through a queue of ``BACKLOG`` messages and
   drops the oldest beyond it, so a slow, late or vanished client costs frames, not time.
   Frames no client is subscribed to (on any channel, the 3D scene's included) are
-  counted as unseen and not laid out.
+  counted as unseen and not laid out.  A failure of the stream, on either thread,
+  stops the stream and is reported; the run goes on.  A run that stops early (an
+  error, Ctrl-C) sends what is queued unpaced.
 - **Simulated time.** The server offers the protocol's Time capability and sends each
   frame's time before its messages: a viewer stamps a message with the last time it was
   sent (Lichtblick's ``receiveTime``), so its clock and plots run on the run's time, not
@@ -41,6 +45,8 @@ import numpy as np
 
 from traces.scene import every_steps
 from traces.writer import CDR_HEADER, cdr_strings, channel_metadata, ros_channels, schema_text
+
+_sleep = time.sleep  # the pacing's wait (a test counts them)
 
 #: Messages the SDK queues per client before it drops the oldest: about 3 s of the
 #: linkage's stream (60 frames a second, each on four channels and the scene's two).
@@ -102,7 +108,8 @@ class _FrameClock:
         mask[0], self._first = self._first, False
         if now < self._next:
             return mask
-        count = min(n, 1 + int((now - self._next) / self._period_s))
+        count = 1 + int(min(n, (now - self._next) / self._period_s))  # min: no overflow
+        count = min(n, count)
         mask[n - 1 - (np.arange(count) * n) // count] = True
         # a run slower than the display sends every row and owes no frames later
         self._next = max(self._next + count * self._period_s, now)
@@ -142,8 +149,9 @@ class LiveStream:
         if realtime is not None and not (realtime > 0 and np.isfinite(realtime)):
             raise ValueError(f"--realtime = {realtime!r}; give a positive factor (1: wall-clock "
                              f"speed).")
-        # paced faster than real time, a coarser grid keeps the frames at the display rate
-        self.every = every_steps(rate_hz / max(1.0, realtime or 1.0), h, trace_every)
+        # paced, the grid keeps the frames at the display rate of the wall clock: coarser
+        # for a run faster than real time, finer in slow motion
+        self.every = every_steps(rate_hz / (realtime or 1.0), h, trace_every, at_most=True)
         self.realtime, self._h = realtime, h
         self._frame_clock = None if realtime else _FrameClock(rate_hz)
         self._context = foxglove.Context()
@@ -162,6 +170,7 @@ class LiveStream:
             self._server.stop()
             raise
         self._clock = None  # (wall time, run time) of the first paced frame
+        self._hurry, self._lost_frames, self._lost_rows = False, 0, 0
         self._queue, self._error, self._pending = queue.Queue(QUEUE_BATCHES), None, []
         self._thread = threading.Thread(target=self._send, name="live stream", daemon=True)
         self._thread.start()
@@ -200,6 +209,20 @@ class LiveStream:
         return self._channels + self._texts + list(self._scene[1:] if self._scene else ())
 
     def write(self, time_s, columns, first_step, strings=()):
+        """``_write``, on the stepping thread: a failure there stops the stream, not the
+        run."""
+        if self._error is not None:  # the stream stopped: the run goes on without it
+            return
+        try:
+            self._write(time_s, columns, first_step, strings)
+        except Exception as e:  # noqa: BLE001 - reported; the run goes on without the stream
+            self._fail(e)
+
+    def _fail(self, e):
+        self._error = e
+        self.report.failed = f"{type(e).__name__}: {e}"
+
+    def _write(self, time_s, columns, first_step, strings):
         """Hand the rows of steps first_step, first_step + 1, ... that fall on the grid (k a
         multiple of ``every``) to the sending thread: ``time_s`` (n,) [s], one (n, fields)
         array per channel, and one list of n tuples of str per string channel.  The rows
@@ -208,8 +231,6 @@ class LiveStream:
         ``QUEUE_BATCHES`` batches wait; unpaced, each chunk that holds a frame is handed
         on at once, and dropped and counted if it finds the queue full, so the run never
         waits for the stream."""
-        if self._error is not None:  # the stream stopped: the run goes on without it
-            return
         pick = slice((-first_step) % self.every, None, self.every)
         times = np.array(np.asarray(time_s)[pick])
         if not times.size:
@@ -222,22 +243,23 @@ class LiveStream:
                 else times[-1] - self._pending[0][0][0] >= BATCH_S):
             self._hand_on()
 
-    def _hand_on(self):
-        """The pending rows to the sending thread, as one hand-over."""
+    def _hand_on(self, wait=False):
+        """The pending rows to the sending thread, as one hand-over (``wait``: even if
+        the queue is full, as a paced run always does)."""
         if not self._pending:
             return
         times, *parts, frames = zip(*self._pending)
         batch = (np.concatenate(times), [np.concatenate(c) for c in zip(*parts[0])],
                  [sum(rows, []) for rows in zip(*parts[1])], np.concatenate(frames))
         self._pending = []
-        if self.realtime is not None:
+        if wait or self.realtime is not None:
             self._queue.put(batch)
             return
         try:
             self._queue.put_nowait(batch)
-        except queue.Full:
-            self.report.dropped += int(batch[3].sum())
-            self.report.thinned += int((~batch[3]).sum())
+        except queue.Full:  # counted here, on the stepping thread, added up in close
+            self._lost_frames += int(batch[3].sum())
+            self._lost_rows += int((~batch[3]).sum())
 
     def _send(self):
         """The sending thread: each frame of a hand-over paced and logged; every grid row
@@ -248,24 +270,21 @@ class LiveStream:
                 log_times = np.round(times * 1e9).astype(np.int64).tolist()
                 picked = np.flatnonzero(frames).tolist()
                 scene = (self._scene[0].frames(columns, picked, [log_times[i] for i in picked])
-                         if self._scene else None)
-                for i in picked:
+                         if self._scene else [None] * len(picked))
+                for i, lay_out in zip(picked, scene):
                     self._pace(times[i])
-                    self._log_frame(columns, strings, i, log_times[i],
-                                    next(scene) if scene else ())
-                for _ in scene or ():
-                    pass  # the trail takes the rows after the last frame
+                    self._log_frame(columns, strings, i, log_times[i], lay_out)
                 self.report.frames += int(frames.sum())
                 self.report.thinned += int((~frames).sum())
         except Exception as e:  # noqa: BLE001 - reported; the run goes on without the stream
-            self._error = e
-            self.report.failed = f"{type(e).__name__}: {e}"
+            self._fail(e)
             while self._queue.get() is not None:
                 pass  # let write and close go on
 
-    def _log_frame(self, columns, strings, i, log_time, scene):
-        """Row i of a hand-over, on every channel, after its time; ``scene``: its
-        (FrameTransforms, SceneUpdate), or () without a scene."""
+    def _log_frame(self, columns, strings, i, log_time, lay_out):
+        """Row i of a hand-over, on every channel, after its time; ``lay_out``: the
+        function that makes its (FrameTransforms, SceneUpdate), called only if a client
+        sees it, or None without a scene."""
         if not any(channel.has_sinks() for channel in self._all_channels()):
             self.report.unseen += 1
             return
@@ -274,30 +293,33 @@ class LiveStream:
             channel.log(_cdr_message(values[i]), log_time=log_time)
         for channel, rows in zip(self._texts, strings):
             channel.log(cdr_strings(rows[i]), log_time=log_time)
-        for channel, message in zip(self._scene[1:] if self._scene else (), scene):
-            channel.log(message, log_time=log_time)
+        if lay_out:
+            for channel, message in zip(self._scene[1:], lay_out()):
+                channel.log(message, log_time=log_time)
 
     def _pace(self, t):
-        if self.realtime is None:
+        if self.realtime is None or self._hurry:
             return
         now = time.monotonic()
         if self._clock is None:
             self._clock = (now, t)
         due = self._clock[0] + (t - self._clock[1]) / self.realtime
         if now < due:
-            time.sleep(due - now)
+            _sleep(due - now)
         elif now - due > self.every * self._h / self.realtime:
             self.report.overruns += 1
             self.report.worst_late_s = max(self.report.worst_late_s, now - due)
 
-    def close(self):
-        """Send what is pending and queued (unpaced, the last row as a frame), stop the
-        server; returns the ``LiveReport`` (its ``failed`` says why the stream stopped
-        early, if it did)."""
+    def close(self, early=False):
+        """Send what is pending and queued (unpaced, the last grid row as a frame), stop
+        the server; returns the ``LiveReport`` (its ``failed`` says why the stream stopped
+        early, if it did).  ``early``: the run stopped before its end (an error, Ctrl-C),
+        so what is queued goes out unpaced, at once."""
+        self._hurry = early
         if self._error is None:
             if self._pending:
                 self._pending[-1][3][-1] = True
-            self._hand_on()
+            self._hand_on(wait=True)
         self._queue.put(None)
         self._thread.join()
         # the server first: closing a channel unadvertises it, which may overtake the
@@ -305,6 +327,8 @@ class LiveStream:
         self._server.stop()
         for channel in self._all_channels():
             channel.close()
+        self.report.dropped += self._lost_frames
+        self.report.thinned += self._lost_rows
         return self.report
 
 

@@ -16,6 +16,8 @@ What ends at the tip is drawn in pixels or small (the sizes below), and a ring a
 link 2's end marks the tip at a distance, so a view close to the tip shows its
 millimetre paths without magnifying anything.
 """
+import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -67,12 +69,15 @@ class SceneSpec:
     rate_hz: float = DEFAULT_RATE_HZ
 
 
-def every_steps(rate_hz, h, multiple=1):
+def every_steps(rate_hz, h, multiple=1, at_most=False):
     """Steps between two frames at ``rate_hz`` for a run at step ``h`` [s]: round(1 /
     (rate h)), at least 1, rounded to a multiple of ``multiple`` (a trace's ``every``, so
-    each frame falls on a recorded step)."""
-    steps = max(1, int(round(1.0 / (rate_hz * h))))
-    return max(multiple, int(round(steps / multiple)) * multiple)
+    each frame falls on a recorded step).  ``at_most``: rounded up instead, so the frames
+    never come more often than ``rate_hz`` (a live stream's promise to its viewer)."""
+    exact = 1.0 / (rate_hz * h)
+    to_int = (lambda v: math.ceil(v - 1e-9)) if at_most else round
+    steps = max(1, int(to_int(exact)))
+    return max(multiple, int(to_int(steps / multiple)) * multiple)
 
 
 def message_channels():
@@ -121,7 +126,7 @@ class SceneFrames:
         out = [[], []]
         for log_time, frame in zip(log_times, self._scene.frames(rows, range(len(log_times)),
                                                                  log_times)):
-            for messages, message in zip(out, frame):
+            for messages, message in zip(out, frame()):
                 messages.append((log_time, message))
         return out
 
@@ -134,7 +139,7 @@ class Scene:
     SDK; a frame adds its time, joint rotations, the tip's position and the paths, laid
     out in protobuf's wire format (``traces._protobuf``) with the field numbers of the
     SDK's own schemas.  The paths are slices of a buffer of fixed-size point records, so
-    a frame costs a few microseconds, not the 20 us of building it from SDK objects."""
+    a frame costs about 10 us, not the 20 us of building it from SDK objects."""
 
     def __init__(self, spec, channels, rate_hz):
         from foxglove import messages  # the SDK's message classes, with their schemas
@@ -198,12 +203,14 @@ class Scene:
                 self.a1 * np.sin(theta1) + self.a2 * np.sin(theta1 + theta2))
 
     def frames(self, rows, frames, log_times):
-        """(FrameTransforms, SceneUpdate) protobuf bytes of each frame, lazily: rows
-        ``frames`` (ascending) of the chunk ``rows`` (one array per channel), at
-        ``log_times`` [ns].  Every row of the chunk extends the trail (and the commanded
-        path), each up to the frame that shows it: a trace's frame rows, a live run's grid
-        rows between its frames too, so the trail spans its ``TRAIL_S`` whatever the
-        frames.  The tips are computed in one numpy pass over the chunk."""
+        """For each frame, a function that lays it out: () -> (FrameTransforms,
+        SceneUpdate) protobuf bytes, to be called before the next chunk's (a live frame
+        no client sees is never laid out).  The frames are rows ``frames`` (ascending) of
+        the chunk ``rows`` (one array per channel), at ``log_times`` [ns].  Every row of
+        the chunk extends the trail (and the commanded path), each up to the frame that
+        shows it: a trace's frame rows, a live run's grid rows between its frames too, so
+        the trail spans its ``TRAIL_S`` whatever the frames.  The tips are computed in
+        one numpy pass over the chunk."""
         th1, th2 = (rows[c][:, f] for c, f in self._angles)
         x, y = self.tip(th1, th2)
         if self._start is None and len(x):
@@ -213,13 +220,19 @@ class Scene:
             r1, r2 = (rows[c][:, f] for c, f in self._reference)
             paths.append((self._command, self._command.add(self._start[0] + r1,
                                                            self._start[1] + r2)))
-        for i, log_time in zip(frames, log_times):
-            seconds, nanos = divmod(log_time, 10**9)
-            stamp = (integer(self._keys["Timestamp.seconds"], seconds) +
-                     integer(self._keys["Timestamp.nanos"], nanos))
-            yield (self._transforms(float(th1[i]), float(th2[i]), stamp),
-                   self._update(float(x[i]), float(y[i]),
-                                [path.before(first + i + 1) for path, first in paths], stamp))
+        return [functools.partial(self._frame, float(th1[i]), float(th2[i]), float(x[i]),
+                                  float(y[i]), [(path, first + i + 1) for path, first in paths],
+                                  log_time)
+                for i, log_time in zip(frames, log_times)]
+
+    def _frame(self, th1, th2, x, y, path_ends, log_time):
+        """(FrameTransforms, SceneUpdate) bytes: joint angles th1, th2 [rad], the tip at
+        x, y [m], each path up to its buffer position, at ``log_time`` [ns]."""
+        seconds, nanos = divmod(log_time, 10**9)
+        stamp = (integer(self._keys["Timestamp.seconds"], seconds) +
+                 integer(self._keys["Timestamp.nanos"], nanos))
+        return (self._transforms(th1, th2, stamp),
+                self._update(x, y, [path.before(end) for path, end in path_ends], stamp))
 
     def _transforms(self, th1, th2, stamp):
         """FrameTransforms: world -> link1 rotated by th1, link1 -> link2 by th2 [rad], at

@@ -448,8 +448,8 @@ class TraceWriter:
         """A chunk of the message channels' messages, in log-time order (ties in channel
         order), with a message index per channel."""
         first = len(self.channels)
-        entries = sorted((int(t), j, payload) for j, channel in enumerate(messages)
-                         for t, payload in channel)  # (time, channel): no payload compares
+        entries = sorted(((int(t), j, payload) for j, channel in enumerate(messages)
+                          for t, payload in channel), key=lambda e: e[:2])  # stable in ties
         parts, pairs, offset = [], {}, 0
         for t, j, payload in entries:
             i = first + j

@@ -82,7 +82,8 @@ def register(sub):
                    help="--live: the WebSocket server's port (default 8765; 0: a free one)")
     p.add_argument("--live-rate", type=POSITIVE, default=60.0, metavar="HZ",
                    help="--live: at most HZ frames per second of wall-clock time (default "
-                        "60), on every round(max(1, FACTOR) / (HZ h))-th step")
+                        "60), on every N-th step, N = FACTOR / (HZ h) rounded up to a "
+                        "multiple of --trace-every")
     p.add_argument("--realtime", type=POSITIVE, nargs="?", const=1.0, default=None,
                    metavar="FACTOR",
                    help="--live: pace the run at FACTOR times wall-clock speed (default 1)")

@@ -139,7 +139,7 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
     except Exception:
         for b in blocks:
             b.close()
-        _closed(stream)
+        _closed(stream, early=True)
         raise
     chunk = chunk_rows(h)
     values = np.empty((min(chunk, n_steps + 1), len(columns)))
@@ -196,7 +196,7 @@ def simulate(diagram, h, stop_time, trace=None, metadata=None, progress=None,
                   if isinstance(e, KeyboardInterrupt) else str(e))
         raise SimulationStopped(f"Run stopped at t = {start_time + at * h:.6g} s: {reason}",
                                 kept.result(columns, False, _loop_name(stepper),
-                                            _closed(stream))) from e
+                                            _closed(stream, early=True))) from e
     finally:
         for b in blocks:
             b.close()
@@ -216,9 +216,10 @@ def string_channels(blocks):
     return [(f"/{b.name}/strings", b.string_outputs) for b in blocks if b.string_outputs]
 
 
-def _closed(stream):
-    """A live stream closed (once: its report is kept), or None."""
-    return stream.close() if stream else None
+def _closed(stream, early=False):
+    """A live stream closed (once: its report is kept), or None; ``early``: the run
+    stopped before its end, so what the stream holds goes out unpaced."""
+    return stream.close(early) if stream else None
 
 
 def _finish_ended_step(diagram, program, stepper, k, h, n_steps, hand_on):

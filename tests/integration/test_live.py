@@ -6,6 +6,7 @@ the same instants: the live stream and the trace are one set of values.
 """
 import asyncio
 import json
+import math
 import re
 import struct
 import threading
@@ -145,7 +146,7 @@ def test_a_live_client_sees_the_trace_s_values_at_the_display_instants(tmp_path)
     trace, report, got = live_run(tmp_path, 3.0, client=reader)
     recorded = read(trace)
     every = report.every_steps  # paced twice as fast as real time: 60 frames per second
-    assert every == round(2.0 / (60 * H)) and report.frames == int(3.0 / H) // every + 1
+    assert every == math.ceil(2.0 / (60 * H)) and report.frames == int(3.0 / H) // every + 1
     assert len(got) >= 4 * report.frames // 3  # a quarter of the frames or more, 4 channels
     on_trace_rows(got, recorded, every)
 
@@ -193,7 +194,7 @@ def test_an_unpaced_run_sends_no_more_than_the_display_rate_on_recorded_rows(tmp
     recorded = read(trace)
     on_trace_rows(got, recorded, every)
     log_time, payload = [(t, p) for c, t, p in got if c["topic"] == "/scene"][-1]
-    assert log_time == round(int(60.0 / H) // every * every * H * 1e9)  # the run's last row
+    assert log_time == round(int(60.0 / H) // every * every * H * 1e9)  # the last grid row
     trail = {e.id: e for e in SceneUpdate.FromString(payload).entities}["trail"].lines[0]
     rows = (round(log_time / (H * 1e9)) - every * np.arange(len(trail.points))[::-1]) // 10
     assert len(trail.points) == int(TRAIL_S / (every * H))
@@ -291,3 +292,54 @@ def test_a_stream_that_fails_stops_alone_and_the_run_goes_on(tmp_path, monkeypat
     assert report.failed == "RuntimeError: injected" and "STOPPED early" in report.text()
     time = read(trace)["/plant/outputs"].time
     assert len(time) == int(3.0 / H) + 1 and len(np.unique(time)) == len(time)
+
+
+def test_frames_no_client_sees_are_counted_not_laid_out(tmp_path, monkeypatch):
+    from traces.scene import Scene
+    laid_out = []
+    real = Scene._frame
+    monkeypatch.setattr(Scene, "_frame", lambda self, *a: laid_out.append(1) or real(self, *a))
+    _, report, _ = live_run(tmp_path, 1.0, realtime=None, scene=True)
+    assert report.frames == report.unseen > 0 and laid_out == []
+
+
+def test_a_full_queue_drops_frames_but_never_the_last(tmp_path, monkeypatch):
+    """A sending thread far slower than the run (each frame 20 ms): the unpaced run drops
+    hand-overs rather than wait, and the last grid row still goes out as the last frame."""
+    sent, real = [], LiveStream._log_frame
+
+    def slow(self, columns, strings, i, log_time, lay_out):
+        time.sleep(0.02)
+        sent.append(log_time)
+        return real(self, columns, strings, i, log_time, lay_out)
+    monkeypatch.setattr(LiveStream, "_log_frame", slow)
+    _, report, _ = live_run(tmp_path, 3.0, rate_hz=1000.0, realtime=None)
+    grid = int(3.0 / H) // report.every_steps
+    assert report.dropped > 0 and sent[-1] == round(grid * report.every_steps * H * 1e9)
+    assert report.frames + report.dropped + report.thinned == grid + 1
+
+
+def test_a_stream_that_fails_on_the_run_s_thread_stops_alone(tmp_path, monkeypatch):
+    """The frame clock, called by write on the stepping thread, fails: the stream stops,
+    the run does not."""
+    from traces.live import _FrameClock
+
+    def broken(self, n):
+        raise RuntimeError("injected")
+    monkeypatch.setattr(_FrameClock, "frames", broken)
+    trace, report, _ = live_run(tmp_path, 1.0, realtime=None)
+    assert report.failed == "RuntimeError: injected" and report.frames == 0
+    assert len(read(trace)["/plant/outputs"].time) == int(1.0 / H) + 1
+
+
+def test_a_run_that_stops_early_sends_what_is_queued_unpaced(monkeypatch):
+    """In slow motion (0.05x) two seconds of rows would take 40 s to pace out; a run
+    that stops early (Ctrl-C) closes its stream without waiting for any of them."""
+    import traces.live as live
+    waits = []
+    monkeypatch.setattr(live, "_sleep", waits.append)
+    stream = LiveStream([("/b/outputs", ["y"], {})], H, realtime=0.05, port=0)
+    k = np.arange(int(2.0 / H))
+    stream.write(k * H, [np.sin(k[:, None] * H)], 0)
+    report = stream.close(early=True)
+    assert waits == [] and report.frames == len(k[::stream.every])

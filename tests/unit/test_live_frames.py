@@ -2,8 +2,10 @@
 most the display rate per second of wall-clock time, however fast or slow the run, on a
 clock the test sets."""
 import numpy as np
+import pytest
 
 from traces.live import _FrameClock
+from traces.scene import every_steps
 
 RATE_HZ = 60.0
 
@@ -43,3 +45,23 @@ def test_a_run_that_speeds_up_owes_no_frames_from_its_slow_part():
     fast = list(2.0 + np.arange(1, 1001) * 1e-3)  # then 1 s at 100x
     masks = frames_of(slow + fast)
     assert sum(int(m.sum()) for m in masks[len(slow):]) <= RATE_HZ + 1
+
+
+def test_a_huge_display_rate_overflows_nothing():
+    now = iter([0.0, 1e6])
+    clock = _FrameClock(1e308, clock=lambda: next(now))
+    assert clock.frames(6).all()
+
+
+@pytest.mark.parametrize("h", [1e-4, 1e-3, 0.005, 0.01, 0.0333])
+@pytest.mark.parametrize("rate_hz", [20.0, 60.0, 80.0, 144.0])
+@pytest.mark.parametrize("factor", [0.1, 1.0, 2.5])
+def test_a_paced_grid_never_shows_more_than_the_display_rate(h, rate_hz, factor):
+    """Paced at ``factor``, frames every N steps come 1 / (N h / factor) times per
+    wall-clock second: at most the rate (rounding N down would exceed it, e.g. N = 3 at
+    h = 5 ms and 60 Hz: 66.7 frames a second), and a multiple of the trace's every."""
+    for trace_every in (1, 3):
+        n = every_steps(rate_hz / factor, h, trace_every, at_most=True)
+        assert n % trace_every == 0 and factor / (n * h) <= rate_hz * (1 + 1e-9)
+        if n > trace_every:  # and no coarser than it must be
+            assert factor / ((n - trace_every) * h) > rate_hz * (1 - 1e-9)

@@ -34,7 +34,7 @@ def test_each_frame_decodes_as_the_sdk_builds_it(reference):
     for c, rows in enumerate(chunks(1)):
         frames = [0, 3, 4, 16]  # a live run's frames among its grid rows
         log_times = [int(c * 17e8 + i * 1e8) + 7 for i in frames]
-        made = list(scene.frames(rows, frames, log_times))
+        made = [lay_out() for lay_out in scene.frames(rows, frames, log_times)]
         done = 0
         for i, log_time, (tf, update) in zip(frames, log_times, made):
             for th1, th2, r1, r2 in np.hstack(rows)[done:i + 1]:
