@@ -24,7 +24,8 @@ run, and the official decoders read both.
 - **Clients never hold the run.** The frames are logged on a thread of their own (the
   C loop runs without the GIL meanwhile), behind a queue of ``QUEUE_BATCHES`` hand-overs
   (paced: ``BATCH_S`` of simulated time each; unpaced: each chunk that holds a frame); an
-  unpaced run that finds it full drops that hand-over's frames and counts them.  The SDK
+  unpaced run that finds it full drops that hand-over's frames and counts them, but for
+  its newest row, which waits for the next hand-over (it may be the run's last).  The SDK
   sends to each client from its own threads through a queue of ``BACKLOG`` messages and
   drops the oldest beyond it, so a slow, late or vanished client costs frames, not time.
   Frames no client is subscribed to (on any channel, the 3D scene's included) are
@@ -208,6 +209,10 @@ class LiveStream:
     def _all_channels(self):
         return self._channels + self._texts + list(self._scene[1:] if self._scene else ())
 
+    def subscribed(self):
+        """Whether a client is subscribed to any channel (the 3D scene's included)."""
+        return any(channel.has_sinks() for channel in self._all_channels())
+
     def write(self, time_s, columns, first_step, strings=()):
         """``_write``, on the stepping thread: a failure there stops the stream, not the
         run."""
@@ -258,8 +263,12 @@ class LiveStream:
         try:
             self._queue.put_nowait(batch)
         except queue.Full:  # counted here, on the stepping thread, added up in close
-            self._lost_frames += int(batch[3].sum())
-            self._lost_rows += int((~batch[3]).sum())
+            times, columns, strings, frames = batch
+            self._lost_frames += int(frames[:-1].sum())
+            self._lost_rows += int((~frames[:-1]).sum())
+            # the newest row waits for the next hand-over: it may be the run's last
+            self._pending = [(times[-1:], [c[-1:] for c in columns],
+                              [rows[-1:] for rows in strings], np.zeros(1, dtype=bool))]
 
     def _send(self):
         """The sending thread: each frame of a hand-over paced and logged; every grid row
@@ -285,7 +294,7 @@ class LiveStream:
         """Row i of a hand-over, on every channel, after its time; ``lay_out``: the
         function that makes its (FrameTransforms, SceneUpdate), called only if a client
         sees it, or None without a scene."""
-        if not any(channel.has_sinks() for channel in self._all_channels()):
+        if not self.subscribed():
             self.report.unseen += 1
             return
         self._server.broadcast_time(log_time)

@@ -36,16 +36,20 @@ def live_run(tmp_path, stop, rate_hz=60.0, realtime=2.0, client=None, scene=Fals
              diagram=None, h=H, trace_every=1):
     """The bundled linkage loop (or ``diagram``, at step ``h``) traced and streamed, a
     client run against it while it runs; returns (trace path, stream report, what the
-    client returned)."""
+    client returned).  With a client, the run starts once it has subscribed, so what it
+    sees depends on no machine's speed."""
     system = load_system(resolve_system("linkage_closed_loop"))
     opened, box = threading.Event(), {}
 
     def factory(channels, strings=(), trace_every=1):
-        box["stream"] = LiveStream(channels, h, rate_hz, port=0, realtime=realtime,
-                                   scene=system.scene_spec() if scene else None,
-                                   strings=strings, trace_every=trace_every)
+        box["stream"] = stream = LiveStream(channels, h, rate_hz, port=0, realtime=realtime,
+                                            scene=system.scene_spec() if scene else None,
+                                            strings=strings, trace_every=trace_every)
         opened.set()
-        return box["stream"]
+        waited = time.monotonic()
+        while client and not stream.subscribed() and time.monotonic() - waited < 30:
+            time.sleep(0.01)
+        return stream
     trace = tmp_path / "run.mcap"
     run = threading.Thread(target=lambda: box.update(result=simulate(
         diagram or system.build(), h, stop, trace=trace, live=factory, keep=None,
@@ -304,16 +308,23 @@ def test_frames_no_client_sees_are_counted_not_laid_out(tmp_path, monkeypatch):
 
 
 def test_a_full_queue_drops_frames_but_never_the_last(tmp_path, monkeypatch):
-    """A sending thread far slower than the run (each frame 20 ms): the unpaced run drops
-    hand-overs rather than wait, and the last grid row still goes out as the last frame."""
-    sent, real = [], LiveStream._log_frame
+    """A sending thread held on its first frame until the run ends: the unpaced run
+    (a frame at every chunk, at 10 kHz) drops the hand-overs the queue cannot hold
+    rather than wait, and the last grid row still goes out as the last frame."""
+    sent, ended = [], threading.Event()
+    real_log, real_close = LiveStream._log_frame, LiveStream.close
 
-    def slow(self, columns, strings, i, log_time, lay_out):
-        time.sleep(0.02)
+    def held(self, columns, strings, i, log_time, lay_out):
+        ended.wait(30)
         sent.append(log_time)
-        return real(self, columns, strings, i, log_time, lay_out)
-    monkeypatch.setattr(LiveStream, "_log_frame", slow)
-    _, report, _ = live_run(tmp_path, 3.0, rate_hz=1000.0, realtime=None)
+        return real_log(self, columns, strings, i, log_time, lay_out)
+
+    def close(self, early=False):
+        ended.set()
+        return real_close(self, early)
+    monkeypatch.setattr(LiveStream, "_log_frame", held)
+    monkeypatch.setattr(LiveStream, "close", close)
+    _, report, _ = live_run(tmp_path, 3.0, rate_hz=1e4, realtime=None)
     grid = int(3.0 / H) // report.every_steps
     assert report.dropped > 0 and sent[-1] == round(grid * report.every_steps * H * 1e9)
     assert report.frames + report.dropped + report.thinned == grid + 1
