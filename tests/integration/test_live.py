@@ -179,29 +179,42 @@ def on_trace_rows(got, recorded, every):
     assert decoders, "no float64 message reached the client"
 
 
-def test_an_unpaced_run_sends_no_more_than_the_display_rate_on_recorded_rows(tmp_path):
+def test_an_unpaced_run_sends_no_more_than_the_display_rate_on_recorded_rows(tmp_path,
+                                                                             monkeypatch):
     """Unpaced, the linkage runs far faster than real time: its frames stay within 60 per
     second of wall-clock time (the first, one per display instant passed, the last),
     each on a recorded row with the trace's values; the 3D scene's trail still holds
-    every grid row of its last 2 s of simulated time, on the FMU's X, Y."""
+    every grid row of its last 2 s of simulated time, on the FMU's X, Y.  (The queue is
+    made long enough that a loaded machine drops no hand-over, whose rows the trail
+    would miss: drops are the next test's.)"""
     from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
+    import traces.live as live
     from traces.scene import TRAIL_S
+    monkeypatch.setattr(live, "QUEUE_BATCHES", 10**6)
+    logged, real_log = [], LiveStream._log_frame
+
+    def log(self, columns, strings, i, log_time, lay_out):
+        logged.append(log_time)
+        return real_log(self, columns, strings, i, log_time, lay_out)
+    monkeypatch.setattr(LiveStream, "_log_frame", log)
     started = time.monotonic()
     trace, report, got = live_run(tmp_path, 60.0, realtime=None, client=reader, scene=True,
                                   trace_every=10)
     wall_s = time.monotonic() - started
     every = report.every_steps
-    assert every % 10 == 0 and report.dropped == 0
+    assert every % 10 == 0 and report.dropped == 0, report
     assert report.frames + report.thinned == int(60.0 / H) // every + 1
     assert report.frames <= 2 + 60.0 * wall_s + 1, (report.frames, wall_s)
     recorded = read(trace)
     on_trace_rows(got, recorded, every)
+    assert logged[-1] == round(int(60.0 / H) // every * every * H * 1e9)  # last grid row
+    # the last the client got: the SDK's stop may leave a slow client's last ones unsent
     log_time, payload = [(t, p) for c, t, p in got if c["topic"] == "/scene"][-1]
-    assert log_time == round(int(60.0 / H) // every * every * H * 1e9)  # the last grid row
     trail = {e.id: e for e in SceneUpdate.FromString(payload).entities}["trail"].lines[0]
-    rows = (round(log_time / (H * 1e9)) - every * np.arange(len(trail.points))[::-1]) // 10
-    assert len(trail.points) == int(TRAIL_S / (every * H))
+    k = round(log_time / (H * 1e9))
+    rows = (k - every * np.arange(len(trail.points))[::-1]) // 10
+    assert len(trail.points) == min(int(TRAIL_S / (every * H)), k // every + 1)
     plant = recorded["/plant/outputs"]
     assert np.abs([p.x for p in trail.points] - plant["X"][rows]).max() <= 1e-12
     assert np.abs([p.y for p in trail.points] - plant["Y"][rows]).max() <= 1e-12
